@@ -1,0 +1,59 @@
+"""Errors of the robot description layer, and the base class of every ipmcal error.
+
+Every error carries its context (file, key, the bad name and the valid ones) in
+its message, so the CLI can print it as it is, without a traceback.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+
+
+class IpmcalError(Exception):
+    """Base class of every error ipmcal raises on bad input."""
+
+
+def close_names(name: str, valid: Iterable[str], n: int = 5) -> list[str]:
+    """The valid names closest to ``name`` (for "did you mean" messages)."""
+    valid = list(valid)
+    close = difflib.get_close_matches(name, valid, n=n, cutoff=0.4)
+    return close or valid[:n]
+
+
+class RobotDescriptionError(IpmcalError):
+    """Base class of errors about a robot description (URDF, robot config, offsets)."""
+
+
+class UrdfParseError(RobotDescriptionError):
+    """The URDF text is not well-formed XML, or not a URDF."""
+
+    def __init__(self, source: str, detail: str, line: int | None = None) -> None:
+        self.source = source
+        self.line = line
+        where = f"{source}:{line}" if line is not None else source
+        super().__init__(f"{where}: {detail}")
+
+
+class UnknownNameError(RobotDescriptionError):
+    """A frame, link or joint name that does not exist in the robot."""
+
+    def __init__(self, kind: str, name: str, valid: Iterable[str], where: str = "") -> None:
+        self.kind = kind
+        self.name = name
+        self.valid = sorted(valid)
+        hint = ", ".join(close_names(name, self.valid))
+        prefix = f"{where}: " if where else ""
+        super().__init__(f"{prefix}{kind} '{name}' does not exist; close names: {hint}")
+
+
+class JointVectorError(RobotDescriptionError):
+    """A joint vector or joint table with the wrong length, or non-finite values."""
+
+
+class OffsetError(RobotDescriptionError):
+    """An offset that cannot be applied (unknown name, non-revolute joint, bad file)."""
+
+
+class RobotConfigError(RobotDescriptionError):
+    """A robot config that is malformed, or a role that cannot be detected."""

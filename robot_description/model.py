@@ -1,0 +1,411 @@
+"""The robot model: a URDF in Pinocchio, with the offsets as virtual joints.
+
+``RobotModel`` holds two Pinocchio models of one URDF: ``plain_model`` (the
+URDF as written) and ``model`` (with one virtual revolute joint per offset,
+see :mod:`robot_description.virtual_joints`). Joint values are addressed by
+URDF joint name through ``idx_q`` (``continuous`` joints take cos/sin).
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from scipy.spatial.transform import Rotation
+
+from robot_description.config import RobotConfig, resolve_config, validate_config
+from robot_description.exceptions import (
+    JointVectorError,
+    RobotDescriptionError,
+    UnknownNameError,
+)
+from robot_description.kinematics import (
+    TorsoKinematics,
+    TorsoKinematicsDerivative,
+    camera_pose_chain,
+    rotation_about,
+)
+from robot_description.offsets import check_offset_names
+from robot_description.urdf import UrdfTree, read_urdf
+from robot_description.virtual_joints import OffsetSite, augmented_urdf
+
+#: Fixed rotation from a body-convention camera frame (x fwd, z up) to optical.
+R_BODY_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+def _build(urdf_text: str, source: str) -> pin.Model:
+    try:
+        return pin.buildModelFromXML(urdf_text)
+    except (RuntimeError, ValueError) as error:
+        raise RobotDescriptionError(f"{source}: Pinocchio cannot load the URDF: {error}") from None
+
+
+@dataclass(frozen=True)
+class CameraPoses:
+    """Camera poses of F frames: ``R_world_camera`` (F, 3, 3), ``t_world_camera`` (F, 3) [m]."""
+
+    R_world_camera: np.ndarray
+    t_world_camera: np.ndarray
+
+
+class RobotModel:
+    """A robot's kinematics with offset virtual joints.
+
+    Args:
+        config: the robot config (roles of frames and joints).
+        offsets: the offset set, e.g. ``("torso_roll", "neck_yaw")``; default the config's.
+    """
+
+    def __init__(self, config: RobotConfig, offsets: Sequence[str] | None = None) -> None:
+        self.config = config
+        self.offsets: tuple[str, ...] = check_offset_names(
+            config.offsets if offsets is None else offsets
+        )
+        self.urdf_text, robot = read_urdf(config.urdf)
+        self.tree = UrdfTree.from_element(robot, str(config.urdf))
+        validate_config(config, self.tree)
+        self.plain_model = _build(self.urdf_text, str(config.urdf))
+        augmented, self.sites, self.imu_frame = augmented_urdf(robot, config, self.tree, self.offsets)
+        self.augmented_urdf_text = ET.tostring(augmented, encoding="unicode")
+        self.model = _build(self.augmented_urdf_text, f"{config.urdf} (augmented)")
+        self.data = self.model.createData()
+        self.joint_names: tuple[str, ...] = tuple(
+            name for name in self.plain_model.names[1:] if self.plain_model.existJointName(name)
+        )
+        self._virtual_ids = [self._joint_id(site.virtual_joint) for site in self.sites]
+        self._frame_ids = {
+            "torso": self.frame_id(config.torso_frame),
+            "imu": self.frame_id(self.imu_frame),
+            "camera": self.frame_id(config.camera_frame),
+            "left": self.frame_id(config.sole_frames[0]),
+            "right": self.frame_id(config.sole_frames[1]),
+        }
+        self._sole_offset = np.asarray(config.sole_offset, dtype=float)
+        self._R_camera_optical = (
+            np.eye(3) if config.camera_convention == "optical" else R_BODY_OPTICAL
+        )
+
+    @classmethod
+    def load(
+        cls, robot: str | Path, config: str | Path | None = None, offsets: Sequence[str] | None = None
+    ) -> RobotModel:
+        """A model from a URDF path or bundled name, and an optional config file."""
+        return cls(resolve_config(robot, config), offsets)
+
+    # -- names ---------------------------------------------------------------
+    def frame_id(self, name: str) -> int:
+        """Pinocchio frame id of a link/frame name (raises with close names)."""
+        if not self.model.existFrame(name):
+            valid = [f.name for f in self.model.frames if not f.name.startswith("ipmcal_offset__")]
+            raise UnknownNameError("frame", name, valid)
+        return self.model.getFrameId(name)
+
+    def _joint_id(self, name: str) -> int:
+        # getJointId returns njoints for unknown names instead of raising
+        if not self.model.existJointName(name):
+            raise UnknownNameError("joint", name, self.joint_names)
+        return self.model.getJointId(name)
+
+    # -- configurations ------------------------------------------------------
+    def configuration(
+        self,
+        joints: Mapping[str, np.ndarray | float],
+        offsets: np.ndarray | Sequence[float] | None = None,
+        *,
+        where: str = "joints",
+    ) -> np.ndarray:
+        """Configuration vectors (F, nq) of the augmented model.
+
+        Args:
+            joints: URDF joint name -> (F,) positions [rad or m]; joints the
+                robot config fixes may be missing. Unknown names are an error.
+            offsets: (K,) offset values [rad] in the order of ``self.offsets``
+                (default zeros).
+        """
+        unknown = sorted(set(joints) - set(self.joint_names))
+        if unknown:
+            raise UnknownNameError("joint", unknown[0], self.joint_names, where=where)
+        values = {**self.config.fixed_joints, **joints}
+        missing = [name for name in self.joint_names if name not in values]
+        if missing:
+            raise JointVectorError(
+                f"{where}: missing joint(s) {missing}; give them or fix them with "
+                "fixed_joints in the robot config"
+            )
+        columns = {name: np.atleast_1d(np.asarray(values[name], dtype=float)) for name in self.joint_names}
+        n_frames = max(len(c) for c in columns.values())
+        q = np.tile(pin.neutral(self.model), (n_frames, 1))
+        for name, column in columns.items():
+            if column.ndim != 1 or len(column) not in (1, n_frames):
+                raise JointVectorError(f"{where}: joint '{name}' has {column.shape} values, expected ({n_frames},)")
+            if not np.all(np.isfinite(column)):
+                raise JointVectorError(f"{where}: joint '{name}' has non-finite values")
+            self._set(q, self._joint_id(name), column)
+        offset_values = np.zeros(len(self.sites)) if offsets is None else np.asarray(offsets, float)
+        if offset_values.shape != (len(self.sites),) or not np.all(np.isfinite(offset_values)):
+            raise JointVectorError(
+                f"offsets: expected {len(self.sites)} finite values for {list(self.offsets)}, "
+                f"got {offset_values.tolist()}"
+            )
+        for joint_id, value in zip(self._virtual_ids, offset_values, strict=True):
+            self._set(q, joint_id, np.full(n_frames, value))
+        return q
+
+    def _set(self, q: np.ndarray, joint_id: int, values: np.ndarray) -> None:
+        joint = self.model.joints[joint_id]
+        if joint.nq == 2:  # continuous joint: (cos, sin)
+            q[:, joint.idx_q] = np.cos(values)
+            q[:, joint.idx_q + 1] = np.sin(values)
+        else:
+            q[:, joint.idx_q] = values
+
+    # -- forward kinematics (Pinocchio, frame by frame) ---------------------
+    def frame_placement(self, q: np.ndarray, frame: str) -> pin.SE3:
+        """Placement of ``frame`` in the model root at configuration ``q`` (nq,)."""
+        frame_id = self.frame_id(frame)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self.data.oMf[frame_id].copy()
+
+    def torso_kinematics(self, q: np.ndarray, with_derivative: bool = False):  # noqa: ANN201
+        """Torso-relative FK of F configurations (F, nq) via Pinocchio.
+
+        Returns :class:`TorsoKinematics`, and with ``with_derivative`` also a
+        :class:`TorsoKinematicsDerivative` from Pinocchio frame Jacobians
+        (columns of the offset virtual joints).
+        """
+        q = np.atleast_2d(q)
+        n = len(q)
+        ids = self._frame_ids
+        out = {key: (np.empty((n, 3, 3)), np.empty((n, 3))) for key in ids}
+        columns = [self.model.joints[j].idx_v for j in self._virtual_ids]
+        k = len(columns)
+        jac = {key: np.zeros((n, 6, k)) for key in ids}
+        for f in range(n):
+            if with_derivative:
+                pin.computeJointJacobians(self.model, self.data, q[f])
+                pin.updateFramePlacements(self.model, self.data)
+            else:
+                pin.framesForwardKinematics(self.model, self.data, q[f])
+            for key, frame_id in ids.items():
+                placement = self.data.oMf[frame_id]
+                out[key][0][f] = placement.rotation
+                out[key][1][f] = placement.translation
+                if with_derivative:
+                    full = pin.getFrameJacobian(
+                        self.model, self.data, frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+                    )
+                    jac[key][f] = full[:, columns]
+        R_root_torso, t_root_torso = out["torso"]
+        R_torso_root = np.swapaxes(R_root_torso, -1, -2)
+
+        def rel(key: str) -> tuple[np.ndarray, np.ndarray]:
+            R, t = out[key]
+            return R_torso_root @ R, np.einsum("fij,fj->fi", R_torso_root, t - t_root_torso)
+
+        soles = [rel("left"), rel("right")]
+        sole_points = np.stack([t + R @ self._sole_offset for R, t in soles])
+        R_imu, _ = rel("imu")
+        R_cam, t_cam = rel("camera")
+        kinematics = TorsoKinematics(
+            R_torso_imu=R_imu,
+            R_torso_camera=R_cam @ self._R_camera_optical,
+            t_torso_camera=t_cam,
+            sole_rotations=np.stack([R for R, _ in soles]),
+            sole_points=sole_points,
+        )
+        if not with_derivative:
+            return kinematics
+        # LOCAL_WORLD_ALIGNED: linear rows = velocity of the frame origin; the
+        # torso is above every offset joint, so its own Jacobian is zero here.
+        def rotate(vectors: np.ndarray) -> np.ndarray:  # (F, 3, K) root -> (F, K, 3) torso
+            return np.einsum("fji,fjk->fki", R_root_torso, vectors)
+
+        def point_derivative(key: str, point_torso: np.ndarray) -> np.ndarray:
+            R, t = out[key]
+            lin, ang = jac[key][:, :3], jac[key][:, 3:]
+            # velocity of a point rigidly attached to the frame: v + w x (p - origin)
+            point_root = t_root_torso + np.einsum("fij,fj->fi", R_root_torso, point_torso)
+            velocity = lin + np.cross(ang, (point_root - t)[:, :, None], axis=1)
+            return rotate(velocity)
+
+        derivative = TorsoKinematicsDerivative(
+            phi_imu=rotate(jac["imu"][:, 3:]),
+            phi_camera=rotate(jac["camera"][:, 3:]),
+            d_camera=point_derivative("camera", t_cam),
+            phi_soles=np.stack([rotate(jac[s][:, 3:]) for s in ("left", "right")]),
+            d_soles=np.stack(
+                [point_derivative(s, sole_points[i]) for i, s in enumerate(("left", "right"))]
+            ),
+        )
+        return kinematics, derivative
+
+    # -- camera poses ----------------------------------------------------------
+    def camera_poses(
+        self,
+        joints: Mapping[str, np.ndarray],
+        imu_quaternions: np.ndarray,
+        placement: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        offsets: np.ndarray | Sequence[float] | None = None,
+    ) -> CameraPoses:
+        """Camera poses of F frames via Pinocchio FK (the reference path).
+
+        Args:
+            joints: URDF joint name -> (F,) positions [rad].
+            imu_quaternions: (F, 4) measured IMU orientations (x, y, z, w).
+            placement: feet centre on the carpet (x [m], y [m], yaw [rad]).
+            offsets: (K,) offsets [rad] in the order of ``self.offsets``.
+        """
+        q = self.configuration(joints, offsets)
+        kinematics = self.torso_kinematics(q)
+        R, t, _ = camera_pose_chain(kinematics, quaternions_to_matrices(imu_quaternions, len(q)), placement)
+        return CameraPoses(R, t)
+
+    def pose_function(
+        self,
+        joints: Mapping[str, np.ndarray],
+        imu_quaternions: np.ndarray,
+        placement: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    ) -> OffsetPoseFunction:
+        """The camera poses of these frames as a fast function of the offsets."""
+        q = self.configuration(joints)
+        return OffsetPoseFunction(self, q, quaternions_to_matrices(imu_quaternions, len(q)), placement)
+
+
+def quaternions_to_matrices(quaternions: np.ndarray, n_frames: int) -> np.ndarray:
+    """(F, 4) quaternions (x, y, z, w) -> (F, 3, 3); checks shape and finiteness."""
+    quaternions = np.asarray(quaternions, dtype=float)
+    if quaternions.shape != (n_frames, 4):
+        raise JointVectorError(f"imu_quaternions: expected shape ({n_frames}, 4), got {quaternions.shape}")
+    norms = np.linalg.norm(quaternions, axis=1)
+    if not np.all(np.isfinite(quaternions)) or np.any(norms < 1e-9):
+        raise JointVectorError("imu_quaternions: non-finite or zero quaternion")
+    return Rotation.from_quat(quaternions).as_matrix()
+
+
+class OffsetPoseFunction:
+    """Camera poses of F fixed frames as a function of the offsets x (K,).
+
+    Built once from Pinocchio FK at x = 0: each offset joint's screw axis
+    (a Pinocchio joint-Jacobian column) in the torso frame, per frame. Then
+    for any x the product of exponentials gives every target placement
+    exactly, and its derivatives, with vectorised numpy, no per-frame loop:
+    ``T_torso_X(x) = exp(xi_1 x_1) ... exp(xi_m x_m) T_torso_X(0)`` over the
+    offset joints above X, root to leaf.
+    """
+
+    def __init__(
+        self, robot: RobotModel, q: np.ndarray, R_world_imu: np.ndarray, placement: tuple[float, float, float]
+    ) -> None:
+        self.robot = robot
+        self.R_world_imu = R_world_imu
+        self.placement = tuple(float(v) for v in placement)
+        self.n_frames = len(q)
+        self.n_offsets = len(robot.sites)
+        kinematics = robot.torso_kinematics(q)
+        self._zero = kinematics
+        model, data = robot.model, robot.data
+        ids = robot._frame_ids
+        targets = {"imu": ids["imu"], "camera": ids["camera"], "left": ids["left"], "right": ids["right"]}
+        # offset joints above each target, in chain order (joint ids grow root -> leaf)
+        self._chains: dict[str, list[int]] = {}
+        for key, frame_id in targets.items():
+            support = set(model.supports[model.frames[frame_id].parentJoint])
+            self._chains[key] = [k for k, j in sorted(enumerate(robot._virtual_ids), key=lambda p: p[1]) if j in support]
+        axes = np.empty((self.n_frames, self.n_offsets, 3))
+        points = np.empty((self.n_frames, self.n_offsets, 3))
+        torso_id = ids["torso"]
+        for f in range(self.n_frames):
+            pin.forwardKinematics(model, data, q[f])
+            pin.updateFramePlacement(model, data, torso_id)
+            R_root_torso = data.oMf[torso_id].rotation
+            t_root_torso = data.oMf[torso_id].translation
+            for k, joint_id in enumerate(robot._virtual_ids):
+                joint_placement = data.oMi[joint_id]
+                axis_root = joint_placement.rotation @ robot.sites[k].axis
+                axes[f, k] = R_root_torso.T @ axis_root
+                points[f, k] = R_root_torso.T @ (joint_placement.translation - t_root_torso)
+        self._axes = axes / np.linalg.norm(axes, axis=-1, keepdims=True)
+        self._points = points
+        # targets at x = 0, torso frame
+        self._R0 = {
+            "imu": kinematics.R_torso_imu,
+            "camera": kinematics.R_torso_camera,
+            "left": kinematics.sole_rotations[0],
+            "right": kinematics.sole_rotations[1],
+        }
+        self._p0 = {
+            "imu": np.zeros((self.n_frames, 3)),
+            "camera": kinematics.t_torso_camera,
+            "left": kinematics.sole_points[0],
+            "right": kinematics.sole_points[1],
+        }
+
+    def _check(self, x: np.ndarray | Sequence[float]) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.n_offsets,) or not np.all(np.isfinite(x)):
+            raise JointVectorError(
+                f"offsets: expected {self.n_offsets} finite values for {list(self.robot.offsets)}, got {x.tolist()}"
+            )
+        return x
+
+    def _targets(self, x: np.ndarray, with_derivative: bool):  # noqa: ANN202
+        n, k_all = self.n_frames, self.n_offsets
+        rotations = [rotation_about(self._axes[:, k], x[k]) for k in range(k_all)]
+        result_R, result_p, phis, dps = {}, {}, {}, {}
+        for key, chain in self._chains.items():
+            R_pre = np.broadcast_to(np.eye(3), (n, 3, 3))
+            t_pre = np.zeros((n, 3))
+            phi = np.zeros((n, k_all, 3))
+            moved_points = np.zeros((n, k_all, 3))
+            for k in chain:
+                axis, point = self._axes[:, k], self._points[:, k]
+                phi[:, k] = np.einsum("fij,fj->fi", R_pre, axis)
+                moved_points[:, k] = np.einsum("fij,fj->fi", R_pre, point) + t_pre
+                R_k = rotations[k]
+                t_k = point - np.einsum("fij,fj->fi", R_k, point)
+                t_pre = np.einsum("fij,fj->fi", R_pre, t_k) + t_pre
+                R_pre = R_pre @ R_k
+            result_R[key] = R_pre @ self._R0[key]
+            result_p[key] = np.einsum("fij,fj->fi", R_pre, self._p0[key]) + t_pre
+            if with_derivative:
+                phis[key] = phi
+                dps[key] = np.cross(phi, result_p[key][:, None, :] - moved_points)
+        kinematics = TorsoKinematics(
+            R_torso_imu=result_R["imu"],
+            R_torso_camera=result_R["camera"],
+            t_torso_camera=result_p["camera"],
+            sole_rotations=np.stack([result_R["left"], result_R["right"]]),
+            sole_points=np.stack([result_p["left"], result_p["right"]]),
+        )
+        if not with_derivative:
+            return kinematics, None
+        derivative = TorsoKinematicsDerivative(
+            phi_imu=phis["imu"],
+            phi_camera=phis["camera"],
+            d_camera=dps["camera"],
+            phi_soles=np.stack([phis["left"], phis["right"]]),
+            d_soles=np.stack([dps["left"], dps["right"]]),
+        )
+        return kinematics, derivative
+
+    def torso_kinematics(self, x: np.ndarray | Sequence[float], with_derivative: bool = False):  # noqa: ANN201
+        """Torso-relative FK at offsets x (and derivatives), like RobotModel.torso_kinematics."""
+        kinematics, derivative = self._targets(self._check(x), with_derivative)
+        return (kinematics, derivative) if with_derivative else kinematics
+
+    def __call__(self, x: np.ndarray | Sequence[float]) -> CameraPoses:
+        """Camera poses at offsets x (K,) [rad]."""
+        kinematics, _ = self._targets(self._check(x), False)
+        R, t, _ = camera_pose_chain(kinematics, self.R_world_imu, self.placement)
+        return CameraPoses(R, t)
+
+    def with_jacobian(self, x: np.ndarray | Sequence[float]) -> tuple[CameraPoses, np.ndarray]:
+        """Camera poses at x and their (F, K, 6) derivative [phi_world_camera, d t_world_camera]."""
+        kinematics, derivative = self._targets(self._check(x), True)
+        R, t, jacobian = camera_pose_chain(kinematics, self.R_world_imu, self.placement, derivative)
+        assert jacobian is not None
+        return CameraPoses(R, t), jacobian

@@ -1,0 +1,88 @@
+"""Offset names and the offsets file (``offsets.yaml``).
+
+Offsets are small angles [rad] that the calibration finds: the paper's five
+(``torso_roll``, ``torso_pitch``, ``neck_roll``, ``neck_pitch``,
+``neck_yaw``) and ``joint:<name>``, the zero offset of any revolute joint.
+Files store them in degrees::
+
+    format: ipm-calibration-offsets
+    version: 1
+    offsets_deg: {torso_roll: 7.0, neck_yaw: 1.4}
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from robot_description.exceptions import OffsetError
+from robot_description.fileio import atomic_write_text
+
+FORMAT = "ipm-calibration-offsets"
+NAMED_OFFSETS = ("torso_roll", "torso_pitch", "neck_roll", "neck_pitch", "neck_yaw")
+JOINT_PREFIX = "joint:"
+
+
+def check_offset_names(names: Iterable[str], where: str = "offsets") -> tuple[str, ...]:
+    """Validate offset names (known, no duplicates); returns them as a tuple."""
+    result = tuple(names)
+    for name in result:
+        if name not in NAMED_OFFSETS and not (name.startswith(JOINT_PREFIX) and len(name) > 6):
+            raise OffsetError(
+                f"{where}: unknown offset '{name}'; valid: {', '.join(NAMED_OFFSETS)}, "
+                "or joint:<revolute joint name>"
+            )
+    duplicates = sorted({n for n in result if result.count(n) > 1})
+    if duplicates:
+        raise OffsetError(f"{where}: offset(s) {duplicates} given more than once")
+    return result
+
+
+def parse_offset_list(text: str) -> tuple[str, ...]:
+    """``"torso_roll,neck_yaw"`` -> ``("torso_roll", "neck_yaw")`` (validated)."""
+    return check_offset_names((p.strip() for p in text.split(",") if p.strip()), "--offsets")
+
+
+def offsets_mapping(values_rad: Mapping[str, float], **extra: Any) -> dict[str, Any]:
+    """The offsets-file mapping for ``values_rad`` [rad], plus extra keys."""
+    return {
+        "format": FORMAT,
+        "version": 1,
+        "offsets_deg": {name: float(math.degrees(v)) for name, v in values_rad.items()},
+        **extra,
+    }
+
+
+def write_offsets(path: str | Path, values_rad: Mapping[str, float], **extra: Any) -> None:
+    """Write an offsets file (degrees) atomically; ``extra`` keys are added after."""
+    text = yaml.safe_dump(offsets_mapping(values_rad, **extra), sort_keys=False)
+    atomic_write_text(path, text)
+
+
+def read_offsets(path: str | Path) -> dict[str, float]:
+    """Read an offsets file (or a calibration.yaml, which extends it) -> {name: [rad]}."""
+    path = Path(path)
+    try:
+        mapping = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as error:
+        raise OffsetError(f"{path}: cannot read: {error.strerror}") from None
+    except yaml.YAMLError as error:
+        raise OffsetError(f"{path}: malformed YAML: {error}") from None
+    if not isinstance(mapping, dict) or mapping.get("format") != FORMAT:
+        raise OffsetError(f"{path}: key 'format' must be '{FORMAT}'")
+    if mapping.get("version") != 1:
+        raise OffsetError(f"{path}: key 'version' must be 1, got {mapping.get('version')!r}")
+    degrees = mapping.get("offsets_deg")
+    if not isinstance(degrees, dict):
+        raise OffsetError(f"{path}: key 'offsets_deg' must map offset names to degrees")
+    check_offset_names(degrees, f"{path}: key 'offsets_deg'")
+    values: dict[str, float] = {}
+    for name, value in degrees.items():
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            raise OffsetError(f"{path}: key 'offsets_deg.{name}' must be a finite number, got {value!r}")
+        values[name] = math.radians(float(value))
+    return values

@@ -1,0 +1,202 @@
+"""URDF text loading: safe XML parsing, bundled robot names, tree queries.
+
+The XML parser never resolves external entities: a URDF with a DOCTYPE that
+declares entities is refused (a URDF never needs one).
+"""
+
+from __future__ import annotations
+
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from robot_description.exceptions import UnknownNameError, UrdfParseError
+
+#: Robots shipped with ipmcal, addressable by name instead of a path.
+BUNDLED_ROBOTS: tuple[str, ...] = ("kidsize",)
+
+_ENTITY = re.compile(r"<!DOCTYPE[^>]*\[|<!ENTITY", re.IGNORECASE)
+
+
+def bundled_path(name: str) -> Path:
+    """Path of a bundled robot's URDF (the config YAML lies beside it)."""
+    if name not in BUNDLED_ROBOTS:
+        raise UnknownNameError("bundled robot", name, BUNDLED_ROBOTS)
+    return Path(str(resources.files("robot_description") / "bundled" / f"{name}.urdf"))
+
+
+def resolve_robot(spec: str | Path) -> Path:
+    """A URDF path from a path or a bundled robot name."""
+    if isinstance(spec, str) and spec in BUNDLED_ROBOTS:
+        return bundled_path(spec)
+    path = Path(spec)
+    if not path.is_file():
+        raise UrdfParseError(
+            str(spec),
+            "no such URDF file (bundled robots: " + ", ".join(BUNDLED_ROBOTS) + ")",
+        )
+    return path
+
+
+def parse_urdf_text(text: str, source: str = "<urdf>") -> ET.Element:
+    """Parse URDF text into its ``<robot>`` element, refusing entity declarations."""
+    if _ENTITY.search(text):
+        raise UrdfParseError(source, "DOCTYPE/ENTITY declarations are not allowed in a URDF")
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as error:
+        line = error.position[0] if hasattr(error, "position") else None
+        raise UrdfParseError(source, f"malformed XML: {error}", line=line) from None
+    if root.tag != "robot":
+        raise UrdfParseError(source, f"root element is <{root.tag}>, expected <robot>")
+    return root
+
+
+def read_urdf(path: str | Path) -> tuple[str, ET.Element]:
+    """Read a URDF file: its text and its parsed ``<robot>`` element."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as error:
+        raise UrdfParseError(str(path), f"cannot read: {error.strerror}") from None
+    return text, parse_urdf_text(text, str(path))
+
+
+def _floats(text: str | None, count: int, default: float, where: str) -> np.ndarray:
+    if text is None:
+        return np.full(count, default)
+    try:
+        values = np.array([float(v) for v in text.split()])
+    except ValueError:
+        raise UrdfParseError(where, f"expected {count} numbers, got '{text}'") from None
+    if values.shape != (count,) or not np.all(np.isfinite(values)):
+        raise UrdfParseError(where, f"expected {count} finite numbers, got '{text}'")
+    return values
+
+
+def rpy_to_matrix(rpy: np.ndarray) -> np.ndarray:
+    """URDF fixed-axis roll-pitch-yaw [rad] -> (3, 3) rotation Rz(y) Ry(p) Rx(r)."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def matrix_to_rpy(rotation: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation -> URDF roll-pitch-yaw [rad] (inverse of :func:`rpy_to_matrix`)."""
+    r = rotation
+    pitch = np.arctan2(-r[2, 0], np.hypot(r[0, 0], r[1, 0]))
+    if np.hypot(r[0, 0], r[1, 0]) < 1e-12:  # gimbal lock: put everything in roll
+        return np.array([np.arctan2(-r[1, 2], r[1, 1]), pitch, 0.0])
+    return np.array([np.arctan2(r[2, 1], r[2, 2]), pitch, np.arctan2(r[1, 0], r[0, 0])])
+
+
+@dataclass(frozen=True)
+class UrdfJoint:
+    """One ``<joint>`` of a URDF: kinematics only."""
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    xyz: np.ndarray  # (3,) [m]
+    rotation: np.ndarray  # (3, 3) origin rotation
+    axis: np.ndarray  # (3,) unit axis (x by default, as URDF says)
+
+
+@dataclass(frozen=True)
+class UrdfTree:
+    """The link/joint tree of a URDF, for role detection and path queries."""
+
+    name: str
+    links: tuple[str, ...]
+    joints: dict[str, UrdfJoint]
+    root: str
+
+    @classmethod
+    def from_element(cls, robot: ET.Element, source: str = "<urdf>") -> UrdfTree:
+        links = tuple(link.get("name", "") for link in robot.findall("link"))
+        joints: dict[str, UrdfJoint] = {}
+        for element in robot.findall("joint"):
+            name = element.get("name", "")
+            where = f"{source}: joint '{name}'"
+            parent, child = element.find("parent"), element.find("child")
+            if parent is None or child is None:
+                raise UrdfParseError(source, f"joint '{name}' lacks <parent> or <child>")
+            origin = element.find("origin")
+            xyz = _floats(origin.get("xyz") if origin is not None else None, 3, 0.0, where)
+            rpy = _floats(origin.get("rpy") if origin is not None else None, 3, 0.0, where)
+            axis_element = element.find("axis")
+            axis = _floats(
+                axis_element.get("xyz") if axis_element is not None else None, 3, 0.0, where
+            )
+            if axis_element is None:
+                axis = np.array([1.0, 0.0, 0.0])
+            norm = np.linalg.norm(axis)
+            if element.get("type") in ("revolute", "continuous", "prismatic") and norm < 1e-12:
+                raise UrdfParseError(source, f"joint '{name}' has a zero axis")
+            joints[name] = UrdfJoint(
+                name=name,
+                type=element.get("type", ""),
+                parent=parent.get("link", ""),
+                child=child.get("link", ""),
+                xyz=xyz,
+                rotation=rpy_to_matrix(rpy),
+                axis=axis / norm if norm > 0 else axis,
+            )
+        children = {j.child for j in joints.values()}
+        roots = [link for link in links if link not in children]
+        if len(roots) != 1:
+            raise UrdfParseError(source, f"expected one root link, found {roots}")
+        return cls(name=robot.get("name", ""), links=links, joints=joints, root=roots[0])
+
+    def parent_joint(self, link: str) -> UrdfJoint | None:
+        """The joint whose child is ``link`` (None for the root)."""
+        for joint in self.joints.values():
+            if joint.child == link:
+                return joint
+        return None
+
+    def path_from_root(self, link: str) -> list[UrdfJoint]:
+        """Joints from the root down to ``link``."""
+        if link not in self.links:
+            raise UnknownNameError("link", link, self.links)
+        path: list[UrdfJoint] = []
+        joint = self.parent_joint(link)
+        while joint is not None:
+            path.append(joint)
+            joint = self.parent_joint(joint.parent)
+        return path[::-1]
+
+    def path(self, ancestor: str, link: str) -> list[UrdfJoint]:
+        """Joints from ``ancestor`` down to ``link``; raises if not an ancestor."""
+        full = self.path_from_root(link)
+        if ancestor == self.root:
+            return full
+        for index, joint in enumerate(full):
+            if joint.parent == ancestor:
+                return full[index:]
+        if ancestor == link:
+            return []
+        raise UrdfParseError(self.name, f"link '{ancestor}' is not an ancestor of '{link}'")
+
+    def fixed_placement(self, ancestor: str, link: str) -> tuple[np.ndarray, np.ndarray]:
+        """(R, p) of ``link`` in ``ancestor`` at joint positions zero."""
+        rotation, position = np.eye(3), np.zeros(3)
+        for joint in self.path(ancestor, link):
+            position = position + rotation @ joint.xyz
+            rotation = rotation @ joint.rotation
+        return rotation, position
+
+    def moving_joints(self) -> list[str]:
+        """Names of revolute, continuous and prismatic joints, in file order."""
+        return [j.name for j in self.joints.values() if j.type in ("revolute", "continuous", "prismatic")]
