@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from robot_description.exceptions import RobotConfigError, UnknownNameError
+from robot_description.exceptions import RobotConfigError, UnknownNameError, UrdfParseError
 from robot_description.urdf import BUNDLED_ROBOTS, UrdfTree, bundled_path, read_urdf
 
 log = logging.getLogger(__name__)
@@ -115,7 +115,9 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
             f"{source}: key 'camera_convention' must be one of {CONVENTIONS}, got {convention!r}"
         )
     soles = _require(mapping, "sole_frames", source)
-    if not (isinstance(soles, Sequence) and len(soles) == 2 and all(isinstance(s, str) for s in soles)):
+    if not (
+        isinstance(soles, Sequence) and len(soles) == 2 and all(isinstance(s, str) for s in soles)
+    ):
         raise RobotConfigError(f"{source}: key 'sole_frames' must be [left, right], got {soles!r}")
     offset = mapping.get("sole_offset", [0.0, 0.0, 0.0])
     try:
@@ -133,7 +135,9 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
     try:
         fixed_values = {str(k): float(v) for k, v in fixed.items()}
     except (TypeError, ValueError):
-        raise RobotConfigError(f"{source}: key 'fixed_joints' values must be numbers [rad]") from None
+        raise RobotConfigError(
+            f"{source}: key 'fixed_joints' values must be numbers [rad]"
+        ) from None
     return RobotConfig(
         urdf=urdf,
         torso_frame=_name(mapping, "torso_frame", source),  # type: ignore[arg-type]
@@ -256,15 +260,16 @@ def detect_config(urdf: str | Path) -> RobotConfig:
     imu_links = [
         link
         for link in tree.links
-        if "imu" in link.lower()
-        and all(j.type == "fixed" for j in _safe_path(tree, torso, link))
+        if "imu" in link.lower() and all(j.type == "fixed" for j in _safe_path(tree, torso, link))
     ]
     if len(imu_links) > 1:
         raise RobotConfigError(
             need.format(role="IMU frame", key="imu_frame") + f" (candidates: {imu_links})"
         )
     imu = imu_links[0] if imu_links else None
-    notes.append(f"imu_frame: '{imu}'" if imu else f"imu_frame: none, the IMU is the torso '{torso}'")
+    notes.append(
+        f"imu_frame: '{imu}'" if imu else f"imu_frame: none, the IMU is the torso '{torso}'"
+    )
 
     soles: dict[str, list[str]] = {"left": [], "right": []}
     for link in tree.links:
@@ -297,7 +302,7 @@ def detect_config(urdf: str | Path) -> RobotConfig:
 def _safe_path(tree: UrdfTree, ancestor: str, link: str) -> list:
     try:
         return tree.path(ancestor, link)
-    except Exception:  # noqa: BLE001 - not below the torso: not a candidate
+    except UrdfParseError:  # not below the torso: not a candidate
         return [None]  # type: ignore[list-item]
 
 

@@ -16,6 +16,7 @@ transmission tags, comments):
 
 from __future__ import annotations
 
+import re
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from pathlib import Path
@@ -74,8 +75,10 @@ def calibrated_urdf_text(robot: RobotModel, offsets_rad: Mapping[str, float]) ->
         rpy = np.array([float(v) for v in origin.get("rpy", "0 0 0").split()])
         rotation = rpy_to_matrix(rpy) @ rotation_about(site.axis, value)
         origin.set("rpy", " ".join(repr(float(v)) for v in matrix_to_rpy(rotation)))
-    text = ET.tostring(root, encoding="unicode")
-    return '<?xml version="1.0"?>\n' + text + "\n"
+    # ElementTree drops what precedes the root (declaration, header comments): keep it
+    start = re.search(r"<robot[\s>]", robot.urdf_text)
+    prologue = robot.urdf_text[: start.start()] if start else '<?xml version="1.0"?>\n'
+    return prologue + ET.tostring(root, encoding="unicode") + "\n"
 
 
 def export_calibrated_urdf(

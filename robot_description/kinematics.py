@@ -113,7 +113,9 @@ def camera_pose_chain(
     feet = kinematics.sole_points.mean(axis=0)  # (F, 3) torso frame
     t_world_torso = np.array([x0, y0, 0.0]) - np.einsum("fij,fj->fi", R_world_torso, feet)
     R_world_camera = R_world_torso @ kinematics.R_torso_camera
-    t_world_camera = t_world_torso + np.einsum("fij,fj->fi", R_world_torso, kinematics.t_torso_camera)
+    t_world_camera = t_world_torso + np.einsum(
+        "fij,fj->fi", R_world_torso, kinematics.t_torso_camera
+    )
     if derivative is None:
         return R_world_camera, t_world_camera, None
 
@@ -128,9 +130,9 @@ def camera_pose_chain(
     ) / norm2[..., None]  # (2, F, K)
     d_sin = (np.cos(headings)[..., None] * d_heading_s).sum(axis=0)
     d_cos = (-np.sin(headings)[..., None] * d_heading_s).sum(axis=0)
-    d_heading = (cos_sum[:, None] * d_sin - sin_sum[:, None] * d_cos) / (
-        sin_sum**2 + cos_sum**2
-    )[:, None]  # (F, K)
+    d_heading = (cos_sum[:, None] * d_sin - sin_sum[:, None] * d_cos) / (sin_sum**2 + cos_sum**2)[
+        :, None
+    ]  # (F, K)
     phi_torso = np.einsum("fij,fkj->fki", Rz, phi0)
     phi_torso[..., 2] -= d_heading
     feet_world = np.einsum("fij,fj->fi", R_world_torso, feet)

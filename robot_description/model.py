@@ -31,7 +31,7 @@ from robot_description.kinematics import (
 )
 from robot_description.offsets import check_offset_names
 from robot_description.urdf import UrdfTree, read_urdf
-from robot_description.virtual_joints import OffsetSite, augmented_urdf
+from robot_description.virtual_joints import augmented_urdf
 
 #: Fixed rotation from a body-convention camera frame (x fwd, z up) to optical.
 R_BODY_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -69,7 +69,9 @@ class RobotModel:
         self.tree = UrdfTree.from_element(robot, str(config.urdf))
         validate_config(config, self.tree)
         self.plain_model = _build(self.urdf_text, str(config.urdf))
-        augmented, self.sites, self.imu_frame = augmented_urdf(robot, config, self.tree, self.offsets)
+        augmented, self.sites, self.imu_frame = augmented_urdf(
+            robot, config, self.tree, self.offsets
+        )
         self.augmented_urdf_text = ET.tostring(augmented, encoding="unicode")
         self.model = _build(self.augmented_urdf_text, f"{config.urdf} (augmented)")
         self.data = self.model.createData()
@@ -91,7 +93,10 @@ class RobotModel:
 
     @classmethod
     def load(
-        cls, robot: str | Path, config: str | Path | None = None, offsets: Sequence[str] | None = None
+        cls,
+        robot: str | Path,
+        config: str | Path | None = None,
+        offsets: Sequence[str] | None = None,
     ) -> RobotModel:
         """A model from a URDF path or bundled name, and an optional config file."""
         return cls(resolve_config(robot, config), offsets)
@@ -136,12 +141,16 @@ class RobotModel:
                 f"{where}: missing joint(s) {missing}; give them or fix them with "
                 "fixed_joints in the robot config"
             )
-        columns = {name: np.atleast_1d(np.asarray(values[name], dtype=float)) for name in self.joint_names}
+        columns = {
+            name: np.atleast_1d(np.asarray(values[name], dtype=float)) for name in self.joint_names
+        }
         n_frames = max(len(c) for c in columns.values())
         q = np.tile(pin.neutral(self.model), (n_frames, 1))
         for name, column in columns.items():
             if column.ndim != 1 or len(column) not in (1, n_frames):
-                raise JointVectorError(f"{where}: joint '{name}' has {column.shape} values, expected ({n_frames},)")
+                raise JointVectorError(
+                    f"{where}: joint '{name}' has {column.shape} values, expected ({n_frames},)"
+                )
             if not np.all(np.isfinite(column)):
                 raise JointVectorError(f"{where}: joint '{name}' has non-finite values")
             self._set(q, self._joint_id(name), column)
@@ -219,6 +228,7 @@ class RobotModel:
         )
         if not with_derivative:
             return kinematics
+
         # LOCAL_WORLD_ALIGNED: linear rows = velocity of the frame origin; the
         # torso is above every offset joint, so its own Jacobian is zero here.
         def rotate(vectors: np.ndarray) -> np.ndarray:  # (F, 3, K) root -> (F, K, 3) torso
@@ -261,7 +271,9 @@ class RobotModel:
         """
         q = self.configuration(joints, offsets)
         kinematics = self.torso_kinematics(q)
-        R, t, _ = camera_pose_chain(kinematics, quaternions_to_matrices(imu_quaternions, len(q)), placement)
+        R, t, _ = camera_pose_chain(
+            kinematics, quaternions_to_matrices(imu_quaternions, len(q)), placement
+        )
         return CameraPoses(R, t)
 
     def pose_function(
@@ -272,14 +284,18 @@ class RobotModel:
     ) -> OffsetPoseFunction:
         """The camera poses of these frames as a fast function of the offsets."""
         q = self.configuration(joints)
-        return OffsetPoseFunction(self, q, quaternions_to_matrices(imu_quaternions, len(q)), placement)
+        return OffsetPoseFunction(
+            self, q, quaternions_to_matrices(imu_quaternions, len(q)), placement
+        )
 
 
 def quaternions_to_matrices(quaternions: np.ndarray, n_frames: int) -> np.ndarray:
     """(F, 4) quaternions (x, y, z, w) -> (F, 3, 3); checks shape and finiteness."""
     quaternions = np.asarray(quaternions, dtype=float)
     if quaternions.shape != (n_frames, 4):
-        raise JointVectorError(f"imu_quaternions: expected shape ({n_frames}, 4), got {quaternions.shape}")
+        raise JointVectorError(
+            f"imu_quaternions: expected shape ({n_frames}, 4), got {quaternions.shape}"
+        )
     norms = np.linalg.norm(quaternions, axis=1)
     if not np.all(np.isfinite(quaternions)) or np.any(norms < 1e-9):
         raise JointVectorError("imu_quaternions: non-finite or zero quaternion")
@@ -298,7 +314,11 @@ class OffsetPoseFunction:
     """
 
     def __init__(
-        self, robot: RobotModel, q: np.ndarray, R_world_imu: np.ndarray, placement: tuple[float, float, float]
+        self,
+        robot: RobotModel,
+        q: np.ndarray,
+        R_world_imu: np.ndarray,
+        placement: tuple[float, float, float],
     ) -> None:
         self.robot = robot
         self.R_world_imu = R_world_imu
@@ -309,12 +329,21 @@ class OffsetPoseFunction:
         self._zero = kinematics
         model, data = robot.model, robot.data
         ids = robot._frame_ids
-        targets = {"imu": ids["imu"], "camera": ids["camera"], "left": ids["left"], "right": ids["right"]}
+        targets = {
+            "imu": ids["imu"],
+            "camera": ids["camera"],
+            "left": ids["left"],
+            "right": ids["right"],
+        }
         # offset joints above each target, in chain order (joint ids grow root -> leaf)
         self._chains: dict[str, list[int]] = {}
         for key, frame_id in targets.items():
             support = set(model.supports[model.frames[frame_id].parentJoint])
-            self._chains[key] = [k for k, j in sorted(enumerate(robot._virtual_ids), key=lambda p: p[1]) if j in support]
+            self._chains[key] = [
+                k
+                for k, j in sorted(enumerate(robot._virtual_ids), key=lambda p: p[1])
+                if j in support
+            ]
         axes = np.empty((self.n_frames, self.n_offsets, 3))
         points = np.empty((self.n_frames, self.n_offsets, 3))
         torso_id = ids["torso"]

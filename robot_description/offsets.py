@@ -82,7 +82,13 @@ def read_offsets(path: str | Path) -> dict[str, float]:
     check_offset_names(degrees, f"{path}: key 'offsets_deg'")
     values: dict[str, float] = {}
     for name, value in degrees.items():
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            raise OffsetError(f"{path}: key 'offsets_deg.{name}' must be a finite number, got {value!r}")
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or not math.isfinite(value)
+        ):
+            raise OffsetError(
+                f"{path}: key 'offsets_deg.{name}' must be a finite number, got {value!r}"
+            )
         values[name] = math.radians(float(value))
     return values

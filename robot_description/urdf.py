@@ -199,4 +199,8 @@ class UrdfTree:
 
     def moving_joints(self) -> list[str]:
         """Names of revolute, continuous and prismatic joints, in file order."""
-        return [j.name for j in self.joints.values() if j.type in ("revolute", "continuous", "prismatic")]
+        return [
+            j.name
+            for j in self.joints.values()
+            if j.type in ("revolute", "continuous", "prismatic")
+        ]

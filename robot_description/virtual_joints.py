@@ -48,7 +48,11 @@ class OffsetSite:
 
 def camera_forward_axis(config: RobotConfig) -> np.ndarray:
     """The camera's forward axis in the camera frame: optical z or body x."""
-    return np.array([0.0, 0.0, 1.0]) if config.camera_convention == "optical" else np.array([1.0, 0.0, 0.0])
+    return (
+        np.array([0.0, 0.0, 1.0])
+        if config.camera_convention == "optical"
+        else np.array([1.0, 0.0, 0.0])
+    )
 
 
 def imu_mount_joint(config: RobotConfig, tree: UrdfTree) -> str | None:
@@ -110,7 +114,9 @@ def offset_sites(config: RobotConfig, tree: UrdfTree, offsets: tuple[str, ...]) 
                 )
             sites.append(OffsetSite(offset, mount.name, camera_forward_axis(config)))
         else:  # torso_roll / torso_pitch
-            axis = np.array([-1.0, 0.0, 0.0]) if offset == "torso_roll" else np.array([0.0, -1.0, 0.0])
+            axis = (
+                np.array([-1.0, 0.0, 0.0]) if offset == "torso_roll" else np.array([0.0, -1.0, 0.0])
+            )
             mount_name = imu_mount_joint(config, tree) or ADDED_IMU_JOINT
             sites.append(OffsetSite(offset, mount_name, axis))
     # Each insertion goes right after the real joint, so inserting roll first

@@ -1,0 +1,47 @@
+"""``ipmcal robot``: show the frames, neck joints and offsets found for a robot."""
+
+from __future__ import annotations
+
+import argparse
+
+from calibrate.commands._common import print_json
+from robot_description.config import resolve_config
+from robot_description.model import RobotModel
+
+HELP = "show the camera, IMU and sole frames, neck joints and offsets of a robot"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("robot", nargs="?", default="kidsize", help="URDF path or bundled name")
+    parser.add_argument("--config", default=None, help="robot config YAML (robot-config v1)")
+    parser.add_argument("--json", action="store_true", help="print the resolved config as JSON")
+
+
+def run(args: argparse.Namespace) -> int:
+    config = resolve_config(args.robot, args.config)
+    model = RobotModel(config)
+    if args.json:
+        print_json(config.to_mapping())
+        return 0
+    rows = [
+        ("URDF", str(config.urdf)),
+        ("config", config.source),
+        ("torso frame", config.torso_frame),
+        (
+            "IMU frame",
+            config.imu + (" (the torso: no IMU link)" if config.imu == config.torso_frame else ""),
+        ),
+        ("camera frame", f"{config.camera_frame} ({config.camera_convention})"),
+        ("sole frames", ", ".join(config.sole_frames) + f"  offset {list(config.sole_offset)} m"),
+        ("neck yaw joint", config.neck_yaw_joint),
+        ("neck pitch joint", config.neck_pitch_joint),
+        ("offsets", ", ".join(config.offsets)),
+        ("moving joints", f"{len(model.joint_names)} (Pinocchio nq {model.plain_model.nq})"),
+        ("fixed joints", ", ".join(f"{k}={v}" for k, v in config.fixed_joints.items()) or "none"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    for key, value in rows:
+        print(f"{key:<{width}}  {value}")
+    for note in config.notes:
+        print(f"guessed: {note}")
+    return 0
