@@ -1,0 +1,80 @@
+"""Bind a dataset to its robot: the robot model, each frame's IMU orientation, camera poses.
+
+Shared by everything that maps a dataset's detections to the ground
+(``ipmcal ipm``, the calibration problem, the report).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from calibrate.dataset import Dataset
+from calibrate.exceptions import DatasetError
+from estimation.ekf import estimate_orientation
+from estimation.orientation import OrientationTrack, frames_orientation_table
+from robot_description.model import OffsetPoseFunction, RobotModel
+from robot_description.urdf import BUNDLED_ROBOTS
+
+log = logging.getLogger(__name__)
+
+
+def robot_for_dataset(
+    dataset: Dataset,
+    offsets: Sequence[str] | None = None,
+    robot: str | Path | None = None,
+    config: str | Path | None = None,
+) -> RobotModel:
+    """The robot model a dataset names (``robot.urdf`` / ``robot.config``), or an override."""
+    if robot is None:
+        reference = dataset.robot_urdf
+        robot = reference if reference in BUNDLED_ROBOTS else dataset.resolve(reference)
+        if config is None and dataset.robot_config is not None:
+            config = dataset.resolve(dataset.robot_config)
+    return RobotModel.load(robot, config, offsets=offsets)
+
+
+def frame_orientations(dataset: Dataset) -> tuple[np.ndarray, OrientationTrack | None]:
+    """(F, 4) measured IMU quaternions of every frame: from frames.csv, or the EKF on imu.csv."""
+    if dataset.orientation == "frames":
+        if dataset.frames.imu_quaternions is None:
+            raise DatasetError("frames.csv: orientation: frames needs the imu_qx..imu_qw columns")
+        return dataset.frames.imu_quaternions, None
+    if dataset.imu is None:
+        raise DatasetError("dataset.yaml: orientation: imu needs imu.csv")
+    track = estimate_orientation(dataset.imu, source="imu.csv")
+    log.info("EKF: %d IMU samples, %d skipped", len(dataset.imu.stamps), track.n_skipped)
+    return frames_orientation_table(track, dataset.frames.frame_ids, dataset.frames.stamps), track
+
+
+@dataclass(frozen=True)
+class BoundDataset:
+    """A dataset with its robot: camera poses as a function of the offsets."""
+
+    dataset: Dataset
+    robot: RobotModel
+    quaternions: np.ndarray  # (F, 4) measured IMU orientations
+    poses: OffsetPoseFunction
+    detection_frames: np.ndarray  # (N,) row into the frames of each detection
+    track: OrientationTrack | None
+
+
+def bind(dataset: Dataset, robot: RobotModel) -> BoundDataset:
+    """Check the dataset's joints against the robot and build the pose function."""
+    dataset.require_joints(robot.joint_names, robot.config.fixed_joints)
+    quaternions, track = frame_orientations(dataset)
+    joints = {k: v for k, v in dataset.frames.joints.items() if k in robot.joint_names}
+    placement = dataset.placement
+    poses = robot.pose_function(joints, quaternions, (placement.x, placement.y, placement.yaw))
+    return BoundDataset(
+        dataset=dataset,
+        robot=robot,
+        quaternions=quaternions,
+        poses=poses,
+        detection_frames=dataset.detection_frame_index(),
+        track=track,
+    )

@@ -1,0 +1,87 @@
+"""``ipmcal calibrate``: find the offsets of a dataset; write calibration.yaml + calibrated.urdf."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from calibrate.commands._common import print_json
+from calibrate.dataset import load_dataset
+from calibrate.outliers import OutlierRule
+from calibrate.run import DEFAULT_PLAUSIBILITY_DEG, calibrate_dataset, summary_table, write_results
+from calibrate.solvers import LOSSES, METHODS
+from robot_description.offsets import parse_offset_list
+
+HELP = "calibrate the IPM offsets from a dataset; writes calibration.yaml and calibrated.urdf"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("dataset", help="dataset directory (dataset v1)")
+    parser.add_argument("--out", required=True, help="output directory")
+    parser.add_argument("--method", choices=METHODS, default="lm", help="solver (default lm)")
+    parser.add_argument(
+        "--offsets",
+        type=parse_offset_list,
+        default=None,
+        help="comma-separated offset set (default: the robot config's)",
+    )
+    parser.add_argument(
+        "--residual",
+        choices=("ground", "image"),
+        default="ground",
+        help="fit ground errors [m] (the paper) or reprojection errors [px]",
+    )
+    parser.add_argument(
+        "--loss",
+        choices=LOSSES,
+        default="linear",
+        help="robust loss (default linear: the paper's J)",
+    )
+    parser.add_argument(
+        "--outlier-passes",
+        type=int,
+        default=None,
+        help="2-sigma passes (1 = the paper's single pass; default: until stable)",
+    )
+    parser.add_argument("--outlier-sigmas", type=float, default=2.0)
+    parser.add_argument(
+        "--robot", default=None, help="override the dataset's robot (URDF or bundled name)"
+    )
+    parser.add_argument("--config", default=None, help="override the dataset's robot config")
+    parser.add_argument("--plausibility-deg", type=float, default=DEFAULT_PLAUSIBILITY_DEG)
+    parser.add_argument(
+        "--accept-implausible",
+        action="store_true",
+        help="write the URDF even with implausible offsets",
+    )
+    parser.add_argument(
+        "--json", action="store_true", help="print calibration.yaml's content as JSON"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    dataset = load_dataset(args.dataset)
+    run_ = calibrate_dataset(
+        dataset,
+        method=args.method,
+        offsets=args.offsets,
+        rule=OutlierRule(sigmas=args.outlier_sigmas, passes=args.outlier_passes),
+        residual=args.residual,
+        loss=args.loss,
+        robot=args.robot,
+        config=args.config,
+        plausibility_limit_deg=args.plausibility_deg,
+    )
+    dataset_path = str(Path(args.dataset).resolve())
+    try:
+        paths = write_results(
+            run_, args.out, accept_implausible=args.accept_implausible, dataset_path=dataset_path
+        )
+    finally:
+        if args.json:
+            print_json(run_.to_mapping(dataset_path))
+        else:
+            print(summary_table(run_))
+    if not args.json:
+        print(f"\nwrote {paths['calibration']} and {paths['urdf']}")
+    return 0

@@ -1,0 +1,90 @@
+"""``ipmcal simulate``: write a simulated calibration dataset (and its truth)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+
+from calibrate.commands._common import add_robot_arguments
+from calibrate.simulate import (
+    SimulationSettings,
+    paper_truth,
+    random_truth,
+    simulate,
+    write_simulation,
+)
+from robot_description.model import RobotModel
+from robot_description.offsets import parse_offset_list, read_offsets
+
+HELP = "simulate a robot on the carpet sweeping its neck; write a dataset and truth.yaml"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_robot_arguments(parser, required=False)
+    parser.add_argument("--out", required=True, help="dataset directory to write")
+    truth = parser.add_mutually_exclusive_group()
+    truth.add_argument("--truth", help="true offsets (offsets.yaml); default: the paper's")
+    truth.add_argument(
+        "--random-truth", type=float, metavar="DEG", help="random true offsets within +-DEG"
+    )
+    parser.add_argument(
+        "--offsets",
+        type=parse_offset_list,
+        default=None,
+        help="offset set (default: the robot config's)",
+    )
+    parser.add_argument("--frames", type=int, default=600, help="number of images (default 600)")
+    parser.add_argument(
+        "--render",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="render images and detect markers in them (default: project marker centres)",
+    )
+    parser.add_argument(
+        "--noise-px", type=float, default=0.5, help="pixel noise without --render [px]"
+    )
+    parser.add_argument(
+        "--false-positives", type=float, default=0.0, help="fraction of false detections (0..1)"
+    )
+    parser.add_argument(
+        "--orientation",
+        choices=("frames", "imu"),
+        default="frames",
+        help="per-frame IMU quaternions, or raw imu.csv for the EKF",
+    )
+    parser.add_argument("--seed", type=int, default=0)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.truth:
+        truth = read_offsets(args.truth)
+        offsets = args.offsets or tuple(truth)
+    else:
+        offsets = args.offsets
+    robot = RobotModel.load(args.robot, args.config, offsets=offsets)
+    if args.truth:
+        pass
+    elif args.random_truth is not None:
+        truth = random_truth(robot.offsets, args.random_truth, np.random.default_rng(args.seed + 1))
+    else:
+        truth = paper_truth(robot.offsets)
+    settings = SimulationSettings(
+        n_frames=args.frames,
+        render=args.render,
+        noise_px=args.noise_px,
+        false_positive_rate=args.false_positives,
+        orientation=args.orientation,
+        seed=args.seed,
+    )
+    simulation = simulate(
+        robot, truth, settings, robot_reference=str(args.robot), robot_config_reference=args.config
+    )
+    write_simulation(simulation, args.out)
+    print(
+        f"wrote {args.out}: {settings.n_frames} frames, {len(simulation.dataset.detections)} detections "
+        f"({simulation.n_false} false); truth: "
+        + ", ".join(f"{k} {math.degrees(v):+.3f} deg" for k, v in simulation.truth.items())
+    )
+    return 0

@@ -1,0 +1,288 @@
+"""The calibration problem: data + robot + offset set -> residuals, cost J, Jacobian.
+
+Building the problem (:meth:`CalibrationProblem.build`) is separate from
+solving it (:mod:`calibrate.solvers`): a problem can be evaluated and tested
+without any optimiser.
+
+- Each detection's pixel is undistorted once into a camera ray; only the
+  camera poses depend on the offsets x (K,) [rad].
+- Outliers: :mod:`calibrate.outliers` at x = 0; detections whose ray misses
+  the ground at x = 0 are removed too (reason ``no_ground``).
+- ``residual='ground'`` (default, the paper's): ``p_hat_i(x) - p_i`` on the
+  ground [m]; ``residual='image'``: reprojection error of the true marker
+  centre [px], where the noise really is. The paper's cost
+  ``J(x) = sum_i |p_hat_i(x) - p_i|^2`` over inliers is always available.
+- A ray that misses the ground at some x during optimisation contributes
+  ``MISS_PENALTY_M`` per axis (and no gradient) instead of NaN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from calibrate.binding import BoundDataset
+from calibrate.exceptions import CalibrationError, ObservabilityError
+from calibrate.outliers import OutlierResult, OutlierRule, remove_outliers
+from ipm.ground import rays_to_ground
+from robot_description.kinematics import skew
+
+MISS_PENALTY_M = 10.0
+IMAGE_MISS_PENALTY_PX = 1e4
+_UPPER = [(i, j) for i in range(6) for j in range(i, 6)]
+RESIDUALS = ("ground", "image")
+
+
+@dataclass(frozen=True)
+class Observability:
+    """Singular values of the column-scaled Jacobian at x = 0, and what they say."""
+
+    singular_values: np.ndarray  # (K,) descending, of the column-normalised Jacobian
+    column_norms: np.ndarray  # (K,) sensitivity of the residuals to each offset
+    null_direction: np.ndarray  # (K,) right singular vector of the smallest value
+
+    @property
+    def condition(self) -> float:
+        s = self.singular_values
+        return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+
+
+class CalibrationProblem:
+    """Residuals and cost of one dataset for one offset set (x in the order of ``offsets``)."""
+
+    def __init__(
+        self,
+        bound: BoundDataset,
+        *,
+        rule: OutlierRule | None = None,
+        residual: str = "ground",
+        height: float = 0.0,
+    ) -> None:
+        if residual not in RESIDUALS:
+            raise CalibrationError(f"residual must be one of {RESIDUALS}, got {residual!r}")
+        self.bound = bound
+        self.residual_kind = residual
+        self.height = float(height)
+        self.rule = rule or OutlierRule()
+        dataset = bound.dataset
+        self.offsets: tuple[str, ...] = bound.robot.offsets
+        self.camera = dataset.camera
+        normalized = self.camera.undistort(dataset.detections.pixels)
+        self.rays_all = np.column_stack([normalized, np.ones(len(normalized))])
+        self.pose_index_all = bound.detection_frames
+        self.targets_all = dataset.marker_positions()
+        self.marker_ids_all = dataset.detections.marker_ids
+        self.pixels_all = dataset.detections.pixels
+        zero = np.zeros(len(self.offsets))
+        points0, valid0 = self._ground(zero, self.rays_all, self.pose_index_all)
+        self.points_at_zero = points0
+        self.no_ground = ~valid0 | ~np.all(np.isfinite(normalized), axis=1)
+        self.outliers: OutlierResult = remove_outliers(
+            np.nan_to_num(points0[:, :2]), self.marker_ids_all, ~self.no_ground, self.rule
+        )
+        self.inlier = self.outliers.keep
+        if self.inlier.sum() < max(3, len(self.offsets)):
+            raise CalibrationError(
+                f"only {int(self.inlier.sum())} usable detections of {len(self.inlier)} "
+                f"({int(self.no_ground.sum())} miss the ground): too few to calibrate "
+                f"{len(self.offsets)} offsets"
+            )
+        # inliers grouped by frame (for the normal equations)
+        self.inlier_index = np.flatnonzero(self.inlier)
+        self.inlier_index = self.inlier_index[
+            np.argsort(self.pose_index_all[self.inlier_index], kind="stable")
+        ]
+        self.rays = self.rays_all[self.inlier_index]
+        self.pose_index = self.pose_index_all[self.inlier_index]
+        self.targets = self.targets_all[self.inlier_index]
+        self.pixels = self.pixels_all[self.inlier_index]
+        self._segment_starts = np.flatnonzero(np.r_[True, np.diff(self.pose_index) != 0])
+        self._segment_frames = self.pose_index[self._segment_starts]
+
+    @classmethod
+    def build(cls, bound: BoundDataset, **kwargs: object) -> CalibrationProblem:
+        """Build the problem (outlier removal at x = 0 included); see the class docstring."""
+        return cls(bound, **kwargs)  # type: ignore[arg-type]
+
+    # -- sizes -----------------------------------------------------------------
+    @property
+    def n_detections(self) -> int:
+        """Inlier detections used in the cost."""
+        return int(self.inlier.sum())
+
+    @property
+    def n_removed(self) -> int:
+        return int((~self.inlier).sum())
+
+    # -- ground points -----------------------------------------------------------
+    def _ground(self, x: np.ndarray, rays: np.ndarray, pose_index: np.ndarray):  # noqa: ANN202
+        poses = self.bound.poses(x)
+        return rays_to_ground(
+            poses.R_world_camera, poses.t_world_camera, rays, pose_index, self.height
+        )
+
+    def ground_points(
+        self, x: np.ndarray, inliers_only: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 3) ground points [m] and (N,) validity of the (inlier) detections at x."""
+        if inliers_only:
+            return self._ground(np.asarray(x, float), self.rays, self.pose_index)
+        return self._ground(np.asarray(x, float), self.rays_all, self.pose_index_all)
+
+    def ground_errors(self, x: np.ndarray) -> np.ndarray:
+        """(N, 2) ``p_hat - p`` of the inliers [m]; misses count ``MISS_PENALTY_M`` per axis."""
+        points, valid = self.ground_points(x)
+        errors = points[:, :2] - self.targets
+        errors[~valid] = MISS_PENALTY_M
+        return errors
+
+    def cost(self, x: np.ndarray) -> float:
+        """The paper's J(x) = sum |p_hat - p|^2 over the inliers [m^2]."""
+        return float(np.sum(self.ground_errors(x) ** 2))
+
+    # -- residuals -------------------------------------------------------------
+    def residuals(self, x: np.ndarray) -> np.ndarray:
+        """(2N,) residuals of the chosen kind ([m] on the ground or [px] in the image)."""
+        x = np.asarray(x, dtype=float)
+        if self.residual_kind == "ground":
+            return self.ground_errors(x).ravel()
+        return self._image_errors(x).ravel()
+
+    def _image_errors(self, x: np.ndarray) -> np.ndarray:
+        poses = self.bound.poses(x)
+        R = poses.R_world_camera[self.pose_index]
+        targets = np.column_stack([self.targets, np.full(len(self.targets), self.height)])
+        points_camera = np.einsum("nji,nj->ni", R, targets - poses.t_world_camera[self.pose_index])
+        pixels, valid = self.camera.project(points_camera)
+        errors = pixels - self.pixels
+        errors[~valid] = IMAGE_MISS_PENALTY_PX
+        return errors
+
+    def objective(self, x: np.ndarray) -> float:
+        """Sum of squared residuals of the chosen kind (what the solvers minimise)."""
+        r = self.residuals(x)
+        return float(r @ r)
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        """(2N, K) analytic Jacobian of :meth:`residuals` (Pinocchio-derived pose derivatives)."""
+        _, blocks, _, pose_jac = self._blocks(np.asarray(x, dtype=float))
+        frame_jac = pose_jac[self.pose_index]  # (N, K, 6)
+        return np.einsum("ijn,nkj->nik", blocks, frame_jac).reshape(-1, len(self.offsets))
+
+    def normal_equations(
+        self, x: np.ndarray, weights: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``J^T W J`` (K, K), ``J^T W r`` (K,) and the residuals (N, 2) at x.
+
+        Assembled frame by frame: a detection's residual depends on x only
+        through its frame's camera pose, ``J_n = C_n J_f`` with ``C_n`` (2, 6)
+        and the frame's pose derivative ``J_f`` (6, K), so
+        ``J^T J = sum_f J_f^T (sum_n C_n^T C_n) J_f``: the per-detection work
+        is independent of K and no (2N, K) matrix is formed.
+        """
+        residuals, blocks, _, pose_jac = self._blocks(np.asarray(x, dtype=float))
+        weighted = blocks if weights is None else blocks * weights
+        rows = [weighted[0, i] * blocks[0, j] + weighted[1, i] * blocks[1, j] for i, j in _UPPER]
+        rows += [
+            weighted[0, i] * residuals[:, 0] + weighted[1, i] * residuals[:, 1] for i in range(6)
+        ]
+        sums = np.add.reduceat(np.stack(rows), self._segment_starts, axis=1)  # (27, S)
+        gram = np.empty((len(self._segment_starts), 6, 6))
+        for row, (i, j) in enumerate(_UPPER):
+            gram[:, i, j] = gram[:, j, i] = sums[row]
+        jf = pose_jac[self._segment_frames]  # (S, K, 6)
+        jtj = np.einsum("ski,sij,slj->kl", jf, gram, jf, optimize=True)
+        jtr = np.einsum("ski,is->k", jf, sums[len(_UPPER) :])
+        return jtj, jtr, residuals
+
+    def _blocks(self, x: np.ndarray):  # noqa: ANN202
+        """Residuals (N, 2), their derivative w.r.t. each detection's camera pose
+        as [phi, dt] (world left perturbation) stored (2, 6, N), validity (N,),
+        and the pose Jacobian (F, K, 6)."""
+        poses, pose_jac = self.bound.poses.with_jacobian(x)
+        R = poses.R_world_camera[self.pose_index]
+        t = poses.t_world_camera[self.pose_index]
+        n = len(self.pose_index)
+        if self.residual_kind == "ground":
+            blocks = np.zeros((2, 6, n))
+            d = np.einsum("nij,nj->ni", R, self.rays)  # ray directions, world
+            tau = (self.height - t[:, 2]) / d[:, 2]
+            valid = np.isfinite(tau) & (tau > 0)
+            residuals = t[:, :2] + tau[:, None] * d[:, :2] - self.targets
+            # p = t + tau d on z = h; R <- exp([w]) R, t <- t + dt:
+            # dp = P (dt + tau w x d), P = I - d e_z^T / d_z (stays on the plane)
+            dx, dy, dz = d.T
+            px, py = -dx / dz, -dy / dz
+            blocks[0, 3], blocks[0, 5] = 1.0, px
+            blocks[1, 4], blocks[1, 5] = 1.0, py
+            # -tau P [d]x, with [d]x rows (0, -dz, dy), (dz, 0, -dx), (-dy, dx, 0)
+            blocks[0, 0] = tau * px * dy
+            blocks[0, 1] = -tau * (px * dx - dz)
+            blocks[0, 2] = -tau * dy
+            blocks[1, 0] = -tau * (dz - py * dy)
+            blocks[1, 1] = -tau * py * dx
+            blocks[1, 2] = tau * dx
+            residuals[~valid] = MISS_PENALTY_M
+        else:
+            targets = np.column_stack([self.targets, np.full(n, self.height)])
+            offset = targets - t
+            points_camera = np.einsum("nji,nj->ni", R, offset)
+            pixels, valid = self.camera.project(points_camera)
+            residuals = pixels - self.pixels
+            residuals[~valid] = IMAGE_MISS_PENALTY_PX
+            d_pixel = self.camera.project_jacobian(points_camera)  # (N, 2, 3)
+            # P_C = R^T (P - t): dP_C = R^T [P - t]x w - R^T dt
+            RT = np.swapaxes(R, 1, 2)
+            d_point_pose = np.concatenate([RT @ skew(offset), -RT], axis=2)  # (N, 3, 6)
+            blocks = np.ascontiguousarray(np.moveaxis(d_pixel @ d_point_pose, 0, -1))
+        blocks[..., ~valid] = 0.0
+        return residuals, blocks, valid, pose_jac
+
+    # -- statistics --------------------------------------------------------------
+    def statistics(self, x: np.ndarray) -> dict[str, float]:
+        """J, J/N, RMS and mean distance on the ground at x (the paper's numbers)."""
+        errors = self.ground_errors(x)
+        distances = np.linalg.norm(errors, axis=1)
+        cost = float(np.sum(distances**2))
+        n = len(distances)
+        return {
+            "J": cost,
+            "J_per_detection": cost / n,
+            "rms_m": float(np.sqrt(cost / n)),
+            "mean_error_m": float(distances.mean()),
+            "max_error_m": float(distances.max()),
+        }
+
+    def observability(self, x: np.ndarray | None = None) -> Observability:
+        """Singular values of the column-normalised Jacobian (at x, default 0)."""
+        x = np.zeros(len(self.offsets)) if x is None else np.asarray(x, float)
+        jac = self.jacobian(x)
+        norms = np.linalg.norm(jac, axis=0)
+        scaled = jac / np.where(norms > 0, norms, 1.0)
+        _, s, vt = np.linalg.svd(scaled, full_matrices=False)
+        return Observability(s, norms, vt[-1])
+
+    def check_observable(self, tolerance: float = 1e-6) -> Observability:
+        """Raise :class:`ObservabilityError` when the data cannot constrain the offset set."""
+        obs = self.observability()
+        scale = obs.column_norms.max() if obs.column_norms.size else 0.0
+        dead = [
+            n
+            for n, v in zip(self.offsets, obs.column_norms, strict=True)
+            if v <= 1e-9 * max(scale, 1e-300)
+        ]
+        if dead:
+            raise ObservabilityError(
+                f"offset(s) {dead} do not change any residual of this data: no data constrains "
+                "them; remove them from --offsets"
+            )
+        if obs.singular_values[-1] < tolerance * obs.singular_values[0]:
+            involved = [
+                n for n, v in zip(self.offsets, obs.null_direction, strict=True) if abs(v) > 0.2
+            ]
+            raise ObservabilityError(
+                f"offsets {involved} cannot be told apart by this data (condition number "
+                f"{obs.condition:.3g}); record more varied neck poses or drop one of them"
+            )
+        return obs

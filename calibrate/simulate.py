@@ -1,0 +1,455 @@
+"""Simulated calibration sessions: the robot on the carpet sweeping its neck.
+
+The simulated robot is the URDF *plus* a true set of offsets (``truth``). What
+it records is what a real robot would: encoder readings that miss the true
+neck angles by the neck offsets, an IMU mounted with the torso offsets, leg
+joints with a little noise, and marker detections in a distorted camera.
+
+Truth and record, per frame f at stamp t_f:
+
+- true torso orientation ``R_world_torso(t)``: standing sway (a few tenths of
+  a degree, plus a mean lean) from :func:`estimation.imu_sim.standing_sway`;
+- the IMU is mounted as the augmented model's IMU frame at the true offsets,
+  so ``R_world_imu = R_world_torso * R_torso_imu'(truth)``; the dataset gets
+  either that orientation with EKF-like noise (``orientation='frames'``) or
+  raw gyro/accel samples of it (``orientation='imu'``, a BMI088);
+- encoders: ``recorded = true - offset`` for offset joints, plus noise;
+- the true camera pose is the augmented model at the truth with the noise-free
+  record, so calibration can only recover the truth up to that noise.
+
+Detections are either projections of the marker centres plus pixel noise, or
+(``render=True``) markers found by the real ArUco detector in images rendered
+through the exact camera model. False detections (a valid id far from its
+marker, as in the paper) can be added.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from calibrate.carpet import Carpet, default_carpet, marker_corners
+from calibrate.dataset import Dataset, Detections, FrameTable, Placement, write_dataset
+from calibrate.exceptions import CalibrationError
+from estimation.imu_sim import ImuSpec, mounted, simulate_imu, standing_sway
+from ipm.camera import CameraModel
+from ipm.ground import ground_to_pixels
+from robot_description.fileio import atomic_path
+from robot_description.model import CameraPoses, RobotModel
+from robot_description.offsets import JOINT_PREFIX, write_offsets
+from robot_description.urdf import BUNDLED_ROBOTS
+
+log = logging.getLogger(__name__)
+
+#: A kid-size robot's standing pose: knees bent, feet flat [rad].
+STANCES: dict[str, dict[str, float]] = {
+    "kidsize": {
+        "l_hip_pitch": -0.3, "l_knee": 0.6, "l_ankle_pitch": -0.3,
+        "r_hip_pitch": -0.3, "r_knee": 0.6, "r_ankle_pitch": -0.3,
+        "l_shoulder_roll": 0.15, "r_shoulder_roll": -0.15,
+    },
+}  # fmt: skip
+
+#: The paper's offsets (section 4: torso roll 7 deg, camera yaw 1.4 deg) plus small others [deg].
+PAPER_TRUTH_DEG = {
+    "torso_roll": 7.0,
+    "torso_pitch": -1.2,
+    "neck_roll": 0.6,
+    "neck_pitch": 0.9,
+    "neck_yaw": 1.4,
+}
+
+
+def default_camera() -> CameraModel:
+    """A 640x480 kid-size robot camera, 67 deg horizontal FOV, noticeable barrel distortion."""
+    return CameraModel(
+        width=640,
+        height=480,
+        camera_matrix=np.array([[480.0, 0.0, 319.5], [0.0, 480.0, 239.5], [0.0, 0.0, 1.0]]),
+        distortion_model="plumb_bob",
+        distortion=np.array([-0.25, 0.08, 0.0005, -0.0003, -0.01]),
+    )
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """What to simulate. Angles [rad] unless named ``_deg``; times [s]."""
+
+    n_frames: int = 600
+    render: bool = False
+    noise_px: float = 0.5
+    false_positive_rate: float = 0.0
+    orientation: str = "frames"
+    seed: int = 0
+    frame_interval: float = 0.1
+    settle_time: float = 5.0
+    imu_rate: float = 200.0
+    sway_deg: float = 0.4
+    lean_deg: tuple[float, float] = (0.3, 1.5)  # mean torso roll, pitch
+    joint_noise: float = 0.003  # true legs/arms around the stance
+    encoder_noise: float = 0.0015  # recorded vs true
+    orientation_noise_deg: float = 0.05  # 'frames': per-frame error of the robot's filter
+    min_side_px: float = 12.0
+    placement: Placement = field(default_factory=Placement)
+
+    def __post_init__(self) -> None:
+        if self.n_frames < 1:
+            raise CalibrationError(f"simulate: --frames must be >= 1, got {self.n_frames}")
+        if self.orientation not in ("frames", "imu"):
+            raise CalibrationError(
+                f"simulate: orientation must be 'frames' or 'imu', got {self.orientation!r}"
+            )
+        if not 0.0 <= self.false_positive_rate < 1.0:
+            raise CalibrationError(
+                f"simulate: --false-positives must be in [0, 1), got {self.false_positive_rate}"
+            )
+        if self.noise_px < 0:
+            raise CalibrationError(f"simulate: --noise-px must be >= 0, got {self.noise_px}")
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """A simulated session: the dataset, the truth [rad], the true camera poses."""
+
+    dataset: Dataset
+    truth: dict[str, float]
+    true_poses: CameraPoses
+    images: list[np.ndarray] | None
+    n_false: int
+
+
+def random_truth(
+    offsets: tuple[str, ...], max_deg: float, rng: np.random.Generator
+) -> dict[str, float]:
+    """Offsets drawn uniformly in +-max_deg [deg] -> [rad]."""
+    return {name: math.radians(rng.uniform(-max_deg, max_deg)) for name in offsets}
+
+
+def paper_truth(offsets: tuple[str, ...]) -> dict[str, float]:
+    """The paper-like truth for the named offsets [rad] (0 for offsets it does not name)."""
+    return {name: math.radians(PAPER_TRUTH_DEG.get(name, 0.0)) for name in offsets}
+
+
+def _looks_down_sign(robot: RobotModel, joints: dict[str, np.ndarray]) -> float:
+    """+1 if a positive neck pitch tilts the camera down on this robot, else -1."""
+    name = robot.config.neck_pitch_joint
+    level = np.tile([0.0, 0.0, 0.0, 1.0], (2, 1))
+    probe = {k: v[:2] for k, v in joints.items()}
+    probe[name] = np.array([0.3, -0.3])
+    poses = robot.camera_poses(probe, level)
+    forward_z = poses.R_world_camera[:, 2, 2]  # world z of the optical axis
+    return 1.0 if forward_z[0] < forward_z[1] else -1.0
+
+
+def neck_sweep(
+    robot: RobotModel, n_frames: int, rng: np.random.Generator, stance: dict[str, np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """(F,) neck yaw and pitch [rad]: a serpentine over the carpet, within joint limits."""
+    model = robot.plain_model
+    yaw_id = model.getJointId(robot.config.neck_yaw_joint)
+    pitch_id = model.getJointId(robot.config.neck_pitch_joint)
+    yaw_lo, yaw_hi = (
+        model.lowerPositionLimit[model.joints[yaw_id].idx_q],
+        model.upperPositionLimit[model.joints[yaw_id].idx_q],
+    )
+    yaw_limit = min(1.25, -yaw_lo if yaw_lo < 0 else 1.25, yaw_hi if yaw_hi > 0 else 1.25)
+    sign = _looks_down_sign(robot, stance)
+    rows = max(1, min(6, n_frames // 20))
+    pitch_levels = np.linspace(0.3, 1.05, rows)
+    s = np.linspace(0.0, rows, n_frames, endpoint=False)
+    row = np.minimum(s.astype(int), rows - 1)
+    phase = s - row
+    phase = np.where(row % 2 == 0, phase, 1.0 - phase)
+    yaw = (2.0 * phase - 1.0) * yaw_limit + rng.normal(0.0, 0.01, n_frames)
+    pitch = sign * (pitch_levels[row] + rng.normal(0.0, 0.01, n_frames))
+    lo = model.lowerPositionLimit[model.joints[pitch_id].idx_q]
+    hi = model.upperPositionLimit[model.joints[pitch_id].idx_q]
+    if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
+        pitch = np.clip(pitch, lo, hi)
+    return yaw, pitch
+
+
+def _project_markers(
+    carpet: Carpet, camera: CameraModel, poses: CameraPoses, min_side_px: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Frame rows, marker ids, centre pixels (N, 2), corner pixels (N, 4, 2) of visible markers."""
+    n_frames, n_markers = len(poses.t_world_camera), len(carpet.markers)
+    centres = np.column_stack([carpet.positions, np.zeros(n_markers)])
+    corners = np.array([marker_corners(m) for m in carpet.markers])  # (M, 4, 2)
+    corners = np.concatenate([corners, np.zeros((n_markers, 4, 1))], axis=-1)
+    points = np.concatenate([centres[:, None, :], corners], axis=1).reshape(-1, 3)  # (M*5, 3)
+    pose_index = np.repeat(np.arange(n_frames), len(points))
+    tiled = np.tile(points, (n_frames, 1))
+    pixels, valid = ground_to_pixels(
+        camera, poses.R_world_camera, poses.t_world_camera, tiled, pose_index
+    )
+    pixels = pixels.reshape(n_frames, n_markers, 5, 2)
+    valid = valid.reshape(n_frames, n_markers, 5).all(axis=-1)
+    margin = 3.0
+    inside = (
+        (pixels[..., 0] >= margin) & (pixels[..., 0] <= camera.width - 1 - margin)
+        & (pixels[..., 1] >= margin) & (pixels[..., 1] <= camera.height - 1 - margin)
+    ).all(axis=-1)  # fmt: skip
+    quad = pixels[..., 1:, :]
+    sides = np.linalg.norm(quad - np.roll(quad, -1, axis=-2), axis=-1).min(axis=-1)
+    visible = valid & inside & (sides >= min_side_px)
+    frame_rows, marker_rows = np.nonzero(visible)
+    return (
+        frame_rows,
+        carpet.ids[marker_rows],
+        pixels[frame_rows, marker_rows, 0],
+        pixels[frame_rows, marker_rows, 1:],
+    )
+
+
+def _false_detections(
+    n: int, carpet: Carpet, camera: CameraModel, poses: CameraPoses, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """n wrong detections: valid ids at pixels where the carpet is seen, far from their marker."""
+    frames, ids, pixels = [], [], []
+    depth, width = carpet.size[1], carpet.size[0]
+    while len(frames) < n:
+        batch = max(64, 4 * (n - len(frames)))
+        pose_index = rng.integers(0, len(poses.t_world_camera), batch)
+        ground = np.column_stack(
+            [
+                rng.uniform(0.1, depth, batch),
+                rng.uniform(-width / 2, width / 2, batch),
+                np.zeros(batch),
+            ]
+        )
+        px, valid = ground_to_pixels(
+            camera, poses.R_world_camera, poses.t_world_camera, ground, pose_index
+        )
+        marker = rng.integers(0, len(carpet.markers), batch)
+        far = np.linalg.norm(carpet.positions[marker] - ground[:, :2], axis=1) > 0.3
+        inside = valid & far & (px[:, 0] >= 0) & (px[:, 0] <= camera.width - 1)
+        inside &= (px[:, 1] >= 0) & (px[:, 1] <= camera.height - 1)
+        frames.extend(pose_index[inside].tolist())
+        ids.extend(carpet.ids[marker[inside]].tolist())
+        pixels.extend(px[inside].tolist())
+    return np.array(frames[:n]), np.array(ids[:n]), np.array(pixels[:n]).reshape(-1, 2)
+
+
+def simulate(
+    robot: RobotModel,
+    truth: Mapping[str, float],
+    settings: SimulationSettings | None = None,
+    *,
+    camera: CameraModel | None = None,
+    carpet: Carpet | None = None,
+    robot_reference: str = "kidsize",
+    robot_config_reference: str | None = None,
+) -> Simulation:
+    """Simulate one calibration session of ``robot`` with the true offsets ``truth`` [rad].
+
+    ``robot`` must have the truth's offsets in its offset set; ``robot_reference``
+    is what dataset.yaml names as the robot (a bundled name or a URDF path).
+    """
+    settings = settings or SimulationSettings()
+    camera = camera or default_camera()
+    carpet = carpet or default_carpet()
+    unknown = sorted(set(truth) - set(robot.offsets))
+    if unknown:
+        raise CalibrationError(
+            f"simulate: truth offsets {unknown} are not in the model's offset set {list(robot.offsets)}"
+        )
+    x_true = np.array([truth.get(name, 0.0) for name in robot.offsets])
+    rng = np.random.default_rng(settings.seed)
+    n = settings.n_frames
+    stamps = settings.settle_time + settings.frame_interval * np.arange(n)
+
+    stance_values = STANCES.get(robot.tree.name, {})
+    true_joints = {
+        name: stance_values.get(name, 0.0) + rng.normal(0.0, settings.joint_noise, n)
+        for name in robot.joint_names
+        if name not in robot.config.fixed_joints
+    }
+    yaw, pitch = neck_sweep(robot, n, rng, true_joints)
+    true_joints[robot.config.neck_yaw_joint] = yaw
+    true_joints[robot.config.neck_pitch_joint] = pitch
+    # what the encoders read without noise: true angle - offset
+    clean = dict(true_joints)
+    for site, value in zip(robot.sites, x_true, strict=True):
+        if site.offset in ("neck_yaw", "neck_pitch") or site.offset.startswith(JOINT_PREFIX):
+            clean[site.joint] = clean[site.joint] - value
+    recorded = {k: v + rng.normal(0.0, settings.encoder_noise, n) for k, v in clean.items()}
+
+    duration = float(stamps[-1] + 1.0)
+    sway = standing_sway(
+        duration, settings.sway_deg, int(rng.integers(2**31)), bumps=max(1, n // 50)
+    )
+    lean = Rotation.from_euler("xy", np.radians(settings.lean_deg))
+
+    def torso(t: np.ndarray) -> Rotation:
+        return sway(t) * lean
+
+    q_mount = robot.configuration({k: v[:1] for k, v in clean.items()}, x_true)
+    kin = robot.torso_kinematics(q_mount)
+    R_torso_imu = Rotation.from_matrix(kin.R_torso_imu[0])  # IMU mounting does not move with joints
+    imu_fn = mounted(torso, R_torso_imu)
+    clean_quats = imu_fn(stamps).as_quat()
+    placement = settings.placement
+    true_poses = robot.camera_poses(
+        clean, clean_quats, (placement.x, placement.y, placement.yaw), x_true
+    )
+
+    imu_samples = None
+    if settings.orientation == "imu":
+        imu_stamps = np.arange(0.0, duration, 1.0 / settings.imu_rate)
+        imu_samples = simulate_imu(imu_fn, imu_stamps, ImuSpec(), rng)
+        frame_quats = None
+    else:
+        error = Rotation.from_euler(
+            "xy", rng.normal(0.0, math.radians(settings.orientation_noise_deg), (n, 2))
+        )
+        frame_quats = (Rotation.from_quat(clean_quats) * error).as_quat()
+
+    images: list[np.ndarray] | None = None
+    if settings.render:
+        frame_rows, marker_ids, pixels, corners, images = _render_and_detect(
+            carpet, camera, true_poses, rng
+        )
+    else:
+        frame_rows, marker_ids, pixels, corners = _project_markers(
+            carpet, camera, true_poses, settings.min_side_px
+        )
+        pixels = pixels + rng.normal(0.0, settings.noise_px, pixels.shape)
+        corners = corners + rng.normal(0.0, settings.noise_px, corners.shape)
+    n_false = int(
+        round(settings.false_positive_rate / (1.0 - settings.false_positive_rate) * len(frame_rows))
+    )
+    if n_false:
+        f_rows, f_ids, f_pixels = _false_detections(n_false, carpet, camera, true_poses, rng)
+        offsets = rng.normal(0.0, 3.0, (n_false, 4, 2))
+        frame_rows = np.concatenate([frame_rows, f_rows])
+        marker_ids = np.concatenate([marker_ids, f_ids])
+        pixels = np.concatenate([pixels, f_pixels])
+        corners = np.concatenate([corners, f_pixels[:, None, :] + offsets])
+    order = np.argsort(frame_rows, kind="stable")
+    frame_ids = np.arange(n, dtype=np.int64)
+    detections = Detections(
+        frame_ids=frame_ids[frame_rows[order]],
+        marker_ids=marker_ids[order].astype(np.int64),
+        pixels=pixels[order],
+        corners=corners[order],
+    )
+    frames = FrameTable(
+        frame_ids=frame_ids,
+        stamps=stamps,
+        joints={k: recorded[k] for k in robot.joint_names if k in recorded},
+        imu_quaternions=frame_quats,
+    )
+    dataset = Dataset(
+        root=None,
+        robot_urdf=robot_reference,
+        robot_config=robot_config_reference,
+        camera=camera,
+        carpet=carpet,
+        placement=placement,
+        orientation=settings.orientation,
+        frames=frames,
+        detections=detections,
+        imu=imu_samples,
+        images=None,
+        metadata={
+            "simulated": {
+                "seed": settings.seed,
+                "render": settings.render,
+                "false_detections": n_false,
+            }
+        },
+    )
+    return Simulation(
+        dataset, dict(zip(robot.offsets, x_true.tolist(), strict=True)), true_poses, images, n_false
+    )
+
+
+def _render_one(args: tuple) -> tuple[np.ndarray, object]:
+    from calibrate.detect import detect_markers
+    from calibrate.render import render_frame
+
+    carpet, camera, R, t, seed = args
+    rng = np.random.default_rng(seed)
+    image = render_frame(
+        carpet, camera, R, t, rng,
+        blur_sigma_px=float(rng.uniform(0.3, 0.8)),
+        noise_std=float(rng.uniform(1.0, 3.0)),
+        brightness=float(rng.uniform(0.8, 1.15)),
+        contrast=float(rng.uniform(0.85, 1.1)),
+    )  # fmt: skip
+    return image, detect_markers(image, carpet)
+
+
+def _render_and_detect(
+    carpet: Carpet, camera: CameraModel, poses: CameraPoses, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[np.ndarray]]:
+    seeds = rng.integers(0, 2**63, len(poses.t_world_camera))
+    jobs = [
+        (carpet, camera, poses.R_world_camera[f], poses.t_world_camera[f], int(seeds[f]))
+        for f in range(len(seeds))
+    ]
+    workers = min(len(os.sched_getaffinity(0)), 8)
+    if workers > 1 and len(jobs) > 8:
+        import multiprocessing
+
+        with multiprocessing.get_context("fork").Pool(workers) as pool:
+            results = pool.map(_render_one, jobs, chunksize=8)
+    else:
+        results = [_render_one(job) for job in jobs]
+    frames, ids, pixels, corners, images = [], [], [], [], []
+    for f, (image, found) in enumerate(results):
+        images.append(image)
+        frames.append(np.full(len(found.ids), f))
+        ids.append(found.ids)
+        pixels.append(found.centers)
+        corners.append(found.corners)
+    return (
+        np.concatenate(frames).astype(int),
+        np.concatenate(ids),
+        np.concatenate(pixels).reshape(-1, 2),
+        np.concatenate(corners).reshape(-1, 4, 2),
+        images,
+    )
+
+
+def write_simulation(simulation: Simulation, out_dir: str | Path) -> Path:
+    """Write the dataset (and images) to ``out_dir`` and the truth to ``out_dir/../truth``.
+
+    The truth goes to ``truth.yaml`` beside the dataset files but is never
+    read by the dataset loader (it is not part of the contract).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    dataset = simulation.dataset
+    if simulation.images is not None:
+        names: dict[int, str] = {}
+        for frame_id, image in zip(dataset.frames.frame_ids, simulation.images, strict=True):
+            name = f"images/frame_{int(frame_id):04d}.png"
+            with atomic_path(out / name) as tmp:
+                if not cv2.imwrite(str(tmp), image):
+                    raise CalibrationError(f"{out / name}: cannot write image")
+            names[int(frame_id)] = name
+        dataset = Dataset(**{**dataset.__dict__, "root": out, "images": names})
+    reference = dataset.robot_urdf
+    if reference not in BUNDLED_ROBOTS:
+        reference = os.path.relpath(Path(reference).resolve(), out.resolve())
+        config = dataset.robot_config
+        if config is not None:
+            config = os.path.relpath(Path(config).resolve(), out.resolve())
+        dataset = Dataset(
+            **{**dataset.__dict__, "root": out, "robot_urdf": reference, "robot_config": config}
+        )
+    write_dataset(dataset, out)
+    write_offsets(
+        out / "truth.yaml", simulation.truth, note="simulation truth; not part of the dataset"
+    )
+    return out
