@@ -6,8 +6,9 @@ without any optimiser.
 
 - Each detection's pixel is undistorted once into a camera ray; only the
   camera poses depend on the offsets x (K,) [rad].
-- Outliers: :mod:`calibrate.outliers` at x = 0; detections whose ray misses
-  the ground at x = 0 are removed too (reason ``no_ground``).
+- Outliers: :mod:`calibrate.outliers` at ``outlier_x`` (default x = 0, the
+  paper's); detections whose ray misses the ground there are removed too
+  (reason ``no_ground``).
 - ``residual='ground'`` (default, the paper's): ``p_hat_i(x) - p_i`` on the
   ground [m]; ``residual='image'``: reprojection error of the true marker
   centre [px], where the noise really is. The paper's cost
@@ -58,6 +59,7 @@ class CalibrationProblem:
         rule: OutlierRule | None = None,
         residual: str = "ground",
         height: float = 0.0,
+        outlier_x: np.ndarray | None = None,
     ) -> None:
         if residual not in RESIDUALS:
             raise CalibrationError(f"residual must be one of {RESIDUALS}, got {residual!r}")
@@ -75,8 +77,9 @@ class CalibrationProblem:
         self.marker_ids_all = dataset.detections.marker_ids
         self.pixels_all = dataset.detections.pixels
         zero = np.zeros(len(self.offsets))
-        points0, valid0 = self._ground(zero, self.rays_all, self.pose_index_all)
-        self.points_at_zero = points0
+        self.outlier_x = zero if outlier_x is None else np.asarray(outlier_x, dtype=float)
+        points0, valid0 = self._ground(self.outlier_x, self.rays_all, self.pose_index_all)
+        self.points_at_outlier_x = points0
         self.no_ground = ~valid0 | ~np.all(np.isfinite(normalized), axis=1)
         self.outliers: OutlierResult = remove_outliers(
             np.nan_to_num(points0[:, :2]), self.marker_ids_all, ~self.no_ground, self.rule

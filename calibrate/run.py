@@ -7,6 +7,7 @@ numbers; ``ipmcal apply`` reads it) and ``calibrated.urdf``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -77,6 +78,7 @@ class CalibrationRun:
                 else "until stable",
                 "passes_run": problem.outliers.passes,
             },
+            "outliers_at_solution": bool(np.any(problem.outlier_x != 0)),
             "residual": problem.residual_kind,
             "method": result.method,
             "iterations": result.iterations,
@@ -103,13 +105,33 @@ def calibrate_dataset(
     config: str | Path | None = None,
     plausibility_limit_deg: float = DEFAULT_PLAUSIBILITY_DEG,
     x0: np.ndarray | None = None,
+    refine: bool = True,
 ) -> CalibrationRun:
-    """Build the problem for ``dataset`` and solve it."""
+    """Build the problem for ``dataset`` and solve it.
+
+    Outliers are removed with the paper's rule at x = 0 and the problem is
+    solved; with ``refine`` (default) the rule is applied once more at that
+    solution, where each marker's cluster is tight and unbiased, and the
+    problem is solved again from there. At x = 0 a cluster is smeared by the
+    very offsets being calibrated, so cutting its tails there removes
+    detections selectively and biases the result (measured: 0.04 deg on
+    neck_roll, against 0.014 deg with the refinement; docs/calibration.md).
+    """
     model = robot_for_dataset(dataset, offsets, robot, config)
     bound = bind(dataset, model)
     problem = CalibrationProblem.build(bound, rule=rule, residual=residual)
     problem.check_observable()
     result = solve(problem, method, x0=x0, loss=loss)
+    if refine:
+        first = result
+        problem = CalibrationProblem.build(bound, rule=rule, residual=residual, outlier_x=first.x)
+        result = solve(problem, method, x0=first.x, loss=loss)
+        result = dataclasses.replace(
+            result,
+            iterations=first.iterations + result.iterations,
+            evaluations=first.evaluations + result.evaluations,
+            seconds=first.seconds + result.seconds,
+        )
     zero = np.zeros(len(problem.offsets))
     return CalibrationRun(
         bound=bound,

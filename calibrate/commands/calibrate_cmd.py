@@ -71,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
         robot=args.robot,
         config=args.config,
         plausibility_limit_deg=args.plausibility_deg,
+        refine=args.refine,
     )
     dataset_path = str(Path(args.dataset).resolve())
     try:

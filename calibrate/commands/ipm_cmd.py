@@ -1,0 +1,63 @@
+"""``ipmcal ipm``: map every detection of a dataset to the ground (with or without offsets)."""
+
+from __future__ import annotations
+
+import argparse
+import io
+
+import numpy as np
+
+from calibrate.binding import bind, robot_for_dataset
+from calibrate.dataset import load_dataset
+from ipm.ground import pixels_to_ground
+from robot_description.fileio import atomic_write_text
+from robot_description.offsets import read_offsets
+
+HELP = "map each detection of a dataset to the ground: frame,marker_id,u,v,x,y,valid"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("dataset", help="dataset directory")
+    parser.add_argument(
+        "--offsets", default=None, help="offsets.yaml or calibration.yaml (default: none)"
+    )
+    parser.add_argument("--out", required=True, help="CSV file to write")
+    parser.add_argument("--height", type=float, default=0.0, help="plane height [m] (default 0)")
+    parser.add_argument("--robot", default=None, help="override the dataset's robot")
+    parser.add_argument("--config", default=None, help="override the dataset's robot config")
+
+
+def ground_table(dataset, offsets: dict[str, float], height: float = 0.0, robot=None, config=None):  # noqa: ANN001, ANN201
+    """(points (N, 3), valid (N,)) of every detection with ``offsets`` [rad]."""
+    model = robot_for_dataset(dataset, list(offsets), robot, config)
+    bound = bind(dataset, model)
+    poses = bound.poses(np.array([offsets[name] for name in model.offsets]))
+    return pixels_to_ground(
+        dataset.camera,
+        poses.R_world_camera,
+        poses.t_world_camera,
+        dataset.detections.pixels,
+        bound.detection_frames,
+        height,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    dataset = load_dataset(args.dataset)
+    offsets = read_offsets(args.offsets) if args.offsets else {}
+    points, valid = ground_table(dataset, offsets, args.height, args.robot, args.config)
+    d = dataset.detections
+    buffer = io.StringIO()
+    buffer.write("frame,marker_id,u,v,x,y,valid\n")
+    for frame, marker, (u, v), (x, y), ok in zip(
+        d.frame_ids.tolist(),
+        d.marker_ids.tolist(),
+        d.pixels.tolist(),
+        points[:, :2].tolist(),
+        valid.tolist(),
+        strict=True,
+    ):
+        buffer.write(f"{frame},{marker},{u!r},{v!r},{x!r},{y!r},{int(ok)}\n")
+    atomic_write_text(args.out, buffer.getvalue())
+    print(f"wrote {args.out}: {len(valid)} detections, {int(valid.sum())} on the ground")
+    return 0

@@ -1,0 +1,111 @@
+"""The runtime mapping a robot program calls every frame: pixels -> ground points.
+
+``GroundMapper`` holds the robot model, the camera and the calibration. Per
+frame it takes the joint state (by URDF joint name) and the IMU orientation,
+and maps raw pixels to the ground plane z = h in the robot's feet frame
+(x forward, y left, origin between the soles on the ground; the placement
+argument moves it, e.g. onto a field). Use ``height=0`` for field marks and
+``height=ball_radius`` (:meth:`GroundMapper.ball`) for the ball.
+
+Calibration comes either as offsets (``offsets={"torso_roll": 0.12, ...}``
+[rad], or an offsets / calibration.yaml file) on the original URDF, or as the
+calibrated URDF with no offsets: both give the same points.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ipm.camera import CameraModel
+from ipm.ground import pixel_to_ground, pixels_to_ground
+from robot_description.kinematics import camera_pose_chain
+from robot_description.model import RobotModel, quaternions_to_matrices
+from robot_description.offsets import read_offsets
+
+
+class GroundMapper:
+    """Per-frame pixel -> ground mapping for one robot and camera.
+
+    Args:
+        robot: URDF path or bundled name, or a :class:`RobotModel`.
+        camera: the camera model of the raw image.
+        config: robot config file (when ``robot`` is a path or name).
+        offsets: calibration offsets [rad] by name, or the path of an offsets
+            file; default none (e.g. for a calibrated URDF).
+        placement: (x [m], y [m], yaw [rad]) of the feet centre in the output frame.
+    """
+
+    def __init__(
+        self,
+        robot: str | Path | RobotModel,
+        camera: CameraModel,
+        *,
+        config: str | Path | None = None,
+        offsets: Mapping[str, float] | str | Path | None = None,
+        placement: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    ) -> None:
+        values = read_offsets(offsets) if isinstance(offsets, str | Path) else dict(offsets or {})
+        if isinstance(robot, RobotModel):
+            model = (
+                robot
+                if set(values) <= set(robot.offsets)
+                else RobotModel(robot.config, list(values))
+            )
+        else:
+            model = RobotModel.load(robot, config, offsets=list(values))
+        self.robot = model
+        self.camera = camera
+        self.placement = tuple(float(v) for v in placement)
+        self.offsets = np.array([values.get(name, 0.0) for name in model.offsets])
+
+    def camera_pose(
+        self, joints: Mapping[str, float], imu_quaternion: Sequence[float] | np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``R_world_camera`` (3, 3) and ``t_world_camera`` (3,) [m] for one frame.
+
+        Args:
+            joints: URDF joint name -> position [rad] (joints the config fixes may be missing).
+            imu_quaternion: (4,) measured IMU orientation (x, y, z, w); yaw is ignored.
+        """
+        q = self.robot.configuration({k: [v] for k, v in joints.items()}, self.offsets)
+        kinematics = self.robot.torso_kinematics(q)
+        R_world_imu = quaternions_to_matrices(np.asarray(imu_quaternion, float)[None], 1)
+        R, t, _ = camera_pose_chain(kinematics, R_world_imu, self.placement)
+        return R[0], t[0]
+
+    def ground_points(
+        self,
+        pixels: np.ndarray,
+        joints: Mapping[str, float],
+        imu_quaternion: Sequence[float] | np.ndarray,
+        height: float | np.ndarray = 0.0,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 2) raw pixels -> (N, 3) ground points [m] (NaN where a ray misses) and (N,) valid."""
+        R, t = self.camera_pose(joints, imu_quaternion)
+        pixels = np.asarray(pixels, dtype=float).reshape(-1, 2)
+        index = np.zeros(len(pixels), dtype=int)
+        return pixels_to_ground(self.camera, R[None], t[None], pixels, index, height)
+
+    def ground_point(
+        self,
+        pixel: Sequence[float] | np.ndarray,
+        joints: Mapping[str, float],
+        imu_quaternion: Sequence[float] | np.ndarray,
+        height: float = 0.0,
+    ) -> np.ndarray:
+        """One raw pixel -> (3,) ground point [m]; raises ``RayMissesGroundError`` on a miss."""
+        R, t = self.camera_pose(joints, imu_quaternion)
+        return pixel_to_ground(self.camera, R, t, pixel, height)
+
+    def ball(
+        self,
+        pixel: Sequence[float] | np.ndarray,
+        joints: Mapping[str, float],
+        imu_quaternion: Sequence[float] | np.ndarray,
+        radius: float,
+    ) -> np.ndarray:
+        """The ball's centre (3,) [m] from the pixel of its centre: the plane z = radius."""
+        return self.ground_point(pixel, joints, imu_quaternion, height=radius)
