@@ -19,6 +19,7 @@ without any optimiser.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -107,6 +108,14 @@ class CalibrationProblem:
     def build(cls, bound: BoundDataset, **kwargs: object) -> CalibrationProblem:
         """Build the problem (outlier removal at x = 0 included); see the class docstring."""
         return cls(bound, **kwargs)  # type: ignore[arg-type]
+
+    def with_residual(self, residual: str) -> CalibrationProblem:
+        """The same problem (same inliers) with another residual kind."""
+        if residual not in RESIDUALS:
+            raise CalibrationError(f"residual must be one of {RESIDUALS}, got {residual!r}")
+        view = copy.copy(self)
+        view.residual_kind = residual
+        return view
 
     # -- sizes -----------------------------------------------------------------
     @property

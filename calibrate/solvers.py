@@ -107,9 +107,25 @@ def solve(
     before = objective(x0)
     objective.evaluations = 0
     if method == "lm":
-        x, iterations, evaluations, success, message = _levenberg_marquardt(
-            problem, x0, loss, f_scale, max_evaluations, before
+        iterations = evaluations = 0
+        start_x = x0
+        if problem.residual_kind == "ground" and not problem.ground_points(x0)[1].all():
+            # Rays above the horizon at x0: ground errors explode near the horizon and
+            # give no gradient past it. Reprojection errors stay bounded there, so
+            # they bring x into the basin first.
+            image = problem.with_residual("image")
+            image_cost = robust_sum(image.residuals(x0), loss, 2.0)
+            start_x, iterations, evaluations, _, _ = _levenberg_marquardt(
+                image, x0, loss, 2.0, max_evaluations, image_cost
+            )
+            before_stage = robust_sum(problem.residuals(start_x), loss, f_scale)
+        else:
+            before_stage = before
+        x, more_iterations, more_evaluations, success, message = _levenberg_marquardt(
+            problem, start_x, loss, f_scale, max_evaluations, before_stage
         )
+        iterations += more_iterations
+        evaluations += more_evaluations
     elif method == "nelder-mead":
         step = math.radians(1.0)
         simplex = np.vstack([x0, x0 + step * np.eye(k)])
