@@ -24,20 +24,9 @@ COMMANDS: dict[str, str] = {
     "detect": "detect",
     "ipm": "ipm_cmd",
     "calibrate": "calibrate_cmd",
-    "report": "report",
-    "from-bag": "from_bag",
 }
 
 log = logging.getLogger("ipmcal")
-
-
-def _load_command(module: str):  # noqa: ANN202 - a module object
-    try:
-        return importlib.import_module(f"calibrate.commands.{module}")
-    except ModuleNotFoundError as error:
-        if error.name == f"calibrate.commands.{module}":
-            return None
-        raise
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,9 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module_name in COMMANDS.items():
-        module = _load_command(module_name)
-        if module is None:
-            continue
+        module = importlib.import_module(f"calibrate.commands.{module_name}")
         command_parser = sub.add_parser(name, help=module.HELP, description=module.HELP)
         module.add_arguments(command_parser)
         command_parser.set_defaults(_run=module.run)

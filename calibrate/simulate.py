@@ -410,7 +410,7 @@ def _render_and_detect(
         images.append(image)
         frames.append(np.full(len(found.ids), f))
         ids.append(found.ids)
-        pixels.append(found.centers)
+        pixels.append(found.centres)
         corners.append(found.corners)
     return (
         np.concatenate(frames).astype(int),

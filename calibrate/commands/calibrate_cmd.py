@@ -45,6 +45,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--outlier-sigmas", type=float, default=2.0)
     parser.add_argument(
+        "--refine",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="redo the outlier removal at the solution and solve again "
+        "(default on; --no-refine: the paper's procedure)",
+    )
+    parser.add_argument(
         "--robot", default=None, help="override the dataset's robot (URDF or bundled name)"
     )
     parser.add_argument("--config", default=None, help="override the dataset's robot config")
