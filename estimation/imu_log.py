@@ -103,14 +103,13 @@ def _check_header(path: Path, header: str) -> list[int]:
             f"{path}:1: duplicate column(s) {', '.join(duplicates)}; expected columns: {expected}"
         )
     missing = [name for name in IMU_COLUMNS if name not in names]
-    extra = [name for name in names if name not in IMU_COLUMNS]
-    if missing or extra:
-        parts = []
-        if missing:
-            parts.append(f"missing column(s) {', '.join(missing)}")
-        if extra:
-            parts.append(f"unexpected column(s) {', '.join(repr(n) for n in extra)}")
-        raise ImuDataError(f"{path}:1: {'; '.join(parts)}; expected columns: {expected}")
+    if missing:
+        extra = [name for name in names if name not in IMU_COLUMNS]
+        found = f" (other columns: {', '.join(repr(n) for n in extra)})" if extra else ""
+        raise ImuDataError(
+            f"{path}:1: missing column(s) {', '.join(missing)}{found}; expected columns: {expected}"
+        )
+    # the dataset contract allows added optional columns: they are not read
     return [names.index(name) for name in IMU_COLUMNS]
 
 
@@ -132,6 +131,8 @@ def _find_parse_error(
                 f"({','.join(header_names)})"
             )
         for name, field in zip(header_names, fields, strict=True):
+            if name not in IMU_COLUMNS:
+                continue  # added optional columns are not read
             try:
                 float(field)
                 # float() accepts "1_0", numpy does not
@@ -146,7 +147,7 @@ def _find_parse_error(
 
 
 def read_imu_csv(path: str | os.PathLike[str]) -> ImuSamples:
-    """Read an ``imu.csv`` file (columns in any order, exactly the seven of IMU_COLUMNS).
+    """Read an ``imu.csv`` file (the seven IMU_COLUMNS in any order; other columns are ignored).
 
     Raises:
         ImuDataError: unreadable file, missing / unexpected / duplicate columns,
@@ -168,13 +169,21 @@ def read_imu_csv(path: str | os.PathLike[str]) -> ImuSamples:
     header_names = [name.strip() for name in lines[0].lstrip("\ufeff").split(",")]
     if not any(line.strip() for line in lines[1:]):
         raise ImuDataError(f"{path}: no samples after the header")
+    commas = len(header_names) - 1
+    if any(line.count(",") != commas for line in lines[1:] if line.strip()):
+        raise _find_parse_error(path, lines, header_names, "wrong number of fields")
     try:
         table = np.loadtxt(
-            lines[1:], delimiter=",", dtype=np.float64, ndmin=2, comments=None, encoding=None
+            lines[1:],
+            delimiter=",",
+            dtype=np.float64,
+            ndmin=2,
+            comments=None,
+            encoding=None,
+            usecols=order,
         )
     except ValueError as exc:
         raise _find_parse_error(path, lines, header_names, str(exc)) from None
-    table = table[:, order]
     stamps = table[:, 0]
     bad = np.flatnonzero(~np.isfinite(stamps))
     if bad.size:

@@ -95,7 +95,10 @@ GOOD_ROWS = ["0.00,0,0,0,0,0,9.8", "0.01,0,0,0,0,0,9.8", "0.02,0,0,0,0,0,9.8"]
     ("header", "expected_parts"),
     [
         ("stamp,gyro_x,gyro_y,accel_x,accel_y,accel_z", ["missing column(s) gyro_z"]),
-        (HEADER + ",temperature", ["unexpected column(s) 'temperature'"]),
+        (
+            "stamp,gyro_x,gyro_y,accel_x,accel_y,accel_z,temp",
+            ["missing column(s) gyro_z", "'temp'"],
+        ),
         ("stamp,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z,gyro_x", ["duplicate column(s)"]),
         (
             "time,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z",
@@ -114,6 +117,14 @@ def test_header_errors_name_file_line_and_expected_columns(
     assert f"expected columns: {HEADER}" in message
     for part in expected_parts:
         assert part in message
+
+
+def test_added_optional_columns_are_ignored(tmp_path: Path) -> None:
+    rows = [row + ",21.5,ok" for row in GOOD_ROWS]
+    path = _write(tmp_path, HEADER + ",temperature,status\n" + "\n".join(rows) + "\n")
+    samples = read_imu_csv(path)
+    np.testing.assert_array_equal(samples.stamps, [0.0, 0.01, 0.02])
+    np.testing.assert_array_equal(samples.accel[:, 2], [9.8, 9.8, 9.8])
 
 
 @pytest.mark.parametrize(
