@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +31,7 @@ from robot_description.kinematics import (
 )
 from robot_description.offsets import check_offset_names
 from robot_description.urdf import UrdfTree, read_urdf
-from robot_description.virtual_joints import augmented_urdf
+from robot_description.virtual_joints import ADDED_IMU_LINK, augmented_urdf
 
 #: Fixed rotation from a body-convention camera frame (x fwd, z up) to optical.
 R_BODY_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -67,6 +67,10 @@ class RobotModel:
         )
         self.urdf_text, robot = read_urdf(config.urdf)
         self.tree = UrdfTree.from_element(robot, str(config.urdf))
+        if config.imu_frame is None and ADDED_IMU_LINK in self.tree.links:
+            # a URDF exported by ipmcal: its IMU link carries the torso calibration
+            config = replace(config, imu_frame=ADDED_IMU_LINK)
+            self.config = config
         validate_config(config, self.tree)
         self.plain_model = _build(self.urdf_text, str(config.urdf))
         augmented, self.sites, self.imu_frame = augmented_urdf(

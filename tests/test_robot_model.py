@@ -202,3 +202,23 @@ def test_continuous_joint(tmp_path) -> None:
     np.testing.assert_allclose(a.t_world_camera, b.t_world_camera, atol=1e-12)
     f = continuous.pose_function(joints, quats)
     np.testing.assert_allclose(f(x).t_world_camera, a.t_world_camera, atol=1e-12)
+
+
+def test_calibrated_urdf_without_imu_link_is_used_as_is(tmp_path) -> None:
+    """An exported URDF gets ipmcal_imu_link; loading it with the robot's own config uses it."""
+    model = RobotModel.load("kidsize")
+    no_imu = dataclasses.replace(model.config, imu_frame=None)
+    robot = RobotModel(no_imu)
+    assert robot.imu_frame == "ipmcal_imu_link"
+    x = np.radians([7.0, -1.2, 0.6, 0.9, 1.4])
+    path = tmp_path / "calibrated.urdf"
+    export_calibrated_urdf(robot, dict(zip(robot.offsets, x, strict=True)), path)
+    calibrated = RobotModel(dataclasses.replace(no_imu, urdf=path), offsets=())
+    assert calibrated.config.imu == "ipmcal_imu_link"
+    rng = np.random.default_rng(9)
+    joints = random_joints(model, rng, 5)
+    quats = Rotation.from_euler("xy", rng.normal(0, 0.05, (5, 2))).as_quat()
+    a = robot.camera_poses(joints, quats, offsets=x)
+    b = calibrated.camera_poses(joints, quats)
+    np.testing.assert_allclose(b.R_world_camera, a.R_world_camera, atol=1e-9)
+    np.testing.assert_allclose(b.t_world_camera, a.t_world_camera, atol=1e-9)
