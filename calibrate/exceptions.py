@@ -21,6 +21,10 @@ class DetectionError(CalibrationError):
     """Marker detection cannot run (missing images, unreadable files)."""
 
 
+class RenderError(CalibrationError):
+    """Rendering parameters that cannot work (pose, supersampling, texel size)."""
+
+
 class ObservabilityError(CalibrationError):
     """An offset set that the data cannot constrain."""
 
