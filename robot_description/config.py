@@ -227,49 +227,47 @@ def detect_config(urdf: str | Path) -> RobotConfig:
     urdf = Path(urdf)
     tree = UrdfTree.from_element(read_urdf(urdf)[1], str(urdf))
     notes: list[str] = []
-    need = f"{urdf}: cannot auto-detect the {{role}}; write a robot config (--config) with key '{{key}}'"
+    problems: list[str] = []  # every role that cannot be detected, reported together
     torso = tree.root
     notes.append(f"torso_frame: root link '{torso}'")
 
     cameras = [link for link in tree.links if "cam" in link.lower()]
     optical = [link for link in cameras if "optical" in link.lower()]
     candidates = optical or cameras
+    camera, convention, yaw, pitch = "", "optical", "", ""
     if len(candidates) != 1:
-        raise RobotConfigError(
-            need.format(role="camera frame", key="camera_frame")
-            + f" (candidates: {candidates or 'none'})"
-        )
-    camera = candidates[0]
-    convention = "optical" if optical else "body"
-    notes.append(f"camera_frame: '{camera}' ({convention} convention, from its name)")
-
-    neck = [j for j in tree.path(torso, camera) if j.type in ("revolute", "continuous")]
-    if len(neck) != 2:
-        raise RobotConfigError(
-            need.format(role="neck joints", key="neck_yaw_joint/neck_pitch_joint")
-            + f" (revolute joints torso -> camera: {[j.name for j in neck]})"
-        )
-    z_alignment = []
-    for joint in neck:
-        rotation, _ = tree.fixed_placement(torso, joint.child)
-        z_alignment.append(abs((rotation @ joint.axis)[2]))
-    yaw_index = int(np.argmax(z_alignment))
-    yaw, pitch = neck[yaw_index].name, neck[1 - yaw_index].name
-    notes.append(f"neck joints: yaw '{yaw}', pitch '{pitch}' (axes in the torso frame)")
+        problems.append(f"camera_frame (candidates: {candidates or 'none'})")
+    else:
+        camera = candidates[0]
+        convention = "optical" if optical else "body"
+        notes.append(f"camera_frame: '{camera}' ({convention} convention, from its name)")
+        neck = [j for j in tree.path(torso, camera) if j.type in ("revolute", "continuous")]
+        if len(neck) != 2:
+            problems.append(
+                "neck_yaw_joint/neck_pitch_joint (revolute joints torso -> camera: "
+                f"{[j.name for j in neck]})"
+            )
+        else:
+            z_alignment = []
+            for joint in neck:
+                rotation, _ = tree.fixed_placement(torso, joint.child)
+                z_alignment.append(abs((rotation @ joint.axis)[2]))
+            yaw_index = int(np.argmax(z_alignment))
+            yaw, pitch = neck[yaw_index].name, neck[1 - yaw_index].name
+            notes.append(f"neck joints: yaw '{yaw}', pitch '{pitch}' (axes in the torso frame)")
 
     imu_links = [
         link
         for link in tree.links
         if "imu" in link.lower() and all(j.type == "fixed" for j in _safe_path(tree, torso, link))
     ]
+    imu = imu_links[0] if len(imu_links) == 1 else None
     if len(imu_links) > 1:
-        raise RobotConfigError(
-            need.format(role="IMU frame", key="imu_frame") + f" (candidates: {imu_links})"
+        problems.append(f"imu_frame (candidates: {imu_links})")
+    else:
+        notes.append(
+            f"imu_frame: '{imu}'" if imu else f"imu_frame: none, the IMU is the torso '{torso}'"
         )
-    imu = imu_links[0] if imu_links else None
-    notes.append(
-        f"imu_frame: '{imu}'" if imu else f"imu_frame: none, the IMU is the torso '{torso}'"
-    )
 
     soles: dict[str, list[str]] = {"left": [], "right": []}
     for link in tree.links:
@@ -277,10 +275,14 @@ def detect_config(urdf: str | Path) -> RobotConfig:
         if "sole" in link.lower() and side:
             soles[side].append(link)
     if len(soles["left"]) != 1 or len(soles["right"]) != 1:
+        problems.append(
+            f"sole_frames (found left {soles['left']}, right {soles['right']}; a robot with only "
+            "ankle links needs sole_frames and sole_offset)"
+        )
+    if problems:
         raise RobotConfigError(
-            need.format(role="sole frames", key="sole_frames")
-            + f" (found left {soles['left']}, right {soles['right']}; a robot with only ankle "
-            "links needs sole_frames and sole_offset)"
+            f"{urdf}: cannot auto-detect {'; '.join(problems)}; write a robot config (--config) "
+            f"with these keys (detected: {'; '.join(notes)})"
         )
     notes.append(f"sole_frames: '{soles['left'][0]}', '{soles['right'][0]}'")
     config = RobotConfig(

@@ -59,7 +59,8 @@ def test_robot_detection_says_what_it_cannot_detect(capsys) -> None:
         pytest.skip(f"third-party URDF not found at {urdf} (../shared/urdf)")
     assert main(["robot", str(urdf)]) == 2
     err = capsys.readouterr().err
-    assert "cannot auto-detect the camera frame" in err and "cam_gazebo_link" in err
+    assert "cannot auto-detect camera_frame" in err and "cam_gazebo_link" in err
+    assert "sole_frames (found left [], right [];" in err
     assert "Traceback" not in err
 
 
