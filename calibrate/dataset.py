@@ -1,0 +1,989 @@
+"""Calibration dataset v1: ``dataset.yaml`` + ``frames.csv`` + ``detections.csv`` [+ ``imu.csv``].
+
+The contract is docs/dataset-format.md. ``load_dataset`` validates everything
+on load and raises DatasetError naming the file and line (CSV) or key (YAML);
+``write_dataset`` writes every file atomically with ``repr`` floats, so a
+dataset round-trips bit-exactly.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import shutil
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import yaml
+
+from calibrate.carpet import SAFE_LOADER, Carpet, carpet_yaml, load_carpet
+from calibrate.exceptions import CarpetError, DatasetError
+from estimation.exceptions import ImuDataError
+from estimation.imu_log import ImuSamples, read_imu_csv, write_imu_csv
+from ipm.camera import CameraModel
+from robot_description.exceptions import IpmcalError
+from robot_description.fileio import atomic_path, atomic_write_text
+
+DATASET_FORMAT = "ipm-calibration-dataset"
+DATASET_VERSION = 1
+DATASET_FILE = "dataset.yaml"
+FRAMES_FILE = "frames.csv"
+DETECTIONS_FILE = "detections.csv"
+IMU_FILE = "imu.csv"
+CARPET_FILE = "carpet.yaml"
+IMAGES_DIR = "images"
+#: Image of a frame when frames.csv has no ``image`` column (``frame`` id).
+IMAGE_PATTERN = "images/frame_{:04d}.png"
+QUATERNION_COLUMNS = ("imu_qx", "imu_qy", "imu_qz", "imu_qw")
+IMAGE_COLUMN = "image"
+#: frames.csv columns starting with this are kept in ``FrameTable.extra_columns``.
+EXTRA_PREFIX = "extra_"
+DETECTION_COLUMNS = ("frame", "marker_id", "u", "v")
+CORNER_COLUMNS = ("u0", "v0", "u1", "v1", "u2", "v2", "u3", "v3")
+#: Largest accepted | |q| - 1 | of an imu_q* quaternion.
+QUATERNION_TOLERANCE = 1e-3
+ORIENTATIONS = ("frames", "imu")
+TOP_LEVEL_KEYS = (
+    "format",
+    "version",
+    "robot",
+    "camera",
+    "camera_info",
+    "carpet",
+    "placement",
+    "orientation",
+)
+
+Orientation = Literal["frames", "imu"]
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array.setflags(write=False)
+    return array
+
+
+def _ids(values: Any, name: str) -> np.ndarray:
+    """(N,) int64 copy of integer ids; DatasetError for fractional or non-finite values."""
+    array = np.asarray(values)
+    if array.dtype.kind == "f" and not (
+        np.isfinite(array).all() and (array == np.round(array)).all()
+    ):
+        raise DatasetError(f"{name}: ids must be integers")
+    if array.dtype.kind not in "iuf" and array.size:
+        raise DatasetError(f"{name}: ids must be integers, got {array.dtype}")
+    return np.array(array, dtype=np.int64, copy=True).reshape(-1)
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Feet centre of the robot on the carpet: ``x``, ``y`` [m] and heading ``yaw`` [rad]."""
+
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class FrameTable:
+    """``frames.csv``: one row per captured image (arrays are read-only copies).
+
+    Attributes:
+        frame_ids: (F,) int64 frame ids, unique.
+        stamps: (F,) capture times [s].
+        joints: joint name -> (F,) joint positions [rad], in column order.
+        imu_quaternions: (F, 4) measured IMU orientation (x, y, z, w), or None.
+        extra_columns: ``extra_*`` column name -> (F,) float values (kept, not used).
+    """
+
+    frame_ids: np.ndarray
+    stamps: np.ndarray
+    joints: dict[str, np.ndarray]
+    imu_quaternions: np.ndarray | None = None
+    extra_columns: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        frame_ids = _ids(self.frame_ids, "FrameTable.frame_ids")
+        count = frame_ids.shape[0]
+        set_ = object.__setattr__
+        set_(self, "frame_ids", _frozen(frame_ids))
+        set_(self, "stamps", _frozen(_column(self.stamps, count, "stamps")))
+        set_(
+            self, "joints", {str(k): _frozen(_column(v, count, k)) for k, v in self.joints.items()}
+        )
+        set_(
+            self,
+            "extra_columns",
+            {str(k): _frozen(_column(v, count, k)) for k, v in self.extra_columns.items()},
+        )
+        if self.imu_quaternions is not None:
+            quaternions = np.array(self.imu_quaternions, dtype=float, copy=True)
+            if quaternions.shape != (count, 4):
+                raise DatasetError(
+                    f"FrameTable: imu_quaternions must have shape ({count}, 4), "
+                    f"got {quaternions.shape}"
+                )
+            set_(self, "imu_quaternions", _frozen(quaternions))
+        for name in self.extra_columns:
+            if not name.startswith(EXTRA_PREFIX):
+                raise DatasetError(
+                    f"FrameTable: extra column '{name}' must start with '{EXTRA_PREFIX}'"
+                )
+
+    def __len__(self) -> int:
+        return int(self.frame_ids.shape[0])
+
+    @property
+    def joint_names(self) -> list[str]:
+        """Joint column names, in column order."""
+        return list(self.joints)
+
+    def row_of(self, frame_ids: Iterable[int] | np.ndarray) -> np.ndarray:
+        """(N,) int64 row of each frame id in this table, -1 for unknown ids."""
+        query = np.asarray(frame_ids, dtype=np.int64).reshape(-1)
+        if len(self) == 0:
+            return np.full(query.shape, -1, dtype=np.int64)
+        order = np.argsort(self.frame_ids, kind="stable")
+        sorted_ids = self.frame_ids[order]
+        slot = np.clip(np.searchsorted(sorted_ids, query), 0, sorted_ids.size - 1)
+        return np.where(sorted_ids[slot] == query, order[slot], -1).astype(np.int64)
+
+
+def _column(values: Any, count: int, name: str) -> np.ndarray:
+    array = np.array(values, dtype=float, copy=True)
+    if array.shape != (count,):
+        raise DatasetError(
+            f"FrameTable: column '{name}' must have shape ({count},), got {array.shape}"
+        )
+    return array
+
+
+@dataclass(frozen=True, eq=False)
+class Detections:
+    """``detections.csv``: one row per marker detection (arrays are read-only copies).
+
+    Attributes:
+        frame_ids: (N,) int64 frame of each detection.
+        marker_ids: (N,) int64 marker id.
+        pixels: (N, 2) marker centre (u, v) in raw image pixels (OpenCV convention).
+        corners: (N, 4, 2) corners in ArUco order [px], or None.
+    """
+
+    frame_ids: np.ndarray
+    marker_ids: np.ndarray
+    pixels: np.ndarray
+    corners: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        frame_ids = _ids(self.frame_ids, "Detections.frame_ids")
+        count = frame_ids.shape[0]
+        marker_ids = _ids(self.marker_ids, "Detections.marker_ids")
+        pixels = np.array(self.pixels, dtype=float, copy=True).reshape(-1, 2)
+        if marker_ids.shape != (count,) or pixels.shape != (count, 2):
+            raise DatasetError(
+                f"Detections: frame_ids {frame_ids.shape}, marker_ids {marker_ids.shape} and "
+                f"pixels {pixels.shape} must have shapes (N,), (N,) and (N, 2)"
+            )
+        set_ = object.__setattr__
+        set_(self, "frame_ids", _frozen(frame_ids))
+        set_(self, "marker_ids", _frozen(marker_ids))
+        set_(self, "pixels", _frozen(pixels))
+        if self.corners is not None:
+            corners = np.array(self.corners, dtype=float, copy=True)
+            if corners.shape != (count, 4, 2):
+                raise DatasetError(
+                    f"Detections: corners must have shape ({count}, 4, 2), got {corners.shape}"
+                )
+            set_(self, "corners", _frozen(corners))
+
+    def __len__(self) -> int:
+        return int(self.frame_ids.shape[0])
+
+    @classmethod
+    def empty(cls, with_corners: bool = False) -> Detections:
+        """No detections."""
+        return cls(
+            frame_ids=np.zeros(0, dtype=np.int64),
+            marker_ids=np.zeros(0, dtype=np.int64),
+            pixels=np.zeros((0, 2)),
+            corners=np.zeros((0, 4, 2)) if with_corners else None,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class Dataset:
+    """A calibration dataset (dataset v1), validated.
+
+    ``root`` is the dataset directory (None for an in-memory dataset);
+    ``robot_urdf`` / ``robot_config`` are the strings of dataset.yaml (a path
+    relative to ``root`` or a bundled robot name); ``images`` maps frame id to
+    an image path relative to ``root`` (None: no images); ``metadata`` holds
+    the dataset.yaml keys ipmcal does not interpret.
+    """
+
+    root: Path | None
+    robot_urdf: str
+    robot_config: str | None
+    camera: CameraModel
+    carpet: Carpet
+    placement: Placement
+    orientation: Orientation
+    frames: FrameTable
+    detections: Detections
+    imu: ImuSamples | None = None
+    images: dict[int, str] | None = None
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def detection_frame_index(self) -> np.ndarray:
+        """(N,) int64 row in ``frames`` of each detection."""
+        rows = self.frames.row_of(self.detections.frame_ids)
+        if (rows < 0).any():
+            bad = int(self.detections.frame_ids[np.flatnonzero(rows < 0)[0]])
+            raise DatasetError(f"{DETECTIONS_FILE}: frame {bad} is not in {FRAMES_FILE}")
+        return rows
+
+    def marker_positions(self) -> np.ndarray:
+        """(N, 2) true carpet position (x, y) [m] of each detection's marker."""
+        try:
+            rows = self.carpet.index_of(self.detections.marker_ids)
+        except CarpetError as error:
+            raise DatasetError(f"{DETECTIONS_FILE}: {error}") from None
+        return self.carpet.positions[rows]
+
+    def resolve(self, path_in_yaml: str | os.PathLike[str]) -> Path:
+        """``path_in_yaml`` (relative to dataset.yaml, or absolute) as a filesystem path."""
+        path = Path(path_in_yaml)
+        if path.is_absolute():
+            return path
+        if self.root is None:
+            raise DatasetError(
+                f"cannot resolve '{path_in_yaml}': this dataset has no directory (root is None)"
+            )
+        return self.root / path
+
+    def require_joints(self, names: Iterable[str], fixed: Mapping[str, float]) -> None:
+        """Raise DatasetError unless every joint in ``names`` has a column or a fixed value."""
+        names = list(names)
+        missing = [n for n in names if n not in self.frames.joints and n not in fixed]
+        if missing:
+            raise DatasetError(
+                f"{FRAMES_FILE}: missing joint column(s) {', '.join(missing)}; the robot has "
+                f"joints {', '.join(names)}; fix them with fixed_joints in the robot config"
+            )
+
+
+# ----------------------------------------------------------------------------- YAML
+
+
+class _UniqueKeyLoader(SAFE_LOADER):  # type: ignore[misc,valid-type]
+    """SafeLoader that rejects duplicate mapping keys (PyYAML keeps the last silently)."""
+
+
+def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> Any:
+    seen: set[Any] = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        if key in seen:
+            raise DatasetError(
+                f"{loader.name}:{key_node.start_mark.line + 1}: duplicate key {key!r}"
+            )
+        seen.add(key)
+    return yaml.constructor.SafeConstructor.construct_mapping(loader, node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def _read_yaml(path: Path) -> Any:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: file not found (a dataset needs {DATASET_FILE})") from None
+    except OSError as error:
+        raise DatasetError(f"{path}: cannot read: {error.strerror}") from None
+    except UnicodeDecodeError:
+        raise DatasetError(f"{path}: not a UTF-8 text file") from None
+    loader = _UniqueKeyLoader(text)
+    loader.name = path.name
+    try:
+        return loader.get_single_data()
+    except yaml.YAMLError as error:
+        raise DatasetError(f"{path.name}: not valid YAML: {error}") from None
+    finally:
+        loader.dispose()
+
+
+def _number(value: Any, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise DatasetError(f"{where}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def _looks_like_path(text: str) -> bool:
+    return "/" in text or "\\" in text or Path(text).suffix != ""
+
+
+def _robot_reference(root: Path, value: Any, key: str, required: bool) -> str | None:
+    where = f"{DATASET_FILE}: {key}"
+    if value is None:
+        if required:
+            raise DatasetError(f"{where}: missing (a URDF path or a bundled robot name)")
+        return None
+    if not isinstance(value, str) or not value.strip():
+        raise DatasetError(f"{where}: expected a file path or a bundled robot name, got {value!r}")
+    if _looks_like_path(value) and not (root / value).is_file():
+        raise DatasetError(f"{where}: file '{value}' not found (looked in {root})")
+    return value
+
+
+def _load_camera(root: Path, mapping: Mapping[str, Any]) -> CameraModel:
+    camera = mapping.get("camera")
+    info = mapping.get("camera_info")
+    if camera is not None and info is not None:
+        raise DatasetError(f"{DATASET_FILE}: give either 'camera' or 'camera_info', not both")
+    if camera is None and info is None:
+        raise DatasetError(
+            f"{DATASET_FILE}: missing key 'camera' (inline intrinsics or camera_info: FILE)"
+        )
+    key = "camera_info"
+    if isinstance(camera, Mapping) and set(camera) == {"camera_info"}:
+        info, key = camera["camera_info"], "camera.camera_info"
+    elif isinstance(camera, str):
+        info, key = camera, "camera"
+    if info is not None:
+        if not isinstance(info, str):
+            raise DatasetError(f"{DATASET_FILE}: {key}: expected a file name, got {info!r}")
+        path = root / info
+        if not path.is_file():
+            raise DatasetError(f"{DATASET_FILE}: {key}: file '{info}' not found (in {root})")
+        try:
+            return CameraModel.from_file(path)
+        except IpmcalError as error:
+            raise DatasetError(f"{DATASET_FILE}: {key}: {error}") from None
+    if not isinstance(camera, Mapping):
+        raise DatasetError(f"{DATASET_FILE}: camera: expected a mapping of intrinsics")
+    try:
+        return CameraModel.from_mapping(camera, f"{DATASET_FILE}: camera")
+    except IpmcalError as error:
+        raise DatasetError(str(error)) from None
+
+
+def _load_carpet(root: Path, value: Any) -> tuple[Carpet, str]:
+    if isinstance(value, str):
+        path = root / value
+        if not path.is_file():
+            raise DatasetError(f"{DATASET_FILE}: carpet: file '{value}' not found (in {root})")
+        try:
+            return load_carpet(path), Path(value).name
+        except CarpetError as error:
+            raise DatasetError(str(error)) from None
+    if isinstance(value, Mapping):
+        try:
+            return Carpet.from_mapping(value, f"{DATASET_FILE}: carpet"), f"{DATASET_FILE}: carpet"
+        except CarpetError as error:
+            raise DatasetError(str(error)) from None
+    raise DatasetError(
+        f"{DATASET_FILE}: carpet: expected a file name (carpet.yaml) or an inline layout, "
+        f"got {value!r}"
+    )
+
+
+def _load_placement(value: Any) -> Placement:
+    if value is None:
+        return Placement()
+    if not isinstance(value, Mapping):
+        raise DatasetError(f"{DATASET_FILE}: placement: expected {{x, y, yaw}} [m, m, rad]")
+    unknown = sorted(str(k) for k in value if k not in ("x", "y", "yaw"))
+    if unknown:
+        raise DatasetError(
+            f"{DATASET_FILE}: placement: unknown key(s) {', '.join(unknown)}; valid: x, y, yaw"
+        )
+    return Placement(
+        **{
+            k: _number(value[k], f"{DATASET_FILE}: placement.{k}")
+            for k in ("x", "y", "yaw")
+            if k in value
+        }
+    )
+
+
+# ------------------------------------------------------------------------------ CSV
+
+
+def _read_text(path: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise DatasetError(f"{path.name}: file not found in {path.parent}") from None
+    except OSError as error:
+        raise DatasetError(f"{path.name}: cannot read: {error.strerror}") from None
+    except UnicodeDecodeError:
+        raise DatasetError(f"{path.name}: not a UTF-8 text file") from None
+
+
+def _header(name: str, fields: list[str]) -> list[str]:
+    columns = [c.strip() for c in fields]
+    if columns:
+        columns[0] = columns[0].lstrip("\ufeff").strip()
+    if not any(columns):
+        raise DatasetError(f"{name}:1: empty header line")
+    duplicates = sorted({c for c in columns if columns.count(c) > 1})
+    if duplicates:
+        raise DatasetError(f"{name}:1: duplicate column(s) {', '.join(duplicates)}")
+    if "" in columns:
+        raise DatasetError(f"{name}:1: empty column name (column {columns.index('') + 1})")
+    return columns
+
+
+def _parse_numbers(
+    name: str, column: str, fields: list[str], lines: list[int], integer: bool
+) -> np.ndarray:
+    """Parse one column; on failure find the first bad line (slow path)."""
+    dtype = np.int64 if integer else np.float64
+    try:
+        return np.array([f.strip() for f in fields], dtype=dtype)
+    except (ValueError, OverflowError):
+        pass
+    for text, line in zip(fields, lines, strict=True):
+        try:
+            np.array([text.strip()], dtype=dtype)
+        except (ValueError, OverflowError):
+            kind = "an integer" if integer else "a number"
+            raise DatasetError(
+                f"{name}:{line}: column '{column}': expected {kind}, got {text.strip()!r}"
+            ) from None
+    raise DatasetError(f"{name}: column '{column}': cannot parse")  # pragma: no cover
+
+
+def _check_finite(name: str, column: str, values: np.ndarray, lines: Any) -> None:
+    if values.size == 0:
+        return
+    bad = np.flatnonzero(~np.isfinite(values.reshape(values.shape[0], -1)).all(axis=1))
+    if bad.size:
+        row = int(bad[0])
+        raise DatasetError(
+            f"{name}:{lines[row]}: column '{column}': non-finite value "
+            f"{values[row].tolist()!r}; every number must be finite"
+        )
+
+
+@dataclass
+class _FramesFile:
+    table: FrameTable
+    lines: list[int]
+    image_paths: list[str] | None
+
+
+def _read_frames(path: Path) -> _FramesFile:
+    name = path.name
+    text = _read_text(path)
+    rows = list(csv.reader(io.StringIO(text)))
+    if not rows:
+        raise DatasetError(f"{name}:1: empty file; expected a header frame,stamp,<joints...>")
+    columns = _header(name, rows[0])
+    for required in ("frame", "stamp"):
+        if required not in columns:
+            raise DatasetError(
+                f"{name}:1: missing required column '{required}' "
+                f"(header: frame,stamp,<joint columns...>,imu_qx,imu_qy,imu_qz,imu_qw)"
+            )
+    present = [q for q in QUATERNION_COLUMNS if q in columns]
+    if present and len(present) != 4:
+        missing = [q for q in QUATERNION_COLUMNS if q not in columns]
+        raise DatasetError(
+            f"{name}:1: incomplete quaternion: missing column(s) {', '.join(missing)} "
+            f"(need all of {','.join(QUATERNION_COLUMNS)})"
+        )
+    data = [(i + 1, r) for i, r in enumerate(rows) if i > 0 and any(f.strip() for f in r)]
+    lines = [line for line, _ in data]
+    for line, row in data:
+        if len(row) != len(columns):
+            raise DatasetError(
+                f"{name}:{line}: {len(row)} fields, expected {len(columns)} (as in the header)"
+            )
+    if not data:
+        raise DatasetError(f"{name}: no frames after the header")
+    cells = {c: [r[i] for _, r in data] for i, c in enumerate(columns)}
+    frame_ids = _parse_numbers(name, "frame", cells["frame"], lines, integer=True)
+    stamps = _parse_numbers(name, "stamp", cells["stamp"], lines, integer=False)
+    _check_finite(name, "stamp", stamps, lines)
+    reserved = {"frame", "stamp", IMAGE_COLUMN, *QUATERNION_COLUMNS}
+    joints: dict[str, np.ndarray] = {}
+    extras: dict[str, np.ndarray] = {}
+    for column in columns:
+        if column in reserved:
+            continue
+        values = _parse_numbers(name, column, cells[column], lines, integer=False)
+        if column.startswith(EXTRA_PREFIX):
+            extras[column] = values  # not interpreted: may be non-finite
+        else:
+            _check_finite(name, column, values, lines)
+            joints[column] = values
+    quaternions = None
+    if present:
+        quaternions = np.column_stack(
+            [_parse_numbers(name, q, cells[q], lines, integer=False) for q in QUATERNION_COLUMNS]
+        )
+        _check_finite(name, "imu_q*", quaternions, lines)
+    image_paths = [c.strip() for c in cells[IMAGE_COLUMN]] if IMAGE_COLUMN in cells else None
+    table = FrameTable(frame_ids, stamps, joints, quaternions, extras)
+    return _FramesFile(table, lines, image_paths)
+
+
+def _read_detections(path: Path) -> tuple[Detections, np.ndarray]:
+    """Detections and the (N,) file line number of each."""
+    name = path.name
+    text = _read_text(path)
+    lines = text.splitlines()
+    if not lines or not lines[0].strip():
+        raise DatasetError(f"{name}:1: empty header; expected {','.join(DETECTION_COLUMNS)}")
+    columns = _header(name, lines[0].split(","))
+    for required in DETECTION_COLUMNS:
+        if required not in columns:
+            raise DatasetError(
+                f"{name}:1: missing required column '{required}' "
+                f"(header: {','.join(DETECTION_COLUMNS)}[,{','.join(CORNER_COLUMNS)}])"
+            )
+    corner_present = [c for c in CORNER_COLUMNS if c in columns]
+    if corner_present and len(corner_present) != len(CORNER_COLUMNS):
+        missing = [c for c in CORNER_COLUMNS if c not in columns]
+        raise DatasetError(
+            f"{name}:1: incomplete corners: missing column(s) {', '.join(missing)} "
+            f"(corners need all of {','.join(CORNER_COLUMNS)})"
+        )
+    unknown = [c for c in columns if c not in DETECTION_COLUMNS and c not in CORNER_COLUMNS]
+    if unknown:
+        raise DatasetError(
+            f"{name}:1: unknown column(s) {', '.join(unknown)}; valid columns: "
+            f"{','.join(DETECTION_COLUMNS + CORNER_COLUMNS)}"
+        )
+    numbers = [i + 1 for i in range(1, len(lines)) if lines[i].strip()]
+    line_numbers = np.array(numbers, dtype=np.int64)
+    with_corners = bool(corner_present)
+    if not numbers:
+        return Detections.empty(with_corners), line_numbers
+    try:
+        table = np.loadtxt(
+            [lines[n - 1] for n in numbers],
+            delimiter=",",
+            dtype=np.float64,
+            ndmin=2,
+            comments=None,
+        )
+    except ValueError:
+        raise _detections_parse_error(name, lines, numbers, columns) from None
+    if table.shape[1] != len(columns):
+        raise _detections_parse_error(name, lines, numbers, columns)
+    col = {c: table[:, i] for i, c in enumerate(columns)}
+    for key in ("frame", "marker_id"):
+        values = col[key]
+        bad = np.flatnonzero((values != np.round(values)) | ~np.isfinite(values))
+        if bad.size:
+            raise DatasetError(
+                f"{name}:{numbers[bad[0]]}: column '{key}': expected an integer, "
+                f"got {float(values[bad[0]])!r}"
+            )
+    pixels = np.column_stack([col["u"], col["v"]])
+    _check_finite(name, "u/v", pixels, numbers)
+    corners = None
+    if with_corners:
+        corners = np.column_stack([col[c] for c in CORNER_COLUMNS]).reshape(-1, 4, 2)
+        _check_finite(name, "u0..v3", corners, numbers)
+    detections = Detections(
+        frame_ids=col["frame"].astype(np.int64),
+        marker_ids=col["marker_id"].astype(np.int64),
+        pixels=pixels,
+        corners=corners,
+    )
+    return detections, line_numbers
+
+
+def _detections_parse_error(
+    name: str, lines: list[str], numbers: list[int], columns: list[str]
+) -> DatasetError:
+    for number in numbers:
+        fields = lines[number - 1].split(",")
+        if len(fields) != len(columns):
+            return DatasetError(
+                f"{name}:{number}: {len(fields)} fields, expected {len(columns)} "
+                f"({','.join(columns)})"
+            )
+        for column, text in zip(columns, fields, strict=True):
+            try:
+                np.array([text.strip()], dtype=np.float64)
+            except ValueError:
+                return DatasetError(
+                    f"{name}:{number}: column '{column}': expected a number, got {text.strip()!r}"
+                )
+    return DatasetError(f"{name}: cannot parse the detections")
+
+
+# ------------------------------------------------------------------------- validation
+
+
+def _validate_frames(table: FrameTable, lines: Any, name: str = FRAMES_FILE) -> None:
+    order = np.argsort(table.frame_ids, kind="stable")
+    sorted_ids = table.frame_ids[order]
+    dup = np.flatnonzero(sorted_ids[1:] == sorted_ids[:-1])
+    if dup.size:
+        first, second = sorted([int(order[dup[0]]), int(order[dup[0] + 1])])
+        raise DatasetError(
+            f"{name}:{lines[second]}: duplicate frame id {int(table.frame_ids[second])} "
+            f"(also on line {lines[first]}); frame ids must be unique"
+        )
+    _check_finite(name, "stamp", table.stamps, lines)
+    for joint, values in table.joints.items():
+        _check_finite(name, joint, values, lines)
+    if table.imu_quaternions is not None:
+        _check_finite(name, "imu_q*", table.imu_quaternions, lines)
+        norms = np.linalg.norm(table.imu_quaternions, axis=1)
+        zero = np.flatnonzero(norms < 1e-12)
+        if zero.size:
+            raise DatasetError(
+                f"{name}:{lines[int(zero[0])]}: imu_qx..imu_qw is the zero quaternion; "
+                f"expected a unit quaternion (x, y, z, w)"
+            )
+        off = np.flatnonzero(np.abs(norms - 1.0) > QUATERNION_TOLERANCE)
+        if off.size:
+            row = int(off[0])
+            raise DatasetError(
+                f"{name}:{lines[row]}: imu_qx..imu_qw has norm {norms[row]:.6g}; expected a "
+                f"unit quaternion (| |q| - 1 | <= {QUATERNION_TOLERANCE:g})"
+            )
+
+
+def _validate_detections(
+    detections: Detections,
+    frames: FrameTable,
+    carpet: Carpet,
+    lines: Any,
+    carpet_name: str,
+    name: str = DETECTIONS_FILE,
+) -> None:
+    _check_finite(name, "u/v", detections.pixels, lines)
+    if detections.corners is not None:
+        _check_finite(name, "u0..v3", detections.corners, lines)
+    known = carpet.index_of(detections.marker_ids, missing_ok=True)
+    bad = np.flatnonzero(known < 0)
+    if bad.size:
+        row = int(bad[0])
+        raise DatasetError(
+            f"{name}:{lines[row]}: marker_id {int(detections.marker_ids[row])} is not in "
+            f"{carpet_name} ({bad.size} detection(s) with unknown markers)"
+        )
+    rows = frames.row_of(detections.frame_ids)
+    bad = np.flatnonzero(rows < 0)
+    if bad.size:
+        row = int(bad[0])
+        raise DatasetError(
+            f"{name}:{lines[row]}: frame {int(detections.frame_ids[row])} is not in "
+            f"{FRAMES_FILE} ({bad.size} detection(s) with unknown frames)"
+        )
+
+
+def _validate_imu(imu: ImuSamples, frames: FrameTable, frame_lines: Any) -> None:
+    stamps = imu.stamps
+    if stamps.size == 0:
+        raise DatasetError(f"{IMU_FILE}: no samples")
+    step = np.flatnonzero(np.diff(stamps) <= 0)
+    if step.size:
+        k = int(step[0]) + 1
+        raise DatasetError(
+            f"{IMU_FILE}:{k + 2}: stamp {stamps[k]!r} is not after the previous one "
+            f"{stamps[k - 1]!r}; IMU stamps must be sorted (strictly increasing)"
+        )
+    outside = np.flatnonzero((frames.stamps < stamps[0]) | (frames.stamps > stamps[-1]))
+    if outside.size:
+        row = int(outside[0])
+        raise DatasetError(
+            f"{FRAMES_FILE}:{frame_lines[row]}: stamp {frames.stamps[row]!r} is outside the "
+            f"IMU samples ({stamps[0]!r} .. {stamps[-1]!r} s in {IMU_FILE}); the IMU log must "
+            f"cover every frame"
+        )
+
+
+def _check_orientation(orientation: Any, frames: FrameTable, has_imu: bool) -> Orientation:
+    if orientation not in ORIENTATIONS:
+        raise DatasetError(
+            f"{DATASET_FILE}: orientation: expected one of {', '.join(ORIENTATIONS)}, "
+            f"got {orientation!r}"
+        )
+    if orientation == "frames" and frames.imu_quaternions is None:
+        raise DatasetError(
+            f"{FRAMES_FILE}:1: 'orientation: frames' needs the columns "
+            f"{','.join(QUATERNION_COLUMNS)} (or use 'orientation: imu' with {IMU_FILE})"
+        )
+    if orientation == "imu" and not has_imu:
+        raise DatasetError(
+            f"{DATASET_FILE}: orientation: 'imu' needs {IMU_FILE} in the dataset directory"
+        )
+    return orientation
+
+
+class _RowLines:
+    """Line numbers of rows as ``write_dataset`` would write them (header on line 1)."""
+
+    def __getitem__(self, row: int) -> int:
+        return int(row) + 2
+
+
+def validate_dataset(dataset: Dataset) -> None:
+    """Check an in-memory dataset against the dataset v1 rules (as load_dataset would).
+
+    Line numbers in messages are those of the files ``write_dataset`` writes.
+    """
+    lines = _RowLines()
+    _validate_frames(dataset.frames, lines)
+    _validate_detections(dataset.detections, dataset.frames, dataset.carpet, lines, CARPET_FILE)
+    _check_orientation(dataset.orientation, dataset.frames, dataset.imu is not None)
+    if dataset.imu is not None:
+        _validate_imu(dataset.imu, dataset.frames, lines)
+    if dataset.images is not None:
+        unknown = set(dataset.images) - set(dataset.frames.frame_ids.tolist())
+        if unknown:
+            raise DatasetError(f"images: frame(s) {sorted(unknown)[:10]} are not in {FRAMES_FILE}")
+    for key in dataset.metadata:
+        if key in TOP_LEVEL_KEYS:
+            raise DatasetError(f"{DATASET_FILE}: metadata key '{key}' is reserved")
+
+
+# ------------------------------------------------------------------------------ load
+
+
+def _images(root: Path, frames: _FramesFile, check: bool) -> dict[int, str] | None:
+    ids = frames.table.frame_ids.tolist()
+    if frames.image_paths is not None:
+        images = {}
+        for frame_id, image, line in zip(ids, frames.image_paths, frames.lines, strict=True):
+            if not image:
+                continue  # this frame has no image
+            if check and not (root / image).is_file():
+                raise DatasetError(
+                    f"{FRAMES_FILE}:{line}: image '{image}' of frame {frame_id} not found "
+                    f"(in {root})"
+                )
+            images[int(frame_id)] = image
+        return images
+    if not (root / IMAGES_DIR).is_dir():
+        return None
+    images = {int(i): IMAGE_PATTERN.format(int(i)) for i in ids}
+    pairs = zip(images.items(), frames.lines, strict=True)
+    missing = [(i, p, line) for (i, p), line in pairs if check and not (root / p).is_file()]
+    if missing:
+        frame_id, image, line = missing[0]
+        raise DatasetError(
+            f"{FRAMES_FILE}:{line}: image '{image}' of frame {frame_id} not found "
+            f"({len(missing)} of {len(images)} frames lack their image; with an '{IMAGES_DIR}/' "
+            f"directory and no '{IMAGE_COLUMN}' column every frame needs {IMAGE_PATTERN})"
+        )
+    return images
+
+
+def load_dataset(
+    path: str | os.PathLike[str], *, require_detections: bool = True, check_images: bool = True
+) -> Dataset:
+    """Read and validate a dataset (its directory or its dataset.yaml).
+
+    With ``require_detections=False`` a missing detections.csv gives no
+    detections, and with ``check_images=False`` image files are not looked
+    for (both for ``ipmcal detect``, which writes detections.csv and reports
+    missing images itself).
+
+    Raises:
+        DatasetError: anything that breaks the dataset v1 contract; the message
+            names the file and line (CSV) or key (YAML) and what was expected.
+    """
+    path = Path(path)
+    root = path.parent if path.suffix in (".yaml", ".yml") else path
+    yaml_path = path if path.suffix in (".yaml", ".yml") else path / DATASET_FILE
+    if not root.is_dir():
+        raise DatasetError(f"{root}: no such dataset directory")
+    mapping = _read_yaml(yaml_path)
+    if not isinstance(mapping, Mapping):
+        raise DatasetError(f"{DATASET_FILE}: expected a mapping with format: {DATASET_FORMAT}")
+    if mapping.get("format") != DATASET_FORMAT:
+        raise DatasetError(
+            f"{DATASET_FILE}: format: expected '{DATASET_FORMAT}', got {mapping.get('format')!r}"
+        )
+    if mapping.get("version") != DATASET_VERSION:
+        raise DatasetError(
+            f"{DATASET_FILE}: version: expected {DATASET_VERSION}, got {mapping.get('version')!r}"
+        )
+    robot = mapping.get("robot")
+    if not isinstance(robot, Mapping):
+        raise DatasetError(f"{DATASET_FILE}: robot: expected a mapping with 'urdf' (and 'config')")
+    unknown = sorted(str(k) for k in robot if k not in ("urdf", "config"))
+    if unknown:
+        raise DatasetError(
+            f"{DATASET_FILE}: robot: unknown key(s) {', '.join(unknown)}; valid: urdf, config"
+        )
+    robot_urdf = _robot_reference(root, robot.get("urdf"), "robot.urdf", required=True)
+    robot_config = _robot_reference(root, robot.get("config"), "robot.config", required=False)
+    camera = _load_camera(root, mapping)
+    if "carpet" not in mapping:
+        raise DatasetError(f"{DATASET_FILE}: missing key 'carpet' (carpet.yaml or inline layout)")
+    carpet, carpet_name = _load_carpet(root, mapping["carpet"])
+    placement = _load_placement(mapping.get("placement"))
+
+    frames = _read_frames(root / FRAMES_FILE)
+    _validate_frames(frames.table, frames.lines)
+    imu_path = root / IMU_FILE
+    imu = None
+    if imu_path.is_file():
+        try:
+            imu = read_imu_csv(imu_path)
+        except ImuDataError as error:
+            raise DatasetError(str(error).replace(str(imu_path), IMU_FILE)) from None
+        _validate_imu(imu, frames.table, frames.lines)
+    orientation = mapping.get("orientation")
+    if orientation is None:
+        orientation = "frames" if frames.table.imu_quaternions is not None else "imu"
+    orientation = _check_orientation(orientation, frames.table, imu is not None)
+
+    detections_path = root / DETECTIONS_FILE
+    if require_detections or detections_path.exists():
+        detections, det_lines = _read_detections(detections_path)
+        _validate_detections(detections, frames.table, carpet, det_lines, carpet_name)
+    else:
+        detections = Detections.empty()
+    images = _images(root, frames, check_images)
+    metadata = {str(k): v for k, v in mapping.items() if k not in TOP_LEVEL_KEYS}
+    return Dataset(
+        root=root,
+        robot_urdf=robot_urdf,
+        robot_config=robot_config,
+        camera=camera,
+        carpet=carpet,
+        placement=placement,
+        orientation=orientation,
+        frames=frames.table,
+        detections=detections,
+        imu=imu,
+        images=images,
+        metadata=metadata,
+    )
+
+
+# ----------------------------------------------------------------------------- write
+
+
+def _row_text(values: list[Any]) -> str:
+    return ",".join(repr(v) if isinstance(v, float) else str(v) for v in values)
+
+
+def frames_csv(frames: FrameTable, images: dict[int, str] | None = None) -> str:
+    """The ``frames.csv`` text (``repr`` floats); an ``image`` column if ``images`` is given."""
+    header = ["frame", "stamp", *frames.joints]
+    columns: list[list[Any]] = [frames.frame_ids.tolist(), frames.stamps.tolist()]
+    columns += [v.tolist() for v in frames.joints.values()]
+    if frames.imu_quaternions is not None:
+        header += QUATERNION_COLUMNS
+        columns += [frames.imu_quaternions[:, i].tolist() for i in range(4)]
+    header += list(frames.extra_columns)
+    columns += [v.tolist() for v in frames.extra_columns.values()]
+    if images is not None:
+        for path in images.values():
+            if any(c in path for c in ',"\n\r'):
+                raise DatasetError(
+                    f"image path {path!r}: must not contain commas, quotes or newlines"
+                )
+        header.append(IMAGE_COLUMN)
+        columns.append([images.get(int(i), "") for i in frames.frame_ids.tolist()])
+    rows = (_row_text(list(row)) for row in zip(*columns, strict=True))
+    return ",".join(header) + "\n" + "".join(row + "\n" for row in rows)
+
+
+def detections_csv(detections: Detections) -> str:
+    """The ``detections.csv`` text (``repr`` floats; corners if present)."""
+    header = list(DETECTION_COLUMNS)
+    parts = [
+        detections.frame_ids.reshape(-1, 1).astype(object),
+        detections.marker_ids.reshape(-1, 1).astype(object),
+        detections.pixels.astype(object),
+    ]
+    if detections.corners is not None:
+        header += CORNER_COLUMNS
+        parts.append(detections.corners.reshape(-1, 8).astype(object))
+    table = np.hstack(parts) if len(detections) else np.zeros((0, len(header)), dtype=object)
+    lines = [",".join(map(repr, row)) for row in table.tolist()]
+    return ",".join(header) + "\n" + "".join(line + "\n" for line in lines)
+
+
+def write_detections(detections: Detections, path: str | os.PathLike[str]) -> None:
+    """Write ``detections.csv`` atomically."""
+    atomic_write_text(path, detections_csv(detections))
+
+
+def _relocate(dataset: Dataset, reference: str | None, target: Path) -> str | None:
+    """``reference`` rewritten relative to ``target`` when it is a file of the old root."""
+    if reference is None or dataset.root is None or not _looks_like_path(reference):
+        return reference
+    source = dataset.resolve(reference)
+    if Path(reference).is_absolute() or not source.is_file():
+        return reference
+    if source.resolve() == (target / reference).resolve():
+        return reference
+    return Path(os.path.relpath(source.resolve(), target.resolve())).as_posix()
+
+
+def write_dataset(dataset: Dataset, path: str | os.PathLike[str]) -> None:
+    """Write ``dataset`` into directory ``path`` (created if needed), every file atomically.
+
+    Writes dataset.yaml (camera inline, ``carpet: carpet.yaml``), carpet.yaml,
+    frames.csv, detections.csv and imu.csv (when present). Images are copied
+    when the dataset lives elsewhere; robot file references are rewritten
+    relative to the new directory.
+    """
+    validate_dataset(dataset)
+    target = Path(path)
+    if target.suffix in (".yaml", ".yml"):
+        target = target.parent
+    target.mkdir(parents=True, exist_ok=True)
+    robot: dict[str, Any] = {"urdf": _relocate(dataset, dataset.robot_urdf, target)}
+    if dataset.robot_config is not None:
+        robot["config"] = _relocate(dataset, dataset.robot_config, target)
+    placement = dataset.placement
+    mapping: dict[str, Any] = {
+        "format": DATASET_FORMAT,
+        "version": DATASET_VERSION,
+        "robot": robot,
+        "camera": dataset.camera.to_mapping(),
+        "carpet": CARPET_FILE,
+        "placement": {
+            "x": float(placement.x),
+            "y": float(placement.y),
+            "yaw": float(placement.yaw),
+        },
+        "orientation": dataset.orientation,
+    }
+    mapping.update(dataset.metadata)
+    images = dataset.images
+    image_column = None
+    if images is not None:
+        default = {int(i): IMAGE_PATTERN.format(int(i)) for i in dataset.frames.frame_ids.tolist()}
+        image_column = None if images == default else images
+        same_place = dataset.root is not None and dataset.root.resolve() == target.resolve()
+        for relative in images.values() if not same_place else ():
+            destination = target / relative
+            if dataset.root is None:
+                if not destination.is_file():
+                    raise DatasetError(
+                        f"images: '{relative}' is not in {target} and the dataset has no "
+                        f"directory to copy it from"
+                    )
+                continue
+            with atomic_path(destination) as tmp:
+                shutil.copyfile(dataset.resolve(relative), tmp)
+    atomic_write_text(target / CARPET_FILE, carpet_yaml(dataset.carpet))
+    atomic_write_text(target / FRAMES_FILE, frames_csv(dataset.frames, image_column))
+    write_detections(dataset.detections, target / DETECTIONS_FILE)
+    if dataset.imu is not None:
+        write_imu_csv(target / IMU_FILE, dataset.imu)
+    elif (target / IMU_FILE).exists():
+        (target / IMU_FILE).unlink()  # a stale log would change the dataset
+    text = yaml.safe_dump(mapping, sort_keys=False, default_flow_style=None, allow_unicode=True)
+    atomic_write_text(target / DATASET_FILE, text)
