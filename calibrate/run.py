@@ -182,7 +182,7 @@ def summary_table(run: CalibrationRun, truth: dict[str, float] | None = None) ->
         f"({int(p.no_ground.sum())} miss the ground, {int((p.outliers.removed_in_pass > 0).sum())} outliers removed)",
         "",
         f"{'':<22}{'before':>12}{'after':>12}",
-        f"{'J [m^2]':<22}{b['J']:>12.3f}{a['J']:>12.3f}   ({run.reduction_percent:.1f} % reduction)",
+        f"{'J [m^2]':<22}{b['J']:>12.3f}{a['J']:>12.3f}   ({run.reduction_percent:.2f} % reduction)",
         f"{'J / detection [m^2]':<22}{b['J_per_detection']:>12.6f}{a['J_per_detection']:>12.6f}",
         f"{'RMS error [cm]':<22}{100 * b['rms_m']:>12.2f}{100 * a['rms_m']:>12.2f}",
         f"{'mean error [cm]':<22}{100 * b['mean_error_m']:>12.2f}{100 * a['mean_error_m']:>12.2f}",

@@ -401,7 +401,8 @@ def _render_and_detect(
     if workers > 1 and len(jobs) > 8:
         import multiprocessing
 
-        with multiprocessing.get_context("fork").Pool(workers) as pool:
+        # spawn, not fork: forking after OpenCV started its thread pool can hang
+        with multiprocessing.get_context("spawn").Pool(workers) as pool:
             results = pool.map(_render_one, jobs, chunksize=8)
     else:
         results = [_render_one(job) for job in jobs]

@@ -29,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--fast", action="store_true", help="no rendering: projected detections (a few seconds)"
     )
     parser.add_argument(
-        "--frames", type=int, default=None, help="images to simulate (default 240, --fast 1600)"
+        "--frames", type=int, default=None, help="images to simulate (default 400, --fast 1600)"
     )
     parser.add_argument("--seed", type=int, default=7)
 
@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     robot = RobotModel.load("kidsize")
     truth = paper_truth(robot.offsets)
-    frames = args.frames or (1600 if args.fast else 240)
+    frames = args.frames or (1600 if args.fast else 400)
     settings = SimulationSettings(
         n_frames=frames,
         render=not args.fast,
