@@ -14,7 +14,6 @@ import datetime
 import math
 import multiprocessing
 import platform
-import re
 import sys
 import tempfile
 import time
@@ -25,6 +24,8 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+
+from benchlib import write_section  # noqa: E402
 
 from calibrate.carpet import default_carpet  # noqa: E402
 from calibrate.dataset import (  # noqa: E402
@@ -38,7 +39,6 @@ from calibrate.dataset import (  # noqa: E402
 from calibrate.detect import detect_markers  # noqa: E402
 from calibrate.render import look_pose, ray_grid, render_frame  # noqa: E402
 from ipm.camera import CameraModel  # noqa: E402
-from robot_description.fileio import atomic_write_text  # noqa: E402
 
 SECTION = "data"
 CAMERA = CameraModel(
@@ -146,19 +146,6 @@ def bench_load(frames: int, detections: int) -> float:
         return time.perf_counter() - start
 
 
-def write_section(markdown: str, path: Path) -> None:
-    """Replace (or append) the ``data`` section of ``path``, keeping the others."""
-    begin, end = f"<!-- bench:{SECTION} -->", f"<!-- /bench:{SECTION} -->"
-    block = f"{begin}\n{markdown.rstrip()}\n{end}"
-    text = path.read_text(encoding="utf-8") if path.exists() else "# Benchmarks\n"
-    pattern = re.compile(re.escape(begin) + r".*?" + re.escape(end), re.DOTALL)
-    if pattern.search(text):
-        text = pattern.sub(lambda _: block, text)
-    else:
-        text = text.rstrip() + "\n\n" + block + "\n"
-    atomic_write_text(path, text)
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=300)
@@ -196,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{platform.machine()}, {multiprocessing.cpu_count()} cores, OpenCV {cv2.__version__}\n\n"
         "| step | time |\n| --- | --- |\n" + table + "\n"
     )
-    write_section(markdown, args.out)
+    write_section(SECTION, markdown, args.out)
     print(f"wrote the '{SECTION}' section of {args.out}")
     return 0
 

@@ -16,7 +16,6 @@ for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUM
 import argparse  # noqa: E402
 import datetime  # noqa: E402
 import platform  # noqa: E402
-import re  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
@@ -24,6 +23,7 @@ from collections.abc import Callable  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+from benchlib import pin_to_one_core, write_section  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
 from estimation import (  # noqa: E402
@@ -36,11 +36,9 @@ from estimation import (  # noqa: E402
     standing_sway,
     write_imu_csv,
 )
-from robot_description.fileio import atomic_write_text  # noqa: E402
 
 SECTION = "ekf"
 TARGET_S = 2.0
-BENCH_FILE = Path(__file__).resolve().parents[1] / "docs" / "benchmarks.md"
 
 
 def _best_of(repeat: int, fn: Callable[[], object]) -> float:
@@ -94,26 +92,12 @@ def table(rows: list[tuple[str, int, float, str]]) -> str:
     return "\n".join(lines)
 
 
-def write_section(body: str, path: Path = BENCH_FILE) -> None:
-    """Replace (or append) the section between the ekf markers, keeping the others."""
-    begin, end = f"<!-- bench:{SECTION} -->", f"<!-- /bench:{SECTION} -->"
-    block = f"{begin}\n{body}\n{end}"
-    text = path.read_text(encoding="utf-8") if path.exists() else "# Benchmarks\n"
-    pattern = re.compile(re.escape(begin) + r".*?" + re.escape(end), re.DOTALL)
-    if pattern.search(text):
-        text = pattern.sub(lambda _m: block, text, count=1)
-    else:
-        text = text.rstrip("\n") + "\n\n" + block + "\n"
-    atomic_write_text(path, text)
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3, help="best of N runs (default 3)")
     parser.add_argument("--no-write", action="store_true", help="do not update docs/benchmarks.md")
     args = parser.parse_args(argv)
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
+    pin_to_one_core()
     rows = run(args.repeat)
     result = table(rows)
     print(result)
@@ -126,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
         + result
     )
     if not args.no_write:
-        write_section(body)
+        write_section(SECTION, body)
     return 0
 
 

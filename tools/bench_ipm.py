@@ -18,22 +18,19 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import datetime  # noqa: E402
 import platform  # noqa: E402
-import re  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
-from pathlib import Path  # noqa: E402
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
+from benchlib import BENCH_FILE, write_section  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
 from ipm.camera import CameraModel  # noqa: E402
 from ipm.ground import ground_to_pixels, pixels_to_ground  # noqa: E402
-from robot_description.fileio import atomic_write_text  # noqa: E402
 
 SECTION = "ipm"
-BENCH_FILE = Path(__file__).resolve().parent.parent / "docs" / "benchmarks.md"
 CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
 
 CAMERAS = {
@@ -150,18 +147,6 @@ def table(rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
-def write_section(body: str) -> None:
-    begin, end = f"<!-- bench:{SECTION} -->", f"<!-- /bench:{SECTION} -->"
-    block = f"{begin}\n{body}\n{end}"
-    text = BENCH_FILE.read_text(encoding="utf-8") if BENCH_FILE.exists() else "# Benchmarks\n"
-    pattern = re.compile(re.escape(begin) + ".*?" + re.escape(end), re.DOTALL)
-    if pattern.search(text):
-        text = pattern.sub(lambda _: block, text)
-    else:
-        text = text.rstrip("\n") + "\n\n" + block + "\n"
-    atomic_write_text(BENCH_FILE, text)
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pixels", type=int, default=1_000_000)
@@ -199,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(body)
     if not args.no_write:
-        write_section(body)
+        write_section(SECTION, body)
         print(f"\nwrote section '{SECTION}' of {BENCH_FILE}")
     return 0
 
