@@ -213,6 +213,8 @@ def _levenberg_marquardt(
             z = np.sum(residuals**2, axis=1) / f_scale**2
             jtj, jtr, residuals = problem.normal_equations(x, _rho(z, loss)[1])
         iterations += 1
+        if not (np.all(np.isfinite(jtj)) and np.all(np.isfinite(jtr))):
+            return x, iterations, evaluations, False, "stopped: non-finite Jacobian"
         diagonal = np.diag(jtj).copy()
         diagonal[diagonal <= 0] = 1.0
         while True:
@@ -220,6 +222,8 @@ def _levenberg_marquardt(
                 step = np.linalg.solve(jtj + damping * np.diag(diagonal), -jtr)
             except np.linalg.LinAlgError:
                 damping *= 10.0
+                if damping > 1e12:
+                    return x, iterations, evaluations, False, "stopped: singular normal equations"
                 continue
             candidate = x + step
             new_residuals = problem.residuals(candidate).reshape(-1, 2)
