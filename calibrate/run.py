@@ -39,6 +39,7 @@ class CalibrationRun:
     before: dict[str, float]
     after: dict[str, float]
     plausibility_limit_deg: float
+    loss: str = "linear"
 
     @property
     def implausible(self) -> dict[str, float]:
@@ -80,6 +81,13 @@ class CalibrationRun:
             },
             "outliers_at_solution": bool(np.any(problem.outlier_x != 0)),
             "residual": problem.residual_kind,
+            "loss": self.loss,
+            # what `ipmcal report` needs to rebuild the same problem
+            "outlier_x_deg": {
+                name: float(math.degrees(v))
+                for name, v in zip(problem.offsets, problem.outlier_x, strict=True)
+            },
+            "robot_config": self.bound.robot.config.to_mapping(),
             "method": result.method,
             "iterations": result.iterations,
             "evaluations": result.evaluations,
@@ -140,6 +148,7 @@ def calibrate_dataset(
         before=problem.statistics(zero),
         after=problem.statistics(result.x),
         plausibility_limit_deg=plausibility_limit_deg,
+        loss=loss,
     )
 
 

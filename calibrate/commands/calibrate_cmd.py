@@ -6,8 +6,11 @@ import argparse
 from pathlib import Path
 
 from calibrate.commands._common import print_json
+from calibrate.commands.report import simulation_truth
 from calibrate.dataset import load_dataset
+from calibrate.exceptions import ImplausibleResultError
 from calibrate.outliers import OutlierRule
+from calibrate.report import write_report
 from calibrate.run import DEFAULT_PLAUSIBILITY_DEG, calibrate_dataset, summary_table, write_results
 from calibrate.solvers import LOSSES, METHODS
 from robot_description.offsets import parse_offset_list
@@ -64,6 +67,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--json", action="store_true", help="print calibration.yaml's content as JSON"
     )
+    parser.add_argument(
+        "--report",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="write report.md and figures/ (default on; --no-report to skip)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -81,15 +90,30 @@ def run(args: argparse.Namespace) -> int:
         refine=args.refine,
     )
     dataset_path = str(Path(args.dataset).resolve())
+
+    def report() -> Path:
+        truth = simulation_truth(dataset)
+        return write_report(run_, args.out, truth=truth, source=dataset_path).markdown
+
     try:
-        paths = write_results(
-            run_, args.out, accept_implausible=args.accept_implausible, dataset_path=dataset_path
-        )
+        try:
+            paths = write_results(
+                run_,
+                args.out,
+                accept_implausible=args.accept_implausible,
+                dataset_path=dataset_path,
+            )
+        except ImplausibleResultError:
+            if args.report:  # an implausible result is when the report is most needed
+                report()
+            raise
+        if args.report:
+            paths["report"] = report()
     finally:
         if args.json:
             print_json(run_.to_mapping(dataset_path))
         else:
             print(summary_table(run_))
     if not args.json:
-        print(f"\nwrote {paths['calibration']} and {paths['urdf']}")
+        print(f"\nwrote {', '.join(str(p) for p in paths.values())}")
     return 0

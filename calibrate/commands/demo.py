@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 from calibrate.dataset import load_dataset
+from calibrate.report import write_report
 from calibrate.run import calibrate_dataset, summary_table, write_results
 from calibrate.simulate import SimulationSettings, paper_truth, simulate, write_simulation
 from robot_description.model import RobotModel
@@ -66,10 +67,13 @@ def run(args: argparse.Namespace) -> int:
     print("[2/3] EKF on the raw IMU, outlier removal, Levenberg-Marquardt")
     dataset = load_dataset(dataset_dir)
     run_ = calibrate_dataset(dataset, method="lm")
-    paths = write_results(run_, out / "calibration", dataset_path=str(dataset_dir.resolve()))
+    source = str(dataset_dir.resolve())
+    paths = write_results(run_, out / "calibration", dataset_path=source)
+    report = write_report(run_, out / "calibration", truth=truth, source=source)
     print("[3/3] results\n")
     print(summary_table(run_, truth))
     print(
-        f"\nwrote {paths['calibration']} and {paths['urdf']} ({time.perf_counter() - start:.1f} s in all)"
+        f"\nwrote {paths['calibration']}, {paths['urdf']} and {report.markdown} "
+        f"({time.perf_counter() - start:.1f} s in all)"
     )
     return 0

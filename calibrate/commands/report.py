@@ -1,0 +1,201 @@
+"""``ipmcal report CALIBRATION_DIR``: rebuild the report from a saved calibration.
+
+Reads ``CALIBRATION_DIR/calibration.yaml`` (written by ``ipmcal calibrate``),
+loads the dataset it names, rebuilds the calibration problem exactly (same
+robot config, outlier rule and outlier selection point) at the saved offsets
+and writes ``report.md`` and ``figures/`` (to ``--out``, default the same
+directory). Nothing is re-solved except the held-out fit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from calibrate.binding import bind
+from calibrate.dataset import Dataset, load_dataset
+from calibrate.exceptions import CalibrationError
+from calibrate.outliers import OutlierRule
+from calibrate.problem import CalibrationProblem
+from calibrate.report import write_report
+from calibrate.run import DEFAULT_PLAUSIBILITY_DEG, CalibrationRun
+from calibrate.solvers import LOSSES, SolverResult, robust_sum
+from calibrate.validation import SPLITS
+from robot_description.config import config_from_mapping
+from robot_description.exceptions import IpmcalError
+from robot_description.model import RobotModel
+from robot_description.offsets import read_offsets
+
+HELP = "rebuild report.md and its figures from a calibration directory (ipmcal calibrate --out)"
+CALIBRATION_FILE = "calibration.yaml"
+TRUTH_FILE = "truth.yaml"
+
+log = logging.getLogger(__name__)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("calibration_dir", help="directory with calibration.yaml")
+    parser.add_argument("--out", default=None, help="output directory (default: CALIBRATION_DIR)")
+    add_report_options(parser)
+
+
+def add_report_options(parser: argparse.ArgumentParser) -> None:
+    """``--holdout`` and ``--holdout-fraction`` (shared with ``ipmcal calibrate``)."""
+    parser.add_argument(
+        "--holdout",
+        choices=(*SPLITS, "none"),
+        default="markers",
+        help="held-out validation: leave out markers (default), neck poses, or none",
+    )
+    parser.add_argument(
+        "--holdout-fraction",
+        type=float,
+        default=0.2,
+        help="share held out, in (0, 0.5] (default 0.2: every 5th)",
+    )
+
+
+def _key(mapping: dict[str, Any], key: str, path: Path, kind: type | tuple[type, ...]) -> Any:
+    if key not in mapping:
+        raise CalibrationError(
+            f"{path}: missing key '{key}' (written by an older ipmcal? rerun ipmcal calibrate)"
+        )
+    value = mapping[key]
+    if not isinstance(value, kind) or (isinstance(value, bool) and kind is not bool):
+        raise CalibrationError(f"{path}: key '{key}' has the wrong type: {value!r}")
+    return value
+
+
+def _angles(mapping: dict[str, Any], key: str, path: Path, names: tuple[str, ...]) -> np.ndarray:
+    values = _key(mapping, key, path, dict)
+    if list(values) != list(names):
+        raise CalibrationError(f"{path}: key '{key}' must name the offsets {list(names)}")
+    out = []
+    for name in names:
+        v = values[name]
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise CalibrationError(f"{path}: key '{key}.{name}' must be a finite number [deg]")
+        out.append(math.radians(float(v)))
+    return np.array(out)
+
+
+def simulation_truth(dataset: Dataset) -> dict[str, float] | None:
+    """The simulation truth [rad] from ``truth.yaml`` beside a simulated dataset, if present."""
+    if dataset.root is None or not (Path(dataset.root) / TRUTH_FILE).is_file():
+        return None
+    try:
+        return read_offsets(Path(dataset.root) / TRUTH_FILE)
+    except IpmcalError as error:  # optional and not part of the dataset contract
+        log.warning("ignoring %s: %s", TRUTH_FILE, error)
+    return None
+
+
+def load_calibration(calibration_dir: str | Path) -> tuple[CalibrationRun, Path]:
+    """Rebuild the :class:`CalibrationRun` saved in ``calibration_dir``; also the dataset path."""
+    path = Path(calibration_dir) / CALIBRATION_FILE
+    if not path.is_file():
+        raise CalibrationError(f"{path}: not found; pass the --out directory of ipmcal calibrate")
+    offsets = read_offsets(path)  # validates format, version, offsets_deg
+    try:
+        mapping = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as error:
+        raise CalibrationError(f"{path}: cannot read: {error}") from None
+    names = tuple(offsets)
+    dataset_path = Path(_key(mapping, "dataset", path, str))
+    dataset = load_dataset(dataset_path)
+    config = config_from_mapping(
+        _key(mapping, "robot_config", path, dict), f"{path}: key 'robot_config'", path.parent
+    )
+    robot = RobotModel(config, offsets=names)
+    rule_map = _key(mapping, "outlier_rule", path, dict)
+    passes = rule_map.get("passes")
+    if passes == "until stable":
+        passes = None
+    elif isinstance(passes, bool) or not isinstance(passes, int):
+        raise CalibrationError(
+            f"{path}: key 'outlier_rule.passes' must be an integer or 'until stable', got {passes!r}"
+        )
+    sigmas = rule_map.get("sigmas")
+    if isinstance(sigmas, bool) or not isinstance(sigmas, int | float):
+        raise CalibrationError(
+            f"{path}: key 'outlier_rule.sigmas' must be a number, got {sigmas!r}"
+        )
+    rule = OutlierRule(sigmas=float(sigmas), passes=passes)
+    residual = _key(mapping, "residual", path, str)
+    loss = mapping.get("loss", "linear")
+    if loss not in LOSSES:
+        raise CalibrationError(f"{path}: key 'loss' must be one of {LOSSES}, got {loss!r}")
+    outlier_x = _angles(mapping, "outlier_x_deg", path, names)
+    x = np.array([offsets[n] for n in names])
+    total = _key(mapping, "detections_total", path, int)
+    if total != len(dataset.detections):
+        raise CalibrationError(
+            f"{path}: the calibration used {total} detections but {dataset_path} has "
+            f"{len(dataset.detections)}: the dataset changed since; rerun ipmcal calibrate"
+        )
+    bound = bind(dataset, robot)
+    problem = CalibrationProblem.build(bound, rule=rule, residual=residual, outlier_x=outlier_x)
+    used = mapping.get("detections_used")
+    if used != problem.n_detections:
+        log.warning(
+            "%s: %s detections used in the calibration, %d in the rebuilt problem",
+            path, used, problem.n_detections,
+        )  # fmt: skip
+    zero = np.zeros(len(names))
+    f_scale = 0.05 if residual == "ground" else 2.0
+    result = SolverResult(
+        method=str(mapping.get("method", "?")),
+        x=x,
+        offsets=dict(offsets),
+        J_before=problem.cost(zero),
+        J_after=problem.cost(x),
+        objective_before=robust_sum(problem.residuals(zero), loss, f_scale),
+        objective_after=robust_sum(problem.residuals(x), loss, f_scale),
+        iterations=int(mapping.get("iterations", 0)),
+        evaluations=int(mapping.get("evaluations", 0)),
+        seconds=float(mapping.get("seconds", 0.0)),
+        success=bool(mapping.get("converged", True)),
+        message=f"loaded from {path}",
+    )
+    run = CalibrationRun(
+        bound=bound,
+        problem=problem,
+        result=result,
+        before=problem.statistics(zero),
+        after=problem.statistics(x),
+        plausibility_limit_deg=float(
+            mapping.get("plausibility_limit_deg", DEFAULT_PLAUSIBILITY_DEG)
+        ),
+        loss=loss,
+    )
+    return run, dataset_path
+
+
+def report_for(run: CalibrationRun, out: str | Path, args: argparse.Namespace, source: str) -> Path:
+    """Write the report of ``run`` into ``out`` with the command-line report options."""
+    holdout = None if args.holdout == "none" else args.holdout
+    report = write_report(
+        run,
+        out,
+        holdout=holdout,
+        fraction=args.holdout_fraction,
+        truth=simulation_truth(run.bound.dataset),
+        source=source,
+    )
+    return report.markdown
+
+
+def run(args: argparse.Namespace) -> int:
+    calibration_run, dataset_path = load_calibration(args.calibration_dir)
+    out = Path(args.out) if args.out else Path(args.calibration_dir)
+    markdown = report_for(
+        calibration_run, out, args, f"dataset {dataset_path}, calibration {args.calibration_dir}"
+    )
+    print(f"wrote {markdown} and {out / 'figures'}/")
+    return 0

@@ -1,0 +1,419 @@
+"""Is the calibration good? Held-out error, error by distance and bearing, misplaced markers.
+
+- Held-out validation (:func:`held_out_validation`): a share of the markers
+  (or of the neck poses) is left out of the fit; their ground error before
+  (x = 0) and after (the offsets fitted without them) says how well the
+  calibration predicts detections it has not seen.
+- Error tables (:func:`error_by_distance`, :func:`error_by_bearing`): the
+  ground error by distance from the robot's feet centre and by bearing, both
+  from the marker's layout position.
+- Misplaced markers (:func:`misplaced_markers`): markers whose residuals at
+  the solution are consistently off from what their neighbours show (a
+  printing or placement error).
+
+The rules (split, test statistic, thresholds) are in docs/report.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from calibrate.binding import BoundDataset
+from calibrate.dataset import Detections, Placement
+from calibrate.exceptions import CalibrationError
+from calibrate.outliers import remove_outliers
+from calibrate.problem import CalibrationProblem
+from calibrate.solvers import solve
+
+DISTANCE_EDGES_M = (0.0, 0.5, 1.0, 1.5, 2.0, math.inf)
+BEARING_EDGES_DEG = (-90.0, -60.0, -30.0, 0.0, 30.0, 60.0, 90.0)
+SPLITS = ("markers", "poses")
+#: Consecutive frames share a neck pose: the 'poses' split holds out blocks of them.
+POSE_BLOCKS = 20
+MIN_DETECTIONS = 10
+NEIGHBOURS = 6
+MIN_OFFSET_M = 0.02
+Z_LIMIT = 5.0
+
+
+# ----------------------------------------------------------------------------- statistics
+@dataclass(frozen=True)
+class ErrorStats:
+    """Ground error distances of a set of detections [m] (NaN when ``count`` is 0)."""
+
+    count: int
+    rms_m: float
+    mean_m: float
+    median_m: float
+    p95_m: float
+    max_m: float
+
+    def to_mapping(self) -> dict[str, Any]:
+        return {
+            k: (None if isinstance(v, float) and math.isnan(v) else v)
+            for k, v in vars(self).items()
+        }
+
+
+def error_stats(errors: np.ndarray) -> ErrorStats:
+    """Statistics of (N, 2) ground errors ``p_hat - p`` [m]."""
+    d = np.linalg.norm(np.asarray(errors, float).reshape(-1, 2), axis=1)
+    if not len(d):
+        nan = math.nan
+        return ErrorStats(0, nan, nan, nan, nan, nan)
+    return ErrorStats(
+        count=int(len(d)),
+        rms_m=float(np.sqrt(np.mean(d**2))),
+        mean_m=float(d.mean()),
+        median_m=float(np.median(d)),
+        p95_m=float(np.percentile(d, 95)),
+        max_m=float(d.max()),
+    )
+
+
+@dataclass(frozen=True)
+class Band:
+    """One row of an error table: ``lo <= value < hi`` (the last band includes ``hi``)."""
+
+    label: str
+    lo: float
+    hi: float
+    before: ErrorStats
+    after: ErrorStats
+
+
+def robot_polar(targets: np.ndarray, placement: Placement) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) distance [m] and bearing [rad] (0 ahead, + to the left) of (N, 2) carpet points."""
+    delta = np.asarray(targets, float).reshape(-1, 2) - (placement.x, placement.y)
+    c, s = math.cos(placement.yaw), math.sin(placement.yaw)
+    forward = delta[:, 0] * c + delta[:, 1] * s
+    left = -delta[:, 0] * s + delta[:, 1] * c
+    return np.hypot(forward, left), np.arctan2(left, forward)
+
+
+def _bands(
+    values: np.ndarray,
+    edges: Sequence[float],
+    before: np.ndarray,
+    after: np.ndarray,
+    unit: str,
+    outside: str | None,
+) -> list[Band]:
+    bands = []
+    last = len(edges) - 2
+    inside = np.zeros(len(values), bool)
+    for i, (lo, hi) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
+        sel = (values >= lo) & ((values <= hi) if i == last else (values < hi))
+        inside |= sel
+        label = f"> {lo:g} {unit}" if math.isinf(hi) else f"{lo:g}-{hi:g} {unit}"
+        bands.append(
+            Band(label, float(lo), float(hi), error_stats(before[sel]), error_stats(after[sel]))
+        )
+    if outside is not None and (~inside).any():
+        sel = ~inside
+        bands.append(
+            Band(outside, math.nan, math.nan, error_stats(before[sel]), error_stats(after[sel]))
+        )
+    return bands
+
+
+def error_by_distance(
+    targets: np.ndarray,
+    errors_before: np.ndarray,
+    errors_after: np.ndarray,
+    placement: Placement,
+    edges_m: Sequence[float] = DISTANCE_EDGES_M,
+) -> list[Band]:
+    """Error statistics by distance of the marker from the feet centre (bands ``edges_m`` [m])."""
+    distance, _ = robot_polar(targets, placement)
+    return _bands(distance, edges_m, errors_before, errors_after, "m", None)
+
+
+def error_by_bearing(
+    targets: np.ndarray,
+    errors_before: np.ndarray,
+    errors_after: np.ndarray,
+    placement: Placement,
+    edges_deg: Sequence[float] = BEARING_EDGES_DEG,
+) -> list[Band]:
+    """Error statistics by bearing of the marker [deg, + left]; a last band for the rest."""
+    _, bearing = robot_polar(targets, placement)
+    return _bands(np.degrees(bearing), edges_deg, errors_before, errors_after, "deg", "outside")
+
+
+# ----------------------------------------------------------------------------- held out
+@dataclass(frozen=True)
+class HeldOutValidation:
+    """Fit without the held-out detections, then measure them.
+
+    Attributes:
+        split: ``"markers"`` or ``"poses"``; held_out: their marker ids or frame ids.
+        x_train: (K,) offsets fitted without them [rad].
+        train: error of the training inliers at ``x_train``.
+        before / after: error of the used held-out detections at x = 0 / ``x_train``.
+        targets: (n, 2) layout positions of the used held-out detections [m].
+        errors_before / errors_after: (n, 2) their ``p_hat - p`` [m].
+        n_total: held-out detections; n_removed: those removed (outliers, no ground).
+    """
+
+    split: str
+    fraction: float
+    held_out: np.ndarray
+    x_train: np.ndarray
+    train: ErrorStats
+    before: ErrorStats
+    after: ErrorStats
+    targets: np.ndarray
+    errors_before: np.ndarray
+    errors_after: np.ndarray
+    n_total: int
+    n_removed: int
+    by_distance: list[Band]
+    by_bearing: list[Band]
+
+    @property
+    def generalisation_ratio(self) -> float:
+        """Held-out RMS after / training RMS (about 1: the fit predicts unseen data)."""
+        return self.after.rms_m / self.train.rms_m if self.train.rms_m > 0 else math.inf
+
+
+def _step(fraction: float) -> int:
+    if not 0.0 < fraction <= 0.5:
+        raise CalibrationError(f"held-out fraction must be in (0, 0.5], got {fraction}")
+    return max(2, round(1.0 / fraction))
+
+
+def held_out_mask(
+    problem: CalibrationProblem, split: str = "markers", fraction: float = 0.2
+) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) held-out detections and the held-out marker ids / frame ids.
+
+    ``markers``: the markers that were detected, in order of distance from the
+    feet centre; every ``round(1/fraction)``-th is held out (so every distance
+    band keeps some). ``poses``: the frames in stamp order cut into
+    ``POSE_BLOCKS`` blocks of consecutive frames (one stretch of the neck
+    sweep each); every ``round(1/fraction)``-th block is held out.
+    """
+    if split not in SPLITS:
+        raise CalibrationError(f"held-out split must be one of {SPLITS}, got {split!r}")
+    step = _step(fraction)
+    dataset = problem.bound.dataset
+    if split == "markers":
+        ids = np.unique(problem.marker_ids_all)
+        positions = dataset.carpet.positions[dataset.carpet.index_of(ids)]
+        distance, _ = robot_polar(positions, dataset.placement)
+        ranked = ids[np.argsort(distance, kind="stable")]
+        held = np.sort(ranked[step // 2 :: step])
+        return np.isin(problem.marker_ids_all, held), held
+    rows = np.unique(problem.pose_index_all)
+    rows = rows[np.argsort(dataset.frames.stamps[rows], kind="stable")]
+    blocks = np.array_split(rows, min(POSE_BLOCKS, len(rows)))
+    held_rows = np.concatenate([b for i, b in enumerate(blocks) if i % step == step // 2])
+    return np.isin(problem.pose_index_all, held_rows), np.sort(dataset.frames.frame_ids[held_rows])
+
+
+def subset_bound(bound: BoundDataset, keep: np.ndarray) -> BoundDataset:
+    """The bound dataset with only the detections ``keep`` (N,) (poses and EKF reused)."""
+    d = bound.dataset.detections
+    detections = Detections(
+        frame_ids=d.frame_ids[keep],
+        marker_ids=d.marker_ids[keep],
+        pixels=d.pixels[keep],
+        corners=None if d.corners is None else d.corners[keep],
+    )
+    dataset = dataclasses.replace(bound.dataset, detections=detections)
+    return dataclasses.replace(
+        bound, dataset=dataset, detection_frames=bound.detection_frames[keep]
+    )
+
+
+def held_out_validation(
+    problem: CalibrationProblem,
+    *,
+    split: str = "markers",
+    fraction: float = 0.2,
+    method: str = "lm",
+    loss: str = "linear",
+    refine: bool | None = None,
+) -> HeldOutValidation:
+    """Refit ``problem``'s dataset without a held-out share and measure that share.
+
+    The fit repeats the calibration's procedure (outlier removal at x = 0,
+    solve; with ``refine`` (default: as ``problem`` was built) removal again at
+    that solution and solve). The held-out detections get the same outlier
+    rule, applied per marker to all detections at the training solution; the
+    same detections are measured before and after.
+    """
+    held, ids = held_out_mask(problem, split, fraction)
+    if not held.any() or held.all():
+        raise CalibrationError(f"held-out split '{split}' leaves no test or no training data")
+    refine = bool(np.any(problem.outlier_x != 0)) if refine is None else refine
+    train_bound = subset_bound(problem.bound, ~held)
+    options: dict[str, Any] = {"rule": problem.rule, "residual": problem.residual_kind}
+    train = CalibrationProblem.build(train_bound, **options)
+    result = solve(train, method, loss=loss)
+    if refine:
+        train = CalibrationProblem.build(train_bound, outlier_x=result.x, **options)
+        result = solve(train, method, x0=result.x, loss=loss)
+    x = result.x
+    zero = np.zeros_like(x)
+    points_after, valid_after = problem.ground_points(x, inliers_only=False)
+    points_before, valid_before = problem.ground_points(zero, inliers_only=False)
+    # the rule runs on all detections (a marker's few held-out poses alone cannot
+    # expose a false detection), at the training solution
+    rule = remove_outliers(
+        np.nan_to_num(points_after[:, :2]), problem.marker_ids_all, valid_after, problem.rule
+    )
+    used = rule.keep & held & valid_before
+    targets = problem.targets_all[used]
+    before = points_before[used, :2] - targets
+    after = points_after[used, :2] - targets
+    placement = problem.bound.dataset.placement
+    return HeldOutValidation(
+        split=split,
+        fraction=fraction,
+        held_out=ids,
+        x_train=x,
+        train=error_stats(train.ground_errors(x)),
+        before=error_stats(before),
+        after=error_stats(after),
+        targets=targets,
+        errors_before=before,
+        errors_after=after,
+        n_total=int(held.sum()),
+        n_removed=int(held.sum() - used.sum()),
+        by_distance=error_by_distance(targets, before, after, placement),
+        by_bearing=error_by_bearing(targets, before, after, placement),
+    )
+
+
+# ----------------------------------------------------------------------------- misplaced markers
+@dataclass(frozen=True)
+class MarkerResidual:
+    """One marker's residuals at the solution (ground, [m]).
+
+    ``mean`` (2,): mean ``p_hat - p`` of its inlier detections; ``spread``:
+    their radial RMS about that mean; ``standard_error`` = spread / sqrt(n);
+    ``reference`` (2,): component-wise median of its neighbours' means (the
+    smooth, systematic part); ``offset`` = mean - reference; ``z`` =
+    |offset| / standard_error.
+    """
+
+    marker_id: int
+    n: int
+    position: np.ndarray
+    mean: np.ndarray
+    spread: float
+    standard_error: float
+    reference: np.ndarray
+    offset: np.ndarray
+    z: float
+    flagged: bool
+
+    @property
+    def apparent_position(self) -> np.ndarray:
+        """(2,) where the detections put the marker [m] (layout position + offset)."""
+        return self.position + self.offset
+
+
+@dataclass(frozen=True)
+class MisplacedMarkers:
+    """Per-marker residual test; ``untested``: ids with fewer than ``min_detections``."""
+
+    markers: tuple[MarkerResidual, ...]
+    untested: tuple[int, ...]
+    min_detections: int
+    neighbours: int
+    min_offset_m: float
+    z_limit: float
+
+    @property
+    def flagged(self) -> list[MarkerResidual]:
+        """The misplaced markers, largest offset first."""
+        return sorted(
+            (m for m in self.markers if m.flagged), key=lambda m: -float(np.linalg.norm(m.offset))
+        )
+
+    def by_id(self, marker_id: int) -> MarkerResidual:
+        for m in self.markers:
+            if m.marker_id == marker_id:
+                return m
+        raise CalibrationError(
+            f"marker {marker_id} was not tested (tested: {[m.marker_id for m in self.markers]})"
+        )
+
+
+def misplaced_markers(
+    problem: CalibrationProblem,
+    x: np.ndarray,
+    *,
+    min_detections: int = MIN_DETECTIONS,
+    neighbours: int = NEIGHBOURS,
+    min_offset_m: float = MIN_OFFSET_M,
+    z_limit: float = Z_LIMIT,
+) -> MisplacedMarkers:
+    """Markers whose residuals at ``x`` (K,) [rad] are consistently off from their neighbours'.
+
+    Flagged when ``|offset| >= min_offset_m`` (large enough to matter) and
+    ``z >= z_limit`` (not chance); see :class:`MarkerResidual`.
+    """
+    if min_detections < 2 or neighbours < 1:
+        raise CalibrationError(
+            f"misplaced markers: min_detections must be >= 2 and neighbours >= 1, "
+            f"got {min_detections} and {neighbours}"
+        )
+    errors = problem.ground_errors(np.asarray(x, float))
+    valid = problem.ground_points(np.asarray(x, float))[1]
+    ids = problem.marker_ids_all[problem.inlier_index][valid]
+    errors = errors[valid]
+    carpet = problem.bound.dataset.carpet
+    tested, untested, means, spreads, counts = [], [], [], [], []
+    for marker_id in np.unique(ids):
+        e = errors[ids == marker_id]
+        if len(e) < min_detections:
+            untested.append(int(marker_id))
+            continue
+        mu = e.mean(axis=0)
+        tested.append(int(marker_id))
+        means.append(mu)
+        spreads.append(float(np.sqrt(np.mean(np.sum((e - mu) ** 2, axis=1)))))
+        counts.append(len(e))
+    if not tested:
+        return MisplacedMarkers(
+            (), tuple(untested), min_detections, neighbours, min_offset_m, z_limit
+        )
+    positions = carpet.positions[carpet.index_of(tested)]
+    means_arr = np.array(means)
+    gaps = np.linalg.norm(positions[:, None] - positions[None], axis=2)
+    np.fill_diagonal(gaps, np.inf)
+    result = []
+    for i, marker_id in enumerate(tested):
+        near = np.argsort(gaps[i], kind="stable")[: min(neighbours, len(tested) - 1)]
+        reference = np.median(means_arr[near], axis=0) if len(near) else np.zeros(2)
+        offset = means_arr[i] - reference
+        se = spreads[i] / math.sqrt(counts[i])
+        size = float(np.linalg.norm(offset))
+        z = size / se if se > 0 else math.inf
+        result.append(
+            MarkerResidual(
+                marker_id=marker_id,
+                n=counts[i],
+                position=positions[i].copy(),
+                mean=means_arr[i],
+                spread=spreads[i],
+                standard_error=se,
+                reference=reference,
+                offset=offset,
+                z=z,
+                flagged=bool(size >= min_offset_m and z >= z_limit),
+            )
+        )
+    return MisplacedMarkers(
+        tuple(result), tuple(untested), min_detections, neighbours, min_offset_m, z_limit
+    )
