@@ -24,6 +24,8 @@ COMMANDS: dict[str, str] = {
     "detect": "detect",
     "ipm": "ipm_cmd",
     "calibrate": "calibrate_cmd",
+    "report": "report",
+    "from-bag": "from_bag",
 }
 
 log = logging.getLogger("ipmcal")
