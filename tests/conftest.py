@@ -31,3 +31,24 @@ def robot_cases() -> list:
 @pytest.fixture(params=robot_cases())
 def robot_spec(request: pytest.FixtureRequest) -> tuple:
     return request.param
+
+
+def roll_mount_urdf(robot, tmp_path: Path) -> Path:  # noqa: ANN001 - a RobotModel
+    """The robot's URDF with camera_joint made revolute about the optical axis.
+
+    Such a mount joint rotates the camera exactly as neck_roll does, so the two
+    offsets cannot be told apart by any data.
+    """
+    fixed = (
+        '<joint name="camera_joint" type="fixed">\n    <parent link="head"/>\n'
+        '    <child link="camera_link"/>\n    <origin xyz="0.03 0 0.03" rpy="0 0 0"/>\n'
+    )
+    revolute = (
+        '<joint name="camera_joint" type="revolute">\n    <parent link="head"/>\n'
+        '    <child link="camera_link"/>\n    <origin xyz="0.03 0 0.03" rpy="0 0 0"/>\n'
+        '    <axis xyz="1 0 0"/>\n    <limit lower="-1" upper="1" effort="1" velocity="1"/>\n'
+    )
+    assert fixed in robot.urdf_text
+    path = tmp_path / "roll_mount.urdf"
+    path.write_text(robot.urdf_text.replace(fixed, revolute))
+    return path

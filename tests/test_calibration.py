@@ -17,6 +17,7 @@ from calibrate.run import calibrate_dataset
 from calibrate.simulate import SimulationSettings, paper_truth, simulate
 from calibrate.solvers import solve
 from robot_description.model import RobotModel
+from tests.conftest import roll_mount_urdf
 
 DEG = math.pi / 180
 
@@ -165,13 +166,7 @@ def test_calibrated_urdf_reproduces_augmented_ground_points(tmp_path) -> None:
 
 def test_coaxial_offsets_are_unobservable(tmp_path) -> None:
     robot = kidsize()
-    text = robot.urdf_text.replace(
-        '<joint name="camera_joint" type="fixed">\n    <parent link="head"/>\n    <child link="camera_link"/>\n    <origin xyz="0.03 0 0.03" rpy="0 0 0"/>\n',
-        '<joint name="camera_joint" type="revolute">\n    <parent link="head"/>\n    <child link="camera_link"/>\n    <origin xyz="0.03 0 0.03" rpy="0 0 0"/>\n    <axis xyz="1 0 0"/>\n    <limit lower="-1" upper="1" effort="1" velocity="1"/>\n',
-    )
-    assert text != robot.urdf_text
-    path = tmp_path / "roll_mount.urdf"
-    path.write_text(text)
+    path = roll_mount_urdf(robot, tmp_path)
     model = RobotModel(
         dataclasses.replace(robot.config, urdf=path), offsets=["neck_roll", "joint:camera_joint"]
     )

@@ -18,6 +18,7 @@ from calibrate.simulate import SimulationSettings, paper_truth, simulate
 from calibrate.solvers import solve
 from calibrate.uncertainty import offset_uncertainty
 from robot_description.model import RobotModel
+from tests.conftest import roll_mount_urdf
 
 # the module, not the function calibrate/__init__ may re-export under the same name
 simulate_module = importlib.import_module("calibrate.simulate")
@@ -125,13 +126,7 @@ def test_one_neck_yaw_cannot_tell_torso_pitch_from_neck_pitch() -> None:
 def test_coaxial_offsets_are_undetermined(tmp_path) -> None:
     """A camera mount joint about the optical axis duplicates neck_roll exactly."""
     robot = kidsize()
-    text = robot.urdf_text.replace(
-        '<joint name="camera_joint" type="fixed">\n    <parent link="head"/>\n    <child link="camera_link"/>\n    <origin xyz="0.03 0 0.03" rpy="0 0 0"/>\n',
-        '<joint name="camera_joint" type="revolute">\n    <parent link="head"/>\n    <child link="camera_link"/>\n    <origin xyz="0.03 0 0.03" rpy="0 0 0"/>\n    <axis xyz="1 0 0"/>\n    <limit lower="-1" upper="1" effort="1" velocity="1"/>\n',
-    )
-    assert text != robot.urdf_text
-    path = tmp_path / "roll_mount.urdf"
-    path.write_text(text)
+    path = roll_mount_urdf(robot, tmp_path)
     names = (*robot.offsets, "joint:camera_joint")
     model = RobotModel(dataclasses.replace(robot.config, urdf=path), offsets=names)
     sim = simulate(robot, paper_truth(robot.offsets), SimulationSettings(n_frames=100, seed=2))
