@@ -19,7 +19,7 @@ of vectorised numpy, with no Python loop over points.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -159,9 +159,23 @@ def rays_to_ground(
     Returns:
         points (N, 3) world [m], NaN rows where the ray misses; valid (N,) bool.
     """
-    R, t = _poses(R_world_camera, t_world_camera)
     rays = _points(rays_camera, 3, "rays_camera")
-    n = rays.shape[0]
+    return _intersect_chunks(
+        R_world_camera, t_world_camera, len(rays), pose_index, height,
+        lambda sl: (rays[sl, 0], rays[sl, 1], rays[sl, 2]),
+    )  # fmt: skip
+
+
+def _intersect_chunks(
+    R_world_camera: np.ndarray,
+    t_world_camera: np.ndarray,
+    n: int,
+    pose_index: np.ndarray | Sequence[int],
+    height: float | np.ndarray,
+    rays: Callable[[slice], tuple[np.ndarray, np.ndarray, np.ndarray | None]],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Intersect n rays, produced chunk by chunk by ``rays(slice)``, with the plane."""
+    R, t = _poses(R_world_camera, t_world_camera)
     idx = _pose_index(pose_index, n, R.shape[0])
     h = _heights(height, n)
     columns = _pose_columns(R, t)
@@ -171,9 +185,8 @@ def rays_to_ground(
         for start in range(0, n, _CHUNK):
             sl = slice(start, start + _CHUNK)
             hb = h if h.ndim == 0 else h[sl]
-            valid[sl] = _intersect_block(
-                columns, idx[sl], rays[sl, 0], rays[sl, 1], rays[sl, 2], hb, points[sl]
-            )
+            rx, ry, rz = rays(sl)
+            valid[sl] = _intersect_block(columns, idx[sl], rx, ry, rz, hb, points[sl])
     return points, valid
 
 
@@ -198,21 +211,11 @@ def pixels_to_ground(
         points (N, 3) world [m], NaN where the ray misses the plane or the pixel has no
         ray in the camera's valid domain; valid (N,) bool.
     """
-    R, t = _poses(R_world_camera, t_world_camera)
     uv = _points(pixels, 2, "pixels")
-    n = uv.shape[0]
-    idx = _pose_index(pose_index, n, R.shape[0])
-    h = _heights(height, n)
-    columns = _pose_columns(R, t)
-    points = np.empty((n, 3))
-    valid = np.empty(n, dtype=bool)
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        for start in range(0, n, _CHUNK):
-            sl = slice(start, start + _CHUNK)
-            x, y = camera._undistort_uv(uv[sl, 0], uv[sl, 1])
-            hb = h if h.ndim == 0 else h[sl]
-            valid[sl] = _intersect_block(columns, idx[sl], x, y, None, hb, points[sl])
-    return points, valid
+    return _intersect_chunks(
+        R_world_camera, t_world_camera, len(uv), pose_index, height,
+        lambda sl: (*camera._undistort_uv(uv[sl, 0], uv[sl, 1]), None),
+    )  # fmt: skip
 
 
 def pixel_to_ground(
