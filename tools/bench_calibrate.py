@@ -19,6 +19,7 @@ single_thread_environment()
 
 import argparse  # noqa: E402
 import datetime  # noqa: E402
+import math  # noqa: E402
 import platform  # noqa: E402
 import time  # noqa: E402
 import tracemalloc  # noqa: E402
@@ -27,6 +28,7 @@ import numpy as np  # noqa: E402
 
 from calibrate.binding import bind  # noqa: E402
 from calibrate.problem import CalibrationProblem  # noqa: E402
+from calibrate.run import calibrate_dataset  # noqa: E402
 from calibrate.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
 from calibrate.solvers import solve  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
@@ -61,18 +63,32 @@ def scaling(robot: RobotModel) -> list[tuple[int, int, float, float, float]]:
     rows = []
     for target in (6_000, 60_000, 600_000):
         data = dataset(robot, target, 2)
-        tracemalloc.start()
         start = time.perf_counter()
         problem = CalibrationProblem.build(bind(data, robot))
         built = time.perf_counter()
         solve(problem, "lm")
         solved = time.perf_counter()
+        del problem
+        # memory in a second pass: tracemalloc slows allocation-heavy code several times
+        tracemalloc.start()
+        solve(CalibrationProblem.build(bind(data, robot)), "lm")
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
         rows.append(
             (len(data.detections), len(data.frames), built - start, solved - built, peak / 2**20)
         )
     return rows
+
+
+def pipeline(robot: RobotModel) -> tuple[float, float, int]:
+    """``ipmcal calibrate``'s work on the 60k dataset: bind, build, solve, refine, solve."""
+    data = dataset(robot, 60_000, 1)
+    start = time.perf_counter()
+    run = calibrate_dataset(data)
+    seconds = time.perf_counter() - start
+    truth = paper_truth(robot.offsets)
+    error = max(abs(math.degrees(v - truth[k])) for k, v in run.result.offsets.items())
+    return seconds, error, run.problem.n_detections
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -94,6 +110,13 @@ def main(argv: list[str] | None = None) -> int:
         lines.append(
             f"| {method} | {seconds:.3f} | {evaluations} | {cost:.6f} | {error:.4f} | {seconds / lm_seconds:.1f}x |"
         )
+    pipe_seconds, pipe_error, pipe_n = pipeline(robot)
+    lines += [
+        "",
+        f"`ipmcal calibrate`'s full work on that dataset (EKF-free: orientation per frame; outlier "
+        f"removal at x = 0, lm, removal again at the solution, lm): {pipe_seconds:.2f} s, "
+        f"{pipe_n} detections used, max offset error {pipe_error:.4f} deg.",
+    ]
     scale_rows = scaling(robot)
     lines += [
         "",
