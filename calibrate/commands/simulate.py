@@ -58,14 +58,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.truth:
-        truth = read_offsets(args.truth)
-        offsets = args.offsets or tuple(truth)
-    else:
-        offsets = args.offsets
+    given = read_offsets(args.truth) if args.truth else None
+    offsets = args.offsets or (tuple(given) if given else None)
     robot = RobotModel.load(args.robot, args.config, offsets=offsets)
-    if args.truth:
-        pass
+    if given is not None:
+        truth = given
     elif args.random_truth is not None:
         truth = random_truth(robot.offsets, args.random_truth, np.random.default_rng(args.seed + 1))
     else:
