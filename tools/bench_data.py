@@ -4,7 +4,7 @@ Prints a table and writes the ``data`` section of docs/benchmarks.md (atomically
 other sections kept). Target: 300 rendered + detected frames at 640x480 in
 < 60 s with 2 workers.
 
-    /work/venv/bin/python tools/bench_data.py [--frames 300] [--workers 2]
+    python tools/bench_data.py [--frames 300] [--workers 2]
 """
 
 from __future__ import annotations
@@ -171,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, value in rows:
         print(f"{name:<{width}}  {value}")
     print(f"({found} markers detected in the {args.frames} frames)")
-    command = "/work/venv/bin/python tools/bench_data.py" + (
+    command = "python tools/bench_data.py" + (
         f" --frames {args.frames} --workers {args.workers}"
         if (args.frames, args.workers) != (300, 2)
         else ""
