@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -52,3 +54,21 @@ def roll_mount_urdf(robot, tmp_path: Path) -> Path:  # noqa: ANN001 - a RobotMod
     path = tmp_path / "roll_mount.urdf"
     path.write_text(robot.urdf_text.replace(fixed, revolute))
     return path
+
+
+#: Tight termination for OpenCV's iterative undistortion (its default leaves pixels of error).
+OPENCV_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 1000, 1e-14)
+
+
+def opencv_undistort(camera, pixels: np.ndarray) -> np.ndarray:  # noqa: ANN001 - a CameraModel
+    """(N, 2) normalized coordinates of raw pixels through OpenCV: the independent reference."""
+    src = np.asarray(pixels, dtype=float).reshape(-1, 1, 2)
+    if camera.distortion_model == "equidistant":
+        out = cv2.fisheye.undistortPoints(
+            src, camera.camera_matrix, camera.distortion, criteria=OPENCV_CRITERIA
+        )
+    else:
+        out = cv2.undistortPoints(
+            src, camera.camera_matrix, camera.distortion, criteria=OPENCV_CRITERIA
+        )
+    return out.reshape(-1, 2)

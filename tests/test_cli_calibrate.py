@@ -13,7 +13,7 @@ import yaml
 
 from calibrate.cli import COMMANDS, build_parser, main
 from robot_description.offsets import read_offsets, write_offsets
-from tests.conftest import THIRD_PARTY
+from tests.conftest import THIRD_PARTY, opencv_undistort
 
 
 def test_every_command_is_registered() -> None:
@@ -139,8 +139,6 @@ def test_ipm_on_third_party_robot_matches_independent_pose(tmp_path) -> None:
     dataset = load_dataset(data)
     assert len(rows) == len(dataset.detections) > 50
     # independent chain: yourdfpy FK + the design note's steps in plain numpy + cv2 undistortion
-    import cv2
-
     robot = yourdfpy.URDF.load(
         str(urdf), load_meshes=False, build_scene_graph=True, load_collision_meshes=False
     )
@@ -169,9 +167,7 @@ def test_ipm_on_third_party_robot_matches_independent_pose(tmp_path) -> None:
         p_wt = -R_wt @ ((soles[0] + soles[1]) / 2)
         R_wc = R_wt @ T_body["cam_link"][:3, :3]
         t_wc = p_wt + R_wt @ T_body["cam_link"][:3, 3]
-        pixel = np.array([[[float(row["u"]), float(row["v"])]]])
-        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-14)
-        xn = cv2.undistortPoints(pixel, cam.camera_matrix, cam.distortion, criteria=criteria)[0, 0]
+        xn = opencv_undistort(cam, np.array([[float(row["u"]), float(row["v"])]]))[0]
         d = R_wc @ np.array([xn[0], xn[1], 1.0])
         p = t_wc + (0 - t_wc[2]) / d[2] * d
         if row["valid"] == "1":

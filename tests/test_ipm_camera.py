@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 from ipm.camera import _CHUNK, TABLE_MARGIN_PX, CameraModel
 from ipm.exceptions import CameraModelError, IpmInputError, UndistortionError
 from robot_description.exceptions import IpmcalError
+from tests.conftest import opencv_undistort
 
-CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 1000, 1e-14)
 K600 = [600.0, 0.0, 320.0, 0.0, 600.0, 240.0, 0.0, 0.0, 1.0]
 K500 = [500.0, 0.0, 319.5, 0.0, 505.0, 239.5, 0.0, 0.0, 1.0]
 
@@ -67,23 +67,12 @@ def cv2_project(camera: CameraModel, points: np.ndarray) -> np.ndarray:
     return out.reshape(-1, 2)
 
 
-def cv2_undistort(camera: CameraModel, pixels: np.ndarray) -> np.ndarray:
-    src = pixels.reshape(-1, 1, 2)
-    if camera.distortion_model == "equidistant":
-        out = cv2.fisheye.undistortPoints(
-            src, camera.camera_matrix, camera.distortion, criteria=CRITERIA
-        )
-    else:
-        out = cv2.undistortPoints(src, camera.camera_matrix, camera.distortion, criteria=CRITERIA)
-    return out.reshape(-1, 2)
-
-
 def points_in_view(camera: CameraModel, n: int, rng: np.random.Generator) -> np.ndarray:
     """(n, 3) camera-frame points whose rays pass through the image (plus some margin)."""
     pixels = np.column_stack(
         [rng.uniform(-20, camera.width + 20, n), rng.uniform(-20, camera.height + 20, n)]
     )
-    rays = cv2_undistort(camera, pixels)
+    rays = opencv_undistort(camera, pixels)
     depth = rng.uniform(0.05, 30.0, n)
     return np.column_stack([rays * depth[:, None], depth])
 
@@ -175,7 +164,7 @@ def test_undistort_matches_opencv_with_tight_criteria(name: str) -> None:
     camera = CAMERAS[name]
     pixels = image_grid(camera, 9.3, margin=TABLE_MARGIN_PX + 40.0)  # also off the table
     ours = camera.undistort(pixels)
-    ref = cv2_undistort(camera, pixels)
+    ref = opencv_undistort(camera, pixels)
     ok = np.isfinite(ours).all(axis=1)
     if name != "fisheye_strong":
         assert ok[camera.in_image(pixels)].all()

@@ -18,8 +18,8 @@ from ipm.ground import (
     pixels_to_ground,
     rays_to_ground,
 )
+from tests.conftest import opencv_undistort
 
-CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 1000, 1e-14)
 K500 = [500.0, 0.0, 319.5, 0.0, 505.0, 239.5, 0.0, 0.0, 1.0]
 
 CAMERAS = {
@@ -53,14 +53,7 @@ def random_poses(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarr
 
 def cv2_rays(camera: CameraModel, pixels: np.ndarray) -> np.ndarray:
     """(N, 3) camera rays (x, y, 1) of raw pixels, through OpenCV with tight criteria."""
-    src = pixels.reshape(-1, 1, 2)
-    if camera.distortion_model == "equidistant":
-        xy = cv2.fisheye.undistortPoints(
-            src, camera.camera_matrix, camera.distortion, criteria=CRITERIA
-        )
-    else:
-        xy = cv2.undistortPoints(src, camera.camera_matrix, camera.distortion, criteria=CRITERIA)
-    xy = xy.reshape(-1, 2)
+    xy = opencv_undistort(camera, pixels)
     return np.column_stack([xy, np.ones(len(xy))])
 
 
