@@ -183,22 +183,24 @@ class RobotModel:
         pin.framesForwardKinematics(self.model, self.data, q)
         return self.data.oMf[frame_id].copy()
 
-    def torso_kinematics(self, q: np.ndarray, with_derivative: bool = False):  # noqa: ANN201
-        """Torso-relative FK of F configurations (F, nq) via Pinocchio.
+    def _forward(self, q: np.ndarray, with_jacobians: bool, with_offset_joints: bool):  # noqa: ANN202
+        """One Pinocchio pass over F configurations (F, nq).
 
-        Returns :class:`TorsoKinematics`, and with ``with_derivative`` also a
-        :class:`TorsoKinematicsDerivative` from Pinocchio frame Jacobians
-        (columns of the offset virtual joints).
+        Returns the root-frame placements ``{role: (R (F,3,3), t (F,3))}`` of the
+        torso, IMU, camera and soles; with ``with_jacobians`` their
+        LOCAL_WORLD_ALIGNED Jacobian columns of the offset joints ``{role: (F,6,K)}``;
+        with ``with_offset_joints`` the offset joints' own placements (R (F,K,3,3),
+        t (F,K,3)).
         """
-        q = np.atleast_2d(q)
         n = len(q)
         ids = self._frame_ids
         out = {key: (np.empty((n, 3, 3)), np.empty((n, 3))) for key in ids}
         columns = [self.model.joints[j].idx_v for j in self._virtual_ids]
         k = len(columns)
         jac = {key: np.zeros((n, 6, k)) for key in ids}
+        joints = (np.empty((n, k, 3, 3)), np.empty((n, k, 3)))
         for f in range(n):
-            if with_derivative:
+            if with_jacobians:
                 pin.computeJointJacobians(self.model, self.data, q[f])
                 pin.updateFramePlacements(self.model, self.data)
             else:
@@ -207,11 +209,29 @@ class RobotModel:
                 placement = self.data.oMf[frame_id]
                 out[key][0][f] = placement.rotation
                 out[key][1][f] = placement.translation
-                if with_derivative:
+                if with_jacobians:
                     full = pin.getFrameJacobian(
                         self.model, self.data, frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
                     )
                     jac[key][f] = full[:, columns]
+            if with_offset_joints:
+                for i, joint_id in enumerate(self._virtual_ids):
+                    joints[0][f, i] = self.data.oMi[joint_id].rotation
+                    joints[1][f, i] = self.data.oMi[joint_id].translation
+        return out, jac, joints
+
+    def torso_kinematics(self, q: np.ndarray, with_derivative: bool = False):  # noqa: ANN201
+        """Torso-relative FK of F configurations (F, nq) via Pinocchio.
+
+        Returns :class:`TorsoKinematics`, and with ``with_derivative`` also a
+        :class:`TorsoKinematicsDerivative` from Pinocchio frame Jacobians
+        (columns of the offset virtual joints).
+        """
+        out, jac, _ = self._forward(np.atleast_2d(q), with_derivative, False)
+        return self._torso_relative(out, jac if with_derivative else None)
+
+    def _torso_relative(self, out: dict, jac: dict | None):  # noqa: ANN202
+        """:meth:`torso_kinematics` from the root-frame output of :meth:`_forward`."""
         R_root_torso, t_root_torso = out["torso"]
         R_torso_root = np.swapaxes(R_root_torso, -1, -2)
 
@@ -230,7 +250,7 @@ class RobotModel:
             sole_rotations=np.stack([R for R, _ in soles]),
             sole_points=sole_points,
         )
-        if not with_derivative:
+        if jac is None:
             return kinematics
 
         # LOCAL_WORLD_ALIGNED: linear rows = velocity of the frame origin; the
@@ -329,9 +349,10 @@ class OffsetPoseFunction:
         self.placement = tuple(float(v) for v in placement)
         self.n_frames = len(q)
         self.n_offsets = len(robot.sites)
-        kinematics = robot.torso_kinematics(q)
-        self._zero = kinematics
-        model, data = robot.model, robot.data
+        # one Pinocchio pass: the targets and each offset joint's screw at x = 0
+        placements, _, (R_root_joint, t_root_joint) = robot._forward(q, False, True)
+        kinematics = robot._torso_relative(placements, None)
+        model = robot.model
         ids = robot._frame_ids
         targets = {
             "imu": ids["imu"],
@@ -348,19 +369,10 @@ class OffsetPoseFunction:
                 for k, j in sorted(enumerate(robot._virtual_ids), key=lambda p: p[1])
                 if j in support
             ]
-        axes = np.empty((self.n_frames, self.n_offsets, 3))
-        points = np.empty((self.n_frames, self.n_offsets, 3))
-        torso_id = ids["torso"]
-        for f in range(self.n_frames):
-            pin.forwardKinematics(model, data, q[f])
-            pin.updateFramePlacement(model, data, torso_id)
-            R_root_torso = data.oMf[torso_id].rotation
-            t_root_torso = data.oMf[torso_id].translation
-            for k, joint_id in enumerate(robot._virtual_ids):
-                joint_placement = data.oMi[joint_id]
-                axis_root = joint_placement.rotation @ robot.sites[k].axis
-                axes[f, k] = R_root_torso.T @ axis_root
-                points[f, k] = R_root_torso.T @ (joint_placement.translation - t_root_torso)
+        R_root_torso, t_root_torso = placements["torso"]
+        site_axes = np.array([site.axis for site in robot.sites]).reshape(-1, 3)
+        axes = np.einsum("fji,fkjl,kl->fki", R_root_torso, R_root_joint, site_axes)
+        points = np.einsum("fji,fkj->fki", R_root_torso, t_root_joint - t_root_torso[:, None])
         self._axes = axes / np.linalg.norm(axes, axis=-1, keepdims=True)
         self._points = points
         # targets at x = 0, torso frame
