@@ -257,26 +257,17 @@ def draw_error_vs_distance(
     rms_before = _band_rms(distance, before, edges)
     rms_after = _band_rms(distance, after, edges)
     floor = 1e-4  # log axis: exact zeros drawn at 0.1 mm
-    ax.scatter(
-        distance,
-        np.maximum(before, floor),
-        s=2,
-        c=GREY,
-        alpha=0.3,
-        lw=0,
-        label="before",
-        rasterized=True,
-    )
-    ax.scatter(
-        distance,
-        np.maximum(after, floor),
-        s=2,
-        c=BLUE,
-        alpha=0.3,
-        lw=0,
-        label="after",
-        rasterized=True,
-    )
+    for errors, colour, label in ((before, GREY, "before"), (after, BLUE, "after")):
+        ax.scatter(
+            distance,
+            np.maximum(errors, floor),
+            s=2,
+            c=colour,
+            alpha=0.3,
+            lw=0,
+            label=label,
+            rasterized=True,
+        )
     far = max(float(distance.max()) if len(distance) else edges[-2], edges[-2]) + 0.1
     ends = np.array([min(e, far) for e in edges])
     filled = np.isfinite(rms_before)  # empty bands are not drawn
