@@ -14,9 +14,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from robot_description.exceptions import RobotConfigError, UnknownNameError, UrdfParseError
+from robot_description.fileio import read_yaml
 from robot_description.urdf import BUNDLED_ROBOTS, UrdfTree, bundled_path, read_urdf
 
 log = logging.getLogger(__name__)
@@ -157,12 +157,7 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
 def load_config(path: str | Path, urdf: str | Path | None = None) -> RobotConfig:
     """Read a robot config YAML file; ``urdf`` (if given) overrides its ``urdf`` key."""
     path = Path(path)
-    try:
-        mapping = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as error:
-        raise RobotConfigError(f"{path}: cannot read: {error.strerror}") from None
-    except yaml.YAMLError as error:
-        raise RobotConfigError(f"{path}: malformed YAML: {error}") from None
+    mapping = read_yaml(path, RobotConfigError)
     if isinstance(mapping, dict) and urdf is not None:
         mapping = {**mapping, "urdf": str(Path(urdf).resolve())}
     config = config_from_mapping(mapping, str(path), path.parent)

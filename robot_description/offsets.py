@@ -20,7 +20,7 @@ from typing import Any
 import yaml
 
 from robot_description.exceptions import OffsetError
-from robot_description.fileio import atomic_write_text
+from robot_description.fileio import atomic_write_text, read_yaml
 
 FORMAT = "ipm-calibration-offsets"
 NAMED_OFFSETS = ("torso_roll", "torso_pitch", "neck_roll", "neck_pitch", "neck_yaw")
@@ -65,13 +65,11 @@ def write_offsets(path: str | Path, values_rad: Mapping[str, float], **extra: An
 
 def read_offsets(path: str | Path) -> dict[str, float]:
     """Read an offsets file (or a calibration.yaml, which extends it) -> {name: [rad]}."""
-    path = Path(path)
-    try:
-        mapping = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as error:
-        raise OffsetError(f"{path}: cannot read: {error.strerror}") from None
-    except yaml.YAMLError as error:
-        raise OffsetError(f"{path}: malformed YAML: {error}") from None
+    return offsets_from_mapping(read_yaml(path, OffsetError), Path(path))
+
+
+def offsets_from_mapping(mapping: Any, path: str | Path) -> dict[str, float]:
+    """The offsets [rad] of a parsed offsets file (``path`` names it in errors)."""
     if not isinstance(mapping, dict) or mapping.get("format") != FORMAT:
         raise OffsetError(f"{path}: key 'format' must be '{FORMAT}'")
     if mapping.get("version") != 1:

@@ -16,7 +16,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from calibrate.binding import bind
 from calibrate.dataset import Dataset, load_dataset
@@ -29,8 +28,9 @@ from calibrate.solvers import LOSSES, SolverResult, robust_sum
 from calibrate.validation import SPLITS
 from robot_description.config import config_from_mapping
 from robot_description.exceptions import IpmcalError
+from robot_description.fileio import read_yaml
 from robot_description.model import RobotModel
-from robot_description.offsets import read_offsets
+from robot_description.offsets import offsets_from_mapping, read_offsets
 
 HELP = "rebuild report.md and its figures from a calibration directory (ipmcal calibrate --out)"
 CALIBRATION_FILE = "calibration.yaml"
@@ -101,11 +101,8 @@ def load_calibration(calibration_dir: str | Path) -> tuple[CalibrationRun, Path]
     path = Path(calibration_dir) / CALIBRATION_FILE
     if not path.is_file():
         raise CalibrationError(f"{path}: not found; pass the --out directory of ipmcal calibrate")
-    offsets = read_offsets(path)  # validates format, version, offsets_deg
-    try:
-        mapping = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError) as error:
-        raise CalibrationError(f"{path}: cannot read: {error}") from None
+    mapping = read_yaml(path, CalibrationError)
+    offsets = offsets_from_mapping(mapping, path)  # validates format, version, offsets_deg
     names = tuple(offsets)
     dataset_path = Path(_key(mapping, "dataset", path, str))
     dataset = load_dataset(dataset_path)
