@@ -25,6 +25,7 @@ marker, as in the paper) can be added.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import os
@@ -439,15 +440,18 @@ def write_simulation(simulation: Simulation, out_dir: str | Path) -> Path:
                 if not cv2.imwrite(str(tmp), image):
                     raise CalibrationError(f"{out / name}: cannot write image")
             names[int(frame_id)] = name
-        dataset = Dataset(**{**dataset.__dict__, "root": out, "images": names})
-    reference = dataset.robot_urdf
-    if reference not in BUNDLED_ROBOTS:
-        reference = os.path.relpath(Path(reference).resolve(), out.resolve())
+        dataset = dataclasses.replace(dataset, root=out, images=names)
+    if dataset.robot_urdf not in BUNDLED_ROBOTS:
+        # paths given to the simulator are relative to the working directory
+        def relative(path: str) -> str:
+            return os.path.relpath(Path(path).resolve(), out.resolve())
+
         config = dataset.robot_config
-        if config is not None:
-            config = os.path.relpath(Path(config).resolve(), out.resolve())
-        dataset = Dataset(
-            **{**dataset.__dict__, "root": out, "robot_urdf": reference, "robot_config": config}
+        dataset = dataclasses.replace(
+            dataset,
+            root=out,
+            robot_urdf=relative(dataset.robot_urdf),
+            robot_config=None if config is None else relative(config),
         )
     write_dataset(dataset, out)
     write_offsets(

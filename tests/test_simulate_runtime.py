@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -32,9 +33,7 @@ def test_simulation_is_reproducible_for_a_seed(robot, render) -> None:
     )
     a = simulate(robot, paper_truth(robot.offsets), settings)
     b = simulate(robot, paper_truth(robot.offsets), settings)
-    c = simulate(
-        robot, paper_truth(robot.offsets), SimulationSettings(**{**settings.__dict__, "seed": 6})
-    )
+    c = simulate(robot, paper_truth(robot.offsets), dataclasses.replace(settings, seed=6))
     assert len(a.dataset.detections) > 0
     np.testing.assert_array_equal(a.dataset.detections.pixels, b.dataset.detections.pixels)
     np.testing.assert_array_equal(
