@@ -20,6 +20,7 @@ without any optimiser.
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,11 +78,14 @@ class CalibrationProblem:
         self.targets_all = dataset.marker_positions()
         self.marker_ids_all = dataset.detections.marker_ids
         self.pixels_all = dataset.detections.pixels
-        zero = np.zeros(len(self.offsets))
-        self.outlier_x = zero if outlier_x is None else np.asarray(outlier_x, dtype=float)
+        self._select(np.zeros(len(self.offsets)) if outlier_x is None else outlier_x)
+
+    def _select(self, outlier_x: np.ndarray | Sequence[float]) -> None:
+        """Outlier removal at ``outlier_x`` and the inlier arrays (grouped by frame)."""
+        self.outlier_x = np.asarray(outlier_x, dtype=float)
         points0, valid0 = self._ground(self.outlier_x, self.rays_all, self.pose_index_all)
         self.points_at_outlier_x = points0
-        self.no_ground = ~valid0 | ~np.all(np.isfinite(normalized), axis=1)
+        self.no_ground = ~valid0 | ~np.all(np.isfinite(self.rays_all), axis=1)
         self.outliers: OutlierResult = remove_outliers(
             np.nan_to_num(points0[:, :2]), self.marker_ids_all, ~self.no_ground, self.rule
         )
@@ -108,6 +112,13 @@ class CalibrationProblem:
     def build(cls, bound: BoundDataset, **kwargs: object) -> CalibrationProblem:
         """Build the problem (outlier removal at x = 0 included); see the class docstring."""
         return cls(bound, **kwargs)  # type: ignore[arg-type]
+
+    def with_outliers_at(self, outlier_x: np.ndarray | Sequence[float]) -> CalibrationProblem:
+        """The same data with the outlier rule applied at ``outlier_x`` instead
+        (the undistorted rays are shared, not recomputed)."""
+        problem = copy.copy(self)
+        problem._select(outlier_x)
+        return problem
 
     def with_residual(self, residual: str) -> CalibrationProblem:
         """The same problem (same inliers) with another residual kind."""

@@ -132,7 +132,7 @@ def calibrate_dataset(
     result = solve(problem, method, x0=x0, loss=loss)
     if refine:
         first = result
-        problem = CalibrationProblem.build(bound, rule=rule, residual=residual, outlier_x=first.x)
+        problem = problem.with_outliers_at(first.x)
         result = solve(problem, method, x0=first.x, loss=loss)
         result = dataclasses.replace(
             result,

@@ -259,7 +259,7 @@ def held_out_validation(
     train = CalibrationProblem.build(train_bound, **options)
     result = solve(train, method, loss=loss)
     if refine:
-        train = CalibrationProblem.build(train_bound, outlier_x=result.x, **options)
+        train = train.with_outliers_at(result.x)
         result = solve(train, method, x0=result.x, loss=loss)
     x = result.x
     zero = np.zeros_like(x)
