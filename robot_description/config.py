@@ -8,6 +8,8 @@ where two answers fit (see :func:`detect_config`).
 from __future__ import annotations
 
 import logging
+import re
+import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -15,16 +17,28 @@ from typing import Any
 
 import numpy as np
 
-from robot_description.exceptions import RobotConfigError, UnknownNameError, UrdfParseError
+from robot_description.exceptions import RobotConfigError, UnknownNameError
 from robot_description.fileio import read_yaml
-from robot_description.urdf import BUNDLED_ROBOTS, UrdfTree, bundled_path, read_urdf
+from robot_description.urdf import (
+    BUNDLED_ROBOTS,
+    UrdfJoint,
+    UrdfTree,
+    bundled_path,
+    read_urdf,
+    rpy_to_matrix,
+)
 
 log = logging.getLogger(__name__)
 
 FORMAT = "ipm-calibration-robot"
 CONVENTIONS = ("optical", "body")
-#: The paper's five offsets, the default offset set.
+#: The paper's five offsets, the default offset set of a robot with a neck.
 DEFAULT_OFFSETS = ("torso_roll", "torso_pitch", "neck_roll", "neck_pitch", "neck_yaw")
+#: Candidates of the default set of a robot without a neck (camera fixed to the
+#: torso): the observability check keeps those the data can tell apart.
+NO_NECK_CANDIDATES = ("torso_roll", "torso_pitch", "camera_roll", "camera_pitch", "camera_yaw")
+#: The ``offsets`` value that asks for that choice.
+AUTO = "auto"
 
 
 @dataclass(frozen=True)
@@ -40,12 +54,15 @@ class RobotConfig:
     torso_frame: str
     camera_frame: str
     sole_frames: tuple[str, str]
-    neck_yaw_joint: str
-    neck_pitch_joint: str
+    neck_yaw_joint: str | None = None
+    neck_pitch_joint: str | None = None
     imu_frame: str | None = None
     camera_convention: str = "optical"
     sole_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     offsets: tuple[str, ...] = DEFAULT_OFFSETS
+    #: ``offsets`` are candidates: calibration keeps the ones the data can tell
+    #: apart (the default of a robot without a neck, or ``offsets: auto``).
+    offsets_auto: bool = False
     fixed_joints: Mapping[str, float] = field(default_factory=dict)
     source: str = "<detected>"
     notes: tuple[str, ...] = ()
@@ -54,6 +71,11 @@ class RobotConfig:
     def imu(self) -> str:
         """The IMU frame (the torso when the robot has no IMU link)."""
         return self.imu_frame or self.torso_frame
+
+    @property
+    def has_neck(self) -> bool:
+        """Whether the config names a neck joint (else the camera is fixed to the torso)."""
+        return self.neck_yaw_joint is not None or self.neck_pitch_joint is not None
 
     def to_mapping(self) -> dict[str, Any]:
         """The config as robot-config v1 keys, with ``urdf`` as an absolute path."""
@@ -69,7 +91,7 @@ class RobotConfig:
             "sole_offset": [float(v) for v in self.sole_offset],
             "neck_yaw_joint": self.neck_yaw_joint,
             "neck_pitch_joint": self.neck_pitch_joint,
-            "offsets": list(self.offsets),
+            "offsets": AUTO if self.offsets_auto else list(self.offsets),
             "fixed_joints": {k: float(v) for k, v in self.fixed_joints.items()},
         }
 
@@ -126,9 +148,16 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
         offset_values = ()
     if len(offset_values) != 3 or not np.all(np.isfinite(offset_values)):
         raise RobotConfigError(f"{source}: key 'sole_offset' must be 3 finite numbers [m]")
-    offsets = mapping.get("offsets", list(DEFAULT_OFFSETS))
-    if not (isinstance(offsets, Sequence) and all(isinstance(o, str) for o in offsets)):
-        raise RobotConfigError(f"{source}: key 'offsets' must be a list of offset names")
+    neck_yaw = _name(mapping, "neck_yaw_joint", source, required=False)
+    neck_pitch = _name(mapping, "neck_pitch_joint", source, required=False)
+    offsets = mapping.get("offsets", AUTO)
+    if offsets != AUTO and not (
+        isinstance(offsets, list | tuple) and all(isinstance(o, str) for o in offsets)
+    ):
+        raise RobotConfigError(
+            f"{source}: key 'offsets' must be a list of offset names or '{AUTO}'"
+        )
+    offsets, auto = default_offsets(neck_yaw, neck_pitch, offsets)
     fixed = mapping.get("fixed_joints") or {}
     if not isinstance(fixed, Mapping):
         raise RobotConfigError(f"{source}: key 'fixed_joints' must map joint names to [rad]")
@@ -146,12 +175,35 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
         camera_convention=convention,
         sole_frames=(soles[0], soles[1]),
         sole_offset=offset_values,  # type: ignore[arg-type]
-        neck_yaw_joint=_name(mapping, "neck_yaw_joint", source),  # type: ignore[arg-type]
-        neck_pitch_joint=_name(mapping, "neck_pitch_joint", source),  # type: ignore[arg-type]
-        offsets=tuple(offsets),
+        neck_yaw_joint=neck_yaw,
+        neck_pitch_joint=neck_pitch,
+        offsets=offsets,
+        offsets_auto=auto,
         fixed_joints=fixed_values,
         source=source,
     )
+
+
+def default_offsets(
+    neck_yaw: str | None, neck_pitch: str | None, offsets: Sequence[str] | str = AUTO
+) -> tuple[tuple[str, ...], bool]:
+    """The offset set of a config, and whether it is a candidate set (``auto``).
+
+    An explicit list is used as given. ``auto`` (the default) is the paper's
+    five for a robot with neck yaw and pitch joints; without them, the torso
+    offsets, the mount roll and the offsets of the neck joints it has, plus
+    the camera-mount pitch and yaw as candidates the data must tell apart.
+    """
+    if offsets != AUTO:
+        return tuple(offsets), False
+    if neck_yaw is not None and neck_pitch is not None:
+        return DEFAULT_OFFSETS, False
+    chosen = list(NO_NECK_CANDIDATES)
+    if neck_yaw is not None:
+        chosen[chosen.index("camera_yaw")] = "neck_yaw"
+    if neck_pitch is not None:
+        chosen[chosen.index("camera_pitch")] = "neck_pitch"
+    return tuple(chosen), True
 
 
 def load_config(path: str | Path, urdf: str | Path | None = None) -> RobotConfig:
@@ -166,7 +218,12 @@ def load_config(path: str | Path, urdf: str | Path | None = None) -> RobotConfig
 
 
 def validate_config(config: RobotConfig, tree: UrdfTree) -> None:
-    """Check every name of ``config`` against the URDF tree; raise with close names."""
+    """Check every name of ``config`` against the URDF tree; raise with close names.
+
+    Torso, IMU, camera and soles may sit anywhere in the tree (relative poses
+    go through their common ancestor); neck joints must be on the tree path
+    between the torso and the camera.
+    """
     where = config.source
     for key, frame in (
         ("torso_frame", config.torso_frame),
@@ -177,26 +234,31 @@ def validate_config(config: RobotConfig, tree: UrdfTree) -> None:
     ):
         if frame not in tree.links:
             raise UnknownNameError("frame", frame, tree.links, where=f"{where}: key '{key}'")
+    up, down = tree.joints_between(config.torso_frame, config.camera_frame)
+    path_names = [j.name for j in up + down]
     for key in ("neck_yaw_joint", "neck_pitch_joint"):
         name = getattr(config, key)
+        if name is None:
+            continue
         if name not in tree.joints:
             raise UnknownNameError("joint", name, tree.joints, where=f"{where}: key '{key}'")
         if tree.joints[name].type not in ("revolute", "continuous"):
             raise RobotConfigError(
                 f"{where}: key '{key}': joint '{name}' is {tree.joints[name].type}, not revolute"
             )
+        if name not in path_names:
+            raise RobotConfigError(
+                f"{where}: key '{key}': joint '{name}' is not on the path "
+                f"{config.torso_frame} -> {config.camera_frame} ({path_names})"
+            )
+    if config.neck_yaw_joint is not None and config.neck_yaw_joint == config.neck_pitch_joint:
+        raise RobotConfigError(
+            f"{where}: keys 'neck_yaw_joint' and 'neck_pitch_joint' name the same joint "
+            f"'{config.neck_yaw_joint}'"
+        )
     for name in config.fixed_joints:
         if name not in tree.joints:
             raise UnknownNameError("joint", name, tree.joints, where=f"{where}: key 'fixed_joints'")
-    for frame in (config.camera_frame, config.imu, *config.sole_frames):
-        tree.path(config.torso_frame, frame)  # raises when torso is not an ancestor
-    path_names = [j.name for j in tree.path(config.torso_frame, config.camera_frame)]
-    for key in ("neck_yaw_joint", "neck_pitch_joint"):
-        if getattr(config, key) not in path_names:
-            raise RobotConfigError(
-                f"{where}: key '{key}': joint '{getattr(config, key)}' is not on the path "
-                f"{config.torso_frame} -> {config.camera_frame} ({path_names})"
-            )
 
 
 def _side(name: str) -> str | None:
@@ -208,99 +270,256 @@ def _side(name: str) -> str | None:
     return None
 
 
-def detect_config(urdf: str | Path) -> RobotConfig:
-    """Guess a robot config from a URDF alone; notes say what was guessed.
+_CAMERA_NAME = re.compile(r"cam|d4\d\d|realsense|zed|oak", re.IGNORECASE)
+_AXIS_ALIGNED = 0.9  # |cos| above which a joint axis counts as the torso's z (or y)
 
-    Rules: torso = the root link; camera = the one link named like a camera
-    (``camera``/``cam``), preferring names with ``optical`` (optical
-    convention); neck = the revolute joints on the path torso -> camera, the
-    one whose axis is closest to the torso's z is the yaw; IMU = the one link
-    named ``imu`` fixed to the torso (else the torso); soles = links named
-    ``sole`` with a left/right prefix. Where no or several answers fit, a
-    :class:`RobotConfigError` asks for a config and names the candidates.
-    """
-    urdf = Path(urdf)
-    tree = UrdfTree.from_element(read_urdf(urdf)[1], str(urdf))
-    notes: list[str] = []
-    problems: list[str] = []  # every role that cannot be detected, reported together
-    torso = tree.root
-    notes.append(f"torso_frame: root link '{torso}'")
 
-    cameras = [link for link in tree.links if "cam" in link.lower()]
-    optical = [link for link in cameras if "optical" in link.lower()]
-    candidates = optical or cameras
-    camera, convention, yaw, pitch = "", "optical", "", ""
-    if len(candidates) != 1:
-        problems.append(f"camera_frame (candidates: {candidates or 'none'})")
-    else:
-        camera = candidates[0]
-        convention = "optical" if optical else "body"
-        notes.append(f"camera_frame: '{camera}' ({convention} convention, from its name)")
-        neck = [j for j in tree.path(torso, camera) if j.type in ("revolute", "continuous")]
-        if len(neck) != 2:
+def _rigid_root(tree: UrdfTree, link: str) -> str:
+    """The top link of the rigid body ``link`` belongs to (up through fixed joints)."""
+    joint = tree.parent_joint(link)
+    while joint is not None and joint.type == "fixed":
+        link = joint.parent
+        joint = tree.parent_joint(link)
+    return link
+
+
+def _detect_imu(tree: UrdfTree, notes: list[str], problems: list[str]) -> str | None:
+    """The IMU link: among links named ``imu``, the torso's (see :func:`detect_config`)."""
+    imu_links = [link for link in tree.links if "imu" in link.lower()]
+    if len(imu_links) <= 1:
+        return imu_links[0] if imu_links else None
+    bodies: dict[str, list[str]] = {}
+    for link in imu_links:
+        bodies.setdefault(_rigid_root(tree, link), []).append(link)
+    if len(bodies) > 1:
+        # several bodies carry an IMU: the torso's is the one named so, else none in a head
+        named = {b: v for b, v in bodies.items() if any("torso" in n.lower() for n in v)}
+        if len(named) != 1:
+            named = {
+                b: v
+                for b, v in bodies.items()
+                if "head" not in b.lower() and not any("head" in n.lower() for n in v)
+            }
+        if len(named) != 1:
             problems.append(
-                "neck_yaw_joint/neck_pitch_joint (revolute joints torso -> camera: "
-                f"{[j.name for j in neck]})"
+                "imu_frame (IMU links on several bodies: "
+                + "; ".join(f"{b}: {v}" for b, v in bodies.items())
+                + ")"
             )
-        else:
-            z_alignment = []
-            for joint in neck:
-                rotation, _ = tree.fixed_placement(torso, joint.child)
-                z_alignment.append(abs((rotation @ joint.axis)[2]))
-            yaw_index = int(np.argmax(z_alignment))
-            yaw, pitch = neck[yaw_index].name, neck[1 - yaw_index].name
-            notes.append(f"neck joints: yaw '{yaw}', pitch '{pitch}' (axes in the torso frame)")
+            return None
+        bodies = named
+    ((body, links),) = bodies.items()
+    # one body, several IMU frames (gyrometer, accelerometer): tilt comes from gravity
+    accel = [n for n in links if "acc" in n.lower()]
+    choice = sorted(accel or links)[0]
+    others = sorted(set(imu_links) - {choice})
+    notes.append(
+        f"imu_frame: '{choice}' of {len(imu_links)} IMU links (the torso's"
+        + (", its accelerometer" if accel else "")
+        + f"; not {others})"
+    )
+    return choice
 
-    imu_links = [
-        link
-        for link in tree.links
-        if "imu" in link.lower() and all(j.type == "fixed" for j in _safe_path(tree, torso, link))
-    ]
-    imu = imu_links[0] if len(imu_links) == 1 else None
-    if len(imu_links) > 1:
-        problems.append(f"imu_frame (candidates: {imu_links})")
-    else:
+
+def _axis_in(tree: UrdfTree, frame: str, joint: UrdfJoint) -> np.ndarray:
+    """A joint's axis in ``frame`` at joint positions zero."""
+    rotation, _ = tree.placement_between(frame, joint.child)
+    return rotation @ joint.axis
+
+
+def _detect_neck(
+    tree: UrdfTree, torso: str, camera: str, notes: list[str]
+) -> tuple[str | None, str | None]:
+    """Neck yaw and pitch: on the path torso -> camera, the z-aligned joint nearest the
+    camera, and the first joint after it about the torso's y (axes at zero)."""
+    up, down = tree.joints_between(torso, camera)
+    moving = [j for j in up + down if j.type in ("revolute", "continuous")]
+    if not moving:
+        notes.append(f"no neck: no revolute joint between '{torso}' and '{camera}'")
+        return None, None
+    axes = [np.abs(_axis_in(tree, torso, j)) for j in moving]
+    yaw_index = max((i for i, a in enumerate(axes) if a[2] > _AXIS_ALIGNED), default=None)
+    after = range(0 if yaw_index is None else yaw_index + 1, len(moving))
+    pitch_index = next((i for i in after if axes[i][1] > _AXIS_ALIGNED), None)
+    yaw = None if yaw_index is None else moving[yaw_index].name
+    pitch = None if pitch_index is None else moving[pitch_index].name
+    notes.append(f"neck joints: yaw {yaw!r}, pitch {pitch!r} (axes in the torso frame)")
+    others = [j.name for j in moving if j.name not in (yaw, pitch)]
+    if others:
         notes.append(
-            f"imu_frame: '{imu}'" if imu else f"imu_frame: none, the IMU is the torso '{torso}'"
+            f"other joints on the camera path: {others} (their readings enter the "
+            "kinematics; add joint:<name> to offsets to calibrate their zeros)"
         )
+    return yaw, pitch
 
+
+def _lowest_collision_point(robot: ET.Element, link: str) -> tuple[float, float, float] | None:
+    """The sole point of a foot link from its collision shapes: the centre (x, y) of the
+    shapes at the lowest level and that level's z [m], in the link frame; None without
+    box, sphere or cylinder shapes (meshes are not read)."""
+    element = next((e for e in robot.findall("link") if e.get("name") == link), None)
+    if element is None:
+        return None
+    points = []  # (x, y, lowest z) per shape
+    for collision in element.findall("collision"):
+        origin = collision.find("origin")
+        xyz = [
+            float(v)
+            for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()
+        ]
+        rpy = [
+            float(v)
+            for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()
+        ]
+        rotation = rpy_to_matrix(np.array(rpy))
+        geometry = collision.find("geometry")
+        if geometry is None:
+            continue
+        if (box := geometry.find("box")) is not None:
+            half = np.array([float(v) for v in box.get("size", "0 0 0").split()]) / 2
+            depth = float(np.abs(rotation[2]) @ half)
+        elif (sphere := geometry.find("sphere")) is not None:
+            depth = float(sphere.get("radius", "0"))
+        elif (cylinder := geometry.find("cylinder")) is not None:
+            radius, length = float(cylinder.get("radius", "0")), float(cylinder.get("length", "0"))
+            c = abs(rotation[2, 2])
+            depth = c * length / 2 + np.sqrt(max(0.0, 1 - c * c)) * radius
+        else:
+            continue
+        points.append((xyz[0], xyz[1], xyz[2] - depth))
+    if not points:
+        return None
+    lowest = min(p[2] for p in points)
+    level = [p for p in points if p[2] <= lowest + 0.005]
+    xs, ys = [p[0] for p in level], [p[1] for p in level]
+    return (0.5 * (min(xs) + max(xs)), 0.5 * (min(ys) + max(ys)), lowest)
+
+
+def _detect_soles(
+    tree: UrdfTree, robot: ET.Element, notes: list[str], problems: list[str]
+) -> tuple[tuple[str, str] | None, tuple[float, float, float]]:
+    """Sole links (``sole`` with a side), else the deepest ankle/foot links with a sole
+    offset from their collision shapes."""
     soles: dict[str, list[str]] = {"left": [], "right": []}
     for link in tree.links:
         side = _side(link)
         if "sole" in link.lower() and side:
             soles[side].append(link)
-    if len(soles["left"]) != 1 or len(soles["right"]) != 1:
+    if len(soles["left"]) == 1 and len(soles["right"]) == 1:
+        notes.append(f"sole_frames: '{soles['left'][0]}', '{soles['right'][0]}'")
+        return (soles["left"][0], soles["right"][0]), (0.0, 0.0, 0.0)
+    if soles["left"] or soles["right"]:
+        problems.append(f"sole_frames (found left {soles['left']}, right {soles['right']})")
+        return None, (0.0, 0.0, 0.0)
+    feet: dict[str, str] = {}
+    for side in ("left", "right"):
+        links = [
+            link
+            for link in tree.links
+            if _side(link) == side and any(w in link.lower() for w in ("ank", "foot"))
+        ]
+        if links:  # the deepest one: the last link of the leg
+            feet[side] = max(links, key=lambda link: len(tree.path_from_root(link)))
+    if len(feet) != 2:
         problems.append(
-            f"sole_frames (found left {soles['left']}, right {soles['right']}; a robot with only "
-            "ankle links needs sole_frames and sole_offset)"
+            "sole_frames (no sole links, and no left/right ankle or foot links; a robot "
+            "with only ankle links needs sole_frames and sole_offset)"
         )
-    if problems:
+        return None, (0.0, 0.0, 0.0)
+    left, right = feet["left"], feet["right"]
+    points = [_lowest_collision_point(robot, link) for link in (left, right)]
+    if points[0] is None or points[1] is None or abs(points[0][2] - points[1][2]) > 1e-3:
+        problems.append(
+            f"sole_offset (sole_frames would be the ankle links '{left}', '{right}', but their "
+            "collision shapes do not give the sole point: give sole_offset [m])"
+        )
+        return None, (0.0, 0.0, 0.0)
+    offset = (0.5 * (points[0][0] + points[1][0]), 0.0, points[0][2])
+    notes.append(
+        f"sole_frames: ankle links '{left}', '{right}' with sole_offset "
+        f"[{offset[0]:.4f}, 0, {offset[2]:.4f}] m (from their collision shapes)"
+    )
+    return (left, right), offset
+
+
+def detect_config(urdf: str | Path) -> RobotConfig:
+    """Guess a robot config from a URDF alone; notes say what was guessed.
+
+    Rules:
+
+    - camera: the one link named like a camera (``cam``, ``d435``,
+      ``realsense``, ``zed``, ``oak``), preferring names with ``optical``
+      (optical convention, else body); several cameras are refused and listed.
+    - IMU: the link named ``imu``; of several, the ones on the body whose names
+      say ``torso`` (else not ``head``), and of those the accelerometer frame.
+    - torso: the body the IMU is fixed to (the top of its fixed-joint chain);
+      without an IMU link, the root link.
+    - neck: on the path torso -> camera, the joint about the torso's z nearest
+      the camera is the yaw and the first joint after it about y the pitch;
+      none is fine (a camera fixed to the torso).
+    - soles: links named ``sole`` with a left/right prefix; else the deepest
+      left/right ankle or foot links with a sole offset from their collision
+      shapes.
+
+    Where no or several answers fit, a :class:`RobotConfigError` names every
+    role that needs a config key, with the candidates.
+    """
+    urdf = Path(urdf)
+    robot_element = read_urdf(urdf)[1]
+    tree = UrdfTree.from_element(robot_element, str(urdf))
+    notes: list[str] = []
+    problems: list[str] = []  # every role that cannot be detected, reported together
+
+    imu = _detect_imu(tree, notes, problems)
+    torso = _rigid_root(tree, imu) if imu else tree.root
+    if imu and len([n for n in notes if n.startswith("imu_frame")]) == 0:
+        notes.append(f"imu_frame: '{imu}'")
+    elif not imu and not problems:
+        notes.append(f"imu_frame: none, the IMU is the torso '{torso}'")
+    notes.insert(0, f"torso_frame: '{torso}' " + ("(the IMU's body)" if imu else "(the root link)"))
+
+    cameras = [link for link in tree.links if _CAMERA_NAME.search(link)]
+    optical = [link for link in cameras if "optical" in link.lower()]
+    candidates = optical or cameras
+    camera, convention = "", "optical"
+    yaw: str | None = None
+    pitch: str | None = None
+    if len(candidates) != 1:
+        problems.append(
+            f"camera_frame (candidates: {candidates or 'none'}"
+            + ("; several cameras: name the one to calibrate" if len(candidates) > 1 else "")
+            + ")"
+        )
+    else:
+        camera = candidates[0]
+        convention = "optical" if optical else "body"
+        notes.append(f"camera_frame: '{camera}' ({convention} convention, from its name)")
+        yaw, pitch = _detect_neck(tree, torso, camera, notes)
+
+    soles, sole_offset = _detect_soles(tree, robot_element, notes, problems)
+    if problems or soles is None:
         raise RobotConfigError(
             f"{urdf}: cannot auto-detect {'; '.join(problems)}; write a robot config (--config) "
             f"with these keys (detected: {'; '.join(notes)})"
         )
-    notes.append(f"sole_frames: '{soles['left'][0]}', '{soles['right'][0]}'")
+    offsets, auto = default_offsets(yaw, pitch)
     config = RobotConfig(
         urdf=urdf,
         torso_frame=torso,
         imu_frame=imu,
         camera_frame=camera,
         camera_convention=convention,
-        sole_frames=(soles["left"][0], soles["right"][0]),
+        sole_frames=soles,
+        sole_offset=sole_offset,
         neck_yaw_joint=yaw,
         neck_pitch_joint=pitch,
+        offsets=offsets,
+        offsets_auto=auto,
         source=f"<detected from {urdf}>",
         notes=tuple(notes),
     )
     validate_config(config, tree)
     return config
-
-
-def _safe_path(tree: UrdfTree, ancestor: str, link: str) -> list:
-    try:
-        return tree.path(ancestor, link)
-    except UrdfParseError:  # not below the torso: not a candidate
-        return [None]  # type: ignore[list-item]
 
 
 def resolve_config(robot: str | Path, config: str | Path | None = None) -> RobotConfig:

@@ -6,8 +6,9 @@ transmission tags, comments):
 
 - ``neck_yaw`` / ``neck_pitch`` / ``joint:<name>`` with axis ``a``, offset ``d``:
   origin becomes ``origin * Rot(a, d)``.
-- ``neck_roll``: the camera mount joint's origin is post-multiplied by the
-  rotation about the camera's forward axis.
+- ``camera_roll`` (``neck_roll``), ``camera_pitch``, ``camera_yaw``: the camera
+  mount joint's origin is post-multiplied by ``Rz(yaw) * Ry(pitch) * Rx(roll)``
+  about the camera's up, left and forward axes.
 - ``torso_roll`` / ``torso_pitch``: the torso -> IMU fixed joint gets rotation
   ``R_torso_imu * Ry(-pitch) * Rx(-roll)``. A URDF whose IMU is the torso gets
   a link ``ipmcal_imu_link`` on a fixed joint ``ipmcal_imu_link_joint``; the
@@ -28,7 +29,7 @@ from robot_description.fileio import atomic_write_text
 from robot_description.kinematics import rotation_about
 from robot_description.model import RobotModel
 from robot_description.urdf import matrix_to_rpy, rpy_to_matrix
-from robot_description.virtual_joints import ADDED_IMU_JOINT, ADDED_IMU_LINK
+from robot_description.virtual_joints import ADDED_IMU_JOINT, ADDED_IMU_LINK, chain_order
 
 
 def _parse_keeping_comments(text: str) -> ET.Element:
@@ -65,9 +66,9 @@ def calibrated_urdf_text(robot: RobotModel, offsets_rad: Mapping[str, float]) ->
         ET.SubElement(joint, "child", link=ADDED_IMU_LINK)
         ET.SubElement(joint, "origin", xyz="0 0 0", rpy="0 0 0")
         joints[ADDED_IMU_JOINT] = joint
-    # R_torso_imu * Ry(-pitch) * Rx(-roll): pitch must be folded in first
-    order = {"torso_pitch": 0, "torso_roll": 1}
-    for site in sorted(robot.sites, key=lambda s: order.get(s.offset, -1)):
+    # fold in chain order: R_torso_imu * Ry(-pitch) * Rx(-roll) and
+    # R_mount * Rz(yaw) * Ry(pitch) * Rx(roll)
+    for site in chain_order(list(robot.sites)):
         value = float(offsets_rad.get(site.offset, 0.0))
         if value == 0.0:
             continue

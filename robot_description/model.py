@@ -253,24 +253,34 @@ class RobotModel:
         if jac is None:
             return kinematics
 
-        # LOCAL_WORLD_ALIGNED: linear rows = velocity of the frame origin; the
-        # torso is above every offset joint, so its own Jacobian is zero here.
+        # LOCAL_WORLD_ALIGNED: linear rows = velocity of the frame origin. The
+        # torso moves too when an offset joint sits between it and the common
+        # ancestor (a waist joint with the legs on the root): subtract its motion.
         def rotate(vectors: np.ndarray) -> np.ndarray:  # (F, 3, K) root -> (F, K, 3) torso
             return np.einsum("fji,fjk->fki", R_root_torso, vectors)
+
+        lin_torso, ang_torso = jac["torso"][:, :3], jac["torso"][:, 3:]
+
+        def angular(key: str) -> np.ndarray:
+            return rotate(jac[key][:, 3:] - ang_torso)
 
         def point_derivative(key: str, point_torso: np.ndarray) -> np.ndarray:
             R, t = out[key]
             lin, ang = jac[key][:, :3], jac[key][:, 3:]
-            # velocity of a point rigidly attached to the frame: v + w x (p - origin)
+            # velocity of a point rigidly attached to the frame: v + w x (p - origin),
+            # minus that of the same point moving with the torso
             point_root = t_root_torso + np.einsum("fij,fj->fi", R_root_torso, point_torso)
             velocity = lin + np.cross(ang, (point_root - t)[:, :, None], axis=1)
+            velocity -= lin_torso + np.cross(
+                ang_torso, (point_root - t_root_torso)[:, :, None], axis=1
+            )
             return rotate(velocity)
 
         derivative = TorsoKinematicsDerivative(
-            phi_imu=rotate(jac["imu"][:, 3:]),
-            phi_camera=rotate(jac["camera"][:, 3:]),
+            phi_imu=angular("imu"),
+            phi_camera=angular("camera"),
             d_camera=point_derivative("camera", t_cam),
-            phi_soles=np.stack([rotate(jac[s][:, 3:]) for s in ("left", "right")]),
+            phi_soles=np.stack([angular(s) for s in ("left", "right")]),
             d_soles=np.stack(
                 [point_derivative(s, sole_points[i]) for i, s in enumerate(("left", "right"))]
             ),
@@ -360,15 +370,18 @@ class OffsetPoseFunction:
             "left": ids["left"],
             "right": ids["right"],
         }
-        # offset joints above each target, in chain order (joint ids grow root -> leaf)
-        self._chains: dict[str, list[int]] = {}
+        # Offset joints between the torso and each target, in product order:
+        # T_torso_X(x) = prod_{above the torso only, torso first} exp(-xi x)
+        #                * prod_{above X only, root first} exp(xi x) * T_torso_X(0),
+        # joints above both cancel (joint ids grow root -> leaf).
+        torso_support = set(model.supports[model.frames[ids["torso"]].parentJoint])
+        by_id = sorted(enumerate(robot._virtual_ids), key=lambda p: p[1])
+        self._chains: dict[str, list[tuple[int, float]]] = {}
         for key, frame_id in targets.items():
             support = set(model.supports[model.frames[frame_id].parentJoint])
-            self._chains[key] = [
-                k
-                for k, j in sorted(enumerate(robot._virtual_ids), key=lambda p: p[1])
-                if j in support
-            ]
+            torso_side = [(k, -1.0) for k, j in reversed(by_id) if j in torso_support - support]
+            target_side = [(k, 1.0) for k, j in by_id if j in support - torso_support]
+            self._chains[key] = torso_side + target_side
         R_root_torso, t_root_torso = placements["torso"]
         site_axes = np.array([site.axis for site in robot.sites]).reshape(-1, 3)
         axes = np.einsum("fji,fkjl,kl->fki", R_root_torso, R_root_joint, site_axes)
@@ -406,11 +419,11 @@ class OffsetPoseFunction:
             t_pre = np.zeros((n, 3))
             phi = np.zeros((n, k_all, 3))
             moved_points = np.zeros((n, k_all, 3))
-            for k in chain:
-                axis, point = self._axes[:, k], self._points[:, k]
+            for k, sign in chain:
+                axis, point = sign * self._axes[:, k], self._points[:, k]
                 phi[:, k] = np.einsum("fij,fj->fi", R_pre, axis)
                 moved_points[:, k] = np.einsum("fij,fj->fi", R_pre, point) + t_pre
-                R_k = rotations[k]
+                R_k = rotations[k] if sign > 0 else np.swapaxes(rotations[k], -1, -2)
                 t_k = point - np.einsum("fij,fj->fi", R_k, point)
                 t_pre = np.einsum("fij,fj->fi", R_pre, t_k) + t_pre
                 R_pre = R_pre @ R_k

@@ -2,7 +2,9 @@
 
 Offsets are small angles [rad] that the calibration finds: the paper's five
 (``torso_roll``, ``torso_pitch``, ``neck_roll``, ``neck_pitch``,
-``neck_yaw``) and ``joint:<name>``, the zero offset of any revolute joint.
+``neck_yaw``), the camera-mount rotations ``camera_roll``, ``camera_pitch``,
+``camera_yaw`` (``neck_roll`` is ``camera_roll`` under the paper's name) and
+``joint:<name>``, the zero offset of any revolute joint.
 Files store them in degrees::
 
     format: ipm-calibration-offsets
@@ -23,7 +25,14 @@ from robot_description.exceptions import OffsetError
 from robot_description.fileio import atomic_write_text, read_yaml
 
 FORMAT = "ipm-calibration-offsets"
-NAMED_OFFSETS = ("torso_roll", "torso_pitch", "neck_roll", "neck_pitch", "neck_yaw")
+NAMED_OFFSETS = (
+    "torso_roll", "torso_pitch", "neck_roll", "neck_pitch", "neck_yaw",
+    "camera_roll", "camera_pitch", "camera_yaw",
+)  # fmt: skip
+#: Rotations of the camera on its mount (about its forward, left and up axes).
+CAMERA_MOUNT_OFFSETS = ("camera_roll", "camera_pitch", "camera_yaw")
+#: Names that mean the same offset: the paper's neck roll is the camera-mount roll.
+ALIASES = {"neck_roll": "camera_roll"}
 JOINT_PREFIX = "joint:"
 
 
@@ -39,6 +48,12 @@ def check_offset_names(names: Iterable[str], where: str = "offsets") -> tuple[st
     duplicates = sorted({n for n in result if result.count(n) > 1})
     if duplicates:
         raise OffsetError(f"{where}: offset(s) {duplicates} given more than once")
+    for alias, name in ALIASES.items():
+        if alias in result and name in result:
+            raise OffsetError(
+                f"{where}: '{alias}' and '{name}' are the same offset (the paper's name and "
+                "ours); give one of them"
+            )
     return result
 
 

@@ -189,6 +189,28 @@ class UrdfTree:
             return []
         raise UrdfParseError(self.name, f"link '{ancestor}' is not an ancestor of '{link}'")
 
+    def common_ancestor(self, a: str, b: str) -> str:
+        """The deepest link that is an ancestor of (or equal to) both ``a`` and ``b``."""
+        above_a = [self.root] + [j.child for j in self.path_from_root(a)]
+        above_b = set([self.root] + [j.child for j in self.path_from_root(b)])
+        return [link for link in above_a if link in above_b][-1]
+
+    def joints_between(self, a: str, b: str) -> tuple[list[UrdfJoint], list[UrdfJoint]]:
+        """The joints on the tree path from ``a`` to ``b`` through their common ancestor.
+
+        Returns ``(up, down)``: ``up`` the joints above ``a`` below the ancestor
+        (nearest ``a`` first), ``down`` the joints from the ancestor to ``b``.
+        """
+        ancestor = self.common_ancestor(a, b)
+        return self.path(ancestor, a)[::-1], self.path(ancestor, b)
+
+    def placement_between(self, a: str, b: str) -> tuple[np.ndarray, np.ndarray]:
+        """(R, p) of ``b`` in ``a`` at joint positions zero, through the common ancestor."""
+        ancestor = self.common_ancestor(a, b)
+        R_c_a, p_c_a = self.fixed_placement(ancestor, a)
+        R_c_b, p_c_b = self.fixed_placement(ancestor, b)
+        return R_c_a.T @ R_c_b, R_c_a.T @ (p_c_b - p_c_a)
+
     def fixed_placement(self, ancestor: str, link: str) -> tuple[np.ndarray, np.ndarray]:
         """(R, p) of ``link`` in ``ancestor`` at joint positions zero."""
         rotation, position = np.eye(3), np.zeros(3)

@@ -5,8 +5,11 @@ virtual joint's position is its offset [rad]:
 
 - ``neck_yaw`` / ``neck_pitch`` / ``joint:<name>``: a joint with the same axis
   right after the real joint (the encoder zero moves).
-- ``neck_roll``: a joint about the camera's forward axis (optical z, or body
-  x) at the camera frame, after the camera mount joint (which must be fixed).
+- ``camera_yaw``, ``camera_pitch``, ``camera_roll`` (``neck_roll`` is the
+  paper's name of ``camera_roll``): joints at the camera frame about its up,
+  left and forward axes (body convention; optical -y, -x, z), after the camera
+  mount joint (which must be fixed), in that order: the mount rotation is
+  ``Rz(yaw) * Ry(pitch) * Rx(roll)`` as in a URDF ``rpy``.
 - ``torso_pitch``, ``torso_roll``: joints after the torso -> IMU fixed joint,
   about the IMU's -y, then -x, so that ``R_torso_imu' = R_torso_imu *
   Ry(-pitch) * Rx(-roll)`` and ``R_world_torso = R_world_imu * Rx(roll) *
@@ -24,7 +27,7 @@ import numpy as np
 
 from robot_description.config import RobotConfig
 from robot_description.exceptions import OffsetError, UnknownNameError
-from robot_description.offsets import JOINT_PREFIX, check_offset_names
+from robot_description.offsets import ALIASES, JOINT_PREFIX, check_offset_names
 from robot_description.urdf import UrdfTree
 
 VIRTUAL_PREFIX = "ipmcal_offset__"
@@ -46,13 +49,33 @@ class OffsetSite:
         return VIRTUAL_PREFIX + self.offset.replace(":", "__")
 
 
+#: The camera's body axes (forward, left, up) in its own frame, by convention.
+_CAMERA_AXES = {
+    "optical": {"roll": (0.0, 0.0, 1.0), "pitch": (-1.0, 0.0, 0.0), "yaw": (0.0, -1.0, 0.0)},
+    "body": {"roll": (1.0, 0.0, 0.0), "pitch": (0.0, 1.0, 0.0), "yaw": (0.0, 0.0, 1.0)},
+}
+#: Insertion order of virtual joints that share a real joint. Each one goes
+#: right after the real joint, so the chain is the reverse: mount -> yaw ->
+#: pitch -> roll -> camera, and torso -> IMU mount -> pitch -> roll -> IMU.
+_INSERTION_ORDER = {
+    "torso_roll": 0, "torso_pitch": 1, "camera_roll": 0, "camera_pitch": 1, "camera_yaw": 2,
+}  # fmt: skip
+
+
+def camera_axis(config: RobotConfig, which: str) -> np.ndarray:
+    """The camera's ``roll`` (forward), ``pitch`` (left) or ``yaw`` (up) axis in its frame."""
+    return np.array(_CAMERA_AXES[config.camera_convention][which])
+
+
 def camera_forward_axis(config: RobotConfig) -> np.ndarray:
     """The camera's forward axis in the camera frame: optical z or body x."""
-    return (
-        np.array([0.0, 0.0, 1.0])
-        if config.camera_convention == "optical"
-        else np.array([1.0, 0.0, 0.0])
-    )
+    return camera_axis(config, "roll")
+
+
+def chain_order(sites: list[OffsetSite]) -> list[OffsetSite]:
+    """The sites in the order their virtual joints follow each other from the root side
+    (the order in which the export folds them into joint origins)."""
+    return sorted(sites, key=lambda s: -_INSERTION_ORDER.get(ALIASES.get(s.offset, s.offset), 0))
 
 
 def imu_mount_joint(config: RobotConfig, tree: UrdfTree) -> str | None:
@@ -71,21 +94,27 @@ def imu_mount_joint(config: RobotConfig, tree: UrdfTree) -> str | None:
 def offset_sites(config: RobotConfig, tree: UrdfTree, offsets: tuple[str, ...]) -> list[OffsetSite]:
     """Resolve each offset name to the joint it modifies; validate it can be applied."""
     check_offset_names(offsets)
-    below_torso = {
+    # joints whose reading changes the camera, IMU or soles relative to the torso
+    relevant = {
         j.name
         for frame in (config.camera_frame, config.imu, *config.sole_frames)
-        for j in tree.path(config.torso_frame, frame)
+        for side in tree.joints_between(config.torso_frame, frame)
+        for j in side
     }
     sites: list[OffsetSite] = []
     real_joints: dict[str, str] = {}
     for offset in offsets:
+        canonical = ALIASES.get(offset, offset)
         if offset in ("neck_yaw", "neck_pitch") or offset.startswith(JOINT_PREFIX):
-            if offset == "neck_yaw":
-                name = config.neck_yaw_joint
-            elif offset == "neck_pitch":
-                name = config.neck_pitch_joint
-            else:
+            if offset.startswith(JOINT_PREFIX):
                 name = offset[len(JOINT_PREFIX) :]
+            else:
+                name = getattr(config, f"{offset}_joint")
+                if name is None:
+                    raise OffsetError(
+                        f"offset '{offset}': the robot config names no {offset}_joint "
+                        "(a camera fixed to the torso has camera_pitch / camera_yaw instead)"
+                    )
             if name not in tree.joints:
                 raise UnknownNameError("joint", name, tree.joints, where=f"offset '{offset}'")
             joint = tree.joints[name]
@@ -94,7 +123,7 @@ def offset_sites(config: RobotConfig, tree: UrdfTree, offsets: tuple[str, ...]) 
                     f"offset '{offset}': joint '{name}' is {joint.type}; offsets apply to "
                     "revolute joints only"
                 )
-            if name not in below_torso:
+            if name not in relevant:
                 raise OffsetError(
                     f"offset '{offset}': joint '{name}' is not between the torso and the "
                     "camera, IMU or soles, so no data can constrain it"
@@ -105,24 +134,21 @@ def offset_sites(config: RobotConfig, tree: UrdfTree, offsets: tuple[str, ...]) 
                 )
             real_joints[name] = offset
             sites.append(OffsetSite(offset, name, joint.axis.copy()))
-        elif offset == "neck_roll":
+        elif canonical.startswith("camera_"):
             mount = tree.parent_joint(config.camera_frame)
             if mount is None or mount.type != "fixed":
                 raise OffsetError(
-                    f"offset 'neck_roll': the camera mount joint (child '{config.camera_frame}') "
+                    f"offset '{offset}': the camera mount joint (child '{config.camera_frame}') "
                     "must be a fixed joint"
                 )
-            sites.append(OffsetSite(offset, mount.name, camera_forward_axis(config)))
+            axis = camera_axis(config, canonical.removeprefix("camera_"))
+            sites.append(OffsetSite(offset, mount.name, axis))
         else:  # torso_roll / torso_pitch
             axis = (
                 np.array([-1.0, 0.0, 0.0]) if offset == "torso_roll" else np.array([0.0, -1.0, 0.0])
             )
             mount_name = imu_mount_joint(config, tree) or ADDED_IMU_JOINT
             sites.append(OffsetSite(offset, mount_name, axis))
-    # Each insertion goes right after the real joint, so inserting roll first
-    # leaves the chain mount -> pitch -> roll -> IMU: R_TI * Ry(-p) * Rx(-r).
-    order = {"torso_roll": 0, "torso_pitch": 1}
-    sites.sort(key=lambda s: order.get(s.offset, -1))
     return sites
 
 
@@ -149,7 +175,7 @@ def augmented_urdf(
         ET.SubElement(joint, "child", link=ADDED_IMU_LINK)
         ET.SubElement(joint, "origin", xyz="0 0 0", rpy="0 0 0")
     elements = {j.get("name"): j for j in robot.findall("joint")}
-    for site in sites:
+    for site in reversed(chain_order(sites)):  # insertion order
         real = elements[site.joint]
         child = real.find("child")
         assert child is not None  # checked by UrdfTree

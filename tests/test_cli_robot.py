@@ -60,7 +60,8 @@ def test_robot_detection_says_what_it_cannot_detect(capsys) -> None:
     assert main(["robot", str(urdf)]) == 2
     err = capsys.readouterr().err
     assert "cannot auto-detect camera_frame" in err and "cam_gazebo_link" in err
-    assert "sole_frames (found left [], right [];" in err
+    # ankle links only, and no collision shapes to put the sole on
+    assert "sole_offset (sole_frames would be the ankle links 'l_ank_roll_link'" in err
     assert "Traceback" not in err
 
 
