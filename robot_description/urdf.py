@@ -1,7 +1,8 @@
 """URDF text loading: safe XML parsing, bundled robot names, tree queries.
 
 The XML parser never resolves external entities: a URDF with a DOCTYPE that
-declares entities is refused (a URDF never needs one).
+declares entities is refused (a URDF never needs one). ``*.xacro`` files are
+expanded first (:mod:`robot_description.xacro`).
 """
 
 from __future__ import annotations
@@ -15,6 +16,12 @@ from pathlib import Path
 import numpy as np
 
 from robot_description.exceptions import UnknownNameError, UrdfParseError
+from robot_description.xacro import (
+    check_not_xacro,
+    expand_xacro,
+    is_xacro_file,
+    resolve_package_url,
+)
 
 #: Robots shipped with ipmcal, addressable by name instead of a path.
 BUNDLED_ROBOTS: tuple[str, ...] = ("kidsize",)
@@ -30,10 +37,10 @@ def bundled_path(name: str) -> Path:
 
 
 def resolve_robot(spec: str | Path) -> Path:
-    """A URDF path from a path or a bundled robot name."""
+    """A URDF (or ``*.xacro``) path from a path, ``package://pkg/file`` or a bundled robot name."""
     if isinstance(spec, str) and spec in BUNDLED_ROBOTS:
         return bundled_path(spec)
-    path = Path(spec)
+    path = resolve_package_url(spec) if str(spec).startswith("package://") else Path(spec)
     if not path.is_file():
         raise UrdfParseError(
             str(spec),
@@ -57,12 +64,25 @@ def parse_urdf_text(text: str, source: str = "<urdf>") -> ET.Element:
 
 
 def read_urdf(path: str | Path) -> tuple[str, ET.Element]:
-    """Read a URDF file: its text and its parsed ``<robot>`` element."""
+    """Read a URDF file: its text and its parsed ``<robot>`` element.
+
+    A ``*.xacro`` file is expanded (``$(find)`` and ``package://`` through the
+    package path, see :mod:`robot_description.xacro`) and the URDF text it
+    gives is returned. Any other file holding xacro is refused, naming the line.
+    """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise UrdfParseError(str(path), f"cannot read: {error.strerror}") from None
+    if is_xacro_file(path):
+        if not path.is_file():
+            raise UrdfParseError(str(path), "no such xacro file")
+        text = expand_xacro(path)
+    else:
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as error:
+            raise UrdfParseError(str(path), f"cannot read: {error.strerror}") from None
+        except UnicodeDecodeError as error:
+            raise UrdfParseError(str(path), f"not UTF-8 text: {error.reason}") from None
+        check_not_xacro(text, str(path))
     return text, parse_urdf_text(text, str(path))
 
 
