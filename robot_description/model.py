@@ -8,6 +8,11 @@ URDF joint name through ``idx_q`` (``continuous`` joints take cos/sin).
 
 from __future__ import annotations
 
+import logging
+import os
+import re
+import sys
+import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -20,8 +25,8 @@ from scipy.spatial.transform import Rotation
 from robot_description.config import RobotConfig, resolve_config, validate_config
 from robot_description.exceptions import (
     JointVectorError,
-    RobotDescriptionError,
     UnknownNameError,
+    UrdfParseError,
 )
 from robot_description.kinematics import (
     TorsoKinematics,
@@ -38,10 +43,54 @@ R_BODY_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
 
 def _build(urdf_text: str, source: str) -> pin.Model:
-    try:
-        return pin.buildModelFromXML(urdf_text)
-    except (RuntimeError, ValueError) as error:
-        raise RobotDescriptionError(f"{source}: Pinocchio cannot load the URDF: {error}") from None
+    """A Pinocchio model of URDF text (kinematics and inertias; meshes are never opened).
+
+    urdfdom (inside Pinocchio) writes its messages to file descriptor 2 from
+    C++, past ``sys.stderr``, and some of its errors (a mass that is not a
+    number) still give a model. So fd 2 is redirected to a temporary file
+    during the build: any ``Error:`` becomes one :class:`UrdfParseError`
+    naming ``source`` (and the line, when ``source`` is the file of this text);
+    the rest (warnings) is logged at debug.
+    """
+    log = logging.getLogger(__name__)
+    failure = None
+    sys.stderr.flush()  # what Python wrote before belongs on the terminal
+    with tempfile.TemporaryFile() as captured:
+        saved = os.dup(2)
+        os.dup2(captured.fileno(), 2)
+        try:
+            model = pin.buildModelFromXML(urdf_text)
+        except (RuntimeError, ValueError) as error:
+            model, failure = None, str(error)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        captured.seek(0)
+        chatter = captured.read().decode("utf-8", errors="replace")
+    # messages look like "Error:   <what>\n         at line 380 in .../link.cpp" (C++ lines: dropped)
+    errors, others = [], []
+    for raw in chatter.splitlines():
+        line = " ".join(raw.split())
+        if line.startswith("Error:"):
+            errors.append(line.removeprefix("Error:").strip())
+        elif line and not (line.startswith("at line ") and errors):
+            others.append(line)
+    if others:
+        log.debug("urdfdom on %s: %s", source, "; ".join(others))
+    if not errors and model is not None:
+        return model
+    detail = "; ".join(errors) if errors else failure
+    line_number = None
+    path = Path(source)
+    if not source.endswith(".xacro") and path.is_file():
+        # the text is this file's as written (an expanded xacro's lines are not the file's);
+        # urdfdom names the bad value or element in [brackets]: find it in the file
+        for name in re.findall(r"\[([^\]\s]+)\]", detail or ""):
+            hits = [i for i, text in enumerate(urdf_text.splitlines(), 1) if f'="{name}"' in text]
+            if len(hits) == 1:
+                line_number = hits[0]
+                break
+    raise UrdfParseError(source, f"urdfdom cannot load the URDF: {detail}", line=line_number)
 
 
 @dataclass(frozen=True)
