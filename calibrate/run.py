@@ -16,9 +16,10 @@ from typing import Any
 import numpy as np
 import yaml
 
-from calibrate.binding import BoundDataset, bind, robot_for_dataset
+from calibrate.binding import BoundDataset, bind
 from calibrate.dataset import Dataset
 from calibrate.exceptions import ImplausibleResultError
+from calibrate.offset_selection import model_for_dataset
 from calibrate.outliers import OutlierRule
 from calibrate.problem import CalibrationProblem
 from calibrate.solvers import SolverResult, solve
@@ -125,7 +126,7 @@ def calibrate_dataset(
     detections selectively and biases the result (measured: 0.04 deg on
     neck_roll, against 0.014 deg with the refinement; docs/calibration.md).
     """
-    model = robot_for_dataset(dataset, offsets, robot, config)
+    model, _ = model_for_dataset(dataset, offsets, robot, config)
     bound = bind(dataset, model)
     problem = CalibrationProblem.build(bound, rule=rule, residual=residual)
     problem.check_observable()

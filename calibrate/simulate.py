@@ -66,6 +66,10 @@ PAPER_TRUTH_DEG = {
     "neck_roll": 0.6,
     "neck_pitch": 0.9,
     "neck_yaw": 1.4,
+    # a robot without a neck: the same rotations on the camera mount
+    "camera_roll": 0.6,
+    "camera_pitch": 0.9,
+    "camera_yaw": 1.4,
 }
 
 
@@ -139,43 +143,129 @@ def paper_truth(offsets: tuple[str, ...]) -> dict[str, float]:
     return {name: math.radians(PAPER_TRUTH_DEG.get(name, 0.0)) for name in offsets}
 
 
-def _looks_down_sign(robot: RobotModel, joints: dict[str, np.ndarray]) -> float:
-    """+1 if a positive neck pitch tilts the camera down on this robot, else -1."""
-    name = robot.config.neck_pitch_joint
-    level = np.tile([0.0, 0.0, 0.0, 1.0], (2, 1))
-    probe = {k: v[:2] for k, v in joints.items()}
-    probe[name] = np.array([0.3, -0.3])
-    poses = robot.camera_poses(probe, level)
-    forward_z = poses.R_world_camera[:, 2, 2]  # world z of the optical axis
-    return 1.0 if forward_z[0] < forward_z[1] else -1.0
+def sweep_joints(robot: RobotModel) -> tuple[str, str, tuple[str, ...]]:
+    """The joints that point the camera: (yaw, pitch, others).
+
+    The neck joints where the config names them; otherwise, on the path from
+    the soles' common ancestor to the camera (waist and head joints, not the
+    legs), the joint about the torso's z nearest the camera for yaw and the
+    one about y nearest the camera for pitch. ``others`` are the remaining
+    revolute joints on that path: the simulator moves them a little too.
+    """
+    tree, config = robot.tree, robot.config
+    ancestor = tree.common_ancestor(*config.sole_frames)
+    _, down = tree.joints_between(ancestor, config.camera_frame)
+    moving = [j for j in down if j.type in ("revolute", "continuous")]
+
+    def aligned(joint_name: str, axis: int) -> float:
+        joint = tree.joints[joint_name]
+        rotation, _ = tree.placement_between(config.torso_frame, joint.child)
+        return abs((rotation @ joint.axis)[axis])
+
+    def nearest(axis: int) -> str | None:
+        names = [j.name for j in moving if aligned(j.name, axis) > 0.9]
+        return names[-1] if names else None
+
+    yaw = config.neck_yaw_joint or nearest(2)
+    pitch = config.neck_pitch_joint or nearest(1)
+    if yaw is None or pitch is None:
+        raise CalibrationError(
+            f"simulate: no joints to sweep the camera with: between '{ancestor}' and "
+            f"'{config.camera_frame}' the revolute joints are {[j.name for j in moving]} "
+            "(a yaw joint about z and a pitch joint about y are needed)"
+        )
+    others = tuple(j.name for j in moving if j.name not in (yaw, pitch))
+    return yaw, pitch, others
+
+
+def waist_joints(robot: RobotModel) -> list[str]:
+    """Moving joints between the soles' common ancestor and the torso (a waist below
+    the IMU): when they move, the torso turns while the feet stay flat."""
+    tree, config = robot.tree, robot.config
+    ancestor = tree.common_ancestor(*config.sole_frames)
+    up, down = tree.joints_between(ancestor, config.torso_frame)
+    return [j.name for j in up + down if j.type in ("revolute", "continuous", "prismatic")]
+
+
+def _feet_level_quaternions(robot: RobotModel, joints: dict[str, np.ndarray]) -> np.ndarray:
+    """(F, 4) IMU orientations of a robot standing with its left sole level."""
+    kinematics = robot.torso_kinematics(robot.configuration(joints))
+    R_sole_torso = np.swapaxes(kinematics.sole_rotations[0], -1, -2)
+    return Rotation.from_matrix(R_sole_torso @ kinematics.R_torso_imu).as_quat()
+
+
+def feet_to_torso_track(
+    robot: RobotModel, joints: dict[str, np.ndarray], x: np.ndarray, stamps: np.ndarray
+):  # noqa: ANN201
+    """``t -> R_sole_torso(t)`` (scipy Rotation) interpolated between frames, or None
+    when no joint lies between the feet and the torso (the torso is the legs' root)."""
+    if not waist_joints(robot):
+        return None
+    from scipy.spatial.transform import Slerp
+
+    kinematics = robot.torso_kinematics(robot.configuration(joints, x))
+    R_sole_torso = Rotation.from_matrix(np.swapaxes(kinematics.sole_rotations[0], -1, -2))
+    if len(stamps) == 1:
+        return lambda t: Rotation.from_quat(np.tile(R_sole_torso.as_quat(), (np.size(t), 1)))
+    slerp = Slerp(stamps, R_sole_torso)
+    return lambda t: slerp(np.clip(t, stamps[0], stamps[-1]))
+
+
+def _depression(robot: RobotModel, joints: dict[str, np.ndarray]) -> np.ndarray:
+    """(F,) angle of the optical axis below the horizon [rad], feet level."""
+    poses = robot.camera_poses(joints, _feet_level_quaternions(robot, joints))
+    return -np.arcsin(np.clip(poses.R_world_camera[:, 2, 2], -1.0, 1.0))
 
 
 def neck_sweep(
     robot: RobotModel, n_frames: int, rng: np.random.Generator, stance: dict[str, np.ndarray]
-) -> tuple[np.ndarray, np.ndarray]:
-    """(F,) neck yaw and pitch [rad]: a serpentine over the carpet, within joint limits."""
+) -> dict[str, np.ndarray]:
+    """(F,) sweep joint angles [rad]: a serpentine over the carpet, within joint limits.
+
+    Yaw runs across +-72 deg (or the joint's limits) in rows; each row holds the
+    camera's optical axis at one depression between 17 and 60 deg below the
+    horizon, whatever the camera's mounting (the pitch joint's zero and sign
+    are measured on the model). Other waist and head joints on the way to the
+    camera wander slowly by a few degrees.
+    """
     model = robot.plain_model
-    yaw_id = model.getJointId(robot.config.neck_yaw_joint)
-    pitch_id = model.getJointId(robot.config.neck_pitch_joint)
-    yaw_lo, yaw_hi = (
-        model.lowerPositionLimit[model.joints[yaw_id].idx_q],
-        model.upperPositionLimit[model.joints[yaw_id].idx_q],
-    )
+    yaw_name, pitch_name, others = sweep_joints(robot)
+
+    def limits(name: str) -> tuple[float, float]:
+        joint = model.joints[model.getJointId(name)]
+        return model.lowerPositionLimit[joint.idx_q], model.upperPositionLimit[joint.idx_q]
+
+    yaw_lo, yaw_hi = limits(yaw_name)
     yaw_limit = min(1.25, -yaw_lo if yaw_lo < 0 else 1.25, yaw_hi if yaw_hi > 0 else 1.25)
-    sign = _looks_down_sign(robot, stance)
+    probe = {k: v[:2] for k, v in stance.items()}
+    probe[pitch_name] = np.array([0.0, 0.1])
+    at_zero, at_probe = _depression(robot, probe)
+    slope = (at_probe - at_zero) / 0.1  # depression per pitch angle, about +-1
     rows = max(1, min(6, n_frames // 20))
-    pitch_levels = np.linspace(0.3, 1.05, rows)
+    lo, hi = limits(pitch_name)
+    low, high = 0.3, 1.05
+    if np.isfinite(lo) and np.isfinite(hi) and hi > lo:  # rows the joint can reach
+        reach = sorted((at_zero + slope * lo, at_zero + slope * hi))
+        low, high = max(low, reach[0]), min(high, reach[1])
+        if high <= low:
+            low = high = float(np.clip(0.5 * (low + high), *reach))
+    depression_levels = np.linspace(low, high, rows)
     s = np.linspace(0.0, rows, n_frames, endpoint=False)
     row = np.minimum(s.astype(int), rows - 1)
     phase = s - row
     phase = np.where(row % 2 == 0, phase, 1.0 - phase)
     yaw = (2.0 * phase - 1.0) * yaw_limit + rng.normal(0.0, 0.01, n_frames)
-    pitch = sign * (pitch_levels[row] + rng.normal(0.0, 0.01, n_frames))
-    lo = model.lowerPositionLimit[model.joints[pitch_id].idx_q]
-    hi = model.upperPositionLimit[model.joints[pitch_id].idx_q]
+    pitch = (depression_levels[row] - at_zero) / slope + rng.normal(0.0, 0.01, n_frames)
     if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
         pitch = np.clip(pitch, lo, hi)
-    return yaw, pitch
+    sweep = {yaw_name: yaw, pitch_name: pitch}
+    t = np.linspace(0.0, 1.0, n_frames)
+    for name in others:  # slow wander: a few sines of random phase, +-0.1 rad
+        phases = rng.uniform(0.0, 2.0 * np.pi, 3)
+        wander = sum(np.sin(2.0 * np.pi * (k + 1) * t + p) for k, p in enumerate(phases)) / 3.0
+        lo, hi = limits(name)
+        sweep[name] = np.clip(stance[name] + 0.1 * wander, lo, hi)
+    return sweep
 
 
 def _project_markers(
@@ -258,6 +348,15 @@ def simulate(
     settings = settings or SimulationSettings()
     camera = camera or default_camera()
     carpet = carpet or default_carpet()
+    if robot.config.offsets_auto:
+        # The default set of a robot without a neck depends on the sweep: decide it on
+        # this very session (as calibration will), then simulate the truth on that set.
+        from calibrate.offset_selection import choose_on
+
+        fixed = RobotModel(dataclasses.replace(robot.config, offsets_auto=False), robot.offsets)
+        probe = simulate(fixed, truth, settings, camera=camera, carpet=carpet)
+        robot, _ = choose_on(probe.dataset, robot)
+        truth = {k: v for k, v in truth.items() if k in robot.offsets}
     unknown = sorted(set(truth) - set(robot.offsets))
     if unknown:
         raise CalibrationError(
@@ -274,9 +373,7 @@ def simulate(
         for name in robot.joint_names
         if name not in robot.config.fixed_joints
     }
-    yaw, pitch = neck_sweep(robot, n, rng, true_joints)
-    true_joints[robot.config.neck_yaw_joint] = yaw
-    true_joints[robot.config.neck_pitch_joint] = pitch
+    true_joints.update(neck_sweep(robot, n, rng, true_joints))
     # what the encoders read without noise: true angle - offset
     clean = dict(true_joints)
     for site, value in zip(robot.sites, x_true, strict=True):
@@ -290,8 +387,11 @@ def simulate(
     )
     lean = Rotation.from_euler("xy", np.radians(settings.lean_deg))
 
+    feet_to_torso = feet_to_torso_track(robot, clean, x_true, stamps)
+
     def torso(t: np.ndarray) -> Rotation:
-        return sway(t) * lean
+        # the feet sway on the ground; joints between them and the torso turn the torso
+        return sway(t) * lean if feet_to_torso is None else sway(t) * lean * feet_to_torso(t)
 
     q_mount = robot.configuration({k: v[:1] for k, v in clean.items()}, x_true)
     kin = robot.torso_kinematics(q_mount)

@@ -32,10 +32,22 @@ def run(args: argparse.Namespace) -> int:
             config.imu + (" (the torso: no IMU link)" if config.imu == config.torso_frame else ""),
         ),
         ("camera frame", f"{config.camera_frame} ({config.camera_convention})"),
-        ("sole frames", ", ".join(config.sole_frames) + f"  offset {list(config.sole_offset)} m"),
-        ("neck yaw joint", config.neck_yaw_joint),
-        ("neck pitch joint", config.neck_pitch_joint),
-        ("offsets", ", ".join(config.offsets)),
+        (
+            "sole frames",
+            ", ".join(config.sole_frames)
+            + f"  offset [{', '.join(f'{v:.4g}' for v in config.sole_offset)}] m",
+        ),
+        ("neck yaw joint", config.neck_yaw_joint or "none"),
+        ("neck pitch joint", config.neck_pitch_joint or "none"),
+        (
+            "offsets",
+            ", ".join(config.offsets)
+            + (
+                "  (candidates: calibration keeps those the data can tell apart)"
+                if config.offsets_auto
+                else ""
+            ),
+        ),
         ("moving joints", f"{len(model.joint_names)} (Pinocchio nq {model.plain_model.nq})"),
         ("fixed joints", ", ".join(f"{k}={v}" for k, v in config.fixed_joints.items()) or "none"),
     ]
