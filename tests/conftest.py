@@ -16,11 +16,14 @@ EXAMPLES = REPO / "examples" / "robots"
 THIRD_PARTY = {
     "op3": (SHARED_URDF / "robotis_op3" / "robotis_op3.urdf", EXAMPLES / "robotis_op3.yaml"),
     "wolfgang": (SHARED_URDF / "wolfgang_op" / "wolfgang.urdf", EXAMPLES / "wolfgang.yaml"),
+    # adult-size: a waist below the IMU and a camera without a neck; four head joints
+    "g1": (SHARED_URDF / "unitree_g1" / "g1_29dof_rev_1_0.urdf", EXAMPLES / "unitree_g1.yaml"),
+    "romeo": (SHARED_URDF / "romeo" / "romeo_small.urdf", EXAMPLES / "romeo.yaml"),
 }
 
 
 def robot_cases() -> list:
-    """pytest params: the bundled robot, plus OP3 and Wolfgang (skipped when absent)."""
+    """pytest params: the bundled robot, plus the third-party robots (skipped when absent)."""
     cases = [pytest.param(("kidsize", None), id="kidsize")]
     for name, (urdf, config) in THIRD_PARTY.items():
         marks = pytest.mark.skipif(
