@@ -19,8 +19,29 @@ Truth and record, per frame f at stamp t_f:
 
 Detections are either projections of the marker centres plus pixel noise, or
 (``render=True``) markers found by the real ArUco detector in images rendered
-through the exact camera model. False detections (a valid id far from its
-marker, as in the paper) can be added.
+through the exact camera model.
+
+False detections (``false_kind``, ``false_positive_rate`` = the fraction of
+*all* detections that are false) are applied to either kind of detection, the
+way a real ArUco detector errs:
+
+- ``random``: a valid id at a random point where the carpet is seen, more than
+  0.3 m from its marker (the paper's false detections); added;
+- ``wrong-id``: a real detection (pixel, corners, noise) decoded as another
+  carpet id, a bit error. Each marker has one confusable id (nearest in Hamming
+  distance, 90 % of its misreads; the next nearest the rest) and its own misread
+  probability (heavy-tailed over markers), so the misreads of marker A form a
+  tight cluster at A's true position under id B, a second cluster for B that
+  the per-marker k-sigma rule does not see as a tail. Replaces the detection;
+- ``duplicate``: a ghost, as a reflection in the camera's cover window makes: a
+  second detection of a visible marker in the same frame under the same id,
+  displaced by one session-wide image offset (5..30 px, +-30 % per frame),
+  its quad rescaled by 0.9..1.1, fresh pixel noise. Added; close enough to the
+  real one to stay inside the marker's spread before calibration;
+- ``mix``: a third of each.
+
+``Simulation.false_mask`` and ``detection_kinds`` record which detections are
+false (for tests); the dataset written to disk does not.
 """
 
 from __future__ import annotations
@@ -37,7 +58,7 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from calibrate.carpet import Carpet, default_carpet, marker_corners
+from calibrate.carpet import Carpet, default_carpet, marker_bits, marker_corners
 from calibrate.dataset import Dataset, Detections, FrameTable, Placement, write_dataset
 from calibrate.exceptions import CalibrationError
 from estimation.imu_sim import ImuSpec, mounted, simulate_imu, standing_sway
@@ -84,6 +105,10 @@ def default_camera() -> CameraModel:
     )
 
 
+#: The kinds of false detection the simulator makes (see the module docstring).
+FALSE_KINDS = ("wrong-id", "random", "duplicate", "mix")
+
+
 @dataclass(frozen=True)
 class SimulationSettings:
     """What to simulate. Angles [rad] unless named ``_deg``; times [s]."""
@@ -91,7 +116,7 @@ class SimulationSettings:
     n_frames: int = 600
     render: bool = False
     noise_px: float = 0.5
-    false_positive_rate: float = 0.0
+    false_positive_rate: float = 0.0  # fraction of all detections that are false, [0, 1)
     orientation: str = "frames"
     seed: int = 0
     frame_interval: float = 0.1
@@ -104,6 +129,7 @@ class SimulationSettings:
     orientation_noise_deg: float = 0.05  # 'frames': per-frame error of the robot's filter
     min_side_px: float = 12.0
     placement: Placement = field(default_factory=Placement)
+    false_kind: str = "random"  # one of FALSE_KINDS
 
     def __post_init__(self) -> None:
         if self.n_frames < 1:
@@ -112,9 +138,14 @@ class SimulationSettings:
             raise CalibrationError(
                 f"simulate: orientation must be 'frames' or 'imu', got {self.orientation!r}"
             )
-        if not 0.0 <= self.false_positive_rate < 1.0:
+        if not 0.0 <= self.false_positive_rate < 1.0:  # also refuses NaN
             raise CalibrationError(
-                f"simulate: --false-positives must be in [0, 1), got {self.false_positive_rate}"
+                f"simulate: --false-frac must be in [0, 1), got {self.false_positive_rate}"
+            )
+        if self.false_kind not in FALSE_KINDS:
+            raise CalibrationError(
+                f"simulate: --false-kind must be one of {', '.join(FALSE_KINDS)}, "
+                f"got {self.false_kind!r}"
             )
         if self.noise_px < 0:
             raise CalibrationError(f"simulate: --noise-px must be >= 0, got {self.noise_px}")
@@ -122,13 +153,20 @@ class SimulationSettings:
 
 @dataclass(frozen=True)
 class Simulation:
-    """A simulated session: the dataset, the truth [rad], the true camera poses."""
+    """A simulated session: the dataset, the truth [rad], the true camera poses.
+
+    ``false_mask`` (N,) bool and ``detection_kinds`` (N,) str (``"true"`` or a
+    kind of FALSE_KINDS but ``"mix"``) are aligned with ``dataset.detections``;
+    ``n_false = false_mask.sum()``. Neither is written to disk.
+    """
 
     dataset: Dataset
     truth: dict[str, float]
     true_poses: CameraPoses
     images: list[np.ndarray] | None
     n_false: int
+    false_mask: np.ndarray
+    detection_kinds: np.ndarray
 
 
 def random_truth(
@@ -330,6 +368,194 @@ def _false_detections(
     return np.array(frames[:n]), np.array(ids[:n]), np.array(pixels[:n]).reshape(-1, 2)
 
 
+#: Share of each kind of false detection for SimulationSettings.false_kind.
+_FALSE_SHARES: dict[str, dict[str, float]] = {
+    "random": {"random": 1.0},
+    "wrong-id": {"wrong-id": 1.0},
+    "duplicate": {"duplicate": 1.0},
+    "mix": {"wrong-id": 1 / 3, "duplicate": 1 / 3, "random": 1 / 3},
+}
+_PRIMARY_CONFUSION = 0.9  # share of a marker's misreads that go to its most confusable id
+_MAX_MISREAD = 0.9  # a marker is misread in at most this share of its detections
+_GHOST_PX = (5.0, 30.0)  # range of the session's ghost offset [px]
+
+
+def _false_counts(kind: str, rate: float, n_true: int) -> dict[str, int]:
+    """How many false detections of each kind make ``rate`` of all detections false.
+
+    Wrong ids replace true detections, the others are added: with the share
+    ``a`` of added kinds, ``k = rate * (n_true + a k)``.
+    """
+    shares = _FALSE_SHARES[kind]
+    added = sum(share for name, share in shares.items() if name != "wrong-id")
+    # for 'random' this is exactly the old rate / (1 - rate) * n (bit-identical datasets)
+    total = rate / (1.0 - rate * added) * n_true
+    return {name: int(round(total * share)) for name, share in shares.items()}
+
+
+def _confusable_ids(carpet: Carpet, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """(M, 2) carpet rows each marker is misread as (most, next most confusable), and (M, 2) the
+    quarter turns at which that marker's code matches theirs.
+
+    Confusable = fewest differing code bits over the four rotations, ties broken
+    at random: a bit error turns a code into a near one.
+    """
+    n_markers = len(carpet.markers)
+    codes = np.array([marker_bits(carpet.dictionary, int(i))[1:-1, 1:-1] for i in carpet.ids])
+    turned = np.stack([np.rot90(codes, k, axes=(1, 2)) for k in range(4)], axis=1)  # (M, 4, B, B)
+    bits = codes.reshape(n_markers, 1, 1, -1)
+    distance = (bits != turned.reshape(1, n_markers, 4, -1)).sum(axis=-1)  # (M, M, 4)
+    nearest, turns = distance.min(axis=-1).astype(float), distance.argmin(axis=-1)
+    nearest[np.arange(n_markers), np.arange(n_markers)] = np.inf
+    order = np.argsort(nearest + rng.uniform(0.0, 0.5, nearest.shape), axis=1)[:, :2]
+    return order, np.take_along_axis(turns, order, axis=1)
+
+
+def _misread(
+    marker_rows: np.ndarray, n_markers: int, n: int, rng: np.random.Generator
+) -> np.ndarray:
+    """(n,) indices into ``marker_rows`` (N,) of the detections decoded as a wrong id.
+
+    Each marker gets a misread probability ``p_m = min(_MAX_MISREAD, s * w_m)``
+    with heavy-tailed weights ``w_m`` (Gamma(0.5): most markers are rarely
+    misread, a few often, which makes their wrong-id clusters dense) and ``s``
+    such that the expected count is n; then exactly the n detections with the
+    smallest ``u / p`` (u uniform) are taken, a Bernoulli(p) draw conditioned
+    on its count.
+    """
+    weights = rng.gamma(0.5, 1.0, n_markers) + 1e-9
+    counts = np.bincount(marker_rows, minlength=n_markers)
+    lo, hi = 0.0, _MAX_MISREAD / weights.min()
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        expected = (counts * np.minimum(_MAX_MISREAD, mid * weights)).sum()
+        lo, hi = (mid, hi) if expected < n else (lo, mid)
+    p = np.minimum(_MAX_MISREAD, hi * weights)
+    key = rng.uniform(size=len(marker_rows)) / p[marker_rows]
+    return np.sort(np.argsort(key, kind="stable")[:n])
+
+
+def _wrong_ids(
+    n: int,
+    marker_ids: np.ndarray,
+    corners: np.ndarray,
+    carpet: Carpet,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Decode n of the (N,) true detections as another carpet id.
+
+    Returns the (n,) chosen indices, their (n,) wrong ids and (n, 4, 2) corners
+    [px]: the detection's own quad, its corner order turned as the wrong code
+    matches (the detector orders corners by the decoded rotation).
+    """
+    if len(carpet.markers) < 2:
+        raise CalibrationError("simulate: --false-kind wrong-id needs a carpet of >= 2 markers")
+    rows = carpet.index_of(marker_ids, missing_ok=True)
+    candidates = np.flatnonzero(rows >= 0)
+    n = min(n, len(candidates))
+    confusable, turns = _confusable_ids(carpet, rng)
+    chosen = candidates[_misread(rows[candidates], len(carpet.markers), n, rng)]
+    second = (rng.uniform(size=n) >= _PRIMARY_CONFUSION).astype(int)
+    target = confusable[rows[chosen], second]
+    turn = turns[rows[chosen], second]
+    roll = (np.arange(4) - turn[:, None]) % 4  # np.roll by `turn` along the corners
+    turned = np.take_along_axis(corners[chosen], roll[:, :, None], axis=1)
+    return chosen, carpet.ids[target], turned
+
+
+def _ghosts(
+    n: int,
+    candidates: np.ndarray,
+    frame_rows: np.ndarray,
+    pixels: np.ndarray,
+    corners: np.ndarray,
+    n_frames: int,
+    camera: CameraModel,
+    noise_px: float,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """n duplicates of detections among ``candidates`` (indices into the (N,) true ones).
+
+    A ghost image (a reflection in the camera's cover window) is displaced by
+    about the same image vector in every frame: one session offset of 5..30 px
+    in a random direction, scaled by 0.7..1.3 per frame, the quad rescaled by
+    0.9..1.1 about its centre, fresh ``noise_px`` noise. A ghost that would
+    leave the image is mirrored to the other side of its marker, then clipped.
+    Returns (n,) source indices, (n, 2) pixels and (n, 4, 2) corners [px].
+    """
+    source = rng.choice(candidates, n, replace=n > len(candidates))
+    angle = rng.uniform(0.0, 2.0 * math.pi)
+    length = math.exp(rng.uniform(math.log(_GHOST_PX[0]), math.log(_GHOST_PX[1])))
+    per_frame = rng.uniform(0.7, 1.3, n_frames)
+    direction = np.array([math.cos(angle), math.sin(angle)])
+    shift = length * per_frame[frame_rows[source], None] * direction
+    centre = pixels[source] + shift
+    size = np.array([camera.width - 1.0, camera.height - 1.0])
+    outside = ((centre < 0.0) | (centre > size)).any(axis=1)
+    centre[outside] = pixels[source][outside] - shift[outside]
+    scale = rng.uniform(0.9, 1.1, (n, 1, 1))
+    quad = centre[:, None, :] + scale * (corners[source] - pixels[source][:, None, :])
+    centre = centre + rng.normal(0.0, noise_px, centre.shape)
+    quad = quad + rng.normal(0.0, noise_px, quad.shape)
+    return source, np.clip(centre, 0.0, size), np.clip(quad, 0.0, size)
+
+
+def _add_false_detections(
+    settings: SimulationSettings,
+    frame_rows: np.ndarray,
+    marker_ids: np.ndarray,
+    pixels: np.ndarray,
+    corners: np.ndarray,
+    carpet: Carpet,
+    camera: CameraModel,
+    poses: CameraPoses,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The (N,) true detections with ``settings``' false ones made from or added to them.
+
+    Returns frame rows, marker ids, (M, 2) pixels, (M, 4, 2) corners [px] and
+    (M,) kinds (``"true"`` or the false kind), true ones first in their order.
+    """
+    counts = _false_counts(settings.false_kind, settings.false_positive_rate, len(frame_rows))
+    kinds = np.full(len(frame_rows), "true", dtype="<U9")
+    if counts.get("wrong-id"):
+        chosen, ids, turned = _wrong_ids(counts["wrong-id"], marker_ids, corners, carpet, rng)
+        marker_ids, corners = marker_ids.copy(), corners.copy()
+        marker_ids[chosen], corners[chosen] = ids, turned
+        kinds[chosen] = "wrong-id"
+    rows, ids, px, quads, new_kinds = [frame_rows], [marker_ids], [pixels], [corners], [kinds]
+    if counts.get("duplicate"):
+        # the ghost of a marker read correctly (a misread one would be two false ones)
+        candidates = np.flatnonzero(kinds == "true")
+        source, g_pixels, g_corners = _ghosts(
+            counts["duplicate"], candidates, frame_rows, pixels, corners,
+            len(poses.t_world_camera), camera, settings.noise_px, rng,
+        )  # fmt: skip
+        rows.append(frame_rows[source])
+        ids.append(marker_ids[source])
+        px.append(g_pixels)
+        quads.append(g_corners)
+        new_kinds.append(np.full(len(source), "duplicate"))
+    n_random = counts.get("random", 0)
+    if n_random:
+        f_rows, f_ids, f_pixels = _false_detections(n_random, carpet, camera, poses, rng)
+        offsets = rng.normal(0.0, 3.0, (n_random, 4, 2))
+        rows.append(f_rows)
+        ids.append(f_ids)
+        px.append(f_pixels)
+        quads.append(f_pixels[:, None, :] + offsets)
+        new_kinds.append(np.full(n_random, "random"))
+    if len(rows) == 1:
+        return frame_rows, marker_ids, pixels, corners, kinds
+    return (
+        np.concatenate(rows),
+        np.concatenate(ids),
+        np.concatenate(px),
+        np.concatenate(quads),
+        np.concatenate(new_kinds),
+    )
+
+
 def simulate(
     robot: RobotModel,
     truth: Mapping[str, float],
@@ -425,17 +651,12 @@ def simulate(
         )
         pixels = pixels + rng.normal(0.0, settings.noise_px, pixels.shape)
         corners = corners + rng.normal(0.0, settings.noise_px, corners.shape)
-    n_false = int(
-        round(settings.false_positive_rate / (1.0 - settings.false_positive_rate) * len(frame_rows))
+    frame_rows, marker_ids, pixels, corners, kinds = _add_false_detections(
+        settings, frame_rows, marker_ids, pixels, corners, carpet, camera, true_poses, rng
     )
-    if n_false:
-        f_rows, f_ids, f_pixels = _false_detections(n_false, carpet, camera, true_poses, rng)
-        offsets = rng.normal(0.0, 3.0, (n_false, 4, 2))
-        frame_rows = np.concatenate([frame_rows, f_rows])
-        marker_ids = np.concatenate([marker_ids, f_ids])
-        pixels = np.concatenate([pixels, f_pixels])
-        corners = np.concatenate([corners, f_pixels[:, None, :] + offsets])
     order = np.argsort(frame_rows, kind="stable")
+    kinds = kinds[order]
+    n_false = int(np.count_nonzero(kinds != "true"))
     frame_ids = np.arange(n, dtype=np.int64)
     detections = Detections(
         frame_ids=frame_ids[frame_rows[order]],
@@ -466,12 +687,12 @@ def simulate(
                 "seed": settings.seed,
                 "render": settings.render,
                 "false_detections": n_false,
+                "false_kind": settings.false_kind,
             }
         },
     )
-    return Simulation(
-        dataset, dict(zip(robot.offsets, x_true.tolist(), strict=True)), true_poses, images, n_false
-    )
+    truth_rad = dict(zip(robot.offsets, x_true.tolist(), strict=True))
+    return Simulation(dataset, truth_rad, true_poses, images, n_false, kinds != "true", kinds)
 
 
 def _render_one(args: tuple) -> tuple[np.ndarray, object]:
