@@ -30,9 +30,10 @@ way a real ArUco detector errs:
 - ``wrong-id``: a real detection (pixel, corners, noise) decoded as another
   carpet id, a bit error. Each marker has one confusable id (nearest in Hamming
   distance, 90 % of its misreads; the next nearest the rest) and its own misread
-  probability (heavy-tailed over markers), so the misreads of marker A form a
-  tight cluster at A's true position under id B, a second cluster for B that
-  the per-marker k-sigma rule does not see as a tail. Replaces the detection;
+  probability (heavy-tailed over markers, at most 50 % while F allows), so the
+  misreads of marker A form a tight cluster at A's true position under id B, a
+  second cluster for B that the per-marker k-sigma rule does not see as a
+  tail. Replaces the detection;
 - ``duplicate``: a ghost, as a reflection in the camera's cover window makes: a
   second detection of a visible marker in the same frame under the same id,
   displaced by one session-wide image offset (5..30 px, +-30 % per frame),
@@ -376,7 +377,7 @@ _FALSE_SHARES: dict[str, dict[str, float]] = {
     "mix": {"wrong-id": 1 / 3, "duplicate": 1 / 3, "random": 1 / 3},
 }
 _PRIMARY_CONFUSION = 0.9  # share of a marker's misreads that go to its most confusable id
-_MAX_MISREAD = 0.9  # a marker is misread in at most this share of its detections
+_MAX_MISREAD = 0.5  # per-marker misread probability cap: the right decode still wins on it
 _GHOST_PX = (5.0, 30.0)  # range of the session's ghost offset [px]
 
 

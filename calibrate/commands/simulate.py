@@ -9,6 +9,7 @@ import numpy as np
 
 from calibrate.commands._common import add_robot_arguments
 from calibrate.simulate import (
+    FALSE_KINDS,
     SimulationSettings,
     paper_truth,
     random_truth,
@@ -46,7 +47,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--noise-px", type=float, default=0.5, help="pixel noise without --render [px]"
     )
     parser.add_argument(
-        "--false-positives", type=float, default=0.0, help="fraction of false detections (0..1)"
+        "--false-frac",
+        "--false-positives",  # the old name, kept as an alias
+        dest="false_frac",
+        type=float,
+        default=0.0,
+        metavar="F",
+        help="fraction of all detections that are false, 0 <= F < 1 (default 0)",
+    )
+    parser.add_argument(
+        "--false-kind",
+        default="random",
+        metavar="KIND",
+        # no argparse choices: a bad kind is one CalibrationError line, exit 2
+        help=f"kind of false detection: {'|'.join(FALSE_KINDS)} (default random)",
     )
     parser.add_argument(
         "--orientation",
@@ -71,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
         n_frames=args.frames,
         render=args.render,
         noise_px=args.noise_px,
-        false_positive_rate=args.false_positives,
+        false_positive_rate=args.false_frac,
+        false_kind=args.false_kind,
         orientation=args.orientation,
         seed=args.seed,
     )
@@ -81,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     write_simulation(simulation, args.out)
     print(
         f"wrote {args.out}: {settings.n_frames} frames, {len(simulation.dataset.detections)} detections "
-        f"({simulation.n_false} false); truth: "
+        f"({simulation.n_false} false, {settings.false_kind}); truth: "
         + ", ".join(f"{k} {math.degrees(v):+.3f} deg" for k, v in simulation.truth.items())
     )
     return 0
