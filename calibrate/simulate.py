@@ -272,6 +272,8 @@ def neck_sweep(
 
     def limits(name: str) -> tuple[float, float]:
         joint = model.joints[model.getJointId(name)]
+        if joint.nq == 2:  # continuous: Pinocchio's limits there bound cos/sin, not the angle
+            return -np.inf, np.inf
         return model.lowerPositionLimit[joint.idx_q], model.upperPositionLimit[joint.idx_q]
 
     yaw_lo, yaw_hi = limits(yaw_name)
