@@ -1,16 +1,39 @@
 """How well the data determine the offsets: standard errors, correlations, warnings.
 
-At the solution x* of a least-squares problem with residuals r (2N,) and
-Jacobian J (2N, K), the covariance of x* is estimated two ways:
+At the solution x* of the problem's objective ``sum_n s^2 rho(|r_n|^2 / s^2)``
+(least squares: ``rho(z) = z``; robust fits: the solver's loss and scale s)
+with residuals r_n (2,) and Jacobians J_n (2, K) of the detections n, the
+estimating equation is ``sum_n w_n J_n^T r_n = 0`` with the IRLS weights
+``w_n = rho'(z_n)``. The covariance of x* is estimated two ways:
 
-- ``naive``: ``sigma^2 (J^T J)^-1`` with ``sigma^2 = r^T r / (2N - K)``: right
-  only when every residual component is independent noise.
-- ``frames`` (default): the frame-clustered sandwich
-  ``c (J^T J)^-1 (sum_f g_f g_f^T) (J^T J)^-1`` with ``g_f = J_f^T r_f`` summed
-  over the detections of frame f and ``c = G/(G-1) (2N-1)/(2N-K)`` (G frames).
+- ``naive``: every detection independent:
+  ``s_psi^2 A^-1 (sum_n w_n^2 J_n^T J_n) A^-1``, ``s_psi^2 = sum w_n^2 |r_n|^2 /
+  sum w_n^2 * 2N / (2N - K)``; for least squares ``sigma^2 (J^T J)^-1``.
+- ``frames`` (default): the frame-clustered M-estimator sandwich with a
+  small-sample correction that keeps its promise with few frames:
+
+  * bread ``A = sum_n [w_n J_n^T J_n + 2 rho''(z_n) / s^2 J_n^T r_n r_n^T J_n]``
+    (the derivative of the estimating equation; ``J^T W J`` when that is not
+    positive definite), per frame ``A_f``;
+  * the score of frame f, ``g_f = sum over its detections of w_n J_n^T r_n``,
+    and its leave-one-frame-out shift ``d_f = (A - A_f)^-1 g_f`` (CR3, the
+    jackknife form of the clustered sandwich: the plain ``A^-1 g_f`` is too
+    small when single frames carry much of the information);
+  * ``V = sum_f d_f d_f^T``;
+  * per offset k, the Satterthwaite degrees of freedom ``nu_k`` of ``V_kk``
+    under independent detection errors, and the standard error reported as
+    ``sqrt(V_kk) * t_nu_k(Phi(3)) / 3``: +-3 s.e. is then a 99.73 % interval
+    under the t distribution with nu_k degrees of freedom.
+
   Encoder and IMU errors are per frame, so all detections of a frame err
   together; the naive formula counts them as independent and underestimates
   the spread of x* over noise seeds several times (tests/test_uncertainty.py).
+  With 40 frames the plain clustered sandwich covers the truth (every offset
+  within 3 s.e.) in 84-90 % of seeds; with CR3 and the t factor in 96-98 %
+  (tests/test_short_sessions.py, docs/report.md).
+
+:meth:`Uncertainty.frames_needed` says how many frames of the same sweep
+would bring every offset's 3 s.e. below 0.02 deg.
 
 Whether two offsets can be told apart is a property of the data's geometry,
 not of its noise, so the warnings use the design matrix: the correlation of
@@ -25,7 +48,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy import stats
 
+from calibrate import solvers
 from calibrate.exceptions import CalibrationError
 from calibrate.problem import IMAGE_MISS_PENALTY_PX, CalibrationProblem
 
@@ -37,6 +62,36 @@ PAIR_CORRELATION_LIMIT = 0.99
 WEAK_SINGULAR_VALUE = 0.1
 #: Share of the weak direction an offset must carry to be named in a warning.
 INVOLVED_SHARE = 0.3
+#: The reported s.e. makes +-COVERAGE_SIGMAS s.e. a Phi(COVERAGE_SIGMAS) interval.
+COVERAGE_SIGMAS = 3.0
+#: Accuracy aimed at by :meth:`Uncertainty.frames_needed`: TARGET_SIGMAS s.e. <= TARGET_DEG.
+TARGET_DEG = 0.02
+TARGET_SIGMAS = 3.0
+
+
+def default_scale(residual_kind: str) -> float:
+    """The solvers' default robust scale: 0.05 m for ground residuals, 2 px for image ones."""
+    return 0.05 if residual_kind == "ground" else 2.0
+
+
+def loss_derivatives(z: np.ndarray, loss: str) -> tuple[np.ndarray, np.ndarray]:
+    """rho'(z) (the IRLS weights) and rho''(z) of a solver loss (``calibrate.solvers.LOSSES``).
+
+    rho'' by central differences of rho' (exact 0 for ``linear``), so every loss
+    the solver knows works here.
+    """
+    if loss == "auto" and hasattr(solvers, "resolve_loss"):
+        loss = solvers.resolve_loss(loss)
+    if loss not in solvers.LOSSES:
+        raise CalibrationError(f"loss must be one of {solvers.LOSSES}, got {loss!r}")
+    rho = solvers._rho  # noqa: SLF001 - the solvers' own losses, so the weights are theirs
+    w = rho(z, loss)[1]
+    if loss == "linear":
+        return w, np.zeros_like(z)
+    h = 1e-4 * np.maximum(z, 1.0)
+    lo = np.maximum(z - h, 0.0)
+    second = (rho(z + h, loss)[1] - rho(lo, loss)[1]) / (z + h - lo)
+    return w, second
 
 
 @dataclass(frozen=True)
@@ -57,19 +112,101 @@ class OffsetWarning:
 
 
 @dataclass(frozen=True)
+class FramesNeeded:
+    """How many frames of the same sweep would bring every offset to the target accuracy.
+
+    Rule (docs/report.md): at fixed geometry the s.e. without the small-sample
+    factor scales as ``1/sqrt(frames)`` and the degrees of freedom grow in
+    proportion to the frames; ``frames`` is the smallest count at which every
+    offset's ``sigmas`` x reported s.e. would be <= ``target`` (solved per
+    offset by fixed-point iteration).
+
+    Attributes:
+        offset: the offset with the largest s.e.; standard_error: its s.e. [rad].
+        target: [rad]; sigmas: how many s.e. must fit in the target.
+        n_frames: frames recorded now; frames: frames needed in all (None:
+            an offset is not determined by this sweep at all).
+    """
+
+    offset: str
+    standard_error: float
+    target: float
+    sigmas: float
+    n_frames: int
+    frames: int | None
+
+    @property
+    def met(self) -> bool:
+        return self.frames is not None and self.frames <= self.n_frames
+
+    @property
+    def more(self) -> int | None:
+        """Frames to add (0 when the target is met; None when more frames cannot help)."""
+        return None if self.frames is None else max(0, self.frames - self.n_frames)
+
+    @property
+    def message(self) -> str:
+        """One line: the largest s.e. and how many more frames would be needed."""
+        target = f"{math.degrees(self.target):g} deg ({self.sigmas:g} s.e.)"
+        if self.frames is None:
+            return (
+                f"standard errors: {self.offset} is not determined by this data; more frames "
+                "of the same sweep will not help (see the warnings)"
+            )
+        head = (
+            f"standard errors: {self.offset} {math.degrees(self.standard_error):.3f} deg "
+            "is the largest"
+        )
+        if self.met:
+            return f"{head}; every offset is within {target}"
+        return (
+            f"{head}; about {_round_up(self.more)} more frames (same sweep, {self.n_frames} now) "
+            f"would bring every offset below {target}"
+        )
+
+    def to_mapping(self) -> dict[str, Any]:
+        return {
+            "largest_offset": self.offset,
+            "largest_standard_error_deg": _finite(math.degrees(self.standard_error)),
+            "target_deg": math.degrees(self.target),
+            "target_sigmas": self.sigmas,
+            "frames_now": self.n_frames,
+            "frames_needed": self.frames,
+            "more_frames": self.more,
+            "message": self.message,
+        }
+
+
+def _round_up(n: int | None) -> int:
+    """``n`` rounded up to two significant digits (an estimate, not a count)."""
+    if not n:
+        return 0
+    step = 10 ** max(0, len(str(int(n))) - 2)
+    return int(math.ceil(n / step) * step)
+
+
+@dataclass(frozen=True)
 class Uncertainty:
     """Standard errors and correlations of the offsets at a solution.
 
     Attributes:
         offsets: (K,) names, the order of every array.
         x: (K,) the solution [rad].
-        covariance: (K, K) covariance of x by ``estimator`` [rad^2].
-        naive_covariance: (K, K) ``sigma^2 (J^T J)^-1`` [rad^2].
+        covariance: (K, K) covariance of x by ``estimator`` [rad^2] (for
+            ``frames`` with the small-sample factor: its diagonal gives the
+            reported s.e.).
+        sandwich_covariance: (K, K) the clustered (CR3) sandwich without the
+            t factor [rad^2]; it scales as 1/frames.
+        degrees_of_freedom: (K,) Satterthwaite degrees of freedom of each variance.
+        naive_covariance: (K, K) every detection independent [rad^2].
         residual_variance: sigma^2 per residual component ([m^2] or [px^2]).
         design_correlation: (K, K) correlation of ``(J^T J)^-1`` (noise-free geometry).
         singular_values: (K,) descending, of J with unit-norm columns.
         weak_direction: (K,) right singular vector of the smallest one.
-        n_residuals: 2N residual components used; n_frames: frames (clusters) with detections.
+        n_residuals: 2N residual components used; n_frames: frames (clusters)
+            with detections; n_frames_recorded: frames in the dataset.
+        loss, scale: the objective's loss and scale s ([m] or [px]).
+        downweighted: detections with IRLS weight < 0.5.
         warnings: what cannot be told apart, with advice.
     """
 
@@ -86,6 +223,12 @@ class Uncertainty:
     estimator: str
     residual_kind: str
     warnings: tuple[OffsetWarning, ...]
+    sandwich_covariance: np.ndarray | None = None
+    degrees_of_freedom: np.ndarray | None = None
+    n_frames_recorded: int = 0
+    loss: str = "linear"
+    scale: float = 0.0
+    downweighted: int = 0
 
     @property
     def standard_errors(self) -> np.ndarray:
@@ -98,6 +241,12 @@ class Uncertainty:
         return np.sqrt(np.clip(np.diag(self.naive_covariance), 0.0, None))
 
     @property
+    def sandwich_standard_errors(self) -> np.ndarray:
+        """(K,) s.e. of the clustered sandwich without the small-sample t factor [rad]."""
+        cov = self.covariance if self.sandwich_covariance is None else self.sandwich_covariance
+        return np.sqrt(np.clip(np.diag(cov), 0.0, None))
+
+    @property
     def correlation(self) -> np.ndarray:
         """(K, K) correlation matrix of the estimates (from ``covariance``)."""
         return _correlation(self.covariance)
@@ -108,30 +257,91 @@ class Uncertainty:
         s = self.singular_values
         return float(s[0] / s[-1]) if s[-1] > 0 else math.inf
 
+    def frames_needed(
+        self, target_deg: float = TARGET_DEG, sigmas: float = TARGET_SIGMAS
+    ) -> FramesNeeded:
+        """Frames of the same sweep for ``sigmas`` s.e. <= ``target_deg`` on every offset.
+
+        See :class:`FramesNeeded` for the rule.
+        """
+        if not target_deg > 0 or not sigmas > 0:
+            raise CalibrationError(
+                f"frames needed: target and sigmas must be > 0, got {target_deg}, {sigmas}"
+            )
+        se = self.standard_errors
+        worst = int(np.argmax(np.where(np.isfinite(se), se, np.inf)))
+        n = self.n_frames_recorded or self.n_frames
+        target = math.radians(target_deg)
+        if not np.all(np.isfinite(se)):
+            return FramesNeeded(self.offsets[worst], float(se[worst]), target, sigmas, n, None)
+        base = self.sandwich_standard_errors
+        dof = (
+            np.full(len(se), math.inf)
+            if self.degrees_of_freedom is None or self.estimator != "frames"
+            else self.degrees_of_freedom
+        )
+        if self.estimator != "frames":
+            base = se
+        needed = n
+        for k in range(len(se)):
+            if sigmas * se[k] <= target:
+                continue
+            frames = float(n)
+            for _ in range(50):  # the t factor shrinks as the frames (and dof) grow
+                factor = _t_factor(dof[k] * frames / n)
+                new = n * (sigmas * factor * base[k] / target) ** 2
+                if abs(new - frames) < 0.5:
+                    frames = new
+                    break
+                frames = new
+            needed = max(needed, int(math.ceil(frames)), n + 1)
+        return FramesNeeded(self.offsets[worst], float(se[worst]), target, sigmas, n, needed)
+
     def to_mapping(self) -> dict[str, Any]:
         """Plain data for YAML/JSON, angles in degrees."""
         se = np.degrees(self.standard_errors)
-        return {
+        out: dict[str, Any] = {
             "estimator": self.estimator,
+            "loss": self.loss,
             "standard_errors_deg": {n: _finite(v) for n, v in zip(self.offsets, se, strict=True)},
             "naive_standard_errors_deg": {
                 n: _finite(v)
                 for n, v in zip(self.offsets, np.degrees(self.naive_standard_errors), strict=True)
             },
-            "correlation": _rows(self.correlation),
-            "design_correlation": _rows(self.design_correlation),
-            "singular_values": [float(v) for v in self.singular_values],
-            "condition": _finite(self.condition),
-            "warnings": [
-                {
-                    "kind": w.kind,
-                    "offsets": list(w.offsets),
-                    "message": w.message,
-                    "advice": w.advice,
-                }
-                for w in self.warnings
-            ],
         }
+        if self.degrees_of_freedom is not None:
+            out["degrees_of_freedom"] = {
+                n: _finite(v) for n, v in zip(self.offsets, self.degrees_of_freedom, strict=True)
+            }
+        out.update(
+            {
+                "correlation": _rows(self.correlation),
+                "design_correlation": _rows(self.design_correlation),
+                "singular_values": [float(v) for v in self.singular_values],
+                "condition": _finite(self.condition),
+                "frames_needed": self.frames_needed().to_mapping(),
+                "warnings": [
+                    {
+                        "kind": w.kind,
+                        "offsets": list(w.offsets),
+                        "message": w.message,
+                        "advice": w.advice,
+                    }
+                    for w in self.warnings
+                ],
+            }
+        )
+        return out
+
+
+def _t_factor(dof: float) -> float:
+    """``t_dof(Phi(3)) / 3``: how much wider a t interval with ``dof`` is than the normal one."""
+    if not dof > 0:
+        return math.inf
+    if not math.isfinite(dof) or dof > 1e6:
+        return 1.0
+    q = stats.norm.cdf(COVERAGE_SIGMAS)
+    return float(stats.t.ppf(q, dof) / COVERAGE_SIGMAS)
 
 
 def _finite(value: float) -> float | str:
@@ -176,18 +386,30 @@ def _inverse(information: np.ndarray, norms: np.ndarray) -> np.ndarray:
     return inverse / np.outer(scale, scale)
 
 
+def _positive_definite(matrix: np.ndarray) -> bool:
+    d = np.sqrt(np.abs(np.diag(matrix)))
+    if not np.all(d > 0):
+        return False
+    eigenvalues = np.linalg.eigvalsh(matrix / np.outer(d, d))
+    return bool(eigenvalues[0] > 1e-10 * eigenvalues[-1])
+
+
 def offset_uncertainty(
     problem: CalibrationProblem,
     x: np.ndarray,
     *,
     estimator: str = "frames",
+    loss: str = "linear",
+    scale: float | None = None,
     pair_limit: float = PAIR_CORRELATION_LIMIT,
     weak_singular_value: float = WEAK_SINGULAR_VALUE,
 ) -> Uncertainty:
     """Standard errors, correlations and observability warnings at the solution ``x`` (K,) [rad].
 
-    ``estimator``: ``"frames"`` (frame-clustered sandwich, default) or
-    ``"naive"`` (``sigma^2 (J^T J)^-1``); both covariances are returned either way.
+    ``loss`` and ``scale`` (default :func:`default_scale`): the objective the
+    solver minimised (its IRLS weights enter the sandwich). ``estimator``:
+    ``"frames"`` (frame-clustered CR3 sandwich with the small-sample t factor,
+    default) or ``"naive"``; both covariances are returned either way.
     """
     if estimator not in ESTIMATORS:
         raise CalibrationError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
@@ -195,6 +417,9 @@ def offset_uncertainty(
     k = len(problem.offsets)
     if x.shape != (k,) or not np.all(np.isfinite(x)):
         raise CalibrationError(f"x must be {k} finite values for {list(problem.offsets)}")
+    scale = default_scale(problem.residual_kind) if scale is None else float(scale)
+    if not scale > 0:
+        raise CalibrationError(f"scale must be > 0, got {scale}")
     used = _used(problem, x)
     if used.sum() * 2 <= k:
         raise CalibrationError(
@@ -205,30 +430,69 @@ def offset_uncertainty(
     res = problem.residuals(x).reshape(-1, 2)[used]  # (n, 2)
     frames = problem.pose_index[used]
     n_res = 2 * len(res)
+    z = np.sum(res**2, axis=1) / scale**2
+    w, w2 = loss_derivatives(z, loss)
     flat_jac = jac.reshape(-1, k)
     information = flat_jac.T @ flat_jac
     norms = np.sqrt(np.diag(information))
-    bread = _inverse(information, norms)
+    design_bread = _inverse(information, norms)
 
-    sigma2 = float(np.sum(res**2) / max(n_res - k, 1))
-    naive = sigma2 * bread
-    # sum over frames of g_f g_f^T, g_f = sum of J_n^T r_n over the frame's detections
-    per_detection = np.einsum("nik,ni->nk", jac, res)
     _, cluster = np.unique(frames, return_inverse=True)
-    g = np.zeros((cluster.max() + 1, k))
-    np.add.at(g, cluster, per_detection)
-    n_frames = len(g)
-    correction = (n_frames / max(n_frames - 1, 1)) * ((n_res - 1) / max(n_res - k, 1))
-    finite = np.isfinite(np.diag(bread))
+    n_frames = int(cluster.max()) + 1
+    jr = np.einsum("nik,ni->nk", jac, res)  # J_n^T r_n
+    # per frame: bread A_f (IRLS part and the rho'' part), score g_f, w^2 J^T J
+    irls_f = np.zeros((n_frames, k, k))
+    np.add.at(irls_f, cluster, np.einsum("n,nik,nil->nkl", w, jac, jac))
+    curvature_f = np.zeros((n_frames, k, k))
+    if np.any(w2):
+        np.add.at(curvature_f, cluster, np.einsum("n,nk,nl->nkl", 2.0 * w2 / scale**2, jr, jr))
+    bread_f = irls_f + curvature_f
+    if not _positive_definite(bread_f.sum(axis=0)):
+        bread_f = irls_f  # far outliers can make the exact Hessian indefinite: J^T W J
+    squared_f = np.zeros((n_frames, k, k))
+    np.add.at(squared_f, cluster, np.einsum("n,nik,nil->nkl", w**2, jac, jac))
+    g = np.zeros((n_frames, k))
+    np.add.at(g, cluster, w[:, None] * jr)
+    bread_total = bread_f.sum(axis=0)
+    bread = _inverse(bread_total, np.sqrt(np.abs(np.diag(bread_total))))
+    finite = np.isfinite(np.diag(bread)) & np.isfinite(np.diag(design_bread))
+
+    # naive: detections independent
+    psi2 = float(np.sum(w**2 * np.sum(res**2, axis=1)))
+    sigma2 = psi2 / max(2.0 * float(np.sum(w**2)), 1e-300) * n_res / max(n_res - k, 1)
+    naive = np.full((k, k), np.inf)
     sandwich = np.full((k, k), np.inf)
-    b = bread[np.ix_(finite, finite)]
-    gf = g[:, finite]
-    sandwich[np.ix_(finite, finite)] = correction * b @ (gf.T @ gf) @ b
-    covariance = sandwich if estimator == "frames" else naive
+    dof = np.full(k, math.nan)
+    ix = np.ix_(finite, finite)
+    if finite.any():
+        b = bread[ix]
+        naive[ix] = sigma2 * b @ squared_f.sum(axis=0)[ix] @ b
+        # CR3: leave-one-frame-out shifts d_f = (A - A_f)^-1 g_f
+        shifts = np.empty((n_frames, int(finite.sum())))
+        working = np.empty_like(shifts)
+        for f in range(n_frames):
+            rest = bread_total[ix] - bread_f[f][ix]
+            try:
+                inv = np.linalg.inv(rest) if _positive_definite(rest) else b
+            except np.linalg.LinAlgError:
+                inv = b
+            shifts[f] = inv @ g[f][finite]
+            working[f] = np.einsum("kl,lm,km->k", inv, squared_f[f][ix], inv)
+        sandwich[ix] = shifts.T @ shifts
+        total = working.sum(axis=0)
+        squares = np.sum(working**2, axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dof[finite] = np.clip(
+                np.where(squares > 0, total**2 / squares, n_frames - 1), 1.0, max(n_frames - 1, 1)
+            )
+    factor = np.array([_t_factor(v) if np.isfinite(v) else 1.0 for v in dof])
+    reported = sandwich.copy()
+    reported[ix] = sandwich[ix] * np.outer(factor[finite], factor[finite])
+    covariance = reported if estimator == "frames" else naive
 
     scaled = flat_jac / np.where(norms > 0, norms, 1.0)
     _, singular, vt = np.linalg.svd(scaled, full_matrices=False)
-    design = _correlation(bread)
+    design = _correlation(design_bread)
     warnings = observability_warnings(
         problem,
         design,
@@ -252,6 +516,12 @@ def offset_uncertainty(
         estimator=estimator,
         residual_kind=problem.residual_kind,
         warnings=tuple(warnings),
+        sandwich_covariance=sandwich,
+        degrees_of_freedom=dof,
+        n_frames_recorded=len(problem.bound.dataset.frames),
+        loss=loss,
+        scale=scale,
+        downweighted=int(np.sum(w < 0.5)),
     )
 
 

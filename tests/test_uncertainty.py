@@ -10,6 +10,7 @@ from unittest import mock
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from calibrate.binding import bind
 from calibrate.exceptions import CalibrationError
@@ -40,7 +41,13 @@ def solved(n_frames: int, seed: int, fixed_yaw: float | None = None):  # noqa: A
         sweep = simulate_module.neck_sweep
 
         def fixed(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
-            _, pitch = sweep(*args, **kwargs)
+            out = sweep(*args, **kwargs)
+            if isinstance(out, dict):  # {joint: angles}
+                out = dict(out)
+                yaw = robot.config.neck_yaw_joint
+                out[yaw] = np.full(len(out[yaw]), fixed_yaw)
+                return out
+            _, pitch = out
             return np.full(len(pitch), fixed_yaw), pitch
 
         with mock.patch.object(simulate_module, "neck_sweep", fixed):
@@ -67,11 +74,10 @@ def test_standard_errors_match_the_spread_over_50_noise_seeds() -> None:
     assert naive_ratio.min() < 1 / 3, naive_ratio
 
 
-def test_covariances_match_finite_difference_reference() -> None:
-    problem, x = solved(120, 3)
-    u = offset_uncertainty(problem, x)
-    k = len(x)
-    eps = 1e-7
+def _reference(problem, x, loss: str, scale: float):  # noqa: ANN001, ANN202
+    """CR3 sandwich, its Satterthwaite dof and the naive covariance, from a
+    finite-difference Jacobian and dense per-frame matrices (independent of the module)."""
+    k, eps = len(x), 1e-7
     jac = np.column_stack(
         [
             (problem.residuals(x + eps * e) - problem.residuals(x - eps * e)) / (2 * eps)
@@ -80,21 +86,71 @@ def test_covariances_match_finite_difference_reference() -> None:
     )
     r = problem.residuals(x)
     n = len(r)
-    bread = np.linalg.inv(jac.T @ jac)
-    np.testing.assert_allclose(u.naive_covariance, (r @ r) / (n - k) * bread, rtol=1e-5)
-    meat = np.zeros((k, k))
+    z = np.repeat(np.sum(r.reshape(-1, 2) ** 2, axis=1) / scale**2, 2)
+    if loss == "linear":
+        w, w2 = np.ones(n), np.zeros(n)
+    else:  # cauchy: rho = log1p(z)
+        w, w2 = 1 / (1 + z), -1 / (1 + z) ** 2
     frames = np.repeat(problem.pose_index, 2)
+    bread_f, score_f, square_f = [], [], []
     for frame in np.unique(frames):
-        g = jac[frames == frame].T @ r[frames == frame]
-        meat += np.outer(g, g)
-    g_count = len(np.unique(frames))
-    c = g_count / (g_count - 1) * (n - 1) / (n - k)
-    np.testing.assert_allclose(u.covariance, c * bread @ meat @ bread, rtol=1e-5)
+        sel = frames == frame
+        jf, rf, wf, w2f = jac[sel], r[sel], w[sel], w2[sel]
+        a = jf.T @ (wf[:, None] * jf)
+        for d in range(0, len(rf), 2):  # per detection: the 2-D residual's rho'' term
+            jr = jf[d : d + 2].T @ rf[d : d + 2]
+            a += 2 * w2f[d] / scale**2 * np.outer(jr, jr)
+        bread_f.append(a)
+        score_f.append(jf.T @ (wf * rf))
+        square_f.append(jf.T @ ((wf**2)[:, None] * jf))
+    total = sum(bread_f)
+    shifts = np.array(
+        [np.linalg.solve(total - a, g) for a, g in zip(bread_f, score_f, strict=True)]
+    )
+    cr3 = shifts.T @ shifts
+    working = np.array(
+        [
+            np.diag(np.linalg.inv(total - a) @ m @ np.linalg.inv(total - a))
+            for a, m in zip(bread_f, square_f, strict=True)
+        ]
+    )
+    dof = np.clip(working.sum(0) ** 2 / (working**2).sum(0), 1, len(bread_f) - 1)
+    inv = np.linalg.inv(total)
+    s2 = np.sum(w**2 * r**2) / np.sum(w**2) * n / (n - k)
+    naive = s2 * inv @ sum(square_f) @ inv
+    return cr3, dof, naive, jac
+
+
+@pytest.mark.parametrize("loss", ["linear", "cauchy"])
+def test_covariances_match_finite_difference_reference(loss) -> None:
+    problem, x = solved(120, 3)
+    if loss != "linear":
+        x = solve(problem, "lm", x0=x, loss=loss).x
+    u = offset_uncertainty(problem, x, loss=loss, scale=0.01)
+    cr3, dof, naive, jac = _reference(problem, x, loss, 0.01)
+    np.testing.assert_allclose(u.sandwich_covariance, cr3, rtol=1e-4)
+    np.testing.assert_allclose(u.degrees_of_freedom, dof, rtol=1e-4)
+    np.testing.assert_allclose(u.naive_covariance, naive, rtol=1e-4)
+    # reported: each s.e. widened so that +-3 s.e. is the t(dof) 99.73 % interval
+    factor = stats.t.ppf(stats.norm.cdf(3), dof) / 3
+    np.testing.assert_allclose(u.standard_errors, np.sqrt(np.diag(cr3)) * factor, rtol=1e-4)
+    assert np.all(factor > 1) and np.all(dof <= u.n_frames - 1)
+    np.testing.assert_allclose(u.correlation, _correlation(cr3), atol=1e-9)
+    if loss == "linear":
+        r = problem.residuals(x)
+        n, k = len(r), len(x)
+        bread = np.linalg.inv(jac.T @ jac)
+        np.testing.assert_allclose(u.naive_covariance, (r @ r) / (n - k) * bread, rtol=1e-5)
     np.testing.assert_allclose(np.diag(u.correlation), 1.0)
     assert np.all(np.abs(u.correlation) <= 1 + 1e-12)
     np.testing.assert_allclose(
         u.singular_values, problem.observability(x).singular_values, rtol=1e-9
     )
+
+
+def _correlation(cov: np.ndarray) -> np.ndarray:
+    d = np.sqrt(np.diag(cov))
+    return cov / np.outer(d, d)
 
 
 def test_normal_neck_sweep_gives_no_warning() -> None:
