@@ -20,6 +20,7 @@ without any optimiser.
 from __future__ import annotations
 
 import copy
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -120,6 +121,49 @@ class CalibrationProblem:
         problem._select(outlier_x)
         return problem
 
+    def frame_subset(
+        self,
+        rows: np.ndarray | Sequence[int],
+        *,
+        rule: OutlierRule | None = None,
+        outlier_x: np.ndarray | Sequence[float] | None = None,
+    ) -> CalibrationProblem:
+        """The same problem on the detections of the frames ``rows`` only (rows of
+        the dataset's frame table), with ``rule`` (default: this problem's) applied
+        at ``outlier_x`` (default: this problem's).
+
+        For solving on a subsample: the camera poses are rebuilt for these frames
+        alone (one Pinocchio pass over them), so every evaluation costs in
+        proportion to the frames kept; ``bound.dataset`` stays the whole dataset.
+        """
+        rows = np.unique(np.asarray(rows, dtype=int))
+        bound = self.bound
+        frames = bound.dataset.frames
+        joints = {k: v[rows] for k, v in frames.joints.items() if k in bound.robot.joint_names}
+        placement = bound.dataset.placement
+        poses = bound.robot.pose_function(
+            joints, bound.quaternions[rows], (placement.x, placement.y, placement.yaw)
+        )
+        new_row = np.full(len(frames.frame_ids), -1)
+        new_row[rows] = np.arange(len(rows))
+        keep = new_row[self.pose_index_all] >= 0
+        subset = copy.copy(self)
+        subset.bound = dataclasses.replace(
+            bound,
+            quaternions=bound.quaternions[rows],
+            poses=poses,
+            detection_frames=new_row[bound.detection_frames[keep]],
+        )
+        subset.rays_all = self.rays_all[keep]
+        subset.pose_index_all = new_row[self.pose_index_all[keep]]
+        subset.targets_all = self.targets_all[keep]
+        subset.marker_ids_all = self.marker_ids_all[keep]
+        subset.pixels_all = self.pixels_all[keep]
+        if rule is not None:
+            subset.rule = rule
+        subset._select(self.outlier_x if outlier_x is None else outlier_x)
+        return subset
+
     def with_residual(self, residual: str) -> CalibrationProblem:
         """The same problem (same inliers) with another residual kind."""
         if residual not in RESIDUALS:
@@ -177,10 +221,20 @@ class CalibrationProblem:
         R = poses.R_world_camera[self.pose_index]
         targets = np.column_stack([self.targets, np.full(len(self.targets), self.height)])
         points_camera = np.einsum("nji,nj->ni", R, targets - poses.t_world_camera[self.pose_index])
-        pixels, valid = self.camera.project(points_camera)
+        pixels, valid = self._project(points_camera)
         errors = pixels - self.pixels
         errors[~valid] = IMAGE_MISS_PENALTY_PX
         return errors
+
+    def _project(self, points_camera: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels of camera-frame points; valid only in front of the camera and inside the
+        distortion's injective region (beyond it the polynomial folds back, or runs off to
+        1e30 px for a wrong-id target far outside the view: a miss, not a residual)."""
+        pixels, valid = self.camera.project(points_camera)
+        if valid.any():
+            front = points_camera[valid]
+            valid[valid] = self.camera.in_valid_domain(front[:, :2] / front[:, 2:3])
+        return pixels, valid
 
     def objective(self, x: np.ndarray) -> float:
         """Sum of squared residuals of the chosen kind (what the solvers minimise)."""
@@ -194,7 +248,10 @@ class CalibrationProblem:
         return np.einsum("ijn,nkj->nik", blocks, frame_jac).reshape(-1, len(self.offsets))
 
     def normal_equations(
-        self, x: np.ndarray, weights: np.ndarray | None = None
+        self,
+        x: np.ndarray,
+        weights: np.ndarray | None = None,
+        curvature: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``J^T W J`` (K, K), ``J^T W r`` (K,) and the residuals (N, 2) at x.
 
@@ -203,10 +260,21 @@ class CalibrationProblem:
         and the frame's pose derivative ``J_f`` (6, K), so
         ``J^T J = sum_f J_f^T (sum_n C_n^T C_n) J_f``: the per-detection work
         is independent of K and no (2N, K) matrix is formed.
+
+        ``weights`` (N,) w_n; ``curvature`` (N,) c_n adds a rank-one term per
+        detection to the first matrix only: ``sum_n J_n^T (w_n I + c_n r_n
+        r_n^T) J_n``, the Gauss-Newton part of a robust loss's Hessian
+        (w = rho', c = 2 rho'' / s^2), while the second stays ``J^T W r``.
         """
         residuals, blocks, _, pose_jac = self._blocks(np.asarray(x, dtype=float))
         weighted = blocks if weights is None else blocks * weights
-        rows = [weighted[0, i] * blocks[0, j] + weighted[1, i] * blocks[1, j] for i, j in _UPPER]
+        hessian = weighted
+        if curvature is not None:
+            projected = blocks[0] * residuals[:, 0] + blocks[1] * residuals[:, 1]  # (6, N)
+            hessian = weighted.copy()
+            for a in range(2):
+                hessian[a] += (curvature * residuals[:, a]) * projected
+        rows = [hessian[0, i] * blocks[0, j] + hessian[1, i] * blocks[1, j] for i, j in _UPPER]
         rows += [
             weighted[0, i] * residuals[:, 0] + weighted[1, i] * residuals[:, 1] for i in range(6)
         ]
@@ -251,7 +319,7 @@ class CalibrationProblem:
             targets = np.column_stack([self.targets, np.full(n, self.height)])
             offset = targets - t
             points_camera = np.einsum("nji,nj->ni", R, offset)
-            pixels, valid = self.camera.project(points_camera)
+            pixels, valid = self._project(points_camera)
             residuals = pixels - self.pixels
             residuals[~valid] = IMAGE_MISS_PENALTY_PX
             d_pixel = self.camera.project_jacobian(points_camera)  # (N, 2, 3)

@@ -18,16 +18,25 @@ import yaml
 
 from calibrate.binding import BoundDataset, bind
 from calibrate.dataset import Dataset
-from calibrate.exceptions import ImplausibleResultError
+from calibrate.exceptions import CalibrationError, ImplausibleResultError
 from calibrate.offset_selection import model_for_dataset
 from calibrate.outliers import OutlierRule
 from calibrate.problem import CalibrationProblem
-from calibrate.solvers import SolverResult, solve
+from calibrate.solvers import SolverResult, global_start, resolve_loss, solve
 from robot_description.export import export_calibrated_urdf
 from robot_description.fileio import atomic_write_text
 from robot_description.offsets import offsets_mapping
 
 DEFAULT_PLAUSIBILITY_DEG = 15.0
+#: ``paper=True``: the paper's procedure (section 3.2): one 2-sigma pass of the
+#: outlier rule at x = 0, least squares (J itself), Nelder-Mead from x = 0.
+PAPER_METHOD, PAPER_RULE, PAPER_LOSS = "nelder-mead", OutlierRule(passes=1), "linear"
+#: The local solver stops on a step below this [rad] (1.7e-4 deg, a fiftieth of
+#: the statistical error at 60k detections; LM converges quadratically there,
+#: so what is left is far smaller).
+STEP_TOLERANCE = 1e-5
+#: What ``estimator`` in calibration.yaml says.
+ESTIMATORS = ("robust", "paper", "least-squares", "fixed-scale")
 
 
 @dataclass(frozen=True)
@@ -41,6 +50,10 @@ class CalibrationRun:
     after: dict[str, float]
     plausibility_limit_deg: float
     loss: str = "linear"
+    #: the least-squares LM fit on the same final inliers, started from ``result.x``
+    #: (None when ``result`` is already least squares)
+    linear_result: SolverResult | None = None
+    estimator: str = "least-squares"
 
     @property
     def implausible(self) -> dict[str, float]:
@@ -82,7 +95,23 @@ class CalibrationRun:
             },
             "outliers_at_solution": bool(np.any(problem.outlier_x != 0)),
             "residual": problem.residual_kind,
+            "estimator": self.estimator,
             "loss": self.loss,
+            "loss_scale": result.f_scale,
+            "loss_scale_unit": "m" if problem.residual_kind == "ground" else "px",
+            "loss_scale_from_data": result.scale_from_data,
+            "global_stage": None
+            if result.global_stage is None
+            else {
+                "frames": result.global_stage.frames,
+                "detections": result.global_stage.detections,
+                "starts_deg": np.degrees(result.global_stage.starts).round(6).tolist(),
+                "median_residuals": [float(v) for v in result.global_stage.scores],
+                "chosen": result.global_stage.best,
+            },
+            "linear_offsets_deg": None
+            if self.linear_result is None
+            else {k: float(math.degrees(v)) for k, v in self.linear_result.offsets.items()},
             # what `ipmcal report` needs to rebuild the same problem
             "outlier_x_deg": {
                 name: float(math.degrees(v))
@@ -105,42 +134,103 @@ class CalibrationRun:
 def calibrate_dataset(
     dataset: Dataset,
     *,
-    method: str = "lm",
+    method: str | None = None,
     offsets: tuple[str, ...] | None = None,
     rule: OutlierRule | None = None,
     residual: str = "ground",
-    loss: str = "linear",
+    loss: str | None = None,
     robot: str | Path | None = None,
     config: str | Path | None = None,
     plausibility_limit_deg: float = DEFAULT_PLAUSIBILITY_DEG,
     x0: np.ndarray | None = None,
-    refine: bool = True,
+    refine: bool | None = None,
+    f_scale: float | None = None,
+    global_stage: bool | None = None,
+    paper: bool = False,
 ) -> CalibrationRun:
     """Build the problem for ``dataset`` and solve it.
 
-    Outliers are removed with the paper's rule at x = 0 and the problem is
-    solved; with ``refine`` (default) the rule is applied once more at that
-    solution, where each marker's cluster is tight and unbiased, and the
-    problem is solved again from there. At x = 0 a cluster is smeared by the
-    very offsets being calibrated, so cutting its tails there removes
-    detections selectively and biases the result (measured: 0.04 deg on
-    neck_roll, against 0.014 deg with the refinement; docs/calibration.md).
+    The default (docs/calibration.md) is a robust estimator whose scale comes
+    from the data: the outlier rule at x = 0; the coarse global stage
+    (:func:`calibrate.solvers.global_start`, from ``x0`` and zero on a
+    subsample of the frames); with ``refine`` (default) the rule again at its
+    solution, where every marker's cluster is tight (at x = 0 it is smeared
+    by the very offsets being calibrated); then ``method`` (default ``lm``)
+    with ``loss`` (default ``'auto'``: :data:`calibrate.solvers.ROBUST_LOSS`)
+    at the scale ``f_scale`` (default: from the residuals, re-estimated until
+    stable). Without the global stage, ``refine`` applies the rule at the
+    first solution and solves again from there. ``linear_result`` is the
+    least-squares fit on the final inliers, from the robust solution.
+
+    ``paper``: exactly the paper's procedure instead (:data:`PAPER_METHOD`,
+    :data:`PAPER_RULE`, :data:`PAPER_LOSS`, no refinement, no global stage,
+    from x = 0); conflicting arguments raise :class:`CalibrationError`.
+    ``refine=False`` without the global stage is the paper's single solve.
     """
+    if paper:
+        conflicts = [
+            text
+            for text, bad in (
+                (f"method {method}", method not in (None, PAPER_METHOD)),
+                (f"loss {loss}", loss not in (None, PAPER_LOSS)),
+                ("refine", bool(refine)),
+                ("the global stage", bool(global_stage)),
+                (f"f_scale {f_scale}", f_scale is not None),
+                (
+                    "an outlier rule other than one 2-sigma pass",
+                    rule is not None and (rule.passes, rule.sigmas) != (1, 2.0),
+                ),
+                (f"residual {residual}", residual != "ground"),
+                ("a start other than x = 0", x0 is not None and bool(np.any(np.asarray(x0)))),
+            )
+            if bad
+        ]
+        if conflicts:
+            raise CalibrationError(
+                "--paper runs the paper's procedure (nelder-mead, one 2-sigma pass at x = 0, "
+                f"linear loss, no refinement, from x = 0); it cannot be combined with "
+                f"{', '.join(conflicts)}"
+            )
+        method, rule, loss = PAPER_METHOD, PAPER_RULE, PAPER_LOSS
+        refine = global_stage = False
+    method = "lm" if method is None else method
+    loss = resolve_loss("auto" if loss is None else loss)
+    refine = True if refine is None else refine
+    global_stage = True if global_stage is None else global_stage
+    if paper:
+        estimator = "paper"
+    elif loss == "linear":
+        estimator = "least-squares"
+    else:
+        estimator = "robust" if f_scale is None else "fixed-scale"
     model, _ = model_for_dataset(dataset, offsets, robot, config)
     bound = bind(dataset, model)
     problem = CalibrationProblem.build(bound, rule=rule, residual=residual)
     problem.check_observable()
-    result = solve(problem, method, x0=x0, loss=loss)
-    if refine:
-        first = result
-        problem = problem.with_outliers_at(first.x)
-        result = solve(problem, method, x0=first.x, loss=loss)
-        result = dataclasses.replace(
-            result,
-            iterations=first.iterations + result.iterations,
-            evaluations=first.evaluations + result.evaluations,
-            seconds=first.seconds + result.seconds,
-        )
+    start = np.zeros(len(problem.offsets)) if x0 is None else np.asarray(x0, dtype=float)
+    options: dict[str, Any] = {"loss": loss, "f_scale": f_scale, "xtol": STEP_TOLERANCE}
+    stage = None
+    local_start = start
+    if global_stage:
+        stage = global_start(problem, start, loss=loss)
+        local_start = stage.x
+        if refine:  # the rule where the clusters are tight, not smeared by the offsets
+            problem = problem.with_outliers_at(stage.x)
+    results = [solve(problem, method, x0=local_start, warm_start=stage is not None, **options)]
+    if refine and stage is None:
+        problem = problem.with_outliers_at(results[-1].x)
+        results.append(solve(problem, method, x0=results[-1].x, warm_start=True, **options))
+    result = dataclasses.replace(
+        results[-1],
+        iterations=sum(r.iterations for r in results),
+        evaluations=sum(r.evaluations for r in results) + (stage.evaluations if stage else 0),
+        seconds=sum(r.seconds for r in results) + (stage.seconds if stage else 0.0),
+        x0=start,
+        global_stage=stage,
+    )
+    linear = None
+    if result.loss != "linear":
+        linear = solve(problem, "lm", x0=result.x, loss="linear", xtol=STEP_TOLERANCE)
     zero = np.zeros(len(problem.offsets))
     return CalibrationRun(
         bound=bound,
@@ -149,7 +239,9 @@ def calibrate_dataset(
         before=problem.statistics(zero),
         after=problem.statistics(result.x),
         plausibility_limit_deg=plausibility_limit_deg,
-        loss=loss,
+        loss=result.loss,
+        linear_result=linear,
+        estimator=estimator,
     )
 
 
@@ -182,12 +274,29 @@ def write_results(
     return paths
 
 
+def _loss_text(result: SolverResult, residual_kind: str) -> str:
+    if result.loss == "linear" or result.f_scale is None:
+        text = "least squares"
+    else:
+        scale = f"{result.f_scale:.3g} px"
+        if residual_kind == "ground":
+            scale = f"{100 * result.f_scale:.3g} cm"
+        origin = "from the residuals" if result.scale_from_data else "given"
+        text = f"{result.loss} loss, scale {scale} ({origin})"
+    text += f", {residual_kind} residuals"
+    if result.global_stage is not None:
+        stage = result.global_stage
+        text += f"; global stage: {len(stage.starts)} start(s) on {stage.frames} frames"
+    return text
+
+
 def summary_table(run: CalibrationRun, truth: dict[str, float] | None = None) -> str:
     """The paper's numbers and the offsets, as a plain-text table."""
     b, a, r = run.before, run.after, run.result
     p = run.problem
     lines = [
         f"method {r.method}: {r.iterations} iterations, {r.evaluations} evaluations, {r.seconds:.2f} s",
+        f"estimator {run.estimator}: {_loss_text(r, p.residual_kind)}",
         f"detections: {p.n_detections} used of {len(p.inlier)} "
         f"({int(p.no_ground.sum())} miss the ground, {int((p.outliers.removed_in_pass > 0).sum())} outliers removed)",
         "",

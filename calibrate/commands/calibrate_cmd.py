@@ -12,7 +12,7 @@ from calibrate.exceptions import ImplausibleResultError
 from calibrate.outliers import OutlierRule
 from calibrate.report import write_report
 from calibrate.run import DEFAULT_PLAUSIBILITY_DEG, calibrate_dataset, summary_table, write_results
-from calibrate.solvers import LOSSES, METHODS
+from calibrate.solvers import LOSSES, METHODS, ROBUST_LOSS
 from robot_description.offsets import parse_offset_list
 
 HELP = "calibrate the IPM offsets from a dataset; writes calibration.yaml and calibrated.urdf"
@@ -21,7 +21,9 @@ HELP = "calibrate the IPM offsets from a dataset; writes calibration.yaml and ca
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("dataset", help="dataset directory (dataset v1)")
     parser.add_argument("--out", required=True, help="output directory")
-    parser.add_argument("--method", choices=METHODS, default="lm", help="solver (default lm)")
+    parser.add_argument(
+        "--method", choices=METHODS, default=None, help="solver (default lm; --paper: nelder-mead)"
+    )
     parser.add_argument(
         "--offsets",
         type=parse_offset_list,
@@ -36,22 +38,46 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--loss",
-        choices=LOSSES,
-        default="linear",
-        help="robust loss (default linear: the paper's J)",
+        choices=("auto", *LOSSES),
+        default=None,
+        help=f"loss of the fit (default auto: {ROBUST_LOSS} with its scale from the residuals; "
+        "linear: least squares, the paper's J; the others are scaled from the residuals too "
+        "unless --f-scale)",
+    )
+    parser.add_argument(
+        "--f-scale",
+        type=float,
+        default=None,
+        help="the robust loss's scale, [m] (ground residuals) or [px] (image residuals) "
+        "(default: from the residuals, re-estimated until stable)",
+    )
+    parser.add_argument(
+        "--global-start",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="start the local solver from the best of a coarse global stage (robust LM from "
+        "the start and from zero on a subsample of the frames; default on, off with --paper)",
+    )
+    parser.add_argument(
+        "--paper",
+        action="store_true",
+        help="exactly the paper's procedure: one 2-sigma outlier pass at x = 0, linear loss, "
+        "Nelder-Mead from x = 0, no refinement (conflicting options are an error)",
     )
     parser.add_argument(
         "--outlier-passes",
         type=int,
         default=None,
-        help="2-sigma passes (1 = the paper's single pass; default: until stable)",
+        help="2-sigma passes (1 = the paper's single pass; default: until stable, 1 with --paper)",
     )
-    parser.add_argument("--outlier-sigmas", type=float, default=2.0)
+    parser.add_argument(
+        "--outlier-sigmas", type=float, default=None, help="k of the k-sigma rule (default 2)"
+    )
     parser.add_argument(
         "--refine",
         action=argparse.BooleanOptionalAction,
-        default=True,
-        help="redo the outlier removal at the solution and solve again "
+        default=None,
+        help="redo the outlier removal near the solution and solve again "
         "(default on; --no-refine: the paper's procedure)",
     )
     parser.add_argument(
@@ -77,17 +103,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     dataset = load_dataset(args.dataset)
+    passes = 1 if args.paper and args.outlier_passes is None else args.outlier_passes
+    sigmas = 2.0 if args.outlier_sigmas is None else args.outlier_sigmas
     run_ = calibrate_dataset(
         dataset,
         method=args.method,
         offsets=args.offsets,
-        rule=OutlierRule(sigmas=args.outlier_sigmas, passes=args.outlier_passes),
+        rule=OutlierRule(sigmas=sigmas, passes=passes),
         residual=args.residual,
         loss=args.loss,
         robot=args.robot,
         config=args.config,
         plausibility_limit_deg=args.plausibility_deg,
         refine=args.refine,
+        f_scale=args.f_scale,
+        global_stage=args.global_start,
+        paper=args.paper,
     )
     dataset_path = str(Path(args.dataset).resolve())
 
