@@ -24,7 +24,8 @@ import numpy as np
 from calibrate.carpet import Carpet
 from calibrate.exceptions import CalibrationError
 from calibrate.run import CalibrationRun
-from calibrate.uncertainty import Uncertainty, offset_uncertainty
+from calibrate.selfcheck import HOLDOUT, HOLDOUT_FRACTION, SelfCheck, self_check
+from calibrate.uncertainty import Uncertainty
 from calibrate.validation import (
     DISTANCE_EDGES_M,
     SPLITS,
@@ -34,7 +35,6 @@ from calibrate.validation import (
     error_by_bearing,
     error_by_distance,
     held_out_validation,
-    misplaced_markers,
     robot_polar,
 )
 from robot_description.fileio import atomic_path, atomic_write_text
@@ -361,6 +361,7 @@ class Report:
     by_distance: list[Band]
     by_bearing: list[Band]
     examples: OutlierExamples
+    selfcheck: SelfCheck | None = None
 
 
 def _figure(size: tuple[float, float], **adjust: float) -> Figure:
@@ -524,6 +525,13 @@ def _band_rows(bands: list[Band], held: list[Band] | None) -> list[list[str]]:
     return rows
 
 
+def _dof(uncertainty: Uncertainty, i: int) -> str:
+    dof = uncertainty.degrees_of_freedom
+    if dof is None or uncertainty.estimator != "frames" or not math.isfinite(dof[i]):
+        return "-"
+    return f"{dof[i]:.0f}"
+
+
 def report_markdown(
     run: CalibrationRun,
     uncertainty: Uncertainty,
@@ -535,6 +543,7 @@ def report_markdown(
     *,
     truth: dict[str, float] | None = None,
     source: str | None = None,
+    selfcheck: SelfCheck | None = None,
 ) -> str:
     """The text of report.md: the summary numbers first, then the details and the figures."""
     b, a, p, r = run.before, run.after, run.problem, run.result
@@ -593,19 +602,29 @@ def report_markdown(
         (not flagged, "no misplaced markers" if not flagged
          else f"misplaced marker(s): {', '.join(str(m.marker_id) for m in flagged)}")
     )  # fmt: skip
+    if selfcheck is not None:
+        checks.append((selfcheck.passed, selfcheck.message))
     lines += [f"- [{'x' if ok else ' '}] {text}" for ok, text in checks]
+    needed = uncertainty.frames_needed().message
+    lines += ["", f"{needed[0].upper()}{needed[1:]}."]
     if source:
         lines += ["", f"Source: {source}"]
     lines += ["", f"Written {datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')}.", ""]
 
     lines += ["## Offsets", ""]
     se = uncertainty.standard_errors
-    header = ["offset", "value [deg]", "standard error [deg]", "naive s.e. [deg]"]
+    header = ["offset", "value [deg]", "standard error [deg]", "dof", "naive s.e. [deg]"]
     if truth:
         header += ["true [deg]", "error / s.e."]
     rows = []
     for i, name in enumerate(p.offsets):
-        row = [name, _deg(r.x[i]), _deg(se[i]), _deg(uncertainty.naive_standard_errors[i])]
+        row = [
+            name,
+            _deg(r.x[i]),
+            _deg(se[i]),
+            _dof(uncertainty, i),
+            _deg(uncertainty.naive_standard_errors[i]),
+        ]
         if truth:
             t = truth.get(name)
             row += (
@@ -615,12 +634,24 @@ def report_markdown(
             )
         rows.append(row)
     lines += _table(header, rows)
+    unit = "m" if uncertainty.residual_kind == "ground" else "px"
+    fit = (
+        "least squares"
+        if uncertainty.loss == "linear"
+        else f"{uncertainty.loss} loss, scale {uncertainty.scale:.4g} {unit} (the fit's IRLS "
+        "weights in the sandwich)"
+    )
+    estimator = (
+        "frame-clustered sandwich (CR3, leave one frame out), each s.e. widened so that "
+        "+-3 s.e. is the 99.73 % interval of a t distribution with the dof shown"
+        if uncertainty.estimator == "frames"
+        else "naive"
+    )
     lines += [
         "",
-        f"Standard errors: {'frame-clustered sandwich' if uncertainty.estimator == 'frames' else 'naive'} "
-        f"estimator over {uncertainty.n_frames} frames, {uncertainty.n_residuals} residuals "
-        f"(residual s.d. {math.sqrt(uncertainty.residual_variance):.4g} "
-        f"{'m' if uncertainty.residual_kind == 'ground' else 'px'}).",
+        f"Standard errors: {estimator}; {fit}; over {uncertainty.n_frames} frames, "
+        f"{uncertainty.n_residuals} residuals "
+        f"(residual s.d. {math.sqrt(uncertainty.residual_variance):.4g} {unit}).",
         "",
         "Correlation of the estimates:",
         "",
@@ -743,13 +774,19 @@ def write_report(
         raise CalibrationError(f"report: holdout must be one of {SPLITS} or None, got {holdout!r}")
     out = Path(out_dir)
     p, x = run.problem, run.result.x
-    uncertainty = offset_uncertainty(p, x)
-    validation = (
-        None
-        if holdout is None
-        else held_out_validation(p, split=holdout, fraction=fraction, method="lm", loss=run.loss)
-    )
-    misplaced = misplaced_markers(p, x)
+    # the run's own self-check when the held-out split is the default one (computed once)
+    if (holdout, fraction) == (HOLDOUT, HOLDOUT_FRACTION):
+        check = run.selfcheck
+    else:
+        held = (
+            None
+            if holdout is None
+            else held_out_validation(
+                p, split=holdout, fraction=fraction, method="lm", loss=run.loss
+            )
+        )
+        check = self_check(run, validation=held, holdout=None)
+    uncertainty, validation, misplaced = check.uncertainty, check.validation, check.misplaced
     placement = run.bound.dataset.placement
     zero = np.zeros(len(p.offsets))
     before, after = p.ground_errors(zero), p.ground_errors(x)
@@ -762,7 +799,7 @@ def write_report(
             fig.figure.savefig(tmp, dpi=dpi, format="png")
     text = report_markdown(
         run, uncertainty, validation, misplaced, by_distance, by_bearing, figures,
-        truth=truth, source=source,
+        truth=truth, source=source, selfcheck=check,
     )  # fmt: skip
     markdown = out / REPORT_FILE
     atomic_write_text(markdown, text)
@@ -777,4 +814,5 @@ def write_report(
         by_distance=by_distance,
         by_bearing=by_bearing,
         examples=examples,
+        selfcheck=check,
     )

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from calibrate.binding import BoundDataset
 from calibrate.dataset import Detections, Placement
@@ -40,6 +41,16 @@ MIN_DETECTIONS = 10
 NEIGHBOURS = 6
 MIN_OFFSET_M = 0.02
 Z_LIMIT = 5.0
+#: A marker's main cluster: its residuals within this many robust sigmas of their median.
+CLUSTER_SIGMAS = 5.0
+#: sigma of a 2-D Gaussian = median radial distance / RAYLEIGH_MEDIAN.
+RAYLEIGH_MEDIAN = math.sqrt(2.0 * math.log(2.0))
+#: A shifted marker whose detections land this close to another marker's layout
+#: position [m] is read as that marker's detections under a wrong id.
+MISREAD_DISTANCE_M = 0.03
+#: ... as is one whose residuals spread this many times more than its neighbours'
+#: (two clusters: its own detections and another marker's).
+MISREAD_SPREAD_RATIO = 3.0
 
 
 # ----------------------------------------------------------------------------- statistics
@@ -298,11 +309,24 @@ def held_out_validation(
 class MarkerResidual:
     """One marker's residuals at the solution (ground, [m]).
 
-    ``mean`` (2,): mean ``p_hat - p`` of its inlier detections; ``spread``:
-    their radial RMS about that mean; ``standard_error`` = spread / sqrt(n);
+    The statistics leave out the ``n_misread`` detections that land on
+    another marker (:func:`misread_detections`) and are of the main cluster
+    of the rest (:func:`main_cluster`: within ``CLUSTER_SIGMAS`` robust sigmas
+    of the component-wise median; ``n`` of them, ``n_outside`` beyond), so
+    that another marker's detections under its id do not move it. ``mean`` (2,): mean
+    ``p_hat - p`` of the cluster; ``spread``: its radial RMS about that mean;
+    ``standard_error`` = spread / sqrt(n);
     ``reference`` (2,): component-wise median of its neighbours' means (the
     smooth, systematic part); ``offset`` = mean - reference; ``z`` =
-    |offset| / standard_error.
+    |offset| / standard_error; ``neighbour_spread``: median spread of the
+    neighbours.
+
+    A marker that passes the offset test is ``flagged`` (misplaced) unless its
+    detections look like another marker's under a wrong id (``misread``):
+    their apparent position is within ``MISREAD_DISTANCE_M`` of another
+    marker's layout position (``misread_as``, that marker's id), or their
+    spread is more than ``MISREAD_SPREAD_RATIO`` times the neighbours' (two
+    clusters).
     """
 
     marker_id: int
@@ -315,6 +339,11 @@ class MarkerResidual:
     offset: np.ndarray
     z: float
     flagged: bool
+    neighbour_spread: float = math.nan
+    misread: bool = False
+    misread_as: int | None = None
+    n_outside: int = 0
+    n_misread: int = 0
 
     @property
     def apparent_position(self) -> np.ndarray:
@@ -340,6 +369,13 @@ class MisplacedMarkers:
             (m for m in self.markers if m.flagged), key=lambda m: -float(np.linalg.norm(m.offset))
         )
 
+    @property
+    def misread(self) -> list[MarkerResidual]:
+        """Shifted markers whose detections look like another marker's (wrong ids), largest first."""
+        return sorted(
+            (m for m in self.markers if m.misread), key=lambda m: -float(np.linalg.norm(m.offset))
+        )
+
     def by_id(self, marker_id: int) -> MarkerResidual:
         for m in self.markers:
             if m.marker_id == marker_id:
@@ -347,6 +383,50 @@ class MisplacedMarkers:
         raise CalibrationError(
             f"marker {marker_id} was not tested (tested: {[m.marker_id for m in self.markers]})"
         )
+
+
+def misread_detections(
+    points: np.ndarray,
+    marker_ids: np.ndarray,
+    positions: np.ndarray,
+    layout_ids: np.ndarray,
+    distance_m: float = MISREAD_DISTANCE_M,
+) -> np.ndarray:
+    """(N,) detections whose ground point (N, 2) [m] lies on another marker of the layout.
+
+    On: within ``distance_m`` of that marker's layout position (M, 2), and
+    nearer to it than to the position of the detection's own id: a wrong id
+    (a bit error of the decoder) puts a real marker's detection there.
+    """
+    points = np.asarray(points, float).reshape(-1, 2)
+    if not len(points) or len(positions) < 2:
+        return np.zeros(len(points), bool)
+    own_index = {int(i): k for k, i in enumerate(layout_ids)}
+    own = np.array([own_index.get(int(i), -1) for i in marker_ids], int)
+    # the two nearest layout positions: the nearest that is not the detection's own id
+    distance, index = cKDTree(positions).query(points, k=2)
+    first_is_own = index[:, 0] == own
+    other = np.where(first_is_own, distance[:, 1], distance[:, 0])
+    own_distance = np.where(
+        own >= 0, np.linalg.norm(points - positions[np.maximum(own, 0)], axis=1), np.inf
+    )
+    return (other <= distance_m) & (other < own_distance)
+
+
+def main_cluster(errors: np.ndarray, sigmas: float = CLUSTER_SIGMAS) -> np.ndarray:
+    """(n,) the residuals (n, 2) within ``sigmas`` robust sigmas of their component-wise median.
+
+    sigma = median radial distance from the median / sqrt(2 ln 2) (per axis, for
+    2-D Gaussian scatter). A cluster of the marker's own detections is kept
+    whole (the outlier rule already cut its tails at about 2.5 sigma); another
+    marker's detections under the same id, far away, are not.
+    """
+    e = np.asarray(errors, float).reshape(-1, 2)
+    d = np.linalg.norm(e - np.median(e, axis=0), axis=1)
+    sigma = float(np.median(d)) / RAYLEIGH_MEDIAN
+    if not sigma > 0:
+        return d <= 0.0 if np.sum(d <= 0.0) >= len(d) / 2 else np.ones(len(d), bool)
+    return d <= sigmas * sigma
 
 
 def misplaced_markers(
@@ -360,8 +440,9 @@ def misplaced_markers(
 ) -> MisplacedMarkers:
     """Markers whose residuals at ``x`` (K,) [rad] are consistently off from their neighbours'.
 
-    Flagged when ``|offset| >= min_offset_m`` (large enough to matter) and
-    ``z >= z_limit`` (not chance); see :class:`MarkerResidual`.
+    Shifted when ``|offset| >= min_offset_m`` (large enough to matter) and
+    ``z >= z_limit`` (not chance); then misplaced (``flagged``) or ``misread``
+    (another marker's detections under its id); see :class:`MarkerResidual`.
     """
     if min_detections < 2 or neighbours < 1:
         raise CalibrationError(
@@ -373,17 +454,24 @@ def misplaced_markers(
     ids = problem.marker_ids_all[problem.inlier_index][valid]
     errors = errors[valid]
     carpet = problem.bound.dataset.carpet
-    tested, untested, means, spreads, counts = [], [], [], [], []
+    misread_detection = misread_detections(
+        problem.targets[valid] + errors, ids, carpet.positions, carpet.ids
+    )
+    tested, untested, means, spreads, counts, outside, misreads = [], [], [], [], [], [], []
     for marker_id in np.unique(ids):
-        e = errors[ids == marker_id]
+        sel = ids == marker_id
+        e = errors[sel & ~misread_detection]
         if len(e) < min_detections:
             untested.append(int(marker_id))
             continue
-        mu = e.mean(axis=0)
+        misreads.append(int(np.sum(sel & misread_detection)))
+        main = main_cluster(e)
+        mu = e[main].mean(axis=0)
         tested.append(int(marker_id))
         means.append(mu)
-        spreads.append(float(np.sqrt(np.mean(np.sum((e - mu) ** 2, axis=1)))))
-        counts.append(len(e))
+        spreads.append(float(np.sqrt(np.mean(np.sum((e[main] - mu) ** 2, axis=1)))))
+        counts.append(int(main.sum()))
+        outside.append(int((~main).sum()))
     if not tested:
         return MisplacedMarkers(
             (), tuple(untested), min_detections, neighbours, min_offset_m, z_limit
@@ -392,14 +480,28 @@ def misplaced_markers(
     means_arr = np.array(means)
     gaps = np.linalg.norm(positions[:, None] - positions[None], axis=2)
     np.fill_diagonal(gaps, np.inf)
+    spreads_arr = np.array(spreads)
+    others = carpet.positions
     result = []
     for i, marker_id in enumerate(tested):
         near = np.argsort(gaps[i], kind="stable")[: min(neighbours, len(tested) - 1)]
         reference = np.median(means_arr[near], axis=0) if len(near) else np.zeros(2)
+        neighbour_spread = float(np.median(spreads_arr[near])) if len(near) else math.nan
         offset = means_arr[i] - reference
         se = spreads[i] / math.sqrt(counts[i])
         size = float(np.linalg.norm(offset))
         z = size / se if se > 0 else math.inf
+        shifted = bool(size >= min_offset_m and z >= z_limit)
+        misread_as = None
+        if shifted:
+            distance = np.linalg.norm(others - (positions[i] + offset), axis=1)
+            distance[carpet.ids == marker_id] = np.inf
+            nearest = int(np.argmin(distance))
+            if distance[nearest] <= MISREAD_DISTANCE_M:
+                misread_as = int(carpet.ids[nearest])
+        misread = shifted and (
+            misread_as is not None or spreads[i] > MISREAD_SPREAD_RATIO * neighbour_spread
+        )
         result.append(
             MarkerResidual(
                 marker_id=marker_id,
@@ -411,7 +513,12 @@ def misplaced_markers(
                 reference=reference,
                 offset=offset,
                 z=z,
-                flagged=bool(size >= min_offset_m and z >= z_limit),
+                flagged=shifted and not misread,
+                neighbour_spread=neighbour_spread,
+                misread=misread,
+                misread_as=misread_as,
+                n_outside=outside[i],
+                n_misread=misreads[i],
             )
         )
     return MisplacedMarkers(

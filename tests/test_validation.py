@@ -20,7 +20,9 @@ from calibrate.validation import (
     error_stats,
     held_out_mask,
     held_out_validation,
+    main_cluster,
     misplaced_markers,
+    misread_detections,
     robot_polar,
 )
 from robot_description.model import RobotModel
@@ -208,3 +210,56 @@ def test_error_bands_by_distance_and_bearing() -> None:
     empty = next(x for x in by_bearing if x.label == "-30-0 deg")
     assert empty.after.count == 0 and math.isnan(empty.after.rms_m)
     assert error_stats(np.zeros((0, 2))).to_mapping()["rms_m"] is None
+
+
+# ----------------------------------------------------------------------------- wrong ids
+@cache
+def wrong_id_run(moved: tuple[float, float] | None = None):  # noqa: ANN201
+    """300 frames, 20 % false detections of the simulator's wrong-id kind (random before it had kinds)."""
+    robot = kidsize()
+    kind = (
+        {"false_kind": "wrong-id"}
+        if "false_kind" in SimulationSettings.__dataclass_fields__
+        else {}
+    )
+    settings = SimulationSettings(n_frames=300, seed=5, false_positive_rate=0.2, **kind)
+    sim = simulate(robot, paper_truth(robot.offsets), settings)
+    dataset = sim.dataset
+    if moved is not None:
+        dataset = dataclasses.replace(dataset, carpet=moved_carpet(*moved))
+    return sim, calibrate_dataset(dataset)
+
+
+def test_wrong_ids_are_not_read_as_misplaced_markers() -> None:
+    sim, r = wrong_id_run()
+    result = misplaced_markers(r.problem, r.result.x)
+    assert result.flagged == [] and result.misread == []
+    if "wrong-id" in set(getattr(sim, "detection_kinds", ())):
+        # the misreads kept by the outlier rule land on their real marker: left out
+        p = r.problem
+        tested = np.isin(p.marker_ids_all[p.inlier_index], [m.marker_id for m in result.markers])
+        kept_false = int(sim.false_mask[p.inlier_index][tested].sum())
+        assert kept_false > 500
+        assert sum(m.n_misread for m in result.markers) >= 0.95 * kept_false
+
+
+def test_a_moved_marker_is_found_among_wrong_ids() -> None:
+    _, r = wrong_id_run((0.05, 0.0))
+    result = misplaced_markers(r.problem, r.result.x)
+    assert [m.marker_id for m in result.flagged] == [MOVED_ID]
+    assert np.linalg.norm(result.flagged[0].offset + np.array([0.05, 0.0])) < 0.005
+
+
+def test_main_cluster_and_misread_detections() -> None:
+    rng = np.random.default_rng(0)
+    own = rng.normal(0.0, 0.01, (40, 2))
+    other = np.array([0.3, 0.0]) + rng.normal(0.0, 0.01, (15, 2))
+    main = main_cluster(np.vstack([own, other]))
+    np.testing.assert_array_equal(main, np.r_[np.ones(40, bool), np.zeros(15, bool)])
+    assert main_cluster(own).all()  # a marker's own cluster is kept whole
+    positions = np.array([[1.0, 0.0], [1.3, 0.0]])
+    points = np.array([[1.002, 0.0], [1.29, 0.01], [1.15, 0.0], [1.3, 0.05]])
+    np.testing.assert_array_equal(
+        misread_detections(points, np.array([1, 1, 1, 1]), positions, np.array([1, 2])),
+        [False, True, False, False],
+    )

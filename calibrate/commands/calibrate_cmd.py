@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from calibrate.commands._common import print_json
@@ -94,6 +95,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--json", action="store_true", help="print calibration.yaml's content as JSON"
     )
     parser.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit 2 when the self-check fails (robust, linear and held-out fits disagree "
+        "by more than 3 s.e.), after writing the results",
+    )
+    parser.add_argument(
         "--report",
         action=argparse.BooleanOptionalAction,
         default=True,
@@ -147,4 +154,7 @@ def run(args: argparse.Namespace) -> int:
             print(summary_table(run_))
     if not args.json:
         print(f"\nwrote {', '.join(str(p) for p in paths.values())}")
+    if args.strict and not run_.selfcheck.passed:
+        print(f"ipmcal calibrate: error: {run_.selfcheck.message} (--strict)", file=sys.stderr)
+        return 2
     return 0
