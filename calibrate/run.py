@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,6 +42,83 @@ PAPER_METHOD, PAPER_RULE, PAPER_LOSS = "nelder-mead", OutlierRule(passes=1), "li
 STEP_TOLERANCE = 1e-5
 #: What ``estimator`` in calibration.yaml says.
 ESTIMATORS = ("robust", "paper", "least-squares", "fixed-scale")
+#: An image-residual fit and the ground-residual fit of the same inliers disagree
+#: when an offset differs by more than this many standard errors (of the ground fit).
+RESIDUAL_CHECK_SE = 3.0
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ResidualCheck:
+    """An image-residual fit against the ground-residual fit of the same inliers.
+
+    ``ground``: the ground-residual fit (same loss, scale from its own
+    residuals), started from the image fit; ``z`` (K,): image minus ground
+    offsets in standard errors of the ground fit (frame-clustered).
+    """
+
+    offsets: tuple[str, ...]
+    ground: SolverResult
+    difference: np.ndarray  # (K,) image - ground [rad]
+    z: np.ndarray
+    limit: float = RESIDUAL_CHECK_SE
+
+    @property
+    def agree(self) -> bool:
+        return bool(np.all(np.abs(self.z) <= self.limit))
+
+    @property
+    def message(self) -> str:
+        worst = int(np.argmax(np.abs(self.z)))
+        if self.agree:
+            return (
+                f"image and ground residual fits agree (largest difference "
+                f"{math.degrees(self.difference[worst]):+.4f} deg, {abs(self.z[worst]):.1f} s.e.)"
+            )
+        bad = [
+            f"{name} {math.degrees(d):+.3f} deg ({abs(z):.0f} s.e.)"
+            for name, d, z in zip(self.offsets, self.difference, self.z, strict=True)
+            if abs(z) > self.limit
+        ]
+        return (
+            f"WARNING: the image residual fit disagrees with the ground residual fit of the same "
+            f"detections: {', '.join(bad)}; check the data or calibrate with --residual ground"
+        )
+
+    def to_mapping(self) -> dict[str, Any]:
+        return {
+            "agree": self.agree,
+            "ground_offsets_deg": {
+                k: float(math.degrees(v)) for k, v in self.ground.offsets.items()
+            },
+            "difference_se": {n: float(z) for n, z in zip(self.offsets, self.z, strict=True)},
+            "limit_se": self.limit,
+        }
+
+
+def residual_check(
+    problem: CalibrationProblem, result: SolverResult, limit: float = RESIDUAL_CHECK_SE
+) -> ResidualCheck:
+    """Fit ``problem``'s inliers with ground residuals from ``result`` (an image fit) and
+    compare: an image fit is never silently worse than the ground one."""
+    from calibrate.uncertainty import offset_uncertainty
+
+    ground_problem = problem.with_residual("ground")
+    ground = solve(
+        ground_problem,
+        "lm",
+        x0=result.x,
+        loss=result.loss,
+        xtol=STEP_TOLERANCE,
+        warm_start=True,
+    )
+    se = offset_uncertainty(
+        ground_problem, ground.x, loss=ground.loss, scale=ground.f_scale
+    ).standard_errors
+    difference = result.x - ground.x
+    z = difference / np.where(se > 0, se, np.inf)
+    return ResidualCheck(problem.offsets, ground, difference, z, limit)
 
 
 @dataclass(frozen=True)
@@ -58,6 +136,8 @@ class CalibrationRun:
     #: (None when ``result`` is already least squares)
     linear_result: SolverResult | None = None
     estimator: str = "least-squares"
+    #: image-residual runs: the check against the ground-residual fit (else None)
+    residual_check: ResidualCheck | None = None
 
     @property
     def implausible(self) -> dict[str, float]:
@@ -123,6 +203,9 @@ class CalibrationRun:
             "linear_offsets_deg": None
             if self.linear_result is None
             else {k: float(math.degrees(v)) for k, v in self.linear_result.offsets.items()},
+            "residual_check": None
+            if self.residual_check is None
+            else self.residual_check.to_mapping(),
             # what `ipmcal report` needs to rebuild the same problem
             "outlier_x_deg": {
                 name: float(math.degrees(v))
@@ -243,6 +326,11 @@ def calibrate_dataset(
     linear = None
     if result.loss != "linear":
         linear = solve(problem, "lm", x0=result.x, loss="linear", xtol=STEP_TOLERANCE)
+    check = None
+    if problem.residual_kind == "image":
+        check = residual_check(problem, result)
+        if not check.agree:
+            log.warning("%s", check.message)
     zero = np.zeros(len(problem.offsets))
     return CalibrationRun(
         bound=bound,
@@ -254,6 +342,7 @@ def calibrate_dataset(
         loss=result.loss,
         linear_result=linear,
         estimator=estimator,
+        residual_check=check,
     )
 
 
@@ -309,6 +398,7 @@ def summary_table(run: CalibrationRun, truth: dict[str, float] | None = None) ->
     lines = [
         f"method {r.method}: {r.iterations} iterations, {r.evaluations} evaluations, {r.seconds:.2f} s",
         f"estimator {run.estimator}: {_loss_text(r, p.residual_kind)}",
+        *([run.residual_check.message] if run.residual_check is not None else []),
         f"detections: {p.n_detections} used of {len(p.inlier)} "
         f"({int(p.no_ground.sum())} miss the ground, {int((p.outliers.removed_in_pass > 0).sum())} outliers removed)",
         "",
