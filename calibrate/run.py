@@ -420,6 +420,8 @@ def summary_table(run: CalibrationRun, truth: dict[str, float] | None = None) ->
         lines.append(
             f"IMPLAUSIBLE: {', '.join(run.implausible)} beyond {run.plausibility_limit_deg:g} deg"
         )
+    # the offset set chosen on this data (a robot without a neck): what was left out, and why
+    lines += [note for note in run.bound.robot.config.notes if note.startswith("offsets: ")]
     # how sure, and does the fit agree with itself (calibrate/selfcheck.py)
     lines += ["", run.selfcheck.uncertainty.frames_needed().message, run.selfcheck.message]
     return "\n".join(lines)
