@@ -634,6 +634,12 @@ def report_markdown(
             )
         rows.append(row)
     lines += _table(header, rows)
+    chosen = [
+        n[len("offsets: ") :] for n in p.bound.robot.config.notes if n.startswith("offsets: ")
+    ]
+    if chosen:  # a robot without a neck: the set was chosen on this data
+        lines += ["", "Offset set chosen on this data (docs/robot-config.md):", ""]
+        lines += [f"- {note}" for note in chosen]
     unit = "m" if uncertainty.residual_kind == "ground" else "px"
     fit = (
         "least squares"
