@@ -19,7 +19,7 @@ from calibrate.binding import bind
 from calibrate.cli import main
 from calibrate.offset_selection import select_offsets
 from calibrate.problem import CalibrationProblem
-from calibrate.run import calibrate_dataset
+from calibrate.run import calibrate_dataset, summary_table
 from calibrate.simulate import SimulationSettings, random_truth, simulate, sweep_joints
 from robot_description.config import detect_config, load_config
 from robot_description.exceptions import OffsetError
@@ -103,6 +103,9 @@ def test_simulated_session_calibrates_with_defaults(urdf, config, frames, tmp_pa
     rms, rms_true = _held_out_rms(chosen, simulation.truth, x, urdf, config)
     assert rms <= 1.02 * rms_true
     assert _export_error(chosen, found, tmp_path) < 1e-9
+    if not model.config.has_neck:  # the summary says which mount offsets the data separate
+        summary = summary_table(run)
+        assert all(f"offsets: {name} kept" in summary for name in ("camera_yaw", "camera_pitch"))
 
 
 def test_g1_without_neck_keeps_what_the_sweep_separates() -> None:
