@@ -297,6 +297,8 @@ def solve(
         x = np.where(np.abs(x) > math.pi, np.mod(x + math.pi, 2.0 * math.pi) - math.pi, x)
         residuals = None
     residuals = problem.residuals(x) if residuals is None else residuals
+    if tuning is not None:  # the scale at the solution (the last step came after its update)
+        objective.f_scale = tuning * objective.sigma(residuals)
     seconds = time.perf_counter() - start
     return SolverResult(
         method=method,
@@ -400,7 +402,7 @@ def global_start(
     )
     ends, scores, evaluations = [], [], 0
     for start in starts:
-        result = solve(subset, "lm", x0=start, loss=loss, xtol=1e-5, max_evaluations=400)
+        result = solve(subset, "lm", x0=start, loss=loss, xtol=1e-4, max_evaluations=400)
         r = subset.residuals(result.x).reshape(-1, 2)
         ends.append(result.x)
         scores.append(float(np.median(np.sqrt(np.sum(r**2, axis=1)))))
@@ -444,6 +446,15 @@ def _cma_es(objective: _Objective, x0: np.ndarray, seed: int, max_evaluations: i
     return best_x, generation, False, f"stopped after {objective.evaluations} evaluations"
 
 
+def _newton_step(jtj: np.ndarray, jtr: np.ndarray) -> np.ndarray | None:
+    """The undamped step ``-jtj^-1 jtr``, or None where jtj is not positive definite."""
+    try:
+        lower = np.linalg.cholesky(jtj)
+    except np.linalg.LinAlgError:
+        return None
+    return -np.linalg.solve(lower.T, np.linalg.solve(lower, jtr))
+
+
 def _levenberg_marquardt(
     objective: _Objective,
     x0: np.ndarray,
@@ -459,7 +470,10 @@ def _levenberg_marquardt(
     re-estimated after every accepted step (a step is accepted when it lowers
     the objective at the current scale). Stops when a step lowers the
     objective by less than 1e-10 of itself or moves no offset by more than
-    ``xtol`` [rad] (then without evaluating it), and the scale is stable.
+    ``xtol`` [rad]; robust losses: when the scale is stable and the undamped
+    Newton step moves no offset by more than ``xtol`` (that step is then taken
+    without a new Jacobian), or a step with little damping meets the first
+    rule.
     ``residuals``: those at x0 if known; ``warm_start``: exact curvature from
     the first step. Returns x, iterations, evaluations (of candidate steps),
     success, message and the residuals at x; the final scale is left in
@@ -497,6 +511,18 @@ def _levenberg_marquardt(
         if not (np.all(np.isfinite(jtj)) and np.all(np.isfinite(jtr))):
             message = "stopped: non-finite Jacobian"
             return x, iterations, evaluations, False, message, residuals
+        if loss != "linear" and stable:
+            # converged when the undamped Newton step is below xtol (a damped step is
+            # small also far from the solution, after rejected steps): take it
+            newton = _newton_step(jtj, jtr)
+            if newton is not None and np.max(np.abs(newton)) <= xtol:
+                message = "converged (Newton step below tolerance)"
+                candidate = x + newton
+                new_residuals = problem.residuals(candidate).reshape(-1, 2)
+                evaluations += 1
+                if objective.value(new_residuals) <= cost:
+                    x, residuals = candidate, new_residuals
+                return x, iterations, evaluations, True, message, residuals
         diagonal = np.diag(jtj).copy()
         diagonal[diagonal <= 0] = 1.0
         while True:
@@ -511,9 +537,6 @@ def _levenberg_marquardt(
             largest = np.max(np.abs(step))
             if largest > MAX_STEP:  # a trust region: far from the solution the model is poor
                 step = step * (MAX_STEP / largest)
-            if tuning is not None and stable and np.max(np.abs(step)) <= xtol:
-                message = "converged (Newton step below tolerance)"
-                return x, iterations, evaluations, True, message, residuals
             candidate = x + step
             new_residuals = problem.residuals(candidate).reshape(-1, 2)
             new_cost = objective.value(new_residuals)
@@ -533,7 +556,13 @@ def _levenberg_marquardt(
             stable, settled = change < SCALE_TOLERANCE, change < 0.05
             objective.f_scale = new_scale
             cost = objective.value(residuals)
-        if stable and (decrease <= 1e-10 * cost or np.max(np.abs(step)) <= xtol):
+        if loss == "linear":
+            converged = decrease <= 1e-10 * cost or np.max(np.abs(step)) <= xtol
+        else:
+            # with little damping the step is (nearly) the Newton step
+            small = decrease <= 1e-10 * cost or np.max(np.abs(step)) <= xtol
+            converged = stable and damping <= 1e-2 and small
+        if converged:
             message = "converged (cost and step below tolerance)"
             return x, iterations, evaluations, True, message, residuals
     message = f"stopped after {evaluations} evaluations"

@@ -41,9 +41,12 @@ def test_simulate_calibrate_apply(tmp_path, capsys) -> None:
     for key in (
         "J_before", "J_after", "reduction_percent", "J_per_detection", "rms_m", "rms_before_m",
         "mean_error_m", "detections_used", "detections_removed", "method", "iterations",
-        "evaluations", "seconds", "plausible",
+        "evaluations", "seconds", "plausible", "estimator", "loss", "loss_scale",
     ):  # fmt: skip
         assert key in saved, key
+    # the default: robust, its scale from the residuals (docs/calibration.md)
+    assert saved["estimator"] == "robust" and saved["loss"] == "cauchy"
+    assert saved["loss_scale_from_data"] is True and saved["loss_scale_unit"] == "m"
     assert saved["reduction_percent"] > 95 and saved["plausible"] is True
     found = read_offsets(out / "calibration.yaml")
     for name, value in truth.items():
