@@ -1,10 +1,14 @@
-"""Benchmark the calibration: lm vs nelder-mead vs cma-es, scaling, peak memory.
+"""Benchmark the calibration: the default estimator vs --paper, the methods, scaling, memory.
 
-On one simulated kidsize dataset with ~60k detections (0.5 px noise), in one
-run: seconds, evaluations and final J of each method; then lm on 6k / 60k /
-600k detections with the peak memory of building + solving (tracemalloc,
-which numpy reports its buffers to). Single core. Prints the table and writes
-the ``calibrate`` section of docs/benchmarks.md.
+On simulated kidsize datasets with ~60k detections (0.5 px noise), in one
+run: the default estimator (robust loss with its scale from the data, global
+stage) against ``--paper`` (one 2-sigma pass, least squares, Nelder-Mead),
+solve time and the whole ``calibrate_dataset`` and ``ipmcal calibrate``;
+seconds, evaluations and final J of each method on one least-squares
+problem; then lm on 6k / 60k / 600k detections with the peak memory of
+building + solving (tracemalloc, which numpy reports its buffers to). Single
+core. Prints the tables and writes the ``calibrate`` section of
+docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -18,28 +22,91 @@ from benchlib import pin_to_one_core, single_thread_environment, write_section  
 single_thread_environment()
 
 import argparse  # noqa: E402
+import contextlib  # noqa: E402
 import datetime  # noqa: E402
+import io  # noqa: E402
 import math  # noqa: E402
 import platform  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 import tracemalloc  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 from calibrate.binding import bind  # noqa: E402
+from calibrate.cli import main as ipmcal  # noqa: E402
 from calibrate.problem import CalibrationProblem  # noqa: E402
 from calibrate.run import calibrate_dataset  # noqa: E402
-from calibrate.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
+from calibrate.simulate import (  # noqa: E402
+    SimulationSettings,
+    paper_truth,
+    simulate,
+    write_simulation,
+)
 from calibrate.solvers import solve  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
 FRAMES_PER_10K = 10_000 / 37.7  # the kidsize sweep sees ~37.7 markers per frame
 
 
-def dataset(robot: RobotModel, detections: int, seed: int):  # noqa: ANN201
+def dataset(robot: RobotModel, detections: int, seed: int, kind: str = "random", rate: float = 0.0):  # noqa: ANN201
     frames = int(round(detections / 10_000 * FRAMES_PER_10K))
-    settings = SimulationSettings(n_frames=frames, seed=seed)
+    settings = SimulationSettings(
+        n_frames=frames, seed=seed, false_kind=kind, false_positive_rate=rate
+    )
     return simulate(robot, paper_truth(robot.offsets), settings).dataset
+
+
+#: Sessions of the estimator comparison: (label, false kind, rate).
+SESSIONS = (("clean", "random", 0.0), ("mix 20 %", "mix", 0.2))
+
+
+def estimators(robot: RobotModel, repeat: int) -> list[tuple[str, str, float, float, float, int]]:
+    """(session, estimator, solve [s], calibrate_dataset [s], max offset error [deg], evaluations).
+
+    solve: the solver stages of ``calibrate_dataset`` (for the default: the global
+    stage and the robust LM; for --paper: Nelder-Mead), without building the
+    problem and the outlier rule; best of ``repeat`` for the default, one run of
+    --paper.
+    """
+    truth = paper_truth(robot.offsets)
+    rows = []
+    for label, kind, rate in SESSIONS:
+        data = dataset(robot, 60_000, 1, kind, rate)
+        for name, options, runs in (("default", {}, repeat), ("--paper", {"paper": True}, 1)):
+            best = None
+            for _ in range(runs):
+                start = time.perf_counter()
+                run = calibrate_dataset(data, **options)
+                wall = time.perf_counter() - start
+                if best is None or run.result.seconds < best[0].result.seconds:
+                    best = (run, wall)
+            run, wall = best
+            error = max(abs(math.degrees(v - truth[k])) for k, v in run.result.offsets.items())
+            rows.append((label, name, run.result.seconds, wall, error, run.result.evaluations))
+    return rows
+
+
+def command(robot: RobotModel, repeat: int) -> float:
+    """Best wall time of ``ipmcal calibrate DATASET --out DIR --no-report`` on the clean 60k
+    dataset, in this process (loading the dataset, calibrating, writing the results)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        sim = simulate(
+            robot,
+            paper_truth(robot.offsets),
+            SimulationSettings(n_frames=int(round(6 * FRAMES_PER_10K)), seed=1),
+        )
+        data = write_simulation(sim, Path(tmp) / "data")
+        best = math.inf
+        for _ in range(repeat):
+            start = time.perf_counter()
+            with contextlib.redirect_stdout(io.StringIO()):
+                code = ipmcal(
+                    ["calibrate", str(data), "--out", str(Path(tmp) / "out"), "--no-report"]
+                )
+            best = min(best, time.perf_counter() - start)
+            assert code == 0
+    return best
 
 
 def methods(
@@ -80,17 +147,6 @@ def scaling(robot: RobotModel) -> list[tuple[int, int, float, float, float]]:
     return rows
 
 
-def pipeline(robot: RobotModel) -> tuple[float, float, int]:
-    """``ipmcal calibrate``'s work on the 60k dataset: bind, build, solve, refine, solve."""
-    data = dataset(robot, 60_000, 1)
-    start = time.perf_counter()
-    run = calibrate_dataset(data)
-    seconds = time.perf_counter() - start
-    truth = paper_truth(robot.offsets)
-    error = max(abs(math.degrees(v - truth[k])) for k, v in run.result.offsets.items())
-    return seconds, error, run.problem.n_detections
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3, help="best of N for lm (default 3)")
@@ -98,10 +154,40 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     pin_to_one_core()
     robot = RobotModel.load("kidsize")
+    estimator_rows = estimators(robot, args.repeat)
+    command_seconds = command(robot, args.repeat)
+    lines = [
+        "The default estimator against `--paper` on 60k-detection sessions (kidsize, paper-like "
+        "truth, 0.5 px). solve = the solver stages of `calibrate_dataset` (default: global stage "
+        "on 160 frames + robust LM; --paper: Nelder-Mead), without building the problem; "
+        "calibrate_dataset = all of it (binding, undistortion, outlier rule, solve, the "
+        "least-squares fit for the self-check):",
+        "",
+        "| session | estimator | solve [s] | calibrate_dataset [s] | evaluations | max offset error [deg] | --paper solve / default solve |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    ratios = []
+    for i in range(0, len(estimator_rows), 2):
+        default, paper = estimator_rows[i], estimator_rows[i + 1]
+        ratio = paper[2] / default[2]
+        ratios.append(ratio)
+        for row, shown in ((default, f"{ratio:.1f}x"), (paper, "")):
+            label, name, solve_s, wall, error, evaluations = row
+            lines.append(
+                f"| {label} | {name} | {solve_s:.3f} | {wall:.2f} | {evaluations} | {error:.4f} | {shown} |"
+            )
+    pipeline_worst = max(row[3] for row in estimator_rows if row[1] == "default")
+    lines += [
+        "",
+        f"`ipmcal calibrate DATASET --out DIR --no-report` on the clean session (load, calibrate, "
+        f"self-check, write): {command_seconds:.2f} s.",
+        "",
+    ]
     method_rows, n60 = methods(robot, args.repeat)
     lm_seconds = method_rows[0][1]
-    lines = [
-        f"Methods on one dataset of {n60} inlier detections (kidsize, paper-like truth, 0.5 px):",
+    lines += [
+        f"Methods on one least-squares problem of {n60} inlier detections (outlier rule at x = 0, "
+        "linear loss, from x = 0):",
         "",
         "| method | seconds | evaluations | final J [m^2] | max offset error [deg] | time / lm |",
         "| --- | ---: | ---: | ---: | ---: | ---: |",
@@ -110,13 +196,6 @@ def main(argv: list[str] | None = None) -> int:
         lines.append(
             f"| {method} | {seconds:.3f} | {evaluations} | {cost:.6f} | {error:.4f} | {seconds / lm_seconds:.1f}x |"
         )
-    pipe_seconds, pipe_error, pipe_n = pipeline(robot)
-    lines += [
-        "",
-        f"`ipmcal calibrate`'s full work on that dataset (EKF-free: orientation per frame; outlier "
-        f"removal at x = 0, lm, removal again at the solution, lm): {pipe_seconds:.2f} s, "
-        f"{pipe_n} detections used, max offset error {pipe_error:.4f} deg.",
-    ]
     scale_rows = scaling(robot)
     lines += [
         "",
@@ -135,7 +214,12 @@ def main(argv: list[str] | None = None) -> int:
     scale_ratio = (scale_rows[2][2] + scale_rows[2][3]) / reference
     verdict = [
         "",
-        f"Targets: lm >= 20x faster than nelder-mead at equal or lower J: {nm_ratio:.1f}x, "
+        f"Targets: the default solve >= 20x faster than --paper's Nelder-Mead: "
+        f"{' and '.join(f'{r:.1f}x' for r in ratios)} "
+        f"({'PASS' if min(ratios) >= 20 else 'FAIL'}); calibrate_dataset < 2 s: "
+        f"{pipeline_worst:.2f} s ({'PASS' if pipeline_worst < 2 else 'FAIL'}); "
+        f"the command < 2 s: {command_seconds:.2f} s ({'PASS' if command_seconds < 2 else 'FAIL'}); "
+        f"lm >= 20x faster than nelder-mead at equal or lower J: {nm_ratio:.1f}x, "
         f"J lm {method_rows[0][3]:.6f} vs nm {method_rows[1][3]:.6f} "
         f"({'PASS' if nm_ratio >= 20 and method_rows[0][3] <= method_rows[1][3] * (1 + 1e-9) else 'FAIL'}); "
         f"600k <= 12x the 60k time: {scale_ratio:.2f}x ({'PASS' if scale_ratio <= 12 else 'FAIL'}).",
