@@ -225,6 +225,7 @@ def solve(
     max_evaluations: int = 20000,
     xtol: float = 1e-11,
     warm_start: bool = False,
+    damping: float = 1e-3,
 ) -> SolverResult:
     """Minimise the problem's objective from ``x0`` (default zeros) with ``method``.
 
@@ -233,7 +234,8 @@ def solve(
     the residuals, re-estimated until stable (module docstring). ``xtol``
     [rad]: LM stops when no offset moves more than this in a step.
     ``warm_start``: x0 is the solution of a nearby problem (a subsample, other
-    inliers), so LM takes full Newton steps from the first iteration.
+    inliers), so LM takes full Newton steps from the first iteration;
+    ``damping``: LM's initial damping (relative to the diagonal).
     """
     if method not in METHODS:
         raise CalibrationError(f"method must be one of {METHODS}, got {method!r}")
@@ -264,11 +266,18 @@ def solve(
             # they bring x into the basin first.
             image = _Objective(problem.with_residual("image"), loss, LEGACY_SCALE["image"])
             start_x, iterations, evaluations, *_ = _levenberg_marquardt(
-                image, x0, max_evaluations, tuning, xtol
+                image, x0, max_evaluations, tuning, xtol, damping=damping
             )
             start_residuals, warm_start = None, False
         x, more_iterations, more_evaluations, success, message, residuals = _levenberg_marquardt(
-            objective, start_x, max_evaluations, tuning, xtol, start_residuals, warm_start
+            objective,
+            start_x,
+            max_evaluations,
+            tuning,
+            xtol,
+            start_residuals,
+            warm_start,
+            damping,
         )
         iterations += more_iterations
         evaluations += more_evaluations
@@ -402,7 +411,10 @@ def global_start(
     )
     ends, scores, evaluations = [], [], 0
     for start in starts:
-        result = solve(subset, "lm", x0=start, loss=loss, xtol=1e-4, max_evaluations=400)
+        # (from far away the first steps overshoot: start more damped)
+        result = solve(
+            subset, "lm", x0=start, loss=loss, xtol=1e-4, max_evaluations=400, damping=0.1
+        )
         r = subset.residuals(result.x).reshape(-1, 2)
         ends.append(result.x)
         scores.append(float(np.median(np.sqrt(np.sum(r**2, axis=1)))))
@@ -463,6 +475,7 @@ def _levenberg_marquardt(
     xtol: float = 1e-11,
     residuals: np.ndarray | None = None,
     warm_start: bool = False,
+    damping: float = 1e-3,
 ):  # noqa: ANN202
     """LM with Marquardt's diagonal scaling; robust losses by Newton steps on IRLS.
 
@@ -486,7 +499,7 @@ def _levenberg_marquardt(
         if tuning is not None:
             objective.f_scale = tuning * objective.sigma(residuals)
     cost = objective.value(residuals)
-    damping, iterations, evaluations = 1e-3, 0, 0
+    iterations, evaluations = 0, 0
     settled = warm_start  # the scale changed by less than 5 % in the last step: exact curvature
     stable = tuning is None
     while evaluations < max_evaluations:

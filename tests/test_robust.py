@@ -204,21 +204,24 @@ def test_random_truths_and_random_starts_within_15_deg(seed) -> None:
         assert worst_deg(x, found[0]) < 1e-3  # the same minimum, whatever the start
 
 
-def test_global_stage_reaches_the_corners_of_15_deg_from_zero() -> None:
-    """LM alone from 30 deg away on every axis lands elsewhere; the stage starts from zero too."""
+def test_global_stage_starts_from_the_start_and_zero_and_keeps_the_best() -> None:
     robot = kidsize()
     signs = np.array([1, -1, -1, 1, 1])
+    truth = 15 * DEG * signs  # a corner of the +-15 deg box
     sim = simulate(
         robot,
-        dict(zip(robot.offsets, 15 * DEG * signs, strict=True)),
+        dict(zip(robot.offsets, truth, strict=True)),
         SimulationSettings(n_frames=300, seed=4, false_kind="wrong-id", false_positive_rate=0.2),
     )
     problem = CalibrationProblem.build(bind(sim.dataset, robot))
-    far = -15 * DEG * signs
-    stage = global_start(problem, far)
-    assert stage.starts.shape == (2, 5) and stage.frames == 160
-    assert worst_deg(stage.x, 15 * DEG * signs) < 0.1
-    assert stage.best == 1  # from zero, not from the far start
+    stage = global_start(problem, -truth)  # 30 deg from the truth on every axis
+    assert stage.starts.shape == (2, 5) and not np.any(stage.starts[1])
+    assert stage.frames == 160 and worst_deg(stage.x, truth) < 0.1
+    # a start LM cannot come back from loses to zero on the median residual
+    hopeless = np.vstack([truth - 120 * DEG * signs, np.zeros(5)])
+    stage = global_start(problem, starts=hopeless)
+    assert worst_deg(stage.ends[0], truth) > 1 and stage.best == 1
+    assert worst_deg(stage.x, truth) < 0.1 and stage.scores[0] > 2 * stage.scores[1]
 
 
 def test_offsets_are_reported_within_180_deg() -> None:
