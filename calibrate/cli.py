@@ -1,7 +1,12 @@
 """The ``ipmcal`` command line: ``main(argv)`` is the entry point (testable).
 
 Each subcommand lives in ``calibrate.commands.<name>`` and provides
-``HELP: str``, ``add_arguments(parser)`` and ``run(args) -> int``.
+``HELP: str``, ``add_arguments(parser)`` and ``run(args) -> int``. The
+command modules import their heavy dependencies (Pinocchio, OpenCV, SciPy,
+matplotlib) inside ``add_arguments`` and ``run`` only, and :func:`main` adds
+the arguments of the one subcommand on the command line only, so that
+``ipmcal --help`` starts in a fraction of a second. The console script is
+:func:`calibrate.entry.main` (Ctrl-C during the imports: one line, exit 130).
 """
 
 from __future__ import annotations
@@ -10,10 +15,9 @@ import argparse
 import importlib
 import logging
 import sys
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 
 from robot_description.exceptions import IpmcalError
-from robot_description.xacro import set_package_paths
 
 #: Subcommand name -> module under calibrate.commands.
 COMMANDS: dict[str, str] = {
@@ -41,40 +45,104 @@ _PACKAGE_PATH_OPTION = dict(
 )
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every available subcommand."""
-    parser = argparse.ArgumentParser(
-        prog="ipmcal",
-        description="Calibrate the inverse perspective mapping of a humanoid robot.",
-    )
+def package_version() -> str:
+    """The installed ipmcal version (package metadata), ``unknown`` when not installed."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("ipmcal")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: print ``ipmcal X.Y.Z`` and exit 0 (metadata read only when asked)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs: object) -> None:
+        super().__init__(
+            option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, nargs=0, **kwargs
+        )
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: object,
+        option_string: str | None = None,
+    ) -> None:
+        print(f"ipmcal {package_version()}")
+        parser.exit()
+
+
+def _add_global_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "-v", "--verbose", action="count", default=0, help="more log output (-v info, -vv debug)"
     )
     parser.add_argument("--package-path", dest="package_path", **_PACKAGE_PATH_OPTION)
+
+
+def build_parser(commands: Collection[str] | None = None) -> argparse.ArgumentParser:
+    """The argument parser with every subcommand.
+
+    ``commands``: the subcommands whose arguments are added (default: all);
+    the others are listed with their help only, without importing what their
+    arguments need.
+    """
+    parser = argparse.ArgumentParser(
+        prog="ipmcal",
+        description="Calibrate the inverse perspective mapping of a humanoid robot.",
+    )
+    parser.add_argument("--version", action=_VersionAction, help="print the version and exit")
+    _add_global_arguments(parser)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module_name in COMMANDS.items():
         module = importlib.import_module(f"calibrate.commands.{module_name}")
         command_parser = sub.add_parser(name, help=module.HELP, description=module.HELP)
-        module.add_arguments(command_parser)
-        # also after the subcommand; its own dest, since a subparser's default would
-        # overwrite the value given before the subcommand
-        command_parser.add_argument(
-            "--package-path", dest="package_path_after", **_PACKAGE_PATH_OPTION
-        )
+        if commands is None or name in commands:
+            module.add_arguments(command_parser)
+            # also after the subcommand; its own dest, since a subparser's default would
+            # overwrite the value given before the subcommand
+            command_parser.add_argument(
+                "--package-path", dest="package_path_after", **_PACKAGE_PATH_OPTION
+            )
         command_parser.set_defaults(_run=module.run)
     return parser
 
 
+class _NoCommand(Exception):
+    pass
+
+
+class _PreParser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise _NoCommand(message)
+
+
+def command_in(argv: Sequence[str]) -> str | None:
+    """The subcommand named in ``argv`` (the first word after the global options), if any."""
+    pre = _PreParser(add_help=False)
+    _add_global_arguments(pre)
+    try:
+        _, rest = pre.parse_known_args(list(argv))
+    except _NoCommand:
+        return None
+    return next((word for word in rest if not word.startswith("-")), None)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``ipmcal`` with ``argv`` (default: sys.argv[1:]); return the exit code."""
-    parser = build_parser()
-    args = parser.parse_args(list(argv) if argv is not None else None)
+    argv = list(argv) if argv is not None else sys.argv[1:]
+    command = command_in(argv)
+    parser = build_parser(() if command is None else (command,))
+    args = parser.parse_args(argv)
     level = [logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)]
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2
     try:
+        from robot_description.xacro import set_package_paths
+
         # set on every call: main() runs many times in one process (tests)
         after = getattr(args, "package_path_after", None) or []
         set_package_paths([*(args.package_path or []), *after])
