@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import codecs
 import os
 import shutil
 import signal
 import tempfile
 import threading
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -364,19 +365,18 @@ def _check_yaml_size(node: Any, name: str, error: Callable[[str], Exception]) ->
     size(node, 0)
 
 
-def _deep_flow(text: str) -> bool:
-    """Whether ``text`` may nest flow collections deeply (libyaml's parser crashes on
-    ~100000 nested '['; PyYAML's pure-Python parser raises RecursionError instead)."""
-    depth = top = 0
-    for char in text:
-        if char in "[{":
-            depth += 1
-            top = max(top, depth)
-            if top > MAX_YAML_DEPTH:
-                return True
-        elif char in "]}":
-            depth -= 1
-    return False
+def _flow_depth(text: str) -> int:
+    """The deepest nesting of '[' / '{' in ``text`` (brackets in strings count too: an
+    upper bound). libyaml's parser crashes on ~100000 nested '['; PyYAML's
+    pure-Python parser raises RecursionError, slowly."""
+    if text.count("[") + text.count("{") <= MAX_YAML_DEPTH:
+        return 0
+    import numpy as np
+
+    codes = np.frombuffer(text.encode("utf-32-le"), dtype=np.uint32)
+    step = np.isin(codes, (ord("["), ord("{"))).astype(np.int64)
+    step -= np.isin(codes, (ord("]"), ord("}")))
+    return int(np.cumsum(step).max(initial=0))
 
 
 def _loader_class(fast: bool) -> type:
@@ -435,7 +435,10 @@ def parse_yaml(
     """
     import yaml
 
-    if fast and _deep_flow(text):
+    depth = _flow_depth(text)
+    if depth > 16 * MAX_YAML_DEPTH:
+        raise error(f"{name}: YAML nested deeper than {MAX_YAML_DEPTH} levels ('[' / '{{')")
+    if depth > MAX_YAML_DEPTH:
         fast = False  # libyaml recurses on the C stack: let the Python parser refuse it
     loader = _loader_class(fast)(text)
     loader.ipmcal_name = name
