@@ -722,15 +722,29 @@ def _render_and_detect(
         (carpet, camera, poses.R_world_camera[f], poses.t_world_camera[f], int(seeds[f]))
         for f in range(len(seeds))
     ]
+    import sys
+    import time
+
+    from calibrate.detect import Progress
+
     workers = min(len(os.sched_getaffinity(0)), 8)
+    start = time.perf_counter()
+    log.info("rendering and detecting %d frames (%d process(es))", len(jobs), workers)
+    bar = Progress(len(jobs), "render + detect", sys.stderr, sys.stderr.isatty())
+    results = []
     if workers > 1 and len(jobs) > 8:
         import multiprocessing
 
         # spawn, not fork: forking after OpenCV started its thread pool can hang
         with multiprocessing.get_context("spawn").Pool(workers) as pool:
-            results = pool.map(_render_one, jobs, chunksize=8)
+            for result in pool.imap(_render_one, jobs, chunksize=8):
+                results.append(result)
+                bar.update(len(results))
     else:
-        results = [_render_one(job) for job in jobs]
+        for job in jobs:
+            results.append(_render_one(job))
+            bar.update(len(results))
+    log.info("rendered %d frames in %.1f s", len(results), time.perf_counter() - start)
     frames, ids, pixels, corners, images = [], [], [], [], []
     for f, (image, found) in enumerate(results):
         images.append(image)
@@ -765,16 +779,16 @@ def write_simulation(simulation: Simulation, out_dir: str | Path) -> Path:
                     raise CalibrationError(f"{out / name}: cannot write image")
             names[int(frame_id)] = name
         dataset = dataclasses.replace(dataset, root=out, images=names)
-    if dataset.robot_urdf not in BUNDLED_ROBOTS:
+    urdf, config = dataset.robot_urdf, dataset.robot_config
+    if urdf not in BUNDLED_ROBOTS or config is not None:
         # paths given to the simulator are relative to the working directory
         def relative(path: str) -> str:
             return os.path.relpath(Path(path).resolve(), out.resolve())
 
-        config = dataset.robot_config
         dataset = dataclasses.replace(
             dataset,
             root=out,
-            robot_urdf=relative(dataset.robot_urdf),
+            robot_urdf=urdf if urdf in BUNDLED_ROBOTS else relative(urdf),
             robot_config=None if config is None else relative(config),
         )
     write_dataset(dataset, out)
