@@ -3,24 +3,72 @@
 from __future__ import annotations
 
 import argparse
+import logging
+from pathlib import Path
 
-from calibrate.commands._common import add_robot_arguments
-from robot_description.export import export_calibrated_urdf
-from robot_description.model import RobotModel
-from robot_description.offsets import read_offsets
+from calibrate.commands._common import add_json_argument, degrees, print_json
 
 HELP = "fold an offsets file (offsets.yaml or calibration.yaml) into a calibrated URDF"
+
+log = logging.getLogger(__name__)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("offsets", help="offsets.yaml or calibration.yaml")
-    add_robot_arguments(parser)
+    parser.add_argument(
+        "--robot",
+        default=None,
+        help="URDF path or bundled robot name (default: the robot of calibration.yaml)",
+    )
+    parser.add_argument(
+        "--config",
+        default=None,
+        help="robot config YAML (robot-config v1; default: the one of calibration.yaml)",
+    )
     parser.add_argument("--out", required=True, help="calibrated URDF to write")
+    add_json_argument(parser, "the URDF written and the offsets [deg]")
+
+
+def _model(args: argparse.Namespace, offsets: dict[str, float]):  # noqa: ANN202
+    """The robot of ``--robot``/``--config``, else the ``robot_config`` of a calibration.yaml."""
+    from robot_description.config import config_from_mapping
+    from robot_description.exceptions import OffsetError
+    from robot_description.fileio import read_yaml
+    from robot_description.model import RobotModel
+
+    if args.robot is not None or args.config is not None:
+        return RobotModel.load(args.robot, args.config, offsets=list(offsets))
+    path = Path(args.offsets)
+    mapping = read_yaml(path, OffsetError)
+    robot_config = mapping.get("robot_config") if isinstance(mapping, dict) else None
+    if robot_config is None:
+        raise OffsetError(
+            f"{path}: no 'robot_config' (an offsets file, not a calibration.yaml): "
+            "give the robot with --robot URDF|NAME (and --config FILE)"
+        )
+    config = config_from_mapping(robot_config, f"{path}: key 'robot_config'", path.parent)
+    log.info("robot from %s: %s", path, config.urdf)
+    return RobotModel(config, offsets=list(offsets))
 
 
 def run(args: argparse.Namespace) -> int:
+    from robot_description.export import export_calibrated_urdf
+    from robot_description.offsets import read_offsets
+
     offsets = read_offsets(args.offsets)
-    model = RobotModel.load(args.robot, args.config, offsets=list(offsets))
+    log.info("offsets from %s: %s", args.offsets, ", ".join(offsets))
+    model = _model(args, offsets)
     export_calibrated_urdf(model, offsets, args.out)
-    print(f"wrote {args.out} ({', '.join(f'{k} {v:.6g} rad' for k, v in offsets.items())})")
+    log.info("wrote %s", args.out)
+    if args.json:
+        print_json(
+            {
+                "urdf": str(args.out),
+                "robot": str(model.config.urdf),
+                "offsets_deg": degrees(offsets),
+            }
+        )
+        return 0
+    shown = ", ".join(f"{name} {value:+.4f} deg" for name, value in degrees(offsets).items())
+    print(f"wrote {args.out} ({shown})")
     return 0

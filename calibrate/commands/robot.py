@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import logging
+import time
 
 from calibrate.commands._common import print_json
-from robot_description.config import resolve_config
-from robot_description.model import RobotModel
 
 HELP = "show the camera, IMU and sole frames, neck joints and offsets of a robot"
+
+log = logging.getLogger(__name__)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -18,8 +20,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    start = time.perf_counter()
+    from robot_description.config import resolve_config
+    from robot_description.model import RobotModel
+
+    log.debug("imports: %.2f s", time.perf_counter() - start)
     config = resolve_config(args.robot, args.config)
+    log.info("robot config: %s (URDF %s)", config.source, config.urdf)
     model = RobotModel(config)
+    log.info(
+        "model: %d moving joints, offsets %s (%.2f s)",
+        len(model.joint_names), ", ".join(model.offsets), time.perf_counter() - start,
+    )  # fmt: skip
     if args.json:
         print_json(config.to_mapping())
         return 0
