@@ -3,16 +3,21 @@
 from __future__ import annotations
 
 import argparse
+import logging
+import time
 from pathlib import Path
 
-from calibrate.carpet import default_carpet, load_carpet, write_carpet
-from calibrate.carpet_pdf import PAGE_SIZES_MM, write_carpet_pdf, write_preview_png
+from calibrate.commands._common import add_json_argument, print_json
 from calibrate.exceptions import CarpetError
 
 HELP = "write carpet.yaml, a printable 1:1 carpet.pdf and carpet_preview.png"
 
+log = logging.getLogger(__name__)
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from calibrate.carpet_pdf import PAGE_SIZES_MM
+
     parser.add_argument("--out", required=True, type=Path, help="output directory")
     parser.add_argument(
         "--layout",
@@ -32,6 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="W_MM,H_MM",
         help="sheet size in mm for --page custom (e.g. a plotter roll: 1600,3100)",
     )
+    add_json_argument(parser, "the files written, the carpet and the sheets")
 
 
 def _page_size(text: str) -> tuple[float, float]:
@@ -46,6 +52,10 @@ def _page_size(text: str) -> tuple[float, float]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from calibrate.carpet import default_carpet, load_carpet, write_carpet
+    from calibrate.carpet_pdf import write_carpet_pdf, write_preview_png
+
+    start = time.perf_counter()
     page = args.page
     custom = None
     if args.page_size is not None:
@@ -55,10 +65,32 @@ def run(args: argparse.Namespace) -> int:
     page = page or "A4"
     carpet = load_carpet(args.layout) if args.layout is not None else default_carpet()
     out: Path = args.out
+    log.info("carpet %s: %d markers, page %s", args.layout or "default", len(carpet.markers), page)
     write_carpet(carpet, out / "carpet.yaml")
     tiles = write_carpet_pdf(carpet, out / "carpet.pdf", page, custom)
+    log.info("wrote %s: %d sheet(s)", out / "carpet.pdf", len(tiles))
     write_preview_png(carpet, out / "carpet_preview.png")
+    log.info("wrote %s (%.1f s in all)", out / "carpet_preview.png", time.perf_counter() - start)
     sheet = tiles[0].page_mm
+    if args.json:
+        print_json(
+            {
+                "carpet_yaml": str(out / "carpet.yaml"),
+                "pdf": str(out / "carpet.pdf"),
+                "preview": str(out / "carpet_preview.png"),
+                "width_m": float(carpet.width),
+                "depth_m": float(carpet.depth),
+                "markers": len(carpet.markers),
+                "dictionary": carpet.dictionary,
+                "marker_size_m": [float(carpet.sizes.min()), float(carpet.sizes.max())],
+                "page": page,
+                "sheet_mm": [float(sheet[0]), float(sheet[1])],
+                "sheets": len(tiles),
+                "rows": tiles[0].rows,
+                "columns": tiles[0].cols,
+            }
+        )
+        return 0
     print(
         f"carpet {carpet.width:g} m x {carpet.depth:g} m, {len(carpet.markers)} markers "
         f"({carpet.dictionary}), marker sizes {carpet.sizes.min() * 100:.1f}-"
