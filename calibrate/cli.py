@@ -14,7 +14,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import signal
 import sys
+import threading
 from collections.abc import Collection, Sequence
 
 from robot_description.exceptions import IpmcalError
@@ -140,6 +142,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2
+    # SIGTERM unwinds like Ctrl-C: the finally blocks remove temporary files and folders
+    previous = _terminate_as_interrupt()
     try:
         from robot_description.xacro import set_package_paths
 
@@ -150,9 +154,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     except IpmcalError as error:
         print(f"ipmcal {args.command}: error: {error}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as interrupt:
         print("ipmcal: interrupted", file=sys.stderr)
-        return 130
+        return 143 if isinstance(interrupt, Terminated) else 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+class Terminated(KeyboardInterrupt):
+    """Raised by SIGTERM while :func:`main` runs (exit code 143)."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise Terminated
+
+
+def _terminate_as_interrupt() -> signal.Handlers | None:
+    """Install the SIGTERM handler (main thread only); the previous handler, to restore."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    return signal.SIG_DFL if previous is None else previous
 
 
 if __name__ == "__main__":

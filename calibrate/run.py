@@ -26,7 +26,7 @@ from calibrate.outliers import OutlierRule
 from calibrate.problem import CalibrationProblem
 from calibrate.solvers import SolverResult, global_start, resolve_loss, solve
 from robot_description.export import export_calibrated_urdf
-from robot_description.fileio import atomic_write_text
+from robot_description.fileio import atomic_write_text, output_error
 from robot_description.offsets import offsets_mapping
 
 if TYPE_CHECKING:
@@ -352,23 +352,34 @@ def write_results(
     *,
     accept_implausible: bool = False,
     dataset_path: str | None = None,
+    shown_dir: str | Path | None = None,
 ) -> dict[str, Path]:
     """Write calibration.yaml and (if plausible or accepted) calibrated.urdf.
 
     Raises :class:`ImplausibleResultError` after writing calibration.yaml when
-    an offset is beyond the limit and ``accept_implausible`` is False.
+    an offset is beyond the limit and ``accept_implausible`` is False; an
+    earlier calibrated.urdf in ``out_dir`` is removed first (never left beside
+    a newer calibration.yaml). ``shown_dir``: the directory named in that
+    message (when ``out_dir`` is a temporary folder that becomes ``shown_dir``).
     """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise output_error(out, exc) from None
     paths = {"calibration": out / "calibration.yaml"}
+    implausible = bool(run.implausible) and not accept_implausible
+    if implausible:
+        (out / "calibrated.urdf").unlink(missing_ok=True)
     atomic_write_text(
         paths["calibration"], yaml.safe_dump(run.to_mapping(dataset_path), sort_keys=False)
     )
-    if run.implausible and not accept_implausible:
+    if implausible:
         bad = ", ".join(f"{k} {v:+.2f} deg" for k, v in run.implausible.items())
+        shown = Path(shown_dir) / "calibration.yaml" if shown_dir else paths["calibration"]
         raise ImplausibleResultError(
             f"implausible offsets ({bad}; limit {run.plausibility_limit_deg:g} deg): no calibrated "
-            f"URDF written (see {paths['calibration']}); check the data or pass --accept-implausible"
+            f"URDF written (see {shown}); check the data or pass --accept-implausible"
         )
     paths["urdf"] = out / "calibrated.urdf"
     export_calibrated_urdf(run.bound.robot, run.result.offsets, paths["urdf"])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from calibrate.commands._common import print_json
 from calibrate.commands.report import simulation_truth
@@ -14,7 +15,11 @@ from calibrate.outliers import OutlierRule
 from calibrate.report import write_report
 from calibrate.run import DEFAULT_PLAUSIBILITY_DEG, calibrate_dataset, summary_table, write_results
 from calibrate.solvers import LOSSES, METHODS, ROBUST_LOSS
+from robot_description.fileio import OutputError, output_folder, refuse_inputs, same_file
 from robot_description.offsets import parse_offset_list
+
+if TYPE_CHECKING:
+    from calibrate.dataset import Dataset
 
 HELP = "calibrate the IPM offsets from a dataset; writes calibration.yaml and calibrated.urdf"
 
@@ -108,8 +113,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+#: What ``ipmcal calibrate`` writes into its ``--out`` folder: the run owns these and
+#: replaces them all at once; anything else in the folder is kept.
+OUTPUTS = ("calibration.yaml", "calibrated.urdf", "report.md", "figures")
+
+
+def check_out(out: str | Path, dataset: Dataset, robot: str | None, config: str | None) -> None:
+    """Refuse an ``--out`` that is the dataset's folder or would replace a robot file read."""
+    if dataset.root is not None and same_file(out, dataset.root):
+        raise OutputError(f"--out {out}: is the dataset's directory; choose another folder")
+    files = [robot, config]
+    if dataset.root is not None:
+        files += [dataset.resolve(p) for p in (dataset.robot_urdf, dataset.robot_config) if p]
+    for name in OUTPUTS:
+        refuse_inputs(Path(out) / name, files)
+
+
 def run(args: argparse.Namespace) -> int:
     dataset = load_dataset(args.dataset)
+    check_out(args.out, dataset, args.robot, args.config)
     passes = 1 if args.paper and args.outlier_passes is None else args.outlier_passes
     sigmas = 2.0 if args.outlier_sigmas is None else args.outlier_sigmas
     run_ = calibrate_dataset(
@@ -128,25 +150,32 @@ def run(args: argparse.Namespace) -> int:
         paper=args.paper,
     )
     dataset_path = str(Path(args.dataset).resolve())
+    out = Path(args.out)
 
-    def report() -> Path:
+    def report(folder: Path) -> Path:
         truth = simulation_truth(dataset)
-        return write_report(run_, args.out, truth=truth, source=dataset_path).markdown
+        return write_report(run_, folder, truth=truth, source=dataset_path).markdown
 
     try:
-        try:
-            paths = write_results(
-                run_,
-                args.out,
-                accept_implausible=args.accept_implausible,
-                dataset_path=dataset_path,
-            )
-        except ImplausibleResultError:
+        implausible: ImplausibleResultError | None = None
+        # everything goes to a fresh folder that replaces --out at the end (old and new
+        # never mix; an interrupted run leaves the previous result)
+        with output_folder(out, OUTPUTS) as folder:
+            try:
+                written = write_results(
+                    run_,
+                    folder,
+                    accept_implausible=args.accept_implausible,
+                    dataset_path=dataset_path,
+                    shown_dir=out,
+                )
+            except ImplausibleResultError as error:
+                implausible, written = error, {}
             if args.report:  # an implausible result is when the report is most needed
-                report()
-            raise
-        if args.report:
-            paths["report"] = report()
+                written["report"] = report(folder)
+        paths = {key: out / path.relative_to(folder) for key, path in written.items()}
+        if implausible is not None:
+            raise implausible
     finally:
         if args.json:
             print_json(run_.to_mapping(dataset_path))
