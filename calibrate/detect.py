@@ -20,6 +20,7 @@ there is one (path relative to the dataset directory; empty = no image), else
 from __future__ import annotations
 
 import functools
+import logging
 import math
 import multiprocessing
 import os
@@ -43,6 +44,8 @@ from calibrate.dataset import (
     write_detections,
 )
 from calibrate.exceptions import DetectionError
+
+log = logging.getLogger(__name__)
 
 
 def detector_parameters() -> cv2.aruco.DetectorParameters:
@@ -239,9 +242,25 @@ class DetectionReport:
             lines.append(f"{total} detections of ids not on the carpet left out: {shown}")
         return "\n".join(lines)
 
+    def to_mapping(self) -> dict[str, object]:
+        """The counts as plain types (for ``--json``)."""
+        return {
+            "frames": self.frames,
+            "images": self.images,
+            "frames_without_image": self.frames_without_image,
+            "frames_with_detections": self.frames_with_detections,
+            "detections": self.detections,
+            "unknown_ids": {str(i): n for i, n in sorted(self.unknown_ids.items())},
+            "seconds": round(self.seconds, 3),
+        }
+
 
 class Progress:
-    """A carriage-return progress line on a stream (a no-op when disabled)."""
+    """A carriage-return progress line on a stream (a no-op when disabled).
+
+    Callers enable it when the stream is a terminal (``sys.stderr.isatty()``):
+    a log file gets the counts and timings from the log lines instead.
+    """
 
     def __init__(self, total: int, label: str, stream: TextIO | None, enabled: bool) -> None:
         self.total = total
@@ -339,6 +358,10 @@ def detect_dataset(
     frame_ids = [int(i) for i in dataset.frames.frame_ids.tolist() if int(i) in dataset.images]
     report.frames_without_image = report.frames - len(frame_ids)
     paths = [str(dataset.resolve(dataset.images[i])) for i in frame_ids]
+    log.info(
+        "%s: %d frames, %d with an image; detecting with %d process(es)",
+        dataset.root, report.frames, len(paths), workers,
+    )  # fmt: skip
     bar = Progress(len(paths), "detect", stream, progress)
     parts_frames, parts_ids, parts_centres, parts_corners = [], [], [], []
     for done, (frame_id, (path, result)) in enumerate(
@@ -348,6 +371,7 @@ def detect_dataset(
             raise DetectionError(f"{path}: {result}" if path not in str(result) else str(result))
         report.images += 1
         report.unknown_ids.update(result.unknown_ids.tolist())
+        log.debug("frame %d: %d markers (%s)", frame_id, len(result), path)
         if len(result):
             report.frames_with_detections += 1
             parts_frames.append(np.full(len(result), frame_id, dtype=np.int64))
@@ -367,5 +391,10 @@ def detect_dataset(
     report.detections = len(detections)
     if write:
         write_detections(detections, dataset.resolve(DETECTIONS_FILE))
+        log.info("wrote %s", dataset.resolve(DETECTIONS_FILE))
     report.seconds = time.perf_counter() - start
+    log.info(
+        "%d detections in %d of %d images (%.1f s)",
+        report.detections, report.frames_with_detections, report.images, report.seconds,
+    )  # fmt: skip
     return detections, report

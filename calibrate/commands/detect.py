@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from calibrate.detect import detect_dataset
+from calibrate.commands._common import add_json_argument, print_json
 
 HELP = "detect ArUco markers in DATASET_DIR/images and write DATASET_DIR/detections.csv"
 
@@ -16,11 +16,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers", type=int, default=1, metavar="N", help="detection processes (default 1)"
     )
+    add_json_argument(parser, "the counts and the file written")
 
 
 def run(args: argparse.Namespace) -> int:
-    progress = sys.stderr.isatty() or getattr(args, "verbose", 0) > 0
+    from calibrate.detect import detect_dataset
+
+    # a progress line on a terminal only; -v logs the counts and timings instead
+    progress = sys.stderr.isatty()
     _, report = detect_dataset(args.dataset, workers=args.workers, progress=progress)
+    out = args.dataset / "detections.csv"
+    if args.json:
+        print_json({"detections_file": str(out), **report.to_mapping()})
+        return 0
     print(report.summary())
-    print(f"wrote {args.dataset / 'detections.csv'}")
+    print(f"wrote {out}")
     return 0
