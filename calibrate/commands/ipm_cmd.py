@@ -4,16 +4,14 @@ from __future__ import annotations
 
 import argparse
 import io
+import logging
+import time
 
-import numpy as np
-
-from calibrate.binding import bind, robot_for_dataset
-from calibrate.dataset import load_dataset
-from ipm.ground import pixels_to_ground
-from robot_description.fileio import atomic_write_text
-from robot_description.offsets import read_offsets
+from calibrate.commands._common import add_json_argument, degrees, print_json
 
 HELP = "map each detection of a dataset to the ground: frame,marker_id,u,v,x,y,valid"
+
+log = logging.getLogger(__name__)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,10 +23,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--height", type=float, default=0.0, help="plane height [m] (default 0)")
     parser.add_argument("--robot", default=None, help="override the dataset's robot")
     parser.add_argument("--config", default=None, help="override the dataset's robot config")
+    add_json_argument(parser, "the file written, the counts and the offsets [deg]")
 
 
 def ground_table(dataset, offsets: dict[str, float], height: float = 0.0, robot=None, config=None):  # noqa: ANN001, ANN201
     """(points (N, 3), valid (N,)) of every detection with ``offsets`` [rad]."""
+    import numpy as np
+
+    from calibrate.binding import bind, robot_for_dataset
+    from ipm.ground import pixels_to_ground
+
     model = robot_for_dataset(dataset, list(offsets), robot, config)
     bound = bind(dataset, model)
     poses = bound.poses(np.array([offsets[name] for name in model.offsets]))
@@ -43,8 +47,18 @@ def ground_table(dataset, offsets: dict[str, float], height: float = 0.0, robot=
 
 
 def run(args: argparse.Namespace) -> int:
+    from calibrate.dataset import load_dataset
+    from robot_description.fileio import atomic_write_text
+    from robot_description.offsets import read_offsets
+
+    start = time.perf_counter()
     dataset = load_dataset(args.dataset)
+    log.info(
+        "dataset %s: %d frames, %d detections",
+        args.dataset, len(dataset.frames), len(dataset.detections),
+    )  # fmt: skip
     offsets = read_offsets(args.offsets) if args.offsets else {}
+    log.info("offsets: %s", ", ".join(offsets) or "none")
     points, valid = ground_table(dataset, offsets, args.height, args.robot, args.config)
     d = dataset.detections
     buffer = io.StringIO()
@@ -59,5 +73,17 @@ def run(args: argparse.Namespace) -> int:
     ):
         buffer.write(f"{frame},{marker},{u!r},{v!r},{x!r},{y!r},{int(ok)}\n")
     atomic_write_text(args.out, buffer.getvalue())
+    log.info("wrote %s (%.1f s)", args.out, time.perf_counter() - start)
+    if args.json:
+        print_json(
+            {
+                "csv": str(args.out),
+                "detections": len(valid),
+                "on_ground": int(valid.sum()),
+                "height_m": args.height,
+                "offsets_deg": degrees(offsets),
+            }
+        )
+        return 0
     print(f"wrote {args.out}: {len(valid)} detections, {int(valid.sum())} on the ground")
     return 0
