@@ -3,28 +3,29 @@
 from __future__ import annotations
 
 import argparse
+import logging
+import math
 import sys
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from calibrate.commands._common import print_json
-from calibrate.commands.report import simulation_truth
-from calibrate.dataset import load_dataset
 from calibrate.exceptions import ImplausibleResultError
-from calibrate.outliers import OutlierRule
-from calibrate.report import write_report
-from calibrate.run import DEFAULT_PLAUSIBILITY_DEG, calibrate_dataset, summary_table, write_results
-from calibrate.solvers import LOSSES, METHODS, ROBUST_LOSS
-from robot_description.fileio import OutputError, output_folder, refuse_inputs, same_file
-from robot_description.offsets import parse_offset_list
 
 if TYPE_CHECKING:
     from calibrate.dataset import Dataset
 
 HELP = "calibrate the IPM offsets from a dataset; writes calibration.yaml and calibrated.urdf"
 
+log = logging.getLogger(__name__)
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from calibrate.run import DEFAULT_PLAUSIBILITY_DEG
+    from calibrate.solvers import LOSSES, METHODS, ROBUST_LOSS
+    from robot_description.offsets import parse_offset_list
+
     parser.add_argument("dataset", help="dataset directory (dataset v1)")
     parser.add_argument("--out", required=True, help="output directory")
     parser.add_argument(
@@ -120,6 +121,8 @@ OUTPUTS = ("calibration.yaml", "calibrated.urdf", "report.md", "figures")
 
 def check_out(out: str | Path, dataset: Dataset, robot: str | None, config: str | None) -> None:
     """Refuse an ``--out`` that is the dataset's folder or would replace a robot file read."""
+    from robot_description.fileio import OutputError, refuse_inputs, same_file
+
     if dataset.root is not None and same_file(out, dataset.root):
         raise OutputError(f"--out {out}: is the dataset's directory; choose another folder")
     files = [robot, config]
@@ -130,7 +133,20 @@ def check_out(out: str | Path, dataset: Dataset, robot: str | None, config: str 
 
 
 def run(args: argparse.Namespace) -> int:
+    from calibrate.commands.report import simulation_truth
+    from calibrate.dataset import load_dataset
+    from calibrate.outliers import OutlierRule
+    from calibrate.report import write_report
+    from calibrate.run import calibrate_dataset, summary_table, write_results
+    from robot_description.fileio import output_folder
+
+    start = time.perf_counter()
     dataset = load_dataset(args.dataset)
+    log.info(
+        "dataset %s: %d frames, %d detections, orientation %s (%.1f s)",
+        args.dataset, len(dataset.frames), len(dataset.detections), dataset.orientation,
+        time.perf_counter() - start,
+    )  # fmt: skip
     check_out(args.out, dataset, args.robot, args.config)
     passes = 1 if args.paper and args.outlier_passes is None else args.outlier_passes
     sigmas = 2.0 if args.outlier_sigmas is None else args.outlier_sigmas
@@ -148,6 +164,20 @@ def run(args: argparse.Namespace) -> int:
         f_scale=args.f_scale,
         global_stage=args.global_start,
         paper=args.paper,
+    )
+    result = run_.result
+    log.info(
+        "outliers: %d of %d detections removed, %d used",
+        run_.problem.n_removed, len(dataset.detections), run_.problem.n_detections,
+    )  # fmt: skip
+    log.info(
+        "solve: %s, loss %s, %d iterations, %d evaluations, %.2f s, %s",
+        result.method, result.loss, result.iterations, result.evaluations, result.seconds,
+        "converged" if result.success else f"not converged ({result.message})",
+    )  # fmt: skip
+    log.info(
+        "offsets [deg]: %s",
+        ", ".join(f"{k} {math.degrees(v):+.4f}" for k, v in result.offsets.items()),
     )
     dataset_path = str(Path(args.dataset).resolve())
     out = Path(args.out)
@@ -174,6 +204,10 @@ def run(args: argparse.Namespace) -> int:
             if args.report:  # an implausible result is when the report is most needed
                 written["report"] = report(folder)
         paths = {key: out / path.relative_to(folder) for key, path in written.items()}
+        log.info(
+            "wrote %s (%.1f s in all)",
+            ", ".join(str(p) for p in paths.values()), time.perf_counter() - start,
+        )  # fmt: skip
         if implausible is not None:
             raise implausible
     finally:
