@@ -12,25 +12,19 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from calibrate.binding import bind
-from calibrate.dataset import Dataset, load_dataset
+from calibrate.commands._common import add_json_argument, degrees, print_json
 from calibrate.exceptions import CalibrationError
-from calibrate.outliers import OutlierRule
-from calibrate.problem import CalibrationProblem
-from calibrate.report import write_report
-from calibrate.run import DEFAULT_PLAUSIBILITY_DEG, CalibrationRun
-from calibrate.solvers import LOSSES, SolverResult, robust_sum
-from calibrate.validation import SPLITS
-from robot_description.config import config_from_mapping
 from robot_description.exceptions import IpmcalError
-from robot_description.fileio import read_yaml
-from robot_description.model import RobotModel
-from robot_description.offsets import offsets_from_mapping, read_offsets
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from calibrate.dataset import Dataset
+    from calibrate.run import CalibrationRun
 
 HELP = "rebuild report.md and its figures from a calibration directory (ipmcal calibrate --out)"
 CALIBRATION_FILE = "calibration.yaml"
@@ -43,10 +37,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("calibration_dir", help="directory with calibration.yaml")
     parser.add_argument("--out", default=None, help="output directory (default: CALIBRATION_DIR)")
     add_report_options(parser)
+    add_json_argument(parser, "the files written and the calibration it rebuilt")
 
 
 def add_report_options(parser: argparse.ArgumentParser) -> None:
     """``--holdout`` and ``--holdout-fraction`` (shared with ``ipmcal calibrate``)."""
+    from calibrate.validation import SPLITS
+
     parser.add_argument(
         "--holdout",
         choices=(*SPLITS, "none"),
@@ -73,6 +70,8 @@ def _key(mapping: dict[str, Any], key: str, path: Path, kind: type | tuple[type,
 
 
 def _angles(mapping: dict[str, Any], key: str, path: Path, names: tuple[str, ...]) -> np.ndarray:
+    import numpy as np
+
     values = _key(mapping, key, path, dict)
     if list(values) != list(names):
         raise CalibrationError(f"{path}: key '{key}' must name the offsets {list(names)}")
@@ -87,6 +86,8 @@ def _angles(mapping: dict[str, Any], key: str, path: Path, names: tuple[str, ...
 
 def simulation_truth(dataset: Dataset) -> dict[str, float] | None:
     """The simulation truth [rad] from ``truth.yaml`` beside a simulated dataset, if present."""
+    from robot_description.offsets import read_offsets
+
     if dataset.root is None or not (Path(dataset.root) / TRUTH_FILE).is_file():
         return None
     try:
@@ -98,6 +99,19 @@ def simulation_truth(dataset: Dataset) -> dict[str, float] | None:
 
 def load_calibration(calibration_dir: str | Path) -> tuple[CalibrationRun, Path]:
     """Rebuild the :class:`CalibrationRun` saved in ``calibration_dir``; also the dataset path."""
+    import numpy as np
+
+    from calibrate.binding import bind
+    from calibrate.dataset import load_dataset
+    from calibrate.outliers import OutlierRule
+    from calibrate.problem import CalibrationProblem
+    from calibrate.run import DEFAULT_PLAUSIBILITY_DEG, CalibrationRun
+    from calibrate.solvers import LOSSES, SolverResult, robust_sum
+    from robot_description.config import config_from_mapping
+    from robot_description.fileio import read_yaml
+    from robot_description.model import RobotModel
+    from robot_description.offsets import offsets_from_mapping
+
     path = Path(calibration_dir) / CALIBRATION_FILE
     if not path.is_file():
         raise CalibrationError(f"{path}: not found; pass the --out directory of ipmcal calibrate")
@@ -106,6 +120,10 @@ def load_calibration(calibration_dir: str | Path) -> tuple[CalibrationRun, Path]
     names = tuple(offsets)
     dataset_path = Path(_key(mapping, "dataset", path, str))
     dataset = load_dataset(dataset_path)
+    log.info(
+        "dataset %s: %d frames, %d detections",
+        dataset_path, len(dataset.frames), len(dataset.detections),
+    )  # fmt: skip
     config = config_from_mapping(
         _key(mapping, "robot_config", path, dict), f"{path}: key 'robot_config'", path.parent
     )
@@ -176,6 +194,8 @@ def load_calibration(calibration_dir: str | Path) -> tuple[CalibrationRun, Path]
 
 def report_for(run: CalibrationRun, out: str | Path, args: argparse.Namespace, source: str) -> Path:
     """Write the report of ``run`` into ``out`` with the command-line report options."""
+    from calibrate.report import write_report
+
     holdout = None if args.holdout == "none" else args.holdout
     report = write_report(
         run,
@@ -189,10 +209,28 @@ def report_for(run: CalibrationRun, out: str | Path, args: argparse.Namespace, s
 
 
 def run(args: argparse.Namespace) -> int:
+    start = time.perf_counter()
     calibration_run, dataset_path = load_calibration(args.calibration_dir)
+    log.info(
+        "rebuilt the calibration of %s: %d detections used (%.1f s)",
+        args.calibration_dir, calibration_run.problem.n_detections, time.perf_counter() - start,
+    )  # fmt: skip
     out = Path(args.out) if args.out else Path(args.calibration_dir)
     markdown = report_for(
         calibration_run, out, args, f"dataset {dataset_path}, calibration {args.calibration_dir}"
     )
+    log.info("wrote %s (%.1f s in all)", markdown, time.perf_counter() - start)
+    if args.json:
+        print_json(
+            {
+                "report": str(markdown),
+                "figures": str(out / "figures"),
+                "calibration": str(Path(args.calibration_dir) / CALIBRATION_FILE),
+                "dataset": str(dataset_path),
+                "detections_used": calibration_run.problem.n_detections,
+                "offsets_deg": degrees(calibration_run.result.offsets),
+            }
+        )
+        return 0
     print(f"wrote {markdown} and {out / 'figures'}/")
     return 0
