@@ -65,7 +65,7 @@ from calibrate.exceptions import CalibrationError
 from estimation.imu_sim import ImuSpec, mounted, simulate_imu, standing_sway
 from ipm.camera import CameraModel
 from ipm.ground import ground_to_pixels
-from robot_description.fileio import atomic_path
+from robot_description.fileio import atomic_path, output_folder
 from robot_description.model import CameraPoses, RobotModel
 from robot_description.offsets import JOINT_PREFIX, write_offsets
 from robot_description.urdf import BUNDLED_ROBOTS
@@ -761,14 +761,28 @@ def _render_and_detect(
     )
 
 
+#: What :func:`write_simulation` writes into its folder: all replaced at once on a rerun.
+SIMULATION_FILES = (
+    "dataset.yaml", "carpet.yaml", "frames.csv", "detections.csv", "imu.csv", "truth.yaml",
+    "images",
+)  # fmt: skip
+
+
 def write_simulation(simulation: Simulation, out_dir: str | Path) -> Path:
     """Write the dataset (and images) to ``out_dir`` and the truth to ``out_dir/../truth``.
 
     The truth goes to ``truth.yaml`` beside the dataset files but is never
-    read by the dataset loader (it is not part of the contract).
+    read by the dataset loader (it is not part of the contract). Everything
+    is written to a fresh folder that replaces ``out_dir`` at the end: a rerun
+    leaves no image of the previous one, an interrupted one the previous dataset.
     """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    with output_folder(out, SIMULATION_FILES) as folder:
+        _write_simulation(simulation, folder)
+    return out
+
+
+def _write_simulation(simulation: Simulation, out: Path) -> None:
     dataset = simulation.dataset
     if simulation.images is not None:
         names: dict[int, str] = {}
@@ -779,20 +793,20 @@ def write_simulation(simulation: Simulation, out_dir: str | Path) -> Path:
                     raise CalibrationError(f"{out / name}: cannot write image")
             names[int(frame_id)] = name
         dataset = dataclasses.replace(dataset, root=out, images=names)
-    urdf, config = dataset.robot_urdf, dataset.robot_config
-    if urdf not in BUNDLED_ROBOTS or config is not None:
-        # paths given to the simulator are relative to the working directory
+    if dataset.robot_urdf not in BUNDLED_ROBOTS:
+        # paths given to the simulator are relative to the working directory (``out`` is
+        # a sibling of the final folder: the same relative paths)
         def relative(path: str) -> str:
             return os.path.relpath(Path(path).resolve(), out.resolve())
 
+        config = dataset.robot_config
         dataset = dataclasses.replace(
             dataset,
             root=out,
-            robot_urdf=urdf if urdf in BUNDLED_ROBOTS else relative(urdf),
+            robot_urdf=relative(dataset.robot_urdf),
             robot_config=None if config is None else relative(config),
         )
     write_dataset(dataset, out)
     write_offsets(
         out / "truth.yaml", simulation.truth, note="simulation truth; not part of the dataset"
     )
-    return out

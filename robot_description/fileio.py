@@ -23,12 +23,14 @@ class OutputError(IpmcalError):
 def output_error(path: str | os.PathLike[str], exc: OSError) -> OutputError:
     """The one-line :class:`OutputError` for an ``OSError`` raised writing ``path``."""
     reason = exc.strerror or str(exc)
-    if isinstance(exc, IsADirectoryError):
-        reason = "is a directory, expected a file name"
-    elif isinstance(exc, FileExistsError | NotADirectoryError):
-        reason = f"a file is in the way of a directory ({exc.strerror})"
     where = exc.filename if exc.filename is not None else path
-    return OutputError(f"{where}: cannot write {Path(path).name}: {reason}")
+    if isinstance(exc, IsADirectoryError):
+        reason, where = "is a directory, expected a file name", path
+    elif isinstance(exc, FileExistsError | NotADirectoryError):
+        reason = "is a file, expected a directory"
+        if not isinstance(exc, FileExistsError):  # a file further up the path
+            reason = "a file is in the way of this directory"
+    return OutputError(f"{where}: cannot write {path}: {reason} ({type(exc).__name__})")
 
 
 def current_umask() -> int:

@@ -53,11 +53,14 @@ def _model(args: argparse.Namespace, offsets: dict[str, float]):  # noqa: ANN202
 
 def run(args: argparse.Namespace) -> int:
     from robot_description.export import export_calibrated_urdf
+    from robot_description.fileio import refuse_inputs
     from robot_description.offsets import read_offsets
 
+    refuse_inputs(args.out, [args.offsets, args.robot, args.config])
     offsets = read_offsets(args.offsets)
     log.info("offsets from %s: %s", args.offsets, ", ".join(offsets))
     model = _model(args, offsets)
+    refuse_inputs(args.out, [model.config.urdf])
     export_calibrated_urdf(model, offsets, args.out)
     log.info("wrote %s", args.out)
     if args.json:

@@ -13,10 +13,12 @@ import argparse
 import time
 from pathlib import Path
 
+from calibrate.commands.calibrate_cmd import OUTPUTS
 from calibrate.dataset import load_dataset
 from calibrate.report import write_report
 from calibrate.run import calibrate_dataset, summary_table, write_results
 from calibrate.simulate import SimulationSettings, paper_truth, simulate, write_simulation
+from robot_description.fileio import output_folder
 from robot_description.model import RobotModel
 
 HELP = "simulate, render, detect, EKF, calibrate and export on the bundled robot"
@@ -68,12 +70,15 @@ def run(args: argparse.Namespace) -> int:
     dataset = load_dataset(dataset_dir)
     run_ = calibrate_dataset(dataset, method="lm")
     source = str(dataset_dir.resolve())
-    paths = write_results(run_, out / "calibration", dataset_path=source)
-    report = write_report(run_, out / "calibration", truth=truth, source=source)
+    calibration = out / "calibration"
+    with output_folder(calibration, OUTPUTS) as folder:  # replaces an earlier demo's at the end
+        written = write_results(run_, folder, dataset_path=source, shown_dir=calibration)
+        written["report"] = write_report(run_, folder, truth=truth, source=source).markdown
+    paths = {key: calibration / path.relative_to(folder) for key, path in written.items()}
     print("[3/3] results\n")
     print(summary_table(run_, truth))
     print(
-        f"\nwrote {paths['calibration']}, {paths['urdf']} and {report.markdown} "
+        f"\nwrote {paths['calibration']}, {paths['urdf']} and {paths['report']} "
         f"({time.perf_counter() - start:.1f} s in all)"
     )
     return 0

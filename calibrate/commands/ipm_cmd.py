@@ -6,6 +6,7 @@ import argparse
 import io
 import logging
 import time
+from pathlib import Path
 
 from calibrate.commands._common import add_json_argument, degrees, print_json
 
@@ -46,13 +47,28 @@ def ground_table(dataset, offsets: dict[str, float], height: float = 0.0, robot=
     )
 
 
+def dataset_inputs(dataset, *others: str | None) -> list[Path]:  # noqa: ANN001
+    """The files a command reads: the dataset's own (images too) and ``others``."""
+    files = [Path(p) for p in others if p]
+    if dataset.root is not None:
+        root = Path(dataset.root)
+        files += [root / name for name in ("dataset.yaml", "frames.csv", "detections.csv")]
+        files += [root / "imu.csv", root / "carpet.yaml", root / "truth.yaml"]
+        for reference in (dataset.robot_urdf, dataset.robot_config):
+            if reference:
+                files.append(dataset.resolve(reference))
+        files += [dataset.resolve(name) for name in (dataset.images or {}).values()]
+    return files
+
+
 def run(args: argparse.Namespace) -> int:
     from calibrate.dataset import load_dataset
-    from robot_description.fileio import atomic_write_text
+    from robot_description.fileio import atomic_write_text, refuse_inputs
     from robot_description.offsets import read_offsets
 
     start = time.perf_counter()
     dataset = load_dataset(args.dataset)
+    refuse_inputs(args.out, dataset_inputs(dataset, args.offsets, args.robot, args.config))
     log.info(
         "dataset %s: %d frames, %d detections",
         args.dataset, len(dataset.frames), len(dataset.detections),

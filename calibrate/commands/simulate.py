@@ -4,18 +4,21 @@ from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
 
 import numpy as np
 
 from calibrate.commands._common import add_robot_arguments
 from calibrate.simulate import (
     FALSE_KINDS,
+    SIMULATION_FILES,
     SimulationSettings,
     paper_truth,
     random_truth,
     simulate,
     write_simulation,
 )
+from robot_description.fileio import OutputError, refuse_inputs
 from robot_description.model import RobotModel
 from robot_description.offsets import parse_offset_list, read_offsets
 
@@ -69,9 +72,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="per-frame IMU quaternions, or raw imu.csv for the EKF",
     )
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the dataset already in --out (its files and images; others are kept)",
+    )
+
+
+def check_out(args: argparse.Namespace) -> None:
+    """Refuse to replace an existing dataset without ``--force``, or any input file."""
+    out = Path(args.out)
+    if (out / "dataset.yaml").exists() and not args.force:
+        raise OutputError(
+            f"--out {out}: holds a dataset already; pass --force to replace it, or choose "
+            "another folder"
+        )
+    inputs = [args.truth, args.robot, args.config]
+    for name in SIMULATION_FILES:
+        refuse_inputs(out / name, inputs)
 
 
 def run(args: argparse.Namespace) -> int:
+    check_out(args)
     given = read_offsets(args.truth) if args.truth else None
     offsets = args.offsets or (tuple(given) if given else None)
     robot = RobotModel.load(args.robot, args.config, offsets=offsets)
