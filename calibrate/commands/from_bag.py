@@ -3,18 +3,28 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import sys
+import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from calibrate.dataset import Placement
+from calibrate.commands._common import add_json_argument, print_json
 from calibrate.exceptions import DatasetError
-from calibrate.rosbag import DEFAULT_MAX_PAIRING_GAP, ORIENTATION_MODES, BagTopics, import_bag
+
+if TYPE_CHECKING:
+    from calibrate.dataset import Placement
+    from calibrate.rosbag import BagImport
 
 HELP = "read a ROS 2 bag (sqlite3 or MCAP) into a dataset, then detect the markers"
 
+log = logging.getLogger(__name__)
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from calibrate.rosbag import DEFAULT_MAX_PAIRING_GAP, ORIENTATION_MODES
+
     parser.add_argument("bag", type=Path, metavar="BAG", help="rosbag2 directory, .db3 or .mcap")
     parser.add_argument("--out", required=True, type=Path, metavar="DATASET_DIR")
     topics = parser.add_argument_group(
@@ -75,10 +85,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--workers", type=int, default=1, metavar="N", help="detection processes (default 1)"
     )
     parser.add_argument("--force", action="store_true", help="write into a non-empty DATASET_DIR")
+    add_json_argument(parser, "what was read, paired, written and detected")
 
 
 def parse_placement(text: str) -> Placement:
     """``x,y,yaw`` [m, m, rad] -> Placement; DatasetError on anything else."""
+    from calibrate.dataset import Placement
+
     parts = text.split(",")
     try:
         values = [float(p) for p in parts]
@@ -91,9 +104,43 @@ def parse_placement(text: str) -> Placement:
     return Placement(*values)
 
 
+def _mapping(result: BagImport) -> dict[str, Any]:
+    """``--json``: the import as plain types."""
+    import numpy as np
+
+    def gaps(values: np.ndarray) -> dict[str, float] | None:
+        if len(values) == 0:
+            return None
+        return {"median_s": float(np.median(values)), "max_s": float(np.max(values))}
+
+    pairing = result.pairing
+    return {
+        "dataset": str(result.dataset_dir),
+        "bag": str(result.bag),
+        "topics": dict(result.topics),
+        "image_type": result.image_type,
+        "orientation": result.orientation,
+        "images": result.images,
+        "frames": result.frames,
+        "pairing": {
+            "joint_gap": gaps(pairing.joint_gap),
+            "imu_gap": gaps(pairing.imu_gap),
+            "max_gap_s": float(pairing.max_gap),
+            "left_out": dict(pairing.left_out),
+        },
+        "dropped_samples": dict(result.dropped_samples),
+        "ignored_joints": list(result.ignored_joints),
+        "detection": None if result.detection is None else result.detection.to_mapping(),
+    }
+
+
 def run(args: argparse.Namespace) -> int:
+    from calibrate.rosbag import BagTopics, import_bag
+
+    start = time.perf_counter()
     placement = parse_placement(args.placement) if args.placement is not None else None
-    progress = sys.stderr.isatty() or getattr(args, "verbose", 0) > 0
+    # a progress line on a terminal only; -v logs the counts and timings instead
+    progress = sys.stderr.isatty()
     result = import_bag(
         args.bag,
         args.out,
@@ -117,6 +164,13 @@ def run(args: argparse.Namespace) -> int:
         overwrite=args.force,
         progress=progress,
     )
+    log.info(
+        "%s: %d frames from %d images (%.1f s)",
+        args.out, result.frames, result.images, time.perf_counter() - start,
+    )  # fmt: skip
+    if args.json:
+        print_json(_mapping(result))
+        return 0
     print(result.summary())
     print(f"wrote {args.out}; next: ipmcal calibrate {args.out} --out CALIBRATION_DIR")
     return 0
