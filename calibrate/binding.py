@@ -7,6 +7,7 @@ Shared by everything that maps a dataset's detections to the ground
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,7 +36,12 @@ def robot_for_dataset(
         robot = reference if reference in BUNDLED_ROBOTS else dataset.resolve(reference)
         if config is None and dataset.robot_config is not None:
             config = dataset.resolve(dataset.robot_config)
-    return RobotModel.load(robot, config, offsets=offsets)
+    model = RobotModel.load(robot, config, offsets=offsets)
+    log.info(
+        "robot %s (config %s), offsets %s",
+        model.config.urdf, model.config.source, ", ".join(model.offsets),
+    )  # fmt: skip
+    return model
 
 
 def frame_orientations(dataset: Dataset) -> tuple[np.ndarray, OrientationTrack | None]:
@@ -46,8 +52,12 @@ def frame_orientations(dataset: Dataset) -> tuple[np.ndarray, OrientationTrack |
         return dataset.frames.imu_quaternions, None
     if dataset.imu is None:
         raise DatasetError("dataset.yaml: orientation: imu needs imu.csv")
+    start = time.perf_counter()
     track = estimate_orientation(dataset.imu, source="imu.csv")
-    log.info("EKF: %d IMU samples, %d skipped", len(dataset.imu.stamps), track.n_skipped)
+    log.info(
+        "EKF: %d IMU samples, %d skipped (%.2f s)",
+        len(dataset.imu.stamps), track.n_skipped, time.perf_counter() - start,
+    )  # fmt: skip
     return frames_orientation_table(track, dataset.frames.frame_ids, dataset.frames.stamps), track
 
 
@@ -70,6 +80,10 @@ def bind(dataset: Dataset, robot: RobotModel) -> BoundDataset:
     joints = {k: v for k, v in dataset.frames.joints.items() if k in robot.joint_names}
     placement = dataset.placement
     poses = robot.pose_function(joints, quaternions, (placement.x, placement.y, placement.yaw))
+    log.debug(
+        "bound %d frames, %d detections to %d joints",
+        len(dataset.frames), len(dataset.detections), len(joints),
+    )  # fmt: skip
     return BoundDataset(
         dataset=dataset,
         robot=robot,
