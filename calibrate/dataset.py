@@ -27,7 +27,7 @@ from estimation.exceptions import ImuDataError
 from estimation.imu_log import ImuSamples, read_imu_csv, write_imu_csv
 from ipm.camera import CameraModel
 from robot_description.exceptions import IpmcalError
-from robot_description.fileio import atomic_path, atomic_write_text
+from robot_description.fileio import atomic_path, atomic_write_text, output_error
 
 DATASET_FORMAT = "ipm-calibration-dataset"
 DATASET_VERSION = 1
@@ -942,7 +942,10 @@ def write_dataset(dataset: Dataset, path: str | os.PathLike[str]) -> None:
     target = Path(path)
     if target.suffix in (".yaml", ".yml"):
         target = target.parent
-    target.mkdir(parents=True, exist_ok=True)
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise output_error(target, exc) from None
     robot: dict[str, Any] = {"urdf": _relocate(dataset, dataset.robot_urdf, target)}
     if dataset.robot_config is not None:
         robot["config"] = _relocate(dataset, dataset.robot_config, target)

@@ -54,6 +54,7 @@ def _page_size(text: str) -> tuple[float, float]:
 def run(args: argparse.Namespace) -> int:
     from calibrate.carpet import default_carpet, load_carpet, write_carpet
     from calibrate.carpet_pdf import write_carpet_pdf, write_preview_png
+    from robot_description.fileio import refuse_inputs
 
     start = time.perf_counter()
     page = args.page
@@ -63,8 +64,10 @@ def run(args: argparse.Namespace) -> int:
             raise CarpetError(f"--page-size is only for --page custom (got --page {page})")
         page, custom = "custom", _page_size(args.page_size)
     page = page or "A4"
-    carpet = load_carpet(args.layout) if args.layout is not None else default_carpet()
     out: Path = args.out
+    for name in ("carpet.yaml", "carpet.pdf", "carpet_preview.png"):
+        refuse_inputs(out / name, [args.layout])
+    carpet = load_carpet(args.layout) if args.layout is not None else default_carpet()
     log.info("carpet %s: %d markers, page %s", args.layout or "default", len(carpet.markers), page)
     write_carpet(carpet, out / "carpet.yaml")
     tiles = write_carpet_pdf(carpet, out / "carpet.pdf", page, custom)
