@@ -3,29 +3,22 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import math
+import time
 from pathlib import Path
 
-import numpy as np
-
-from calibrate.commands._common import add_robot_arguments
-from calibrate.simulate import (
-    FALSE_KINDS,
-    SIMULATION_FILES,
-    SimulationSettings,
-    paper_truth,
-    random_truth,
-    simulate,
-    write_simulation,
-)
-from robot_description.fileio import OutputError, refuse_inputs
-from robot_description.model import RobotModel
-from robot_description.offsets import parse_offset_list, read_offsets
+from calibrate.commands._common import add_json_argument, add_robot_arguments, degrees, print_json
 
 HELP = "simulate a robot on the carpet sweeping its neck; write a dataset and truth.yaml"
 
+log = logging.getLogger(__name__)
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from calibrate.simulate import FALSE_KINDS
+    from robot_description.offsets import parse_offset_list
+
     add_robot_arguments(parser, required=False)
     parser.add_argument("--out", required=True, help="dataset directory to write")
     truth = parser.add_mutually_exclusive_group()
@@ -77,10 +70,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="replace the dataset already in --out (its files and images; others are kept)",
     )
+    add_json_argument(parser, "the dataset written, its counts and the truth [deg]")
 
 
 def check_out(args: argparse.Namespace) -> None:
     """Refuse to replace an existing dataset without ``--force``, or any input file."""
+    from calibrate.simulate import SIMULATION_FILES
+    from robot_description.fileio import OutputError, refuse_inputs
+
     out = Path(args.out)
     if (out / "dataset.yaml").exists() and not args.force:
         raise OutputError(
@@ -93,6 +90,19 @@ def check_out(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from calibrate.simulate import (
+        SimulationSettings,
+        paper_truth,
+        random_truth,
+        simulate,
+        write_simulation,
+    )
+    from robot_description.model import RobotModel
+    from robot_description.offsets import read_offsets
+
+    start = time.perf_counter()
     check_out(args)
     given = read_offsets(args.truth) if args.truth else None
     offsets = args.offsets or (tuple(given) if given else None)
@@ -115,7 +125,30 @@ def run(args: argparse.Namespace) -> int:
     simulation = simulate(
         robot, truth, settings, robot_reference=str(args.robot), robot_config_reference=args.config
     )
-    write_simulation(simulation, args.out)
+    log.info(
+        "simulated %d frames: %d detections (%d false) (%.1f s)",
+        settings.n_frames, len(simulation.dataset.detections), simulation.n_false,
+        time.perf_counter() - start,
+    )  # fmt: skip
+    written = write_simulation(simulation, args.out)
+    log.info("wrote %s (%.1f s in all)", written, time.perf_counter() - start)
+    if args.json:
+        print_json(
+            {
+                "dataset": str(args.out),
+                "truth_file": str(Path(args.out) / "truth.yaml"),
+                "robot": str(robot.config.urdf),
+                "frames": settings.n_frames,
+                "rendered": bool(args.render),
+                "orientation": settings.orientation,
+                "detections": len(simulation.dataset.detections),
+                "false_detections": simulation.n_false,
+                "false_kind": settings.false_kind,
+                "seed": settings.seed,
+                "truth_deg": degrees(simulation.truth),
+            }
+        )
+        return 0
     print(
         f"wrote {args.out}: {settings.n_frames} frames, {len(simulation.dataset.detections)} detections "
         f"({simulation.n_false} false, {settings.false_kind}); truth: "
