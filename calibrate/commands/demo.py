@@ -10,18 +10,18 @@ are projected marker centres plus noise) and takes a few seconds.
 from __future__ import annotations
 
 import argparse
+import functools
+import logging
+import sys
 import time
 from pathlib import Path
 
+from calibrate.commands._common import add_json_argument, degrees, print_json
 from calibrate.commands.calibrate_cmd import OUTPUTS
-from calibrate.dataset import load_dataset
-from calibrate.report import write_report
-from calibrate.run import calibrate_dataset, summary_table, write_results
-from calibrate.simulate import SimulationSettings, paper_truth, simulate, write_simulation
-from robot_description.fileio import output_folder
-from robot_description.model import RobotModel
 
 HELP = "simulate, render, detect, EKF, calibrate and export on the bundled robot"
+
+log = logging.getLogger(__name__)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -35,9 +35,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--frames", type=int, default=None, help="images to simulate (default 400, --fast 1600)"
     )
     parser.add_argument("--seed", type=int, default=7)
+    add_json_argument(
+        parser, "the files written and calibration.yaml's content (the steps go to stderr)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
+    from calibrate.dataset import load_dataset
+    from calibrate.report import write_report
+    from calibrate.run import calibrate_dataset, summary_table, write_results
+    from calibrate.simulate import SimulationSettings, paper_truth, simulate, write_simulation
+    from robot_description.fileio import output_folder
+    from robot_description.model import RobotModel
+
+    # with --json, stdout is the JSON object only: the step lines go to stderr
+    say = functools.partial(print, file=sys.stderr if args.json else sys.stdout)
     start = time.perf_counter()
     out = Path(args.out)
     robot = RobotModel.load("kidsize")
@@ -51,34 +63,58 @@ def run(args: argparse.Namespace) -> int:
         false_positive_rate=0.02,
     )
     if args.fast:
-        print(
+        say(
             f"[1/3] simulating {frames} frames of the kidsize robot on the carpet "
             "(projected marker centres + 0.5 px noise)"
         )
     else:
-        print(
+        say(
             f"[1/3] simulating {frames} frames of the kidsize robot on the carpet, "
             "rendering each image and detecting the ArUco markers in it"
         )
     simulation = simulate(robot, truth, settings)
+    log.info(
+        "simulated %d frames: %d detections (%.1f s)",
+        frames, len(simulation.dataset.detections), time.perf_counter() - start,
+    )  # fmt: skip
     dataset_dir = write_simulation(simulation, out / "dataset")
-    print(
+    say(
         f"      {len(simulation.dataset.detections)} detections "
         f"({simulation.n_false} false ones injected) -> {dataset_dir}"
     )
-    print("[2/3] EKF on the raw IMU, outlier removal, Levenberg-Marquardt")
+    say("[2/3] EKF on the raw IMU, outlier removal, Levenberg-Marquardt")
     dataset = load_dataset(dataset_dir)
+    solve_start = time.perf_counter()
     run_ = calibrate_dataset(dataset, method="lm")
+    result = run_.result
+    log.info(
+        "calibrated: %d of %d detections used; %s, %d iterations, %.2f s in the solver, %.1f s in all",
+        run_.problem.n_detections, len(dataset.detections), result.method, result.iterations,
+        result.seconds, time.perf_counter() - solve_start,
+    )  # fmt: skip
     source = str(dataset_dir.resolve())
     calibration = out / "calibration"
     with output_folder(calibration, OUTPUTS) as folder:  # replaces an earlier demo's at the end
         written = write_results(run_, folder, dataset_path=source, shown_dir=calibration)
         written["report"] = write_report(run_, folder, truth=truth, source=source).markdown
     paths = {key: calibration / path.relative_to(folder) for key, path in written.items()}
-    print("[3/3] results\n")
-    print(summary_table(run_, truth))
-    print(
+    seconds = time.perf_counter() - start
+    log.info("wrote %s (%.1f s in all)", ", ".join(str(p) for p in paths.values()), seconds)
+    if args.json:
+        print_json(
+            {
+                "dataset": str(dataset_dir),
+                **{key: str(path) for key, path in paths.items()},
+                "truth_deg": degrees(truth),
+                "seconds": round(seconds, 2),
+                "result": run_.to_mapping(source),
+            }
+        )
+        return 0
+    say("[3/3] results\n")
+    say(summary_table(run_, truth))
+    say(
         f"\nwrote {paths['calibration']}, {paths['urdf']} and {paths['report']} "
-        f"({time.perf_counter() - start:.1f} s in all)"
+        f"({seconds:.1f} s in all)"
     )
     return 0
