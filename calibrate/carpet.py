@@ -23,7 +23,7 @@ import numpy as np
 import yaml
 
 from calibrate.exceptions import CarpetError
-from robot_description.fileio import atomic_write_text
+from robot_description.fileio import atomic_write_text, read_yaml
 
 CARPET_FORMAT = "ipm-calibration-carpet"
 CARPET_VERSION = 1
@@ -378,14 +378,8 @@ def default_carpet() -> Carpet:
 def load_carpet(path: str | Path) -> Carpet:
     """Read and validate a ``carpet.yaml`` (format ipm-calibration-carpet, version 1)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise CarpetError(f"{path}: cannot read carpet layout: {error.strerror}") from None
-    try:
-        mapping = yaml.load(text, Loader=SAFE_LOADER)
-    except yaml.YAMLError as error:
-        raise CarpetError(f"{path}: not valid YAML: {error}") from None
+    # the one YAML reader: unique keys, aliases and nesting bounded, one-line errors
+    mapping = read_yaml(path, CarpetError, fast=True)
     if not isinstance(mapping, Mapping):
         raise CarpetError(f"{path}: expected a mapping with format: {CARPET_FORMAT}")
     if "format" not in mapping or "version" not in mapping:

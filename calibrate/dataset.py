@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import io
+import logging
 import math
 import os
 import shutil
@@ -21,13 +22,21 @@ from typing import Any, Literal
 import numpy as np
 import yaml
 
-from calibrate.carpet import SAFE_LOADER, Carpet, carpet_yaml, load_carpet
+from calibrate.carpet import Carpet, carpet_yaml, load_carpet
 from calibrate.exceptions import CarpetError, DatasetError
 from estimation.exceptions import ImuDataError
 from estimation.imu_log import ImuSamples, read_imu_csv, write_imu_csv
 from ipm.camera import CameraModel
 from robot_description.exceptions import IpmcalError
-from robot_description.fileio import atomic_path, atomic_write_text, output_error
+from robot_description.fileio import (
+    atomic_path,
+    atomic_write_text,
+    output_error,
+    read_text,
+    read_yaml,
+)
+
+log = logging.getLogger(__name__)
 
 DATASET_FORMAT = "ipm-calibration-dataset"
 DATASET_VERSION = 1
@@ -45,6 +54,12 @@ IMAGE_COLUMN = "image"
 EXTRA_PREFIX = "extra_"
 DETECTION_COLUMNS = ("frame", "marker_id", "u", "v")
 CORNER_COLUMNS = ("u0", "v0", "u1", "v1", "u2", "v2", "u3", "v3")
+#: Largest accepted |joint reading| in frames.csv [rad or m]: beyond it, a broken logger.
+MAX_JOINT_VALUE = 1e3
+#: How far [px] a detected marker centre may lie beyond the image border.
+IMAGE_TOLERANCE_PX = 1.0
+#: Largest |frame| / |marker_id| (exact in a float64 column).
+MAX_ID = 2**53
 #: Largest accepted | |q| - 1 | of an imu_q* quaternion.
 QUATERNION_TOLERANCE = 1e-3
 ORIENTATIONS = ("frames", "imu")
@@ -279,42 +294,11 @@ class Dataset:
 # ----------------------------------------------------------------------------- YAML
 
 
-class _UniqueKeyLoader(SAFE_LOADER):  # type: ignore[misc,valid-type]
-    """SafeLoader that rejects duplicate mapping keys (PyYAML keeps the last silently)."""
-
-
-def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> Any:
-    seen: set[Any] = set()
-    for key_node, _ in node.value:
-        key = loader.construct_object(key_node, deep=True)
-        if key in seen:
-            raise DatasetError(
-                f"{loader.name}:{key_node.start_mark.line + 1}: duplicate key {key!r}"
-            )
-        seen.add(key)
-    return yaml.constructor.SafeConstructor.construct_mapping(loader, node, deep=deep)
-
-
-_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
-
-
 def _read_yaml(path: Path) -> Any:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DatasetError(f"{path}: file not found (a dataset needs {DATASET_FILE})") from None
-    except OSError as error:
-        raise DatasetError(f"{path}: cannot read: {error.strerror}") from None
-    except UnicodeDecodeError:
-        raise DatasetError(f"{path}: not a UTF-8 text file") from None
-    loader = _UniqueKeyLoader(text)
-    loader.name = path.name
-    try:
-        return loader.get_single_data()
-    except yaml.YAMLError as error:
-        raise DatasetError(f"{path.name}: not valid YAML: {error}") from None
-    finally:
-        loader.dispose()
+    if not path.exists():
+        raise DatasetError(f"{path}: file not found (a dataset needs {DATASET_FILE})")
+    # one reader for all YAML: unique keys, aliases and nesting bounded, one-line errors
+    return read_yaml(path, DatasetError, name=path.name, fast=True)
 
 
 def _number(value: Any, where: str) -> float:
@@ -415,14 +399,9 @@ def _load_placement(value: Any) -> Placement:
 
 
 def _read_text(path: Path) -> str:
-    try:
-        return path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DatasetError(f"{path.name}: file not found in {path.parent}") from None
-    except OSError as error:
-        raise DatasetError(f"{path.name}: cannot read: {error.strerror}") from None
-    except UnicodeDecodeError:
-        raise DatasetError(f"{path.name}: not a UTF-8 text file") from None
+    if not path.exists():
+        raise DatasetError(f"{path.name}: file not found in {path.parent}")
+    return read_text(path, DatasetError, name=path.name)
 
 
 def _header(name: str, fields: list[str]) -> list[str]:
@@ -481,7 +460,12 @@ class _FramesFile:
 def _read_frames(path: Path) -> _FramesFile:
     name = path.name
     text = _read_text(path)
-    rows = list(csv.reader(io.StringIO(text)))
+    reader = csv.reader(io.StringIO(text))
+    try:
+        rows = list(reader)
+    except csv.Error as error:
+        # e.g. a field over csv.field_size_limit() (131072 characters): no frames.csv has one
+        raise DatasetError(f"{name}:{reader.line_num}: not a CSV row: {error}") from None
     if not rows:
         raise DatasetError(f"{name}:1: empty file; expected a header frame,stamp,<joints...>")
     columns = _header(name, rows[0])
@@ -581,7 +565,9 @@ def _read_detections(path: Path) -> tuple[Detections, np.ndarray]:
     col = {c: table[:, i] for i, c in enumerate(columns)}
     for key in ("frame", "marker_id"):
         values = col[key]
-        bad = np.flatnonzero((values != np.round(values)) | ~np.isfinite(values))
+        bad = np.flatnonzero(
+            (values != np.round(values)) | ~np.isfinite(values) | (np.abs(values) > MAX_ID)
+        )
         if bad.size:
             raise DatasetError(
                 f"{name}:{numbers[bad[0]]}: column '{key}': expected an integer, "
@@ -638,6 +624,13 @@ def _validate_frames(table: FrameTable, lines: Any, name: str = FRAMES_FILE) -> 
     _check_finite(name, "stamp", table.stamps, lines)
     for joint, values in table.joints.items():
         _check_finite(name, joint, values, lines)
+        huge = np.flatnonzero(np.abs(values) > MAX_JOINT_VALUE)
+        if huge.size:
+            row = int(huge[0])
+            raise DatasetError(
+                f"{name}:{lines[row]}: column '{joint}': joint reading {float(values[row])!r} is "
+                f"not a joint position (|q| <= {MAX_JOINT_VALUE:g} rad or m)"
+            )
     if table.imu_quaternions is not None:
         _check_finite(name, "imu_q*", table.imu_quaternions, lines)
         norms = np.linalg.norm(table.imu_quaternions, axis=1)
@@ -663,10 +656,20 @@ def _validate_detections(
     lines: Any,
     carpet_name: str,
     name: str = DETECTIONS_FILE,
+    camera: CameraModel | None = None,
+    warn: bool = False,
 ) -> None:
     _check_finite(name, "u/v", detections.pixels, lines)
     if detections.corners is not None:
         _check_finite(name, "u0..v3", detections.corners, lines)
+    if camera is not None:
+        outside, line = _check_in_image(detections, camera, lines, name)
+        if outside and warn:
+            log.warning(
+                "%s: %d of %d detection(s) lie outside the %d x %d image (first: line %d); "
+                "they are kept: check the camera intrinsics",
+                name, outside, len(detections), camera.width, camera.height, line,
+            )  # fmt: skip
     known = carpet.index_of(detections.marker_ids, missing_ok=True)
     bad = np.flatnonzero(known < 0)
     if bad.size:
@@ -683,6 +686,37 @@ def _validate_detections(
             f"{name}:{lines[row]}: frame {int(detections.frame_ids[row])} is not in "
             f"{FRAMES_FILE} ({bad.size} detection(s) with unknown frames)"
         )
+
+
+def _check_in_image(
+    detections: Detections, camera: CameraModel, lines: Any, name: str
+) -> tuple[int, int | None]:
+    """Refuse pixels (centres and corners) more than one image size off the image:
+    absurd numbers (1e308) or the wrong camera file, which would enter the cost silently.
+
+    Returns the number of marker centres outside the image (by more than
+    IMAGE_TOLERANCE_PX) but within that band, and the file line of the first.
+    """
+    w, h = camera.width, camera.height
+    points = [("u/v", detections.pixels)]
+    if detections.corners is not None:
+        points.append(("u0..v3", detections.corners.reshape(-1, 8)))
+    for column, values in points:
+        u, v = values[:, 0::2], values[:, 1::2]
+        far = ((u < -w) | (u > 2 * w) | (v < -h) | (v > 2 * h)).any(axis=1)
+        bad = np.flatnonzero(far)
+        if bad.size:
+            row = int(bad[0])
+            raise DatasetError(
+                f"{name}:{lines[row]}: column '{column}': pixel {values[row].tolist()!r} is far "
+                f"outside the {w} x {h} image of the camera ({bad.size} detection(s); valid: "
+                f"within one image size of it; wrong camera intrinsics?)"
+            )
+    uv, tol = detections.pixels, IMAGE_TOLERANCE_PX
+    outside = (uv[:, 0] < -0.5 - tol) | (uv[:, 0] > w - 0.5 + tol)
+    outside |= (uv[:, 1] < -0.5 - tol) | (uv[:, 1] > h - 0.5 + tol)
+    rows = np.flatnonzero(outside)
+    return int(rows.size), (int(lines[int(rows[0])]) if rows.size else None)
 
 
 def _validate_imu(imu: ImuSamples, frames: FrameTable, frame_lines: Any) -> None:
@@ -738,7 +772,14 @@ def validate_dataset(dataset: Dataset) -> None:
     """
     lines = _RowLines()
     _validate_frames(dataset.frames, lines)
-    _validate_detections(dataset.detections, dataset.frames, dataset.carpet, lines, CARPET_FILE)
+    _validate_detections(
+        dataset.detections,
+        dataset.frames,
+        dataset.carpet,
+        lines,
+        CARPET_FILE,
+        camera=dataset.camera,
+    )
     _check_orientation(dataset.orientation, dataset.frames, dataset.imu is not None)
     if dataset.imu is not None:
         _validate_imu(dataset.imu, dataset.frames, lines)
@@ -847,7 +888,9 @@ def load_dataset(
     detections_path = root / DETECTIONS_FILE
     if require_detections or detections_path.exists():
         detections, det_lines = _read_detections(detections_path)
-        _validate_detections(detections, frames.table, carpet, det_lines, carpet_name)
+        _validate_detections(
+            detections, frames.table, carpet, det_lines, carpet_name, camera=camera, warn=True
+        )
     else:
         detections = Detections.empty()
     images = _images(root, frames, check_images)

@@ -3,7 +3,8 @@
 ``imu.csv`` has the header ``stamp,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z``
 [s, rad/s, m/s^2], one row per sample in the IMU frame, strictly increasing
 stamps. Non-finite samples (``nan``) are allowed and kept: the filter skips and
-counts them. Non-finite stamps are not allowed.
+counts them, and so it does with finite samples beyond any IMU's range
+(``MAX_GYRO``, ``MAX_ACCEL``). Non-finite stamps are not allowed.
 """
 
 from __future__ import annotations
@@ -15,9 +16,14 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from robot_description.fileio import atomic_write_text
+from robot_description.fileio import TextDecodeError, atomic_write_text, decode_text
 
 from .exceptions import ImuDataError
+
+#: Largest accepted |gyro| [rad/s] (MEMS gyros saturate at 35..70 rad/s) and
+#: |accel| [m/s^2] (1000 g): beyond, a logging bug, and the filter's maths breaks.
+MAX_GYRO = 1e3
+MAX_ACCEL = 1e4
 
 IMU_COLUMNS: tuple[str, ...] = (
     "stamp",
@@ -83,8 +89,16 @@ class ImuSamples:
         return int(self.stamps.shape[0])
 
     def finite_mask(self) -> NDArray[np.bool_]:
-        """(M,) True where all six gyro and accel values of a sample are finite."""
-        return np.isfinite(self.gyro).all(axis=1) & np.isfinite(self.accel).all(axis=1)
+        """(M,) True where all six gyro and accel values of a sample are finite and
+        within any IMU's range (MAX_GYRO, MAX_ACCEL): the samples the filter uses.
+
+        A value like 1e300 rad/s is a logging bug, not a rotation; it would overflow
+        the filter's maths, so it is skipped and counted like ``nan``.
+        """
+        with np.errstate(invalid="ignore"):
+            gyro_ok = (np.abs(self.gyro) <= MAX_GYRO).all(axis=1)
+            accel_ok = (np.abs(self.accel) <= MAX_ACCEL).all(axis=1)
+        return gyro_ok & accel_ok
 
 
 def first_non_increasing(stamps: NDArray[np.float64]) -> int | None:
@@ -157,11 +171,13 @@ def read_imu_csv(path: str | os.PathLike[str]) -> ImuSamples:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except OSError as exc:
         raise ImuDataError(f"{path}: cannot read the IMU log ({exc.strerror})") from None
-    except UnicodeDecodeError:
-        raise ImuDataError(f"{path}: not a UTF-8 text file") from None
+    try:
+        text = decode_text(raw)
+    except TextDecodeError as exc:
+        raise ImuDataError(f"{path}: {exc}") from None
     lines = text.splitlines()
     if not lines or not lines[0].strip():
         raise ImuDataError(f"{path}:1: empty header; expected columns: {','.join(IMU_COLUMNS)}")

@@ -41,6 +41,7 @@ import numpy as np
 import yaml
 
 from ipm.exceptions import CameraModelError, IpmInputError, UndistortionError
+from robot_description.fileio import TextDecodeError, decode_text, parse_yaml
 
 PLUMB_BOB = "plumb_bob"
 EQUIDISTANT = "equidistant"
@@ -57,6 +58,12 @@ COEFFICIENT_COUNTS = {PLUMB_BOB: (0, 4, 5, 8), EQUIDISTANT: (4,)}
 
 TABLE_MARGIN_PX = 32.0
 """Margin [px] around the image covered by the fast undistortion table."""
+
+MAX_IMAGE_SIDE = 20000
+"""Largest accepted image width or height [px] (sensors stop near 15000 px)."""
+MAX_IMAGE_PIXELS = 100_000_000
+"""Largest accepted width x height [px] (100 Mpx)."""
+_TABLE_PIXELS = 4_000_000  # above this image size the table's cells grow: bounded size
 
 _CHUNK = 16384  # points per vectorised block: temporaries stay in cache
 _SOLVE_TOL_PX = 1e-9  # residual [px] at which the full Newton iteration has converged
@@ -662,7 +669,11 @@ class _PlumbBobTable:
     def build(camera: CameraModel) -> _PlumbBobTable:
         nodes: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         tried: list[tuple[float, int, _PlumbBobTable]] = []
-        for rank, (step, newton_steps) in enumerate(_PlumbBobTable.CANDIDATES):
+        # big images get coarser cells: the table stays ~_TABLE_PIXELS / 16 cells (the
+        # validation keeps it exact; inexact cells fall back to the full solve)
+        grow = max(1.0, math.sqrt(camera.width * camera.height / _TABLE_PIXELS))
+        for rank, (base_step, newton_steps) in enumerate(_PlumbBobTable.CANDIDATES):
+            step = base_step * grow
             if step not in nodes:
                 nodes[step] = _PlumbBobTable._solve_nodes(camera, step)
             table = _PlumbBobTable._from_nodes(camera, step, newton_steps, *nodes[step])
@@ -893,6 +904,16 @@ def _check_fields(
     """Validate and normalize the fields; ``where(key)`` prefixes error messages."""
     w = _as_int(width, where("width"))
     h = _as_int(height, where("height"))
+    for key, value in (("width", w), ("height", h)):
+        if value > MAX_IMAGE_SIDE:
+            raise CameraModelError(
+                f"{where(key)}: {value} px is not an image size (1 .. {MAX_IMAGE_SIDE} px)"
+            )
+    if w * h > MAX_IMAGE_PIXELS:
+        raise CameraModelError(
+            f"{where('width')}: {w} x {h} px is not an image size (at most "
+            f"{MAX_IMAGE_PIXELS // 1_000_000} Mpx)"
+        )
     k = _as_numbers(camera_matrix, where("camera_matrix"))
     if k.size != 9:
         raise CameraModelError(
@@ -970,14 +991,15 @@ def _load_camera_file(path: Path) -> CameraModel:
         raw = path.read_bytes()
     except OSError as exc:
         raise CameraModelError(f"{path}: cannot read camera file ({exc.strerror})") from exc
-    text = raw.decode("utf-8", errors="replace")
+    try:
+        text = decode_text(raw)
+    except TextDecodeError as exc:
+        raise CameraModelError(f"{path}: {exc}") from None
     head = text.lstrip()
     if head.startswith("%YAML:") or "!!opencv-matrix" in text or head.startswith("<?xml"):
         return _load_opencv_storage(path)
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise CameraModelError(f"{path}: not valid YAML ({exc})") from exc
+    # the one YAML reader: plain YAML, unique keys, aliases and nesting bounded
+    data = parse_yaml(text, CameraModelError, str(path))
     if not isinstance(data, Mapping):
         raise CameraModelError(
             f"{path}: expected a ROS camera_info YAML mapping "
@@ -1011,7 +1033,7 @@ def _load_camera_file(path: Path) -> CameraModel:
         width = need("image_width", keys)
         height = need("image_height", keys)
         k = _matrix_data(need("camera_matrix", keys), "camera_matrix", where)
-        model = need("distortion_model", keys)
+        model = _ros_model(data)
         d = _matrix_data(need("distortion_coefficients", keys), "distortion_coefficients", where)
         ros_names = {"width": "image_width", "height": "image_height"}
         fields = _check_fields(
@@ -1027,7 +1049,7 @@ def _load_camera_file(path: Path) -> CameraModel:
             need("width", keys),
             need("height", keys),
             need(matrix_key, keys),
-            need("distortion_model", keys),
+            _ros_model(data),
             need(dist_key, keys),
             lambda key: where(renamed.get(key, key)),
         )
@@ -1036,6 +1058,13 @@ def _load_camera_file(path: Path) -> CameraModel:
         f"{path}: missing key 'camera_matrix' (expected ROS camera_info keys: image_width, "
         f"image_height, camera_matrix, distortion_model, distortion_coefficients)"
     )
+
+
+def _ros_model(data: Mapping[str, Any]) -> Any:
+    """``distortion_model`` of a ROS camera_info; absent or empty means plumb_bob, as
+    ROS's camera_calibration_parsers and image_geometry assume."""
+    model = data.get("distortion_model")
+    return PLUMB_BOB if model is None or model == "" else model
 
 
 def _matrix_data(node: Any, key: str, where: Callable[[str], str]) -> np.ndarray:
@@ -1061,6 +1090,30 @@ def _matrix_data(node: Any, key: str, where: Callable[[str], str]) -> np.ndarray
             f"{where(key + '.data')}: expected 9 numbers (3x3 row-major), got {data.size}"
         )
     return data
+
+
+def _storage_model(fs: cv2.FileStorage, path: Path) -> str:
+    """The distortion model of a FileStorage file: ``distortion_model`` (a name), or
+    ``fisheye_model: 1`` as OpenCV's calibration sample writes it; else plumb_bob."""
+    model_node = fs.getNode("distortion_model")
+    fisheye_node = fs.getNode("fisheye_model")
+    model = None if model_node.empty() else model_node.string()
+    if model is not None and not model_node.isString():
+        raise CameraModelError(f"{path}: distortion_model: expected a name (plumb_bob, fisheye)")
+    if fisheye_node.empty():
+        return PLUMB_BOB if model is None else model
+    value = fisheye_node.real() if fisheye_node.isInt() or fisheye_node.isReal() else None
+    if value not in (0.0, 1.0):
+        raise CameraModelError(
+            f"{path}: fisheye_model: expected 0 (plumb_bob) or 1 (equidistant), got "
+            f"{fisheye_node.string() or value!r}"
+        )
+    from_flag = EQUIDISTANT if value == 1.0 else PLUMB_BOB
+    if model is not None and _canonical_model(model, f"{path}: distortion_model") != from_flag:
+        raise CameraModelError(
+            f"{path}: distortion_model '{model}' contradicts fisheye_model: {int(value)}"
+        )
+    return from_flag
 
 
 def _load_opencv_storage(path: Path) -> CameraModel:
@@ -1116,8 +1169,7 @@ def _load_opencv_storage(path: Path) -> CameraModel:
             raise CameraModelError(
                 f"{path}: distortion_coefficients: expected a vector, got shape {d.shape}"
             )
-        model_node = fs.getNode("distortion_model")
-        model = PLUMB_BOB if model_node.empty() else model_node.string()
+        model = _storage_model(fs, path)
         return CameraModel(*_check_fields(width, height, k, model, d, where))
     except (cv2.error, SystemError) as exc:
         raise CameraModelError(f"{path}: cannot parse OpenCV FileStorage ({exc})") from exc

@@ -8,6 +8,7 @@ where two answers fit (see :func:`detect_config`).
 from __future__ import annotations
 
 import logging
+import math
 import re
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
@@ -17,8 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from robot_description.exceptions import RobotConfigError, UnknownNameError
+from robot_description.exceptions import OffsetError, RobotConfigError, UnknownNameError
 from robot_description.fileio import read_yaml
+from robot_description.offsets import check_offset_names
 from robot_description.urdf import (
     BUNDLED_ROBOTS,
     UrdfJoint,
@@ -39,6 +41,8 @@ DEFAULT_OFFSETS = ("torso_roll", "torso_pitch", "neck_roll", "neck_pitch", "neck
 NO_NECK_CANDIDATES = ("torso_roll", "torso_pitch", "camera_roll", "camera_pitch", "camera_yaw")
 #: The ``offsets`` value that asks for that choice.
 AUTO = "auto"
+#: Largest accepted |value| of a fixed joint [rad or m]: beyond it a number is a typo.
+MAX_JOINT_VALUE = 1e3
 
 
 @dataclass(frozen=True)
@@ -119,17 +123,23 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
         raise RobotConfigError(
             f"{source}: key 'format' must be '{FORMAT}', got {mapping.get('format')!r}"
         )
-    if mapping.get("version") != 1:
+    if mapping.get("version") != 1 or isinstance(mapping.get("version"), bool):
         raise RobotConfigError(f"{source}: key 'version' must be 1, got {mapping.get('version')!r}")
     known = {
         "format", "version", "urdf", "torso_frame", "imu_frame", "camera_frame",
         "camera_convention", "sole_frames", "sole_offset", "neck_yaw_joint",
         "neck_pitch_joint", "offsets", "fixed_joints",
     }  # fmt: skip
-    unknown = sorted(set(mapping) - known)
+    # keys may be any YAML scalar (1, true, null): compare and list them as text
+    unknown = sorted(str(k) for k in mapping if k not in known)
     if unknown:
         raise RobotConfigError(f"{source}: unknown key(s) {unknown}; valid keys: {sorted(known)}")
-    urdf_value = str(_require(mapping, "urdf", source))
+    urdf_value = _require(mapping, "urdf", source)
+    if not isinstance(urdf_value, str) or not urdf_value.strip():
+        raise RobotConfigError(
+            f"{source}: key 'urdf' must be a URDF path or a bundled robot name "
+            f"({', '.join(BUNDLED_ROBOTS)}), got {urdf_value!r}"
+        )
     urdf = bundled_path(urdf_value) if urdf_value in BUNDLED_ROBOTS else base_dir / urdf_value
     convention = mapping.get("camera_convention", "optical")
     if convention not in CONVENTIONS:
@@ -138,7 +148,9 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
         )
     soles = _require(mapping, "sole_frames", source)
     if not (
-        isinstance(soles, Sequence) and len(soles) == 2 and all(isinstance(s, str) for s in soles)
+        isinstance(soles, list | tuple)
+        and len(soles) == 2
+        and all(isinstance(s, str) and s for s in soles)
     ):
         raise RobotConfigError(f"{source}: key 'sole_frames' must be [left, right], got {soles!r}")
     offset = mapping.get("sole_offset", [0.0, 0.0, 0.0])
@@ -157,16 +169,37 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
         raise RobotConfigError(
             f"{source}: key 'offsets' must be a list of offset names or '{AUTO}'"
         )
+    if offsets != AUTO:
+        if not offsets:
+            # an empty set has nothing to calibrate (it used to fail deep in the solver)
+            raise RobotConfigError(
+                f"{source}: key 'offsets' is empty; give at least one offset name or '{AUTO}'"
+            )
+        try:
+            check_offset_names(offsets, f"{source}: key 'offsets'")
+        except OffsetError as error:
+            raise RobotConfigError(str(error)) from None
     offsets, auto = default_offsets(neck_yaw, neck_pitch, offsets)
     fixed = mapping.get("fixed_joints") or {}
     if not isinstance(fixed, Mapping):
         raise RobotConfigError(f"{source}: key 'fixed_joints' must map joint names to [rad]")
-    try:
-        fixed_values = {str(k): float(v) for k, v in fixed.items()}
-    except (TypeError, ValueError):
-        raise RobotConfigError(
-            f"{source}: key 'fixed_joints' values must be numbers [rad]"
-        ) from None
+    fixed_values: dict[str, float] = {}
+    for joint, value in fixed.items():
+        if not isinstance(joint, str) or not joint:
+            raise RobotConfigError(
+                f"{source}: key 'fixed_joints': {joint!r} is not a joint name"
+            )
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or not math.isfinite(value)
+            or abs(value) > MAX_JOINT_VALUE
+        ):
+            raise RobotConfigError(
+                f"{source}: key 'fixed_joints.{joint}' must be a finite number "
+                f"[rad or m, |value| <= {MAX_JOINT_VALUE:g}], got {value!r}"
+            )
+        fixed_values[joint] = float(value)
     return RobotConfig(
         urdf=urdf,
         torso_frame=_name(mapping, "torso_frame", source),  # type: ignore[arg-type]
@@ -213,6 +246,11 @@ def load_config(path: str | Path, urdf: str | Path | None = None) -> RobotConfig
     if isinstance(mapping, dict) and urdf is not None:
         mapping = {**mapping, "urdf": str(Path(urdf).resolve())}
     config = config_from_mapping(mapping, str(path), path.parent)
+    if not Path(config.urdf).is_file():
+        raise RobotConfigError(
+            f"{path}: key 'urdf': file '{mapping.get('urdf')}' not found (looked at "
+            f"{config.urdf}; bundled robots: {', '.join(BUNDLED_ROBOTS)})"
+        )
     validate_config(config, UrdfTree.from_element(read_urdf(config.urdf)[1], str(config.urdf)))
     return config
 
@@ -256,9 +294,36 @@ def validate_config(config: RobotConfig, tree: UrdfTree) -> None:
             f"{where}: keys 'neck_yaw_joint' and 'neck_pitch_joint' name the same joint "
             f"'{config.neck_yaw_joint}'"
         )
+    _check_neck_axes(config, tree)
     for name in config.fixed_joints:
         if name not in tree.joints:
             raise UnknownNameError("joint", name, tree.joints, where=f"{where}: key 'fixed_joints'")
+
+
+def _check_neck_axes(config: RobotConfig, tree: UrdfTree) -> None:
+    """The neck yaw joint must turn about the torso's z, the pitch joint about a
+    horizontal axis (at joint positions zero, within 45 deg): swapped names would
+    calibrate each offset on the other joint and give wrong numbers silently."""
+    swapped = " (are neck_yaw_joint and neck_pitch_joint swapped?)"
+    for key, want_vertical in (("neck_yaw_joint", True), ("neck_pitch_joint", False)):
+        name = getattr(config, key)
+        if name is None:
+            continue
+        axis = _axis_in(tree, config.torso_frame, tree.joints[name])
+        tilt = math.degrees(math.acos(min(1.0, abs(float(axis[2])))))  # from the torso's z
+        shown = "[" + ", ".join(f"{v:.3g}" for v in axis) + "]"
+        if want_vertical and tilt > _NECK_AXIS_TOLERANCE_DEG:
+            raise RobotConfigError(
+                f"{config.source}: key '{key}': joint '{name}' turns about {shown} in the torso "
+                f"frame '{config.torso_frame}', {tilt:.0f} deg from its z axis (horizontal); a "
+                f"neck yaw joint turns about the torso's z" + swapped
+            )
+        if not want_vertical and tilt < 90.0 - _NECK_AXIS_TOLERANCE_DEG:
+            raise RobotConfigError(
+                f"{config.source}: key '{key}': joint '{name}' turns about {shown} in the torso "
+                f"frame '{config.torso_frame}', {tilt:.0f} deg from its z axis (vertical); a "
+                f"neck pitch joint turns about a horizontal axis" + swapped
+            )
 
 
 def _side(name: str) -> str | None:
@@ -269,6 +334,8 @@ def _side(name: str) -> str | None:
         return "right"
     return None
 
+
+_NECK_AXIS_TOLERANCE_DEG = 45.0  # how far a configured neck axis may lean
 
 _CAMERA_NAME = re.compile(r"cam|d4\d\d|realsense|zed|oak", re.IGNORECASE)
 _AXIS_ALIGNED = 0.9  # |cos| above which a joint axis counts as the torso's z (or y)

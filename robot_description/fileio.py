@@ -293,9 +293,9 @@ def read_text(
         with path.open("rb") as stream:
             raw = stream.read(max_bytes + 1)
     except FileNotFoundError:
-        raise error(f"{name}: no such file") from None
+        raise error(f"{name}: cannot read: no such file") from None
     except IsADirectoryError:
-        raise error(f"{name}: is a directory, not a file") from None
+        raise error(f"{name}: cannot read: a directory, not a file") from None
     except OSError as exc:
         raise error(f"{name}: cannot read: {exc.strerror}") from None
     if len(raw) > max_bytes:
@@ -311,16 +311,17 @@ def _one_line(text: str) -> str:
 
 
 def yaml_error_message(exc: Exception, name: str) -> str:
-    """One line for a PyYAML error: ``NAME:LINE:COLUMN: what is wrong``."""
+    """One line for a PyYAML error: ``NAME: not valid YAML at line L, column C: what``."""
     import yaml
 
     mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
-    where = f"{name}:{mark.line + 1}:{mark.column + 1}" if mark is not None else name
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    where = f"{name}: not valid YAML{where}"
     problem = str(getattr(exc, "problem", None) or exc)
     if problem.startswith("could not determine a constructor for the tag"):
         tag = problem.split("'")[1] if "'" in problem else problem
         tag = tag.replace("tag:yaml.org,2002:", "!!")
-        return f"{where}: YAML tag '{tag}' is not allowed (plain YAML only)"
+        return f"{where}: tag '{tag}' is not allowed (plain YAML only; nothing is run)"
     detail = _one_line(problem)
     if "\\t" in detail:
         detail += " (YAML indents with spaces, not tabs)"
@@ -329,7 +330,7 @@ def yaml_error_message(exc: Exception, name: str) -> str:
     if context and isinstance(exc, yaml.MarkedYAMLError):
         at = f" at line {context_mark.line + 1}" if context_mark is not None else ""
         detail += f" ({_one_line(context)}{at})"
-    return f"{where}: invalid YAML: {detail}"
+    return f"{where}: {detail}"
 
 
 def _check_yaml_size(node: Any, name: str, error: Callable[[str], Exception]) -> None:

@@ -34,6 +34,8 @@ CAMERA_MOUNT_OFFSETS = ("camera_roll", "camera_pitch", "camera_yaw")
 #: Names that mean the same offset: the paper's neck roll is the camera-mount roll.
 ALIASES = {"neck_roll": "camera_roll"}
 JOINT_PREFIX = "joint:"
+#: Largest |offset| an offsets file may hold [deg] (calibration reports within 180).
+MAX_OFFSET_DEG = 360.0
 
 
 def check_offset_names(names: Iterable[str], where: str = "offsets") -> tuple[str, ...]:
@@ -92,6 +94,12 @@ def offsets_from_mapping(mapping: Any, path: str | Path) -> dict[str, float]:
     degrees = mapping.get("offsets_deg")
     if not isinstance(degrees, dict):
         raise OffsetError(f"{path}: key 'offsets_deg' must map offset names to degrees")
+    for name in degrees:
+        if not isinstance(name, str):
+            raise OffsetError(
+                f"{path}: key 'offsets_deg': {name!r} is not an offset name; valid: "
+                f"{', '.join(NAMED_OFFSETS)}, or joint:<revolute joint name>"
+            )
     check_offset_names(degrees, f"{path}: key 'offsets_deg'")
     values: dict[str, float] = {}
     for name, value in degrees.items():
@@ -99,9 +107,11 @@ def offsets_from_mapping(mapping: Any, path: str | Path) -> dict[str, float]:
             isinstance(value, bool)
             or not isinstance(value, int | float)
             or not math.isfinite(value)
+            or abs(value) > MAX_OFFSET_DEG
         ):
             raise OffsetError(
-                f"{path}: key 'offsets_deg.{name}' must be a finite number, got {value!r}"
+                f"{path}: key 'offsets_deg.{name}' must be a finite number of degrees "
+                f"(|value| <= {MAX_OFFSET_DEG:g}), got {value!r}"
             )
         values[name] = math.radians(float(value))
     return values

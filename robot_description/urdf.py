@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from robot_description.exceptions import UnknownNameError, UrdfParseError
+from robot_description.fileio import TextDecodeError, decode_text
 from robot_description.xacro import (
     check_not_xacro,
     expand_xacro,
@@ -77,11 +78,13 @@ def read_urdf(path: str | Path) -> tuple[str, ET.Element]:
         text = expand_xacro(path)
     else:
         try:
-            text = path.read_text(encoding="utf-8")
+            raw = path.read_bytes()
         except OSError as error:
             raise UrdfParseError(str(path), f"cannot read: {error.strerror}") from None
-        except UnicodeDecodeError as error:
-            raise UrdfParseError(str(path), f"not UTF-8 text: {error.reason}") from None
+        try:
+            text = decode_text(raw)
+        except TextDecodeError as error:
+            raise UrdfParseError(str(path), str(error)) from None
         check_not_xacro(text, str(path))
     return text, parse_urdf_text(text, str(path))
 
@@ -133,6 +136,44 @@ class UrdfJoint:
     axis: np.ndarray  # (3,) unit axis (x by default, as URDF says)
 
 
+def _check_tree(links: tuple[str, ...], joints: dict[str, UrdfJoint], source: str) -> None:
+    """Refuse what is not a tree: duplicate links, joints naming unknown links, a link
+    with two parent joints, a cycle (each would make tree walks wrong or endless)."""
+    known = set(links)
+    if len(known) != len(links):
+        twice = sorted({link for link in links if links.count(link) > 1})
+        raise UrdfParseError(source, f"link(s) {twice} defined more than once")
+    parent_of: dict[str, UrdfJoint] = {}
+    for joint in joints.values():
+        for role, link in (("parent", joint.parent), ("child", joint.child)):
+            if link not in known:
+                raise UnknownNameError(
+                    "link", link, links, where=f"{source}: joint '{joint.name}' <{role}>"
+                )
+        if joint.child in parent_of:
+            other = parent_of[joint.child].name
+            raise UrdfParseError(
+                source,
+                f"link '{joint.child}' is the child of two joints, '{other}' and '{joint.name}' "
+                "(a kinematic loop; a URDF must be a tree)",
+            )
+        parent_of[joint.child] = joint
+    done: set[str] = set()
+    for start in links:
+        chain: list[str] = []
+        link: str | None = start
+        while link is not None and link not in done:
+            if link in chain:
+                loop = chain[chain.index(link) :] + [link]
+                raise UrdfParseError(
+                    source, f"kinematic loop through links {' -> '.join(loop[::-1])}"
+                )
+            chain.append(link)
+            joint = parent_of.get(link)
+            link = joint.parent if joint is not None else None
+        done.update(chain)
+
+
 @dataclass(frozen=True)
 class UrdfTree:
     """The link/joint tree of a URDF, for role detection and path queries."""
@@ -164,6 +205,8 @@ class UrdfTree:
             norm = np.linalg.norm(axis)
             if element.get("type") in ("revolute", "continuous", "prismatic") and norm < 1e-12:
                 raise UrdfParseError(source, f"joint '{name}' has a zero axis")
+            if name in joints:
+                raise UrdfParseError(source, f"two joints are named '{name}'")
             joints[name] = UrdfJoint(
                 name=name,
                 type=element.get("type", ""),
@@ -173,6 +216,7 @@ class UrdfTree:
                 rotation=rpy_to_matrix(rpy),
                 axis=axis / norm if norm > 0 else axis,
             )
+        _check_tree(links, joints, source)
         children = {j.child for j in joints.values()}
         roots = [link for link in links if link not in children]
         if len(roots) != 1:
