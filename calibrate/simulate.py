@@ -793,17 +793,17 @@ def _write_simulation(simulation: Simulation, out: Path) -> None:
                     raise CalibrationError(f"{out / name}: cannot write image")
             names[int(frame_id)] = name
         dataset = dataclasses.replace(dataset, root=out, images=names)
-    if dataset.robot_urdf not in BUNDLED_ROBOTS:
+    urdf, config = dataset.robot_urdf, dataset.robot_config
+    if urdf not in BUNDLED_ROBOTS or config is not None:
         # paths given to the simulator are relative to the working directory (``out`` is
-        # a sibling of the final folder: the same relative paths)
+        # a sibling of the final folder: the same relative paths); a bundled name stays
         def relative(path: str) -> str:
             return os.path.relpath(Path(path).resolve(), out.resolve())
 
-        config = dataset.robot_config
         dataset = dataclasses.replace(
             dataset,
             root=out,
-            robot_urdf=relative(dataset.robot_urdf),
+            robot_urdf=urdf if urdf in BUNDLED_ROBOTS else relative(urdf),
             robot_config=None if config is None else relative(config),
         )
     write_dataset(dataset, out)
