@@ -274,6 +274,15 @@ def decode_text(raw: bytes) -> str:
             f"(byte 0x{raw[at]:02x} at line {line}, column {column}); save it as UTF-8",
             line,
         ) from None
+    if "\x00" in text:  # valid UTF-8, but no text file holds NUL: UTF-16 without a BOM
+        at = text.index("\x00")
+        line = text.count("\n", 0, at) + 1
+        column = at - (text.rfind("\n", 0, at) + 1) + 1
+        raise TextDecodeError(
+            f"not UTF-8 text (byte 0x00 at line {line}, column {column}; UTF-16 without a "
+            "byte-order mark?); save it as UTF-8",
+            line,
+        )
     return text
 
 
@@ -310,7 +319,7 @@ def _one_line(text: str) -> str:
     return " ".join(text.replace("\t", "\\t").split())
 
 
-def yaml_error_message(exc: Exception, name: str) -> str:
+def yaml_error_message(exc: Exception, name: str, text: str | None = None) -> str:
     """One line for a PyYAML error: ``NAME: not valid YAML at line L, column C: what``."""
     import yaml
 
@@ -323,7 +332,12 @@ def yaml_error_message(exc: Exception, name: str) -> str:
         tag = tag.replace("tag:yaml.org,2002:", "!!")
         return f"{where}: tag '{tag}' is not allowed (plain YAML only; nothing is run)"
     detail = _one_line(problem)
-    if "\\t" in detail:
+    if mark is not None and text is not None:
+        lines = text.split("\n")
+        line = lines[mark.line] if mark.line < len(lines) else ""
+        if "\t" in line[: mark.column + 1]:
+            detail += " (a tab: YAML indents with spaces, not tabs)"
+    elif "\\t" in detail:
         detail += " (YAML indents with spaces, not tabs)"
     context = getattr(exc, "context", None)
     context_mark = getattr(exc, "context_mark", None)
@@ -443,17 +457,19 @@ def parse_yaml(
         raise error(f"{name}: YAML nested deeper than {MAX_YAML_DEPTH} levels ('[' / '{{')")
     if depth > MAX_YAML_DEPTH:
         fast = False  # libyaml recurses on the C stack: let the Python parser refuse it
-    loader = _loader_class(fast)(text)
-    loader.ipmcal_name = name
-    loader.ipmcal_error = error
+    loader = None
     try:
+        loader = _loader_class(fast)(text)  # the reader checks the characters here
+        loader.ipmcal_name = name
+        loader.ipmcal_error = error
         return loader.get_single_data()
     except yaml.YAMLError as exc:
-        raise error(yaml_error_message(exc, name)) from None
+        raise error(yaml_error_message(exc, name, text)) from None
     except RecursionError:
         raise error(f"{name}: YAML nested deeper than {MAX_YAML_DEPTH} levels") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def read_yaml(
