@@ -28,6 +28,7 @@ the median residual.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass, field
@@ -38,6 +39,8 @@ from scipy.optimize import minimize
 from calibrate.exceptions import CalibrationError
 from calibrate.outliers import OutlierRule
 from calibrate.problem import MISS_PENALTY_M, CalibrationProblem
+
+log = logging.getLogger(__name__)
 
 METHODS = ("lm", "nelder-mead", "cma-es")
 LOSSES = ("linear", "soft_l1", "huber", "cauchy", "tukey")
@@ -453,6 +456,10 @@ def _cma_es(objective: _Objective, x0: np.ndarray, seed: int, max_evaluations: i
         generation += 1
         values = [v for _, v in solutions]
         spread = max(values) - min(values)
+        log.debug(
+            "cma-es generation %d: best objective %.6g, spread %.3g",
+            generation, best_value, spread,
+        )  # fmt: skip
         if spread <= 1e-13 * max(best_value, 1e-12) or optimizer.should_stop():
             return best_x, generation, True, "converged (population spread below tolerance)"
     return best_x, generation, False, f"stopped after {objective.evaluations} evaluations"
@@ -563,6 +570,10 @@ def _levenberg_marquardt(
         decrease = cost - new_cost
         x, residuals, cost = candidate, new_residuals, new_cost
         damping = max(damping / 3.0, 1e-12)
+        log.debug(
+            "lm iteration %d: objective %.6g, step %.3g deg, damping %.2g, %d evaluations",
+            iterations, cost, math.degrees(np.max(np.abs(step))), damping, evaluations,
+        )  # fmt: skip
         if tuning is not None:
             new_scale = tuning * objective.sigma(residuals)
             change = abs(new_scale / objective.f_scale - 1.0)
