@@ -148,6 +148,19 @@ def test_sigint_early_is_one_line(tmp_path) -> None:
     assert "Traceback" not in stderr and stderr.strip().splitlines()[-1] == "ipmcal: interrupted"
 
 
+def test_reader_gone_is_quiet() -> None:
+    """``ipmcal robot | true``: no BrokenPipeError traceback."""
+    child = subprocess.Popen(
+        [sys.executable, "-m", "calibrate.entry", "robot"],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    child.stdout.close()
+    _, stderr = child.communicate(timeout=120)
+    assert child.returncode == 1 and b"Traceback" not in stderr, stderr
+
+
 # ------------------------------------------------------------------ logs, --json, apply
 
 
