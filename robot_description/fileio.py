@@ -81,16 +81,18 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     """
     target = Path(path)
     _make_dir(target.parent, target)
+    tmp: Path | None = None
     try:
-        with deferred_signals():  # the temporary file is removed even if a signal comes now
-            fd, tmp_name = tempfile.mkstemp(
-                prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}", dir=target.parent
-            )
-            os.close(fd)
-    except OSError as exc:
-        raise output_error(target, exc) from None
-    tmp = Path(tmp_name)
-    try:
+        try:
+            # a signal waits until ``tmp`` is known, so that the finally removes the file
+            with deferred_signals():
+                fd, tmp_name = tempfile.mkstemp(
+                    prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}", dir=target.parent
+                )
+                tmp = Path(tmp_name)
+                os.close(fd)
+        except OSError as exc:
+            raise output_error(target, exc) from None
         yield tmp
         try:
             os.chmod(tmp, 0o666 & ~current_umask())
@@ -98,7 +100,8 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         except OSError as exc:
             raise output_error(target, exc) from None
     finally:
-        tmp.unlink(missing_ok=True)
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
@@ -202,14 +205,16 @@ def output_folder(path: str | os.PathLike[str], owned: Iterable[str]) -> Iterato
     if target.exists() and not target.is_dir():
         raise OutputError(f"{path}: is a file, expected an output directory")
     _make_dir(target.parent, target)
+    tmp: Path | None = None
     try:
-        with deferred_signals():
-            tmp = Path(
-                tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-            )
-    except OSError as exc:
-        raise output_error(target, exc) from None
-    try:
+        try:
+            # a signal waits until ``tmp`` is known, so that the except removes the folder
+            with deferred_signals():
+                tmp = Path(
+                    tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+                )
+        except OSError as exc:
+            raise output_error(target, exc) from None
         yield tmp
         with deferred_signals():
             try:
@@ -217,7 +222,8 @@ def output_folder(path: str | os.PathLike[str], owned: Iterable[str]) -> Iterato
             except OSError as exc:
                 raise output_error(target, exc) from None
     except BaseException:
-        _discard(tmp)
+        if tmp is not None:
+            _discard(tmp)
         raise
 
 

@@ -446,3 +446,32 @@ def test_sigterm_in_a_real_process_removes_the_temporary_figures(
         assert err.strip() == "ipmcal: interrupted"
         assert snapshot(out) == old
     assert leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("where", ["mkstemp", "mkdtemp"])
+def test_a_signal_while_the_temporary_is_made_leaves_none(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, where: str
+) -> None:
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("signals reach the main thread only")
+    real = getattr(fileio.tempfile, where)
+
+    def make(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        made = real(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGINT)  # held back until the name is known
+        time.sleep(0.01)
+        return made
+
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        monkeypatch.setattr(fileio.tempfile, where, make)
+        with pytest.raises(KeyboardInterrupt):
+            if where == "mkstemp":
+                atomic_write_text(tmp_path / "a.txt", "x")
+            else:
+                with output_folder(tmp_path / "out", []):
+                    pass
+        monkeypatch.undo()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert list(tmp_path.iterdir()) == []
