@@ -217,6 +217,31 @@ class _Objective:
         return self.value(self.problem.residuals(x))
 
 
+def counted(problem: CalibrationProblem, x: np.ndarray, loss: str = "auto") -> np.ndarray:
+    """(N,) 1 for the inlier detections the robust objective counts at ``x``, 0 for the
+    others of a frame's shared marker id (:class:`_Groups`); all ones for ``linear``."""
+    if resolve_loss(loss) == "linear":
+        return np.ones(problem.n_detections)
+    squared = np.sum(problem.residuals(np.asarray(x, float)).reshape(-1, 2) ** 2, axis=1)
+    return _Groups(problem).mask(squared)
+
+
+def irls_weights(
+    problem: CalibrationProblem, x: np.ndarray, loss: str, f_scale: float | None
+) -> np.ndarray:
+    """(N,) the weights the fit gives the inliers at ``x``: rho'(|r|^2 / s^2) times
+    :func:`counted` (ones for ``linear``; ``f_scale`` None: the solver's scale from
+    the residuals at x)."""
+    loss = resolve_loss(loss)
+    if loss == "linear":
+        return np.ones(problem.n_detections)
+    objective = _Objective(problem, loss, 1.0)
+    residuals = problem.residuals(np.asarray(x, float))
+    s = TUNING[loss] * objective.sigma(residuals) if f_scale is None else f_scale
+    squared, mask = objective.terms(residuals)
+    return _rho(squared / s**2, loss)[1] * mask
+
+
 def solve(
     problem: CalibrationProblem,
     method: str = "lm",

@@ -414,3 +414,17 @@ def test_cli_default_paper_and_conflicts(tmp_path, capsys) -> None:
         err = capsys.readouterr().err
         assert code == 2 and "--paper runs the paper's procedure" in err
         assert len(err.strip().splitlines()) == 1
+
+
+def test_irls_weights_count_one_detection_per_marker_per_frame() -> None:
+    from calibrate.solvers import counted, irls_weights
+
+    sim = session("duplicate", 0.2, frames=60, seed=2)
+    run = calibrate_dataset(sim.dataset)
+    weights = irls_weights(run.problem, run.result.x, run.result.loss, run.result.f_scale)
+    ghost = sim.false_mask[run.problem.inlier_index]
+    assert weights.shape == (run.problem.n_detections,)
+    assert np.median(weights[ghost]) < 0.05 < 0.5 < np.median(weights[~ghost])
+    not_counted = counted(run.problem, run.result.x) == 0
+    assert not_counted.any() and np.all(weights[not_counted] == 0)
+    assert np.all(irls_weights(run.problem, run.result.x, "linear", None) == 1)

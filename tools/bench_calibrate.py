@@ -87,9 +87,10 @@ def estimators(robot: RobotModel, repeat: int) -> list[tuple[str, str, float, fl
     return rows
 
 
-def command(robot: RobotModel, repeat: int) -> float:
+def command(robot: RobotModel, repeat: int, rounds: int) -> list[float]:
     """Best wall time of ``ipmcal calibrate DATASET --out DIR --no-report`` on the clean 60k
-    dataset, in this process (loading the dataset, calibrating, writing the results)."""
+    dataset in each of ``rounds``, in this process (loading the dataset, calibrating, the
+    self-check, writing the results)."""
     with tempfile.TemporaryDirectory() as tmp:
         sim = simulate(
             robot,
@@ -97,16 +98,18 @@ def command(robot: RobotModel, repeat: int) -> float:
             SimulationSettings(n_frames=int(round(6 * FRAMES_PER_10K)), seed=1),
         )
         data = write_simulation(sim, Path(tmp) / "data")
-        best = math.inf
-        for _ in range(repeat):
-            start = time.perf_counter()
-            with contextlib.redirect_stdout(io.StringIO()):
-                code = ipmcal(
-                    ["calibrate", str(data), "--out", str(Path(tmp) / "out"), "--no-report"]
-                )
-            best = min(best, time.perf_counter() - start)
-            assert code == 0
-    return best
+        args = ["calibrate", str(data), "--out", str(Path(tmp) / "out"), "--no-report"]
+        seconds = []
+        for _ in range(rounds):
+            best = math.inf
+            for _ in range(repeat):
+                start = time.perf_counter()
+                with contextlib.redirect_stdout(io.StringIO()):
+                    code = ipmcal(args)
+                best = min(best, time.perf_counter() - start)
+                assert code == 0
+            seconds.append(best)
+    return seconds
 
 
 def methods(
@@ -150,12 +153,19 @@ def scaling(robot: RobotModel) -> list[tuple[int, int, float, float, float]]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3, help="best of N for lm (default 3)")
+    parser.add_argument(
+        "--runs",
+        type=int,
+        default=3,
+        help="rounds of the default-vs---paper comparison; the range is reported (default 3)",
+    )
     parser.add_argument("--no-write", action="store_true", help="do not update docs/benchmarks.md")
     args = parser.parse_args(argv)
     pin_to_one_core()
     robot = RobotModel.load("kidsize")
-    estimator_rows = estimators(robot, args.repeat)
-    command_seconds = command(robot, args.repeat)
+    rounds = [estimators(robot, args.repeat) for _ in range(max(1, args.runs))]
+    commands = command(robot, args.repeat, max(1, args.runs))
+    estimator_rows, command_seconds = rounds[-1], max(commands)
     lines = [
         "The default estimator against `--paper` on 60k-detection sessions (kidsize, paper-like "
         "truth, 0.5 px). solve = the solver stages of `calibrate_dataset` (default: global stage "
@@ -176,11 +186,22 @@ def main(argv: list[str] | None = None) -> int:
             lines.append(
                 f"| {label} | {name} | {solve_s:.3f} | {wall:.2f} | {evaluations} | {error:.4f} | {shown} |"
             )
-    pipeline_worst = max(row[3] for row in estimator_rows if row[1] == "default")
+    # the range over the rounds (each round: best of --repeat for the default, one --paper)
+    all_ratios = [[r[i + 1][2] / r[i][2] for r in rounds] for i in range(0, len(estimator_rows), 2)]
+    ratios = [min(values) for values in all_ratios]
+    pipeline_worst = max(row[3] for r in rounds for row in r if row[1] == "default")
     lines += [
         "",
+        f"Over {len(rounds)} rounds of this comparison in this run, --paper solve / default solve: "
+        + "; ".join(
+            f"{estimator_rows[2 * i][0]} {min(v):.1f}x-{max(v):.1f}x"
+            for i, v in enumerate(all_ratios)
+        )
+        + f"; calibrate_dataset (default) at most {pipeline_worst:.2f} s.",
+        "",
         f"`ipmcal calibrate DATASET --out DIR --no-report` on the clean session (load, calibrate, "
-        f"self-check, write): {command_seconds:.2f} s.",
+        f"self-check, write): {min(commands):.2f}-{max(commands):.2f} s over {len(commands)} rounds "
+        f"(best of {args.repeat} each).",
         "",
     ]
     method_rows, n60 = methods(robot, args.repeat)
@@ -214,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     scale_ratio = (scale_rows[2][2] + scale_rows[2][3]) / reference
     verdict = [
         "",
-        f"Targets: the default solve >= 20x faster than --paper's Nelder-Mead: "
+        f"Targets: the default solve >= 20x faster than --paper's Nelder-Mead (worst round): "
         f"{' and '.join(f'{r:.1f}x' for r in ratios)} "
         f"({'PASS' if min(ratios) >= 20 else 'FAIL'}); calibrate_dataset < 2 s: "
         f"{pipeline_worst:.2f} s ({'PASS' if pipeline_worst < 2 else 'FAIL'}); "

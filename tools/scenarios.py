@@ -14,7 +14,9 @@ at that fit is measured; the ratio divides it by the RMS of the very same
 detections at the true offsets (1.00: as good as knowing the truth). A second ratio,
 ``true only``, counts only the held-out detections that are real (the
 simulator knows): false detections the rule keeps inflate both RMS alike
-and push the first ratio towards 1.
+and push the first ratio towards 1. The first row of each table is the
+default estimator on the real detections alone: the error the session's
+noise leaves (per-frame encoder and IMU noise dominate it).
 """
 
 from __future__ import annotations
@@ -169,6 +171,16 @@ def run_scenario(scenario: Scenario, robot: RobotModel, log: Callable[[str], Non
         "| estimator | worst offset error [deg] | held-out RMS / truth's | true only | time [s] |",
         "| --- | ---: | ---: | ---: | ---: |",
     ]
+    # what the data allow: the default on the real detections alone (the simulator knows them)
+    reference = calibrate_dataset(
+        subset(sim.dataset, real),
+        plausibility_limit_deg=90.0,
+        **estimators(scenario.residual)[0][1],
+    )
+    lines.append(
+        f"| (default on the real detections only) | "
+        f"{float(np.max(np.abs(np.degrees(reference.result.x - x_true)))):.4f} | | | |"
+    )
     for label, options in estimators(scenario.residual):
         start = time.perf_counter()
         try:
