@@ -74,18 +74,8 @@ __all__ = [
 #: Each re-export's module: imported on first use, so that importing the package (or the
 #: ``ipmcal`` command line) does not pull in Pinocchio, OpenCV, SciPy and matplotlib.
 _EXPORTS: dict[str, tuple[str, ...]] = {
-    "calibrate.binding": (
-        "BoundDataset",
-        "bind",
-        "robot_for_dataset",
-    ),
-    "calibrate.carpet": (
-        "Carpet",
-        "Marker",
-        "default_carpet",
-        "load_carpet",
-        "write_carpet",
-    ),
+    "calibrate.binding": ("BoundDataset", "bind", "robot_for_dataset"),
+    "calibrate.carpet": ("Carpet", "Marker", "default_carpet", "load_carpet", "write_carpet"),
     "calibrate.dataset": (
         "Dataset",
         "Detections",
@@ -102,29 +92,11 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "ImplausibleResultError",
         "ObservabilityError",
     ),
-    "calibrate.outliers": (
-        "OutlierResult",
-        "OutlierRule",
-        "remove_outliers",
-    ),
+    "calibrate.outliers": ("OutlierResult", "OutlierRule", "remove_outliers"),
     "calibrate.problem": ("CalibrationProblem",),
-    "calibrate.run": (
-        "CalibrationRun",
-        "calibrate_dataset",
-        "summary_table",
-        "write_results",
-    ),
-    "calibrate.simulate": (
-        "Simulation",
-        "SimulationSettings",
-        "paper_truth",
-        "simulate",
-    ),
-    "calibrate.solvers": (
-        "METHODS",
-        "SolverResult",
-        "solve",
-    ),
+    "calibrate.run": ("CalibrationRun", "calibrate_dataset", "summary_table", "write_results"),
+    "calibrate.simulate": ("Simulation", "SimulationSettings", "paper_truth", "simulate"),
+    "calibrate.solvers": ("METHODS", "SolverResult", "solve"),
 }
 _MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
 

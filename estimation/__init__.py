@@ -90,12 +90,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "OrientationTrackError",
         "OutOfRangeError",
     ),
-    "estimation.imu_log": (
-        "IMU_COLUMNS",
-        "ImuSamples",
-        "read_imu_csv",
-        "write_imu_csv",
-    ),
+    "estimation.imu_log": ("IMU_COLUMNS", "ImuSamples", "read_imu_csv", "write_imu_csv"),
     "estimation.imu_sim": (
         "GRAVITY_WORLD",
         "STANDARD_GRAVITY",

@@ -49,12 +49,7 @@ __all__ = [
 #: Each re-export's module: imported on first use, so that importing the package (or the
 #: ``ipmcal`` command line) does not pull in Pinocchio, OpenCV, SciPy and matplotlib.
 _EXPORTS: dict[str, tuple[str, ...]] = {
-    "robot_description.config": (
-        "RobotConfig",
-        "detect_config",
-        "load_config",
-        "resolve_config",
-    ),
+    "robot_description.config": ("RobotConfig", "detect_config", "load_config", "resolve_config"),
     "robot_description.exceptions": (
         "IpmcalError",
         "JointVectorError",
@@ -64,24 +59,10 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "UnknownNameError",
         "UrdfParseError",
     ),
-    "robot_description.export": (
-        "calibrated_urdf_text",
-        "export_calibrated_urdf",
-    ),
-    "robot_description.model": (
-        "CameraPoses",
-        "OffsetPoseFunction",
-        "RobotModel",
-    ),
-    "robot_description.offsets": (
-        "NAMED_OFFSETS",
-        "read_offsets",
-        "write_offsets",
-    ),
-    "robot_description.urdf": (
-        "BUNDLED_ROBOTS",
-        "bundled_path",
-    ),
+    "robot_description.export": ("calibrated_urdf_text", "export_calibrated_urdf"),
+    "robot_description.model": ("CameraPoses", "OffsetPoseFunction", "RobotModel"),
+    "robot_description.offsets": ("NAMED_OFFSETS", "read_offsets", "write_offsets"),
+    "robot_description.urdf": ("BUNDLED_ROBOTS", "bundled_path"),
 }
 _MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
 
