@@ -4,7 +4,8 @@ Simulate the bundled kid-size robot on the paper's carpet with a paper-like
 truth (torso roll 7 deg, camera yaw 1.4 deg, small others), render the
 images, detect the markers, run the EKF on the raw IMU, calibrate, export the
 calibrated URDF and print the summary. ``--fast`` skips rendering (detections
-are projected marker centres plus noise) and takes a few seconds.
+are projected marker centres plus noise): about 11 s of CPU against 27 s
+(README.md, "Try it", has the measured wall times).
 """
 
 from __future__ import annotations
@@ -29,7 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--out", default="ipmcal-demo", help="output directory (default ./ipmcal-demo)"
     )
     parser.add_argument(
-        "--fast", action="store_true", help="no rendering: projected detections (a few seconds)"
+        "--fast",
+        action="store_true",
+        help="no rendering: projected detections (under half the time)",
     )
     parser.add_argument(
         "--frames", type=int, default=None, help="images to simulate (default 400, --fast 1600)"
