@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -971,7 +972,7 @@ def _from_plain_mapping(mapping: Any, where: Callable[[str], str], source: str) 
 def _yaml_key_lines(text: str) -> dict[str, int]:
     """1-based line of each top-level key and each 'key.subkey' of nested mappings."""
     try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
+        root = yaml.compose(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     except yaml.YAMLError:
         return {}
     lines: dict[str, int] = {}
@@ -997,9 +998,10 @@ def _load_camera_file(path: Path) -> CameraModel:
         raise CameraModelError(f"{path}: {exc}") from None
     head = text.lstrip()
     if head.startswith("%YAML:") or "!!opencv-matrix" in text or head.startswith("<?xml"):
+        _check_storage_text(text, path)
         return _load_opencv_storage(path)
     # the one YAML reader: plain YAML, unique keys, aliases and nesting bounded
-    data = parse_yaml(text, CameraModelError, str(path))
+    data = parse_yaml(text, CameraModelError, str(path), fast=True)
     if not isinstance(data, Mapping):
         raise CameraModelError(
             f"{path}: expected a ROS camera_info YAML mapping "
@@ -1092,6 +1094,57 @@ def _matrix_data(node: Any, key: str, where: Callable[[str], str]) -> np.ndarray
     return data
 
 
+_STORAGE_TAG = re.compile(r"!![^\s\[\]{},]*")
+
+
+def _check_storage_text(text: str, path: Path) -> None:
+    """Refuse what OpenCV's FileStorage parser cannot take safely: base64 data
+    (``!!binary``, ``type_id="binary"``; its decoder loops forever on some bytes) and
+    tags other than ``!!opencv-matrix`` (no camera file has them)."""
+    for number, line in enumerate(text.split("\n"), start=1):
+        if "binary" in line or "base64" in line:
+            raise CameraModelError(
+                f"{path}:{number}: base64 (binary) data is not supported in a camera file"
+            )
+        if text.lstrip().startswith("<"):
+            continue  # XML: no YAML tags
+        for tag in _STORAGE_TAG.findall(line.split("#", 1)[0]):
+            if tag not in ("!!opencv-matrix", "!!opencv-nd-matrix"):
+                raise CameraModelError(
+                    f"{path}:{number}: tag '{tag}' is not allowed in a camera file "
+                    f"(valid: !!opencv-matrix)"
+                )
+
+
+def _check_opencv_matrix(node: Any, where: str) -> None:
+    """Check an ``!!opencv-matrix`` node before ``node.mat()`` reads it: OpenCV frees
+    memory twice (the process dies) on e.g. ``cols: -1``."""
+    if not node.isMap():
+        return  # mat() of a non-map node returns None
+    fields = {key: node.getNode(key) for key in ("rows", "cols", "dt", "data")}
+    missing = [key for key, n in fields.items() if n.empty()]
+    if missing:
+        raise CameraModelError(f"{where}: !!opencv-matrix lacks {', '.join(missing)}")
+    size = []
+    for key in ("rows", "cols"):
+        n = fields[key]
+        value = n.real() if n.isInt() else None
+        if value is None or not 1 <= value <= 64:
+            raise CameraModelError(
+                f"{where}: {key}: expected an integer 1 .. 64, got "
+                f"{n.string() or (n.real() if n.isReal() else '?')!r}"
+            )
+        size.append(int(value))
+    if not fields["dt"].isString() or fields["dt"].string() not in ("d", "f", "i", "u", "s", "c"):
+        raise CameraModelError(f"{where}: dt: expected d or f, got {fields['dt'].string()!r}")
+    data = fields["data"]
+    count = data.size() if data.isSeq() else 1
+    if count != size[0] * size[1]:
+        raise CameraModelError(
+            f"{where}: rows x cols = {size[0]} x {size[1]} does not match {count} numbers"
+        )
+
+
 def _storage_model(fs: cv2.FileStorage, path: Path) -> str:
     """The distortion model of a FileStorage file: ``distortion_model`` (a name), or
     ``fisheye_model: 1`` as OpenCV's calibration sample writes it; else plumb_bob."""
@@ -1154,6 +1207,7 @@ def _load_opencv_storage(path: Path) -> CameraModel:
                 if not all(i.isInt() or i.isReal() for i in items):
                     raise CameraModelError(f"{path}: {name}: expected a sequence of numbers")
                 return np.array([i.real() for i in items], dtype=np.float64)
+            _check_opencv_matrix(n, f"{path}: {name}")
             m = n.mat()
             if m is None:
                 raise CameraModelError(f"{path}: {name}: expected an !!opencv-matrix")

@@ -242,7 +242,7 @@ def default_offsets(
 def load_config(path: str | Path, urdf: str | Path | None = None) -> RobotConfig:
     """Read a robot config YAML file; ``urdf`` (if given) overrides its ``urdf`` key."""
     path = Path(path)
-    mapping = read_yaml(path, RobotConfigError)
+    mapping = read_yaml(path, RobotConfigError, fast=True)
     if isinstance(mapping, dict) and urdf is not None:
         mapping = {**mapping, "urdf": str(Path(urdf).resolve())}
     config = config_from_mapping(mapping, str(path), path.parent)

@@ -202,6 +202,8 @@ class UrdfTree:
             )
             if axis_element is None:
                 axis = np.array([1.0, 0.0, 0.0])
+            scale = float(np.max(np.abs(axis)))  # 1e308 components would overflow the norm
+            axis = axis / scale if scale > 0 else axis
             norm = np.linalg.norm(axis)
             if element.get("type") in ("revolute", "continuous", "prismatic") and norm < 1e-12:
                 raise UrdfParseError(source, f"joint '{name}' has a zero axis")
