@@ -2,7 +2,7 @@
 
 - ``lm`` (default): Levenberg-Marquardt with the analytic Jacobian, on the
   normal equations the problem assembles frame by frame (robust losses by
-  iteratively reweighted least squares).
+  Newton steps on iteratively reweighted least squares).
 - ``nelder-mead``: the paper's default, on the sum of squared residuals.
 - ``cma-es``: CMA-ES (the ``cmaes`` package), the paper's alternative.
 
@@ -57,7 +57,9 @@ SCALE_TOLERANCE = 1e-3
 #: LM moves no offset by more than this in one step [rad]: a far start once sent
 #: torso_roll from 0 to 380 deg in a single step.
 MAX_STEP = math.radians(30.0)
-#: Fixed scales used before scales came from the data (kept for ``f_scale='fixed'``).
+#: The fixed scales of before (5 cm, 2 px): the s of the least-squares objective's
+#: arithmetic (``--paper`` stays bit-identical) and of the reprojection stage of a
+#: fixed-scale fit.
 LEGACY_SCALE = {"ground": 0.05, "image": 2.0}
 
 
@@ -263,12 +265,16 @@ def solve(
     [rad]: LM stops when no offset moves more than this in a step.
     ``warm_start``: x0 is the solution of a nearby problem (a subsample, other
     inliers), so LM takes full Newton steps from the first iteration;
-    ``damping``: LM's initial damping (relative to the diagonal).
+    ``damping``: LM's initial damping (relative to the diagonal). Robust LM
+    without ``x0`` starts where :func:`global_start` (from zero) ends.
     """
     if method not in METHODS:
         raise CalibrationError(f"method must be one of {METHODS}, got {method!r}")
     loss = resolve_loss(loss)
     k = len(problem.offsets)
+    # robust LM without a start: the global stage picks it (from zero; the same
+    # minimum LM finds from zero, in a few full-data iterations instead of ~12)
+    auto_start = x0 is None and method == "lm" and loss != "linear"
     x0 = np.zeros(k) if x0 is None else np.asarray(x0, dtype=float)
     if x0.shape != (k,) or not np.all(np.isfinite(x0)):
         raise CalibrationError(f"x0 must be {k} finite values for {list(problem.offsets)}")
@@ -284,19 +290,32 @@ def solve(
         objective.f_scale = tuning * objective.sigma(residuals0)
     before = objective.value(residuals0)
     ground = problem.residual_kind == "ground"
+    stage = None
     if method == "lm":
         iterations = evaluations = 0
         start_x, start_residuals = x0, residuals0
+        if auto_start:
+            stage = global_start(problem, x0, loss=loss)
+            start_x, start_residuals, warm_start = stage.x, None, True
+            residuals0_at_start = problem.residuals(start_x).reshape(-1, 2)
+            evaluations = stage.evaluations
+        else:
+            residuals0_at_start = residuals0
         # (a ground residual is MISS_PENALTY_M on both axes exactly when its ray misses)
-        if ground and np.any(np.all(residuals0 == MISS_PENALTY_M, axis=1)):
+        if ground and np.any(np.all(residuals0_at_start == MISS_PENALTY_M, axis=1)):
             # Rays above the horizon at x0: ground errors explode near the horizon and
             # give no gradient past it. Reprojection errors stay bounded there, so
             # they bring x into the basin first.
             image = _Objective(problem.with_residual("image"), loss, LEGACY_SCALE["image"])
-            start_x, iterations, evaluations, *_ = _levenberg_marquardt(
-                image, x0, max_evaluations, tuning, xtol, damping=damping
+            start_x, iterations, image_evaluations, *_ = _levenberg_marquardt(
+                image, start_x, max_evaluations, tuning, xtol, damping=damping
             )
+            evaluations += image_evaluations
             start_residuals, warm_start = None, False
+        elif auto_start:
+            start_residuals = residuals0_at_start
+            if tuning is not None:
+                objective.f_scale = tuning * objective.sigma(start_residuals)
         x, more_iterations, more_evaluations, success, message, residuals = _levenberg_marquardt(
             objective,
             start_x,
@@ -354,6 +373,7 @@ def solve(
         f_scale=None if loss == "linear" else float(objective.f_scale),
         scale_from_data=tuning is not None,
         x0=x0,
+        global_stage=stage,
     )
 
 
