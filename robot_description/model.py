@@ -20,7 +20,6 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-from scipy.spatial.transform import Rotation
 
 from robot_description.config import RobotConfig, resolve_config, validate_config
 from robot_description.exceptions import (
@@ -382,6 +381,8 @@ def quaternions_to_matrices(quaternions: np.ndarray, n_frames: int) -> np.ndarra
     norms = np.linalg.norm(quaternions, axis=1)
     if not np.all(np.isfinite(quaternions)) or np.any(norms < 1e-9):
         raise JointVectorError("imu_quaternions: non-finite or zero quaternion")
+    from scipy.spatial.transform import Rotation  # scipy.spatial costs 0.3 s at start-up
+
     return Rotation.from_quat(quaternions).as_matrix()
 
 
