@@ -274,11 +274,15 @@ class CalibrationProblem:
             hessian = weighted.copy()
             for a in range(2):
                 hessian[a] += (curvature * residuals[:, a]) * projected
-        rows = [hessian[0, i] * blocks[0, j] + hessian[1, i] * blocks[1, j] for i, j in _UPPER]
-        rows += [
-            weighted[0, i] * residuals[:, 0] + weighted[1, i] * residuals[:, 1] for i in range(6)
-        ]
-        sums = np.add.reduceat(np.stack(rows), self._segment_starts, axis=1)  # (27, S)
+        rows = np.empty((len(_UPPER) + 6, residuals.shape[0]))  # filled in place
+        other = np.empty(residuals.shape[0])
+        for row, (i, j) in enumerate(_UPPER):
+            np.multiply(hessian[0, i], blocks[0, j], out=rows[row])
+            rows[row] += np.multiply(hessian[1, i], blocks[1, j], out=other)
+        for i in range(6):
+            np.multiply(weighted[0, i], residuals[:, 0], out=rows[len(_UPPER) + i])
+            rows[len(_UPPER) + i] += np.multiply(weighted[1, i], residuals[:, 1], out=other)
+        sums = np.add.reduceat(rows, self._segment_starts, axis=1)  # (27, S)
         gram = np.empty((len(self._segment_starts), 6, 6))
         for row, (i, j) in enumerate(_UPPER):
             gram[:, i, j] = gram[:, j, i] = sums[row]

@@ -614,7 +614,12 @@ def _levenberg_marquardt(
                 return x, iterations, evaluations, True, message, residuals
         decrease = cost - new_cost
         x, residuals, cost = candidate, new_residuals, new_cost
-        damping = max(damping / 3.0, 1e-12)
+        if loss == "linear":
+            damping = max(damping / 3.0, 1e-12)
+        else:  # by how well the quadratic model predicted the decrease (Nielsen, faster)
+            predicted = -(2.0 * jtr @ step + step @ jtj @ step)
+            gain = decrease / predicted if predicted > 0 else 0.0
+            damping = max(damping * max(0.1, 1.0 - (2.0 * gain - 1.0) ** 3), 1e-12)
         log.debug(
             "lm iteration %d: objective %.6g, step %.3g deg, damping %.2g, %d evaluations",
             iterations, cost, math.degrees(np.max(np.abs(step))), damping, evaluations,
