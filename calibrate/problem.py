@@ -114,10 +114,14 @@ class CalibrationProblem:
         """Build the problem (outlier removal at x = 0 included); see the class docstring."""
         return cls(bound, **kwargs)  # type: ignore[arg-type]
 
-    def with_outliers_at(self, outlier_x: np.ndarray | Sequence[float]) -> CalibrationProblem:
-        """The same data with the outlier rule applied at ``outlier_x`` instead
-        (the undistorted rays are shared, not recomputed)."""
+    def with_outliers_at(
+        self, outlier_x: np.ndarray | Sequence[float], rule: OutlierRule | None = None
+    ) -> CalibrationProblem:
+        """The same data with the outlier rule (``rule``, default this problem's) applied
+        at ``outlier_x`` instead (the undistorted rays are shared, not recomputed)."""
         problem = copy.copy(self)
+        if rule is not None:
+            problem.rule = rule
         problem._select(outlier_x)
         return problem
 

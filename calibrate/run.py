@@ -246,11 +246,11 @@ def calibrate_dataset(
     """Build the problem for ``dataset`` and solve it.
 
     The default (docs/calibration.md) is a robust estimator whose scale comes
-    from the data: the outlier rule at x = 0; the coarse global stage
-    (:func:`calibrate.solvers.global_start`, from ``x0`` and zero on a
-    subsample of the frames); with ``refine`` (default) the rule again at its
-    solution, where every marker's cluster is tight (at x = 0 it is smeared
-    by the very offsets being calibrated); then ``method`` (default ``lm``)
+    from the data: the coarse global stage (:func:`calibrate.solvers.global_start`,
+    from ``x0`` and zero on a subsample of the frames, without the outlier
+    rule); with ``refine`` (default) the rule at its solution, where every
+    marker's cluster is tight (at x = 0 it is smeared by the very offsets
+    being calibrated), else at x = 0; then ``method`` (default ``lm``)
     with ``loss`` (default ``'auto'``: :data:`calibrate.solvers.ROBUST_LOSS`)
     at the scale ``f_scale`` (default: from the residuals, re-estimated until
     stable). Without the global stage, ``refine`` applies the rule at the
@@ -300,8 +300,15 @@ def calibrate_dataset(
         estimator = "robust" if f_scale is None else "fixed-scale"
     model, _ = model_for_dataset(dataset, offsets, robot, config)
     bound = bind(dataset, model)
-    problem = CalibrationProblem.build(bound, rule=rule, residual=residual)
-    problem.check_observable()
+    rule = OutlierRule() if rule is None else rule
+    # with the global stage and the refinement the rule runs at the stage's solution
+    # only (at x = 0 it would be undone there): build without it
+    late_rule = global_stage and refine
+    problem = CalibrationProblem.build(
+        bound, rule=OutlierRule(passes=0) if late_rule else rule, residual=residual
+    )
+    if not late_rule:
+        problem.check_observable()
     start = np.zeros(len(problem.offsets)) if x0 is None else np.asarray(x0, dtype=float)
     options: dict[str, Any] = {"loss": loss, "f_scale": f_scale, "xtol": STEP_TOLERANCE}
     stage = None
@@ -310,7 +317,8 @@ def calibrate_dataset(
         stage = global_start(problem, start, loss=loss)
         local_start = stage.x
         if refine:  # the rule where the clusters are tight, not smeared by the offsets
-            problem = problem.with_outliers_at(stage.x)
+            problem = problem.with_outliers_at(stage.x, rule)
+            problem.check_observable()
     results = [solve(problem, method, x0=local_start, warm_start=stage is not None, **options)]
     if refine and stage is None:
         problem = problem.with_outliers_at(results[-1].x)
