@@ -44,21 +44,31 @@ def robot_for_dataset(
     return model
 
 
-def frame_orientations(dataset: Dataset) -> tuple[np.ndarray, OrientationTrack | None]:
-    """(F, 4) measured IMU quaternions of every frame: from frames.csv, or the EKF on imu.csv."""
+def frame_orientations(
+    dataset: Dataset, time_offset: float = 0.0, track: OrientationTrack | None = None
+) -> tuple[np.ndarray, OrientationTrack | None]:
+    """(F, 4) measured IMU quaternions of every frame: from frames.csv, or the EKF on imu.csv.
+
+    The EKF track (``track``, else run here) is taken at ``stamp + time_offset``
+    [s], like the joints of a joint stream; frames.csv's ``imu_q*`` are one
+    sample per image and are used as they are (see docs/dataset-format.md).
+    """
     if dataset.orientation == "frames":
         if dataset.frames.imu_quaternions is None:
             raise DatasetError("frames.csv: orientation: frames needs the imu_qx..imu_qw columns")
         return dataset.frames.imu_quaternions, None
     if dataset.imu is None:
         raise DatasetError("dataset.yaml: orientation: imu needs imu.csv")
+    stamps = dataset.frames.stamps + float(time_offset)
+    if track is not None:
+        return frames_orientation_table(track, dataset.frames.frame_ids, stamps), track
     start = time.perf_counter()
     track = estimate_orientation(dataset.imu, source="imu.csv")
     log.info(
         "EKF: %d IMU samples, %d skipped (%.2f s)",
         len(dataset.imu.stamps), track.n_skipped, time.perf_counter() - start,
     )  # fmt: skip
-    return frames_orientation_table(track, dataset.frames.frame_ids, dataset.frames.stamps), track
+    return frames_orientation_table(track, dataset.frames.frame_ids, stamps), track
 
 
 @dataclass(frozen=True)
@@ -71,13 +81,29 @@ class BoundDataset:
     poses: OffsetPoseFunction
     detection_frames: np.ndarray  # (N,) row into the frames of each detection
     track: OrientationTrack | None
+    #: joint name -> (F,) the frames' joint values the poses use [rad or m]
+    joints: dict[str, np.ndarray] | None = None
+    #: [s] the joints (of a joint stream) and the EKF track are taken at stamp + this
+    time_offset: float = 0.0
 
 
-def bind(dataset: Dataset, robot: RobotModel) -> BoundDataset:
-    """Check the dataset's joints against the robot and build the pose function."""
+def bind(
+    dataset: Dataset,
+    robot: RobotModel,
+    time_offset: float = 0.0,
+    track: OrientationTrack | None = None,
+) -> BoundDataset:
+    """Check the dataset's joints against the robot and build the pose function.
+
+    ``time_offset`` [s]: joints of the dataset's joint stream and the EKF
+    orientation are taken at each frame's ``stamp + time_offset``;
+    ``track``: the EKF track of this dataset when already computed.
+    """
     dataset.require_joints(robot.joint_names, robot.config.fixed_joints)
-    quaternions, track = frame_orientations(dataset)
-    joints = {k: v for k, v in dataset.frames.joints.items() if k in robot.joint_names}
+    quaternions, track = frame_orientations(dataset, time_offset, track)
+    joints = {
+        k: v for k, v in dataset.frame_joints(time_offset).items() if k in robot.joint_names
+    }
     placement = dataset.placement
     poses = robot.pose_function(joints, quaternions, (placement.x, placement.y, placement.yaw))
     log.debug(
@@ -91,4 +117,6 @@ def bind(dataset: Dataset, robot: RobotModel) -> BoundDataset:
         poses=poses,
         detection_frames=dataset.detection_frame_index(),
         track=track,
+        joints=joints,
+        time_offset=float(time_offset),
     )

@@ -1,4 +1,5 @@
-"""Calibration dataset v1: ``dataset.yaml`` + ``frames.csv`` + ``detections.csv`` [+ ``imu.csv``].
+"""Calibration dataset: ``dataset.yaml`` + ``frames.csv`` + ``detections.csv`` [+ ``imu.csv``]
+[+ ``joints.csv``, version 2].
 
 The contract is docs/dataset-format.md. ``load_dataset`` validates everything
 on load and raises DatasetError naming the file and line (CSV) or key (YAML);
@@ -24,6 +25,7 @@ import yaml
 
 from calibrate.carpet import Carpet, carpet_yaml, load_carpet
 from calibrate.exceptions import CarpetError, DatasetError
+from calibrate.joint_stream import JointStream
 from estimation.exceptions import ImuDataError
 from estimation.imu_log import ImuSamples, read_imu_csv, write_imu_csv
 from ipm.camera import CameraModel
@@ -40,10 +42,15 @@ log = logging.getLogger(__name__)
 
 DATASET_FORMAT = "ipm-calibration-dataset"
 DATASET_VERSION = 1
+#: Versions this reader reads (a reader of version 2 reads version 1 unchanged).
+DATASET_VERSIONS = (1, 2)
 DATASET_FILE = "dataset.yaml"
 FRAMES_FILE = "frames.csv"
 DETECTIONS_FILE = "detections.csv"
 IMU_FILE = "imu.csv"
+JOINTS_FILE = "joints.csv"
+#: Longest joints.csv sample interval [s] a frame's joints may be interpolated across.
+MAX_JOINT_GAP_S = 0.25
 CARPET_FILE = "carpet.yaml"
 IMAGES_DIR = "images"
 #: Image of a frame when frames.csv has no ``image`` column (``frame`` id).
@@ -252,6 +259,25 @@ class Dataset:
     imu: ImuSamples | None = None
     images: dict[int, str] | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
+    #: dataset v2 ``joints.csv``: the source of every frame's joints it names
+    joint_stream: JointStream | None = None
+
+    @property
+    def version(self) -> int:
+        """The dataset version this dataset needs (2 with a joint stream, else 1)."""
+        return 2 if self.joint_stream is not None else DATASET_VERSION
+
+    def frame_joints(self, time_offset: float = 0.0) -> dict[str, np.ndarray]:
+        """Joint name -> (F,) joint positions of every frame [rad or m].
+
+        Joints of the stream (joints.csv) are interpolated at ``stamp +
+        time_offset`` [s]; joints only in frames.csv are taken as recorded
+        there (frames.csv columns of joints the stream has are not used).
+        """
+        joints = dict(self.frames.joints)
+        if self.joint_stream is not None:
+            joints.update(self.joint_stream.at(self.frames.stamps + float(time_offset)))
+        return joints
 
     def detection_frame_index(self) -> np.ndarray:
         """(N,) int64 row in ``frames`` of each detection."""
@@ -283,10 +309,15 @@ class Dataset:
     def require_joints(self, names: Iterable[str], fixed: Mapping[str, float]) -> None:
         """Raise DatasetError unless every joint in ``names`` has a column or a fixed value."""
         names = list(names)
-        missing = [n for n in names if n not in self.frames.joints and n not in fixed]
+        have = set(self.frames.joints)
+        where = FRAMES_FILE
+        if self.joint_stream is not None:
+            have |= set(self.joint_stream.joints)
+            where = f"{JOINTS_FILE} (and {FRAMES_FILE})"
+        missing = [n for n in names if n not in have and n not in fixed]
         if missing:
             raise DatasetError(
-                f"{FRAMES_FILE}: missing joint column(s) {', '.join(missing)}; the robot has "
+                f"{where}: missing joint column(s) {', '.join(missing)}; the robot has "
                 f"joints {', '.join(names)}; fix them with fixed_joints in the robot config"
             )
 
@@ -588,6 +619,91 @@ def _read_detections(path: Path) -> tuple[Detections, np.ndarray]:
     return detections, line_numbers
 
 
+def _read_joints(path: Path) -> JointStream:
+    """``joints.csv``: ``stamp,<joint columns...>``, validated (names file and line)."""
+    name = path.name
+    text = _read_text(path)
+    lines = text.splitlines()
+    if not lines or not lines[0].strip():
+        raise DatasetError(f"{name}:1: empty header; expected stamp,<joint columns...>")
+    columns = _header(name, lines[0].split(","))
+    if columns[0] != "stamp":
+        raise DatasetError(
+            f"{name}:1: the first column must be 'stamp', got {columns[0]!r} "
+            f"(header: stamp,<joint columns...>)"
+        )
+    if len(columns) < 2:
+        raise DatasetError(f"{name}:1: no joint columns (header: stamp,<joint columns...>)")
+    numbers = [i + 1 for i in range(1, len(lines)) if lines[i].strip()]
+    if len(numbers) < 2:
+        raise DatasetError(
+            f"{name}: {len(numbers)} sample(s) after the header; a joint stream needs at least 2"
+        )
+    try:
+        table = np.loadtxt(
+            [lines[n - 1] for n in numbers], delimiter=",", dtype=np.float64, ndmin=2,
+            comments=None,
+        )  # fmt: skip
+    except ValueError:
+        raise _detections_parse_error(name, lines, numbers, columns) from None
+    if table.shape[1] != len(columns):
+        raise _detections_parse_error(name, lines, numbers, columns)
+    stamps = table[:, 0]
+    _check_finite(name, "stamp", stamps, numbers)
+    step = np.flatnonzero(np.diff(stamps) <= 0)
+    if step.size:
+        k = int(step[0]) + 1
+        raise DatasetError(
+            f"{name}:{numbers[k]}: stamp {float(stamps[k])!r} is not after the previous one "
+            f"{float(stamps[k - 1])!r}; joint stamps must be strictly increasing"
+        )
+    joints = {}
+    for i, column in enumerate(columns[1:], start=1):
+        values = table[:, i]
+        _check_finite(name, column, values, numbers)
+        huge = np.flatnonzero(np.abs(values) > MAX_JOINT_VALUE)
+        if huge.size:
+            row = int(huge[0])
+            raise DatasetError(
+                f"{name}:{numbers[row]}: column '{column}': joint reading {float(values[row])!r} "
+                f"is not a joint position (|q| <= {MAX_JOINT_VALUE:g} rad or m)"
+            )
+        joints[column] = values
+    return JointStream(stamps, joints)
+
+
+def _validate_joint_stream(stream: JointStream, frames: FrameTable, frame_lines: Any) -> None:
+    """Every frame's stamp inside the stream, between samples at most MAX_JOINT_GAP_S apart."""
+    stamps = stream.stamps
+    outside = np.flatnonzero(stream.outside(frames.stamps))
+    if outside.size:
+        row = int(outside[0])
+        raise DatasetError(
+            f"{FRAMES_FILE}:{frame_lines[row]}: stamp {float(frames.stamps[row])!r} is outside "
+            f"the joint stream ({float(stamps[0])!r} .. {float(stamps[-1])!r} s in {JOINTS_FILE}; "
+            f"{outside.size} frame(s) outside); {JOINTS_FILE} must cover every frame"
+        )
+    k = np.clip(np.searchsorted(stamps, frames.stamps, side="right") - 1, 0, len(stamps) - 2)
+    gaps = stamps[k + 1] - stamps[k]
+    wide = np.flatnonzero(gaps > MAX_JOINT_GAP_S)
+    if wide.size:
+        row = int(wide[0])
+        raise DatasetError(
+            f"{FRAMES_FILE}:{frame_lines[row]}: stamp {float(frames.stamps[row])!r} falls in a gap "
+            f"of {gaps[row]:.3g} s of {JOINTS_FILE} ({float(stamps[k[row]])!r} .. "
+            f"{float(stamps[k[row] + 1])!r} s); "
+            f"joints are interpolated across at most {MAX_JOINT_GAP_S:g} s"
+        )
+
+
+def joints_csv(stream: JointStream) -> str:
+    """The ``joints.csv`` text (``repr`` floats)."""
+    header = ["stamp", *stream.joints]
+    columns = [stream.stamps.tolist(), *(v.tolist() for v in stream.joints.values())]
+    rows = (_row_text(list(row)) for row in zip(*columns, strict=True))
+    return ",".join(header) + "\n" + "".join(row + "\n" for row in rows)
+
+
 def _detections_parse_error(
     name: str, lines: list[str], numbers: list[int], columns: list[str]
 ) -> DatasetError:
@@ -766,7 +882,7 @@ class _RowLines:
 
 
 def validate_dataset(dataset: Dataset) -> None:
-    """Check an in-memory dataset against the dataset v1 rules (as load_dataset would).
+    """Check an in-memory dataset against the dataset rules (as load_dataset would).
 
     Line numbers in messages are those of the files ``write_dataset`` writes.
     """
@@ -783,6 +899,8 @@ def validate_dataset(dataset: Dataset) -> None:
     _check_orientation(dataset.orientation, dataset.frames, dataset.imu is not None)
     if dataset.imu is not None:
         _validate_imu(dataset.imu, dataset.frames, lines)
+    if dataset.joint_stream is not None:
+        _validate_joint_stream(dataset.joint_stream, dataset.frames, lines)
     if dataset.images is not None:
         unknown = set(dataset.images) - set(dataset.frames.frame_ids.tolist())
         if unknown:
@@ -850,9 +968,11 @@ def load_dataset(
         raise DatasetError(
             f"{DATASET_FILE}: format: expected '{DATASET_FORMAT}', got {mapping.get('format')!r}"
         )
-    if mapping.get("version") != DATASET_VERSION:
+    version = mapping.get("version")
+    if isinstance(version, bool) or version not in DATASET_VERSIONS:
         raise DatasetError(
-            f"{DATASET_FILE}: version: expected {DATASET_VERSION}, got {mapping.get('version')!r}"
+            f"{DATASET_FILE}: version: expected one of "
+            f"{', '.join(map(str, DATASET_VERSIONS))}, got {version!r}"
         )
     robot = mapping.get("robot")
     if not isinstance(robot, Mapping):
@@ -880,6 +1000,21 @@ def load_dataset(
         except ImuDataError as error:
             raise DatasetError(str(error).replace(str(imu_path), IMU_FILE)) from None
         _validate_imu(imu, frames.table, frames.lines)
+    joint_stream = None
+    if (root / JOINTS_FILE).is_file():
+        if version < 2:
+            raise DatasetError(
+                f"{DATASET_FILE}: version: {JOINTS_FILE} is a version-2 file; set 'version: 2' "
+                f"(or remove {JOINTS_FILE})"
+            )
+        joint_stream = _read_joints(root / JOINTS_FILE)
+        _validate_joint_stream(joint_stream, frames.table, frames.lines)
+        shadowed = [j for j in frames.table.joints if j in joint_stream.joints]
+        if shadowed:
+            log.info(
+                "%s: joint column(s) %s come from %s (interpolated at each frame's time)",
+                FRAMES_FILE, ", ".join(shadowed), JOINTS_FILE,
+            )  # fmt: skip
     orientation = mapping.get("orientation")
     if orientation is None:
         orientation = "frames" if frames.table.imu_quaternions is not None else "imu"
@@ -908,6 +1043,7 @@ def load_dataset(
         imu=imu,
         images=images,
         metadata=metadata,
+        joint_stream=joint_stream,
     )
 
 
@@ -977,7 +1113,7 @@ def write_dataset(dataset: Dataset, path: str | os.PathLike[str]) -> None:
     """Write ``dataset`` into directory ``path`` (created if needed), every file atomically.
 
     Writes dataset.yaml (camera inline, ``carpet: carpet.yaml``), carpet.yaml,
-    frames.csv, detections.csv and imu.csv (when present). Images are copied
+    frames.csv, detections.csv, imu.csv and joints.csv (when present). Images are copied
     when the dataset lives elsewhere; robot file references are rewritten
     relative to the new directory.
     """
@@ -995,7 +1131,7 @@ def write_dataset(dataset: Dataset, path: str | os.PathLike[str]) -> None:
     placement = dataset.placement
     mapping: dict[str, Any] = {
         "format": DATASET_FORMAT,
-        "version": DATASET_VERSION,
+        "version": dataset.version,
         "robot": robot,
         "camera": dataset.camera.to_mapping(),
         "carpet": CARPET_FILE,
@@ -1031,5 +1167,9 @@ def write_dataset(dataset: Dataset, path: str | os.PathLike[str]) -> None:
         write_imu_csv(target / IMU_FILE, dataset.imu)
     elif (target / IMU_FILE).exists():
         (target / IMU_FILE).unlink()  # a stale log would change the dataset
+    if dataset.joint_stream is not None:
+        atomic_write_text(target / JOINTS_FILE, joints_csv(dataset.joint_stream))
+    elif (target / JOINTS_FILE).exists():
+        (target / JOINTS_FILE).unlink()  # a stale stream would change the dataset
     text = yaml.safe_dump(mapping, sort_keys=False, default_flow_style=None, allow_unicode=True)
     atomic_write_text(target / DATASET_FILE, text)

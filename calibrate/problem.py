@@ -143,7 +143,10 @@ class CalibrationProblem:
         rows = np.unique(np.asarray(rows, dtype=int))
         bound = self.bound
         frames = bound.dataset.frames
-        joints = {k: v[rows] for k, v in frames.joints.items() if k in bound.robot.joint_names}
+        joints = bound.joints
+        if joints is None:
+            joints = {k: v for k, v in frames.joints.items() if k in bound.robot.joint_names}
+        joints = {k: v[rows] for k, v in joints.items()}
         placement = bound.dataset.placement
         poses = bound.robot.pose_function(
             joints, bound.quaternions[rows], (placement.x, placement.y, placement.yaw)

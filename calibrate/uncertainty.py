@@ -527,8 +527,8 @@ def offset_uncertainty(
 
 def _joint_range_deg(problem: CalibrationProblem, joint: str) -> tuple[float, float] | None:
     """(min, max) of a recorded joint over the frames with inlier detections [deg]."""
-    dataset = problem.bound.dataset
-    column = dataset.frames.joints.get(joint)
+    joints = problem.bound.joints
+    column = (problem.bound.dataset.frames.joints if joints is None else joints).get(joint)
     if column is None:
         fixed = problem.bound.robot.config.fixed_joints.get(joint)
         return None if fixed is None else (math.degrees(fixed), math.degrees(fixed))

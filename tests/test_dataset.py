@@ -321,7 +321,7 @@ def expect(path: Path, message: str) -> None:
             {"format": "other"},
             r"^dataset.yaml: format: expected 'ipm-calibration-dataset', got 'other'",
         ),
-        ({"version": 2}, r"^dataset.yaml: version: expected 1, got 2"),
+        ({"version": 3}, r"^dataset.yaml: version: expected one of 1, 2, got 3"),
         ({"robot": None}, r"^dataset.yaml: robot: expected a mapping with 'urdf'"),
         ({"robot": {"config": "x"}}, r"^dataset.yaml: robot.urdf: missing"),
         (
