@@ -33,6 +33,7 @@ COMMANDS: dict[str, str] = {
     "calibrate": "calibrate_cmd",
     "report": "report",
     "from-bag": "from_bag",
+    "compare": "compare",
 }
 
 log = logging.getLogger("ipmcal")

@@ -8,10 +8,11 @@ numbers; ``ipmcal apply`` reads it) and ``calibrated.urdf``.
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import functools
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -97,6 +98,12 @@ class ResidualCheck:
         }
 
 
+def utc_now() -> str:
+    """The current time, UTC, ISO 8601 with microseconds (``2026-12-15T12:00:00.123456Z``)."""
+    now = datetime.datetime.now(datetime.UTC)
+    return now.strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+
+
 def residual_check(
     problem: CalibrationProblem, result: SolverResult, limit: float = RESIDUAL_CHECK_SE
 ) -> ResidualCheck:
@@ -138,6 +145,8 @@ class CalibrationRun:
     estimator: str = "least-squares"
     #: image-residual runs: the check against the ground-residual fit (else None)
     residual_check: ResidualCheck | None = None
+    #: when the calibration ran: UTC, ISO 8601 (``ipmcal compare`` orders a robot's history by it)
+    calibrated_at: str = field(default_factory=lambda: utc_now())
 
     @property
     def implausible(self) -> dict[str, float]:
@@ -163,7 +172,15 @@ class CalibrationRun:
         """calibration.yaml: the offsets file keys, then the results."""
         problem, result = self.problem, self.result
         removed = problem.outliers.removed_in_pass > 0
+        se = np.degrees(self.selfcheck.uncertainty.standard_errors)
         extra: dict[str, Any] = {
+            # what `ipmcal compare` needs: the s.e. of each offset, the robot, the time
+            "standard_errors_deg": {
+                name: float(v) if math.isfinite(v) else "inf"
+                for name, v in zip(problem.offsets, se, strict=True)
+            },
+            "robot": self.bound.robot.tree.name,
+            "calibrated_at": self.calibrated_at,
             "J_before": self.before["J"],
             "J_after": self.after["J"],
             "reduction_percent": self.reduction_percent,

@@ -1,0 +1,122 @@
+"""Does ``ipmcal compare`` flag a knock, and only a knock? Measured over seeds.
+
+For each seed s: two sessions of the same robot with the same true offsets
+and fresh noise (sweep jitter, sway, encoder, IMU and pixel noise), each
+calibrated with the default estimator; ``compare`` must flag nothing. Then
+the second session again with one offset knocked by ``--knock`` degrees (the
+offset cycles over the offset set with s); ``compare`` must flag that offset
+and only that one. Prints one markdown table row per robot and the largest
+|change| in combined s.e. seen between unchanged sessions; then, over the
+2 x seeds unchanged sessions, the spread of (calibrated - true) / reported
+s.e. per offset (1.0: the standard errors are honest).
+
+    python tools/compare_seeds.py --seeds 20 --frames 400
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from calibrate.compare import calibration_from_mapping, offset_changes  # noqa: E402
+from calibrate.run import calibrate_dataset  # noqa: E402
+from calibrate.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
+from robot_description.model import RobotModel  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent.parent / "shared" / "urdf"
+ROBOTS = {
+    "kidsize": ("kidsize", None),
+    "op3": (str(SHARED / "robotis_op3/robotis_op3.urdf"), str(REPO / "examples/robots/robotis_op3.yaml")),
+    "wolfgang": (str(SHARED / "wolfgang_op/wolfgang.urdf"), str(REPO / "examples/robots/wolfgang.yaml")),
+}  # fmt: skip
+
+
+def calibrated(robot: RobotModel, urdf: str, config: str | None, truth: dict, settings):  # noqa: ANN001, ANN201
+    """A simulated session calibrated as ``ipmcal calibrate`` does -> compare.Calibration."""
+    sim = simulate(robot, truth, settings, robot_reference=urdf, robot_config_reference=config)
+    run = calibrate_dataset(sim.dataset, robot=urdf, config=config)
+    return calibration_from_mapping(run.to_mapping(), f"seed {settings.seed}")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--frames", type=int, default=400)
+    parser.add_argument("--knock", type=float, default=0.3, help="[deg]")
+    parser.add_argument("--orientation", choices=("frames", "imu"), default="frames")
+    parser.add_argument("--robots", default="kidsize", help="comma-separated: kidsize,op3,wolfgang")
+    args = parser.parse_args()
+    print(
+        f"`python tools/compare_seeds.py --seeds {args.seeds} --frames {args.frames} "
+        f"--knock {args.knock:g} --orientation {args.orientation} --robots {args.robots}`\n"
+    )
+    print(
+        "| robot | seeds | unchanged pairs flagged | largest \\|z\\| unchanged | knocks flagged "
+        "| other offsets flagged with a knock | smallest knock z | time [s] |"
+    )
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    spreads = {}
+    for name in args.robots.split(","):
+        urdf, config = ROBOTS[name]
+        robot = RobotModel.load(urdf, config)
+        truth = paper_truth(robot.offsets)
+        start = time.perf_counter()
+        false_flags, largest, knocks, collateral, smallest = 0, 0.0, 0, 0, math.inf
+        z_true = []  # (calibrated - true) / s.e. of every unchanged session
+        for s in range(args.seeds):
+
+            def settings(seed: int) -> SimulationSettings:
+                return SimulationSettings(
+                    n_frames=args.frames, orientation=args.orientation, seed=seed
+                )
+
+            a = calibrated(robot, urdf, config, truth, settings(10_000 + 2 * s))
+            b = calibrated(robot, urdf, config, truth, settings(10_000 + 2 * s + 1))
+            for c in (a, b):
+                z_true.append(
+                    [
+                        (c.offsets_deg[k] - math.degrees(truth[k])) / c.standard_errors_deg[k]
+                        for k in robot.offsets
+                    ]
+                )
+            changes = offset_changes(a, b)
+            false_flags += any(c.flagged for c in changes)
+            largest = max(largest, max(abs(c.change_se) for c in changes))
+            knocked = robot.offsets[s % len(robot.offsets)]
+            moved = dict(truth, **{knocked: truth[knocked] + math.radians(args.knock)})
+            k = calibrated(robot, urdf, config, moved, settings(10_000 + 2 * s + 1))
+            changes = offset_changes(a, k)
+            hit = next(c for c in changes if c.offset == knocked)
+            knocks += hit.flagged
+            smallest = min(smallest, abs(hit.change_se))
+            collateral += sum(c.flagged for c in changes if c.offset != knocked)
+            print(
+                f"  seed {s}: unchanged max |z| {max(abs(c.change_se) for c in offset_changes(a, b)):.2f}; "
+                f"knock {knocked}: z {hit.change_se:+.1f}",
+                file=sys.stderr,
+            )
+        seconds = time.perf_counter() - start
+        print(
+            f"| {name} | {args.seeds} | {false_flags} | {largest:.2f} | {knocks} of {args.seeds} "
+            f"| {collateral} | {smallest:.1f} | {seconds:.0f} |"
+        )
+        spreads[name] = (robot.offsets, np.std(np.array(z_true), axis=0), len(z_true))
+    print("\n| robot: std of (calibrated - true) / s.e. | sessions | per offset |")
+    print("| --- | ---: | --- |")
+    for name, (offsets, spread, n) in spreads.items():
+        cells = ", ".join(f"{k} {v:.2f}" for k, v in zip(offsets, spread, strict=True))
+        print(f"| {name} | {n} | {cells} |")
+    return 0
+
+
+if __name__ == "__main__":
+    np.seterr(all="ignore")
+    sys.exit(main())
