@@ -3,11 +3,9 @@
 :func:`write_report` takes a :class:`~calibrate.run.CalibrationRun`, computes
 the held-out validation, the offsets' uncertainty and the misplaced-marker
 test, draws the figures into ``<out>/figures/`` and writes ``<out>/report.md``
-(summary numbers first). Every ``draw_*`` function draws on a given Axes and
-returns the arrays it plotted, in carpet coordinates (x forward, y left [m]),
-so tests check what a figure shows. On the figures the carpet is seen from
-above, the robot at the bottom: horizontal axis y (left on the left),
-vertical axis x. docs/report.md explains every number and figure.
+(summary numbers first). The figures are drawn by :mod:`calibrate.figures`
+from the arrays this module takes out of the run; docs/report.md explains
+every number and figure.
 """
 
 from __future__ import annotations
@@ -18,11 +16,21 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-import matplotlib
 import numpy as np
+from matplotlib.figure import Figure
 
-from calibrate.carpet import Carpet
 from calibrate.exceptions import CalibrationError
+from calibrate.figures import (
+    FAR_SPREADS,
+    View,
+    all_detections_figure,
+    coverage_figure,
+    error_vs_distance_figure,
+    outlier_figure,
+    positions_figure,
+    residual_arrows_figure,
+    zoom_markers,
+)
 from calibrate.run import CalibrationRun
 from calibrate.selfcheck import HOLDOUT, HOLDOUT_FRACTION, SelfCheck, self_check
 from calibrate.uncertainty import Uncertainty
@@ -39,18 +47,8 @@ from calibrate.validation import (
 )
 from robot_description.fileio import atomic_path, atomic_write_text
 
-matplotlib.use("Agg")  # before anything of matplotlib that could pick a GUI backend
-
-from matplotlib.axes import Axes  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.patches import Rectangle  # noqa: E402
-from matplotlib.ticker import MaxNLocator  # noqa: E402
-
-BLUE, RED, BROWN, BLACK, GREY = "tab:blue", "tab:red", "saddlebrown", "black", "0.6"
 #: A removed detection this many final spreads from its marker's kept mean is a false detection.
-FALSE_DETECTION_SPREADS = 10.0
-#: Margin around the carpet in the position plots [m].
-VIEW_MARGIN_M = 0.3
+FALSE_DETECTION_SPREADS = FAR_SPREADS
 #: Held-out RMS / training RMS up to which the fit counts as predicting unseen data.
 GENERALISATION_LIMIT = 1.5
 FIGURE_DIR = "figures"
@@ -66,244 +64,6 @@ class FigureData:
     caption: str
     figure: Figure
     layers: dict[str, Any] = field(default_factory=dict)
-
-
-# ----------------------------------------------------------------------------- drawing
-def _yx(points: np.ndarray) -> np.ndarray:
-    """(N, 2) carpet (x, y) -> plot coordinates (y, x)."""
-    p = np.asarray(points, float).reshape(-1, 2)
-    return np.column_stack([p[:, 1], p[:, 0]])
-
-
-@dataclass(frozen=True)
-class View:
-    """A rectangle of the carpet frame [m]: x_min..x_max (forward), y_min..y_max (left)."""
-
-    x_min: float
-    x_max: float
-    y_min: float
-    y_max: float
-
-    @classmethod
-    def around(cls, carpet: Carpet, points: np.ndarray | None = None) -> View:
-        """The carpet + margin, grown to the central 99 % of ``points`` (N, 2), at most 1.5 m more."""
-        half, m = carpet.width / 2, VIEW_MARGIN_M
-        x0, x1, y0, y1 = -m, carpet.depth + m, -half - m, half + m
-        if points is not None and len(points):
-            lo = np.percentile(points, 0.5, axis=0)
-            hi = np.percentile(points, 99.5, axis=0)
-            x0, x1 = max(min(x0, lo[0]), x0 - 1.5), min(max(x1, hi[0]), x1 + 1.5)
-            y0, y1 = max(min(y0, lo[1]), y0 - 1.5), min(max(y1, hi[1]), y1 + 1.5)
-        return cls(float(x0), float(x1), float(y0), float(y1))
-
-    def contains(self, points: np.ndarray) -> np.ndarray:
-        x, y = points[:, 0], points[:, 1]
-        return (x >= self.x_min) & (x <= self.x_max) & (y >= self.y_min) & (y <= self.y_max)
-
-
-def _carpet_axes(ax: Axes, carpet: Carpet, view: View | None = None) -> None:
-    view = view or View.around(carpet)
-    half = carpet.width / 2
-    ax.add_patch(
-        Rectangle((-half, 0.0), carpet.width, carpet.depth, fill=False, edgecolor=GREY, lw=0.8)
-    )
-    ax.set_xlim(view.y_max, view.y_min)  # y to the left: inverted axis
-    ax.set_ylim(view.x_min, view.x_max)
-    ax.set_aspect("equal")
-    ax.set_xlabel("y [m] (left)")
-    ax.set_ylabel("x [m] (forward)")
-
-
-def draw_positions(
-    ax: Axes,
-    points: np.ndarray,
-    truth: np.ndarray,
-    carpet: Carpet,
-    *,
-    alpha: float,
-    title: str,
-    view: View | None = None,
-) -> dict[str, Any]:
-    """Calculated positions (N, 2) [m] in blue with ``alpha``, true marker positions (M, 2) black.
-
-    ``view``: the area shown (default the carpet + ``VIEW_MARGIN_M``); points
-    outside it are counted in the title.
-    """
-    points = np.asarray(points, float).reshape(-1, 2)
-    outside = int((~(view or View.around(carpet)).contains(points)).sum())
-    ax.scatter(*_yx(points).T, s=4, c=BLUE, alpha=alpha, lw=0, label="calculated", rasterized=True)
-    # black crosses on top, so tight clusters do not hide them
-    ax.scatter(*_yx(truth).T, s=14, c=BLACK, marker="+", lw=0.7, label="true", zorder=3)
-    _carpet_axes(ax, carpet, view)
-    ax.set_title(title + (f"\n({outside} outside the view)" if outside else ""), fontsize=9)
-    return {
-        "calculated": points,
-        "true": np.asarray(truth, float),
-        "alpha": alpha,
-        "outside": outside,
-    }
-
-
-def draw_outlier_example(
-    ax: Axes,
-    points: np.ndarray,
-    removed: np.ndarray,
-    truth: np.ndarray,
-    title: str,
-    *,
-    zoom: bool = False,
-) -> dict[str, Any]:
-    """One marker's detections (N, 2) [m]: removed (N,) red, kept blue, their mean brown, truth black.
-
-    ``zoom``: limit the view to the kept detections (and the mean and truth).
-    """
-    points = np.asarray(points, float).reshape(-1, 2)
-    removed = np.asarray(removed, bool)
-    truth = np.asarray(truth, float).reshape(2)
-    mean = points.mean(axis=0)
-    ax.scatter(*_yx(points[~removed]).T, s=10, c=BLUE, alpha=0.6, lw=0, label="kept")
-    ax.scatter(*_yx(points[removed]).T, s=14, c=RED, lw=0, label="removed")
-    ax.scatter(*_yx(mean).T, s=60, c=BROWN, marker="o", label="mean", zorder=3)
-    ax.scatter(*_yx(truth).T, s=40, c=BLACK, marker="o", label="true", zorder=4)
-    if zoom:
-        core = np.vstack([points[~removed], mean, truth])
-        lo, hi = core.min(axis=0), core.max(axis=0)
-        pad = 0.1 * max(float((hi - lo).max()), 1e-3)
-        ax.set_xlim(hi[1] + pad, lo[1] - pad)
-        ax.set_ylim(lo[0] - pad, hi[0] + pad)
-        ax.set_aspect("equal", adjustable="box")
-        ax.xaxis.set_major_locator(MaxNLocator(5))
-        ax.yaxis.set_major_locator(MaxNLocator(5))
-    else:
-        ax.invert_xaxis()
-        ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("y [m] (left)")
-    ax.set_ylabel("x [m] (forward)")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=7, loc="best")
-    return {
-        "kept": points[~removed],
-        "removed": points[removed],
-        "mean": mean,
-        "true": truth,
-    }
-
-
-def _nice_scale(largest: float, target: float = 0.25) -> float:
-    """A 1-2-5 factor that draws ``largest`` [m] as about ``target`` [m] (at most)."""
-    if not largest > 0:
-        return 1.0
-    raw = target / largest
-    exponent = math.floor(math.log10(raw))
-    for step in (5.0, 2.0, 1.0):
-        value = step * 10.0**exponent
-        if value <= raw:
-            return value
-    return 10.0**exponent
-
-
-def draw_residual_arrows(
-    ax: Axes,
-    positions: np.ndarray,
-    residuals: np.ndarray,
-    flagged: np.ndarray,
-    carpet: Carpet,
-    title: str,
-) -> dict[str, Any]:
-    """Per-marker mean residual (M, 2) [m] as arrows from the layout positions (M, 2), scaled.
-
-    ``flagged`` (M,) markers (misplaced) are drawn red, the others blue.
-    """
-    positions = np.asarray(positions, float).reshape(-1, 2)
-    residuals = np.asarray(residuals, float).reshape(-1, 2)
-    flagged = np.asarray(flagged, bool)
-    largest = float(np.linalg.norm(residuals, axis=1).max()) if len(residuals) else 0.0
-    scale = _nice_scale(largest)
-    for sel, colour, label in ((~flagged, BLUE, "marker"), (flagged, RED, "misplaced")):
-        start, d = _yx(positions[sel]), _yx(residuals[sel]) * scale
-        ax.quiver(
-            start[:, 0], start[:, 1], d[:, 0], d[:, 1],
-            angles="xy", scale_units="xy", scale=1.0, color=colour, width=0.004, label=label,
-        )  # fmt: skip
-    ax.scatter(*_yx(positions).T, s=4, c=BLACK, label="true")
-    _carpet_axes(ax, carpet)
-    ax.set_title(f"{title}\n(arrows x{scale:g}; longest {100 * largest:.1f} cm)", fontsize=9)
-    return {"positions": positions, "residuals": residuals, "flagged": flagged, "scale": scale}
-
-
-def _band_rms(distance: np.ndarray, errors: np.ndarray, edges: tuple[float, ...]) -> np.ndarray:
-    """(B,) RMS error per distance band [m] (NaN for empty bands)."""
-    out = np.full(len(edges) - 1, np.nan)
-    for i, (lo, hi) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
-        sel = (distance >= lo) & (distance < hi)
-        if sel.any():
-            out[i] = float(np.sqrt(np.mean(errors[sel] ** 2)))
-    return out
-
-
-def draw_error_vs_distance(
-    ax: Axes,
-    distance: np.ndarray,
-    error_before: np.ndarray,
-    error_after: np.ndarray,
-    edges: tuple[float, ...] = DISTANCE_EDGES_M,
-) -> dict[str, Any]:
-    """Error [m] (N,) of each detection vs its marker's distance (N,) [m], before and after, log y.
-
-    Lines: RMS per distance band (``edges`` [m]; the open last band drawn to the farthest point).
-    """
-    distance = np.asarray(distance, float)
-    before, after = np.asarray(error_before, float), np.asarray(error_after, float)
-    rms_before = _band_rms(distance, before, edges)
-    rms_after = _band_rms(distance, after, edges)
-    floor = 1e-4  # log axis: exact zeros drawn at 0.1 mm
-    for errors, colour, label in ((before, GREY, "before"), (after, BLUE, "after")):
-        ax.scatter(
-            distance,
-            np.maximum(errors, floor),
-            s=2,
-            c=colour,
-            alpha=0.3,
-            lw=0,
-            label=label,
-            rasterized=True,
-        )
-    far = max(float(distance.max()) if len(distance) else edges[-2], edges[-2]) + 0.1
-    ends = np.array([min(e, far) for e in edges])
-    filled = np.isfinite(rms_before)  # empty bands are not drawn
-    for rms, colour, label in ((rms_before, BLACK, "RMS before"), (rms_after, RED, "RMS after")):
-        ax.hlines(
-            rms[filled], ends[:-1][filled], ends[1:][filled], colors=colour, lw=1.8, label=label
-        )
-    ax.set_yscale("log")
-    ax.set_xlabel("distance of the marker from the feet centre [m]")
-    ax.set_ylabel("ground error |p_hat - p| [m]")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, markerscale=4)
-    ax.set_title("Error vs distance", fontsize=9)
-    return {
-        "before": np.column_stack([distance, before]),
-        "after": np.column_stack([distance, after]),
-        "rms_before": rms_before,
-        "rms_after": rms_after,
-        "edges": np.asarray(edges, float),
-    }
-
-
-def draw_coverage(ax: Axes, carpet: Carpet, counts: np.ndarray) -> dict[str, Any]:
-    """Inlier detections per marker (M,) in layout order: colour = count; never seen = red x."""
-    counts = np.asarray(counts)
-    seen = counts > 0
-    positions = carpet.positions
-    scatter = ax.scatter(
-        *_yx(positions[seen]).T, c=counts[seen], s=36, marker="s", cmap="viridis", label="detected"
-    )
-    ax.scatter(*_yx(positions[~seen]).T, c=RED, s=30, marker="x", label="never detected")
-    ax.figure.colorbar(scatter, ax=ax, label="inlier detections", shrink=0.7)
-    _carpet_axes(ax, carpet)
-    ax.set_title(f"Coverage: {int(seen.sum())} of {len(counts)} markers detected", fontsize=9)
-    ax.legend(fontsize=7, loc="upper right")
-    return {"detected": positions[seen], "counts": counts[seen], "never": positions[~seen]}
 
 
 # ----------------------------------------------------------------------------- analysis
@@ -364,28 +124,16 @@ class Report:
     selfcheck: SelfCheck | None = None
 
 
-def _figure(size: tuple[float, float], **adjust: float) -> Figure:
-    """A Figure with fixed margins (a tight layout would cost a second draw per PNG)."""
-    fig = Figure(figsize=size)
-    fig.subplots_adjust(**{"left": 0.1, "right": 0.97, "bottom": 0.12, "top": 0.86, **adjust})
-    return fig
-
-
 def _marker_figure(
     run: CalibrationRun, marker_id: int, name: str, file: str, caption: str
 ) -> FigureData:
     p = run.problem
     sel = ~p.no_ground & (p.marker_ids_all == marker_id)
     removed = (p.outliers.removed_in_pass > 0)[sel]
-    where = "at x = 0" if not np.any(p.outlier_x) else "at the first solution"
-    fig = _figure((9.5, 4.6), wspace=0.4)
-    title = f"marker {marker_id}: {int(removed.sum())} of {int(sel.sum())} removed ({where})"
-    truth = run.bound.dataset.carpet.positions[run.bound.dataset.carpet.index_of([marker_id])[0]]
-    points = p.points_at_outlier_x[sel, :2]
-    layers = draw_outlier_example(fig.add_subplot(1, 2, 1), points, removed, truth, f"(a) {title}")
-    draw_outlier_example(
-        fig.add_subplot(1, 2, 2), points, removed, truth, "(b) zoom on the kept ones", zoom=True
-    )
+    where = "rule at x = 0" if not np.any(p.outlier_x) else "rule at the first solution"
+    carpet = run.bound.dataset.carpet
+    truth = carpet.positions[carpet.index_of([marker_id])[0]]
+    fig, layers = outlier_figure(p.points_at_outlier_x[sel, :2], removed, truth, marker_id, where)
     layers["marker_id"] = marker_id
     return FigureData(name, file, caption, fig, layers)
 
@@ -396,6 +144,7 @@ def build_figures(
     """All report figures (not yet saved)."""
     p = run.problem
     carpet = run.bound.dataset.carpet
+    placement = run.bound.dataset.placement
     truth = carpet.positions
     zero = np.zeros(len(p.offsets))
     x = run.result.x
@@ -405,83 +154,79 @@ def build_figures(
     inl0, v0 = p.ground_points(zero)
     inlx, vx = p.ground_points(x)
     view = View.around(carpet, inl0[v0, :2])  # Figs. 5, 8, 9 alike: the inliers before calibration
-    fig = _figure((10, 4.2), wspace=0.25)
-    layers: dict[str, Any] = {}
-    for i, alpha in enumerate((0.2, 0.01)):
-        ax = fig.add_subplot(1, 2, i + 1)
-        tag = "ab"[i]
-        layers[tag] = draw_positions(
-            ax, all0[valid0, :2], truth, carpet, alpha=alpha, view=view,
-            title=f"({tag}) before calibration, all detections, alpha = {alpha:g}",
-        )  # fmt: skip
+    fig, layers = all_detections_figure(all0[valid0, :2], truth, carpet, view)
     figures["fig5"] = FigureData(
         "fig5", "fig5_before_calibration.png",
-        "Fig. 5: calculated positions of all detections at x = 0 (blue), true marker positions (black).",
+        "Fig. 5: every detection's calculated position at x = 0, false ones included: "
+        "(a) as dots, (b) counted per cell. Clusters off their circles: the offsets to calibrate.",
         fig, layers,
     )  # fmt: skip
 
     if examples.with_false is not None:
         figures["fig6"] = _marker_figure(
             run, examples.with_false, "fig6", "fig6_outliers_false_detection.png",
-            "Fig. 6: outlier removal for a marker with false detections: removed red, kept blue, "
-            "mean of all brown, true position black.",
+            "Fig. 6: outlier removal for a marker with false detections: the far red points "
+            "(a) are false detections, the red ones at the cluster's edge (b) its cut tails.",
         )  # fmt: skip
     if examples.without_false is not None:
         figures["fig7"] = _marker_figure(
             run, examples.without_false, "fig7", "fig7_outliers_no_false_detection.png",
-            "Fig. 7: outlier removal for a marker without false detections (only the tails go).",
+            "Fig. 7: outlier removal for a marker without false detections: only the tails of "
+            "its cluster go; (b) the core, where the mean lies.",
         )  # fmt: skip
 
+    marker_ids = p.marker_ids_all[p.inlier_index]
+    distance_of = dict(
+        zip(carpet.ids.tolist(), robot_polar(truth, placement)[0].tolist(), strict=True)
+    )
+    zoom = zoom_markers([marker_ids[v0], marker_ids[vx]], distance_of)
     for name, file, pts, valid, title, caption in (
-        ("fig8", "fig8_after_outlier_removal.png", inl0, v0, "after outlier removal (x = 0)",
-         "Fig. 8: the inlier detections at x = 0 (alpha = 0.1)."),
-        ("fig9", "fig9_after_calibration.png", inlx, vx, "after calibration (x = x*)",
-         "Fig. 9: the inlier detections at the calibrated offsets (alpha = 0.1)."),
+        ("fig8", "fig8_after_outlier_removal.png", inl0, v0,
+         "After outlier removal, before calibration (x = 0): the inliers",
+         "Fig. 8: the inliers at x = 0; close-ups A-D in mm from the true position."),
+        ("fig9", "fig9_after_calibration.png", inlx, vx,
+         "After calibration (x = x*): the inliers",
+         "Fig. 9: the inliers at the calibrated offsets; close-ups A-D (same markers as Fig. 8) "
+         "in mm from the true position: the remaining error."),
     ):  # fmt: skip
-        fig = _figure((6, 4.2))
-        layers = draw_positions(
-            fig.add_subplot(), pts[valid, :2], truth, carpet, alpha=0.1, title=title, view=view
+        fig, layers = positions_figure(
+            pts[valid, :2], marker_ids[valid], truth, carpet, view, zoom, title
         )
         figures[name] = FigureData(name, file, caption, fig, layers)
 
-    fig = _figure((6, 4.2))
     tested = misplaced.markers
-    layers = draw_residual_arrows(
-        fig.add_subplot(),
+    fig, layers = residual_arrows_figure(
         np.array([m.position for m in tested]).reshape(-1, 2),
         np.array([m.mean for m in tested]).reshape(-1, 2),
         np.array([m.flagged for m in tested], bool),
         carpet,
-        "Mean residual per marker after calibration",
     )
     layers["marker_ids"] = np.array([m.marker_id for m in tested], int)
     figures["arrows"] = FigureData(
         "arrows", "residual_arrows.png",
-        "Mean residual p_hat - p of each marker after calibration, from its true position "
-        "(scaled); misplaced markers red.",
+        "Mean residual p_hat - p of each marker after calibration, drawn from its true position "
+        "and magnified (factor in the title, key arrow in mm); misplaced markers red.",
         fig, layers,
     )  # fmt: skip
 
-    distance, _ = robot_polar(p.targets, run.bound.dataset.placement)
-    fig = _figure((6, 4.2))
-    layers = draw_error_vs_distance(
-        fig.add_subplot(),
+    distance, _ = robot_polar(p.targets, placement)
+    fig, layers = error_vs_distance_figure(
         distance,
         np.linalg.norm(p.ground_errors(zero), axis=1),
         np.linalg.norm(p.ground_errors(x), axis=1),
+        DISTANCE_EDGES_M,
     )
     figures["distance"] = FigureData(
         "distance", "error_vs_distance.png",
-        "Ground error of each inlier detection vs distance, before (grey) and after (blue); "
-        "lines: RMS per distance band.",
+        "Ground error of each inlier detection vs its marker's distance from the feet, before "
+        "(grey) and after (blue) calibration; lines: RMS per distance band.",
         fig, layers,
     )  # fmt: skip
 
     counts = np.zeros(len(carpet.markers), int)
     rows = carpet.index_of(p.marker_ids_all[p.inlier])
     np.add.at(counts, rows, 1)
-    fig = _figure((6.8, 4.2), left=0.13, right=0.98)
-    layers = draw_coverage(fig.add_subplot(), carpet, counts)
+    fig, layers = coverage_figure(carpet, counts)
     figures["coverage"] = FigureData(
         "coverage", "coverage.png",
         "Coverage of the carpet: inlier detections per marker; red x: never detected.",

@@ -14,9 +14,9 @@ from matplotlib.figure import Figure
 
 from calibrate.carpet import Carpet
 from calibrate.cli import main
+from calibrate.figures import View, draw_coverage
 from calibrate.report import (
     FALSE_DETECTION_SPREADS,
-    draw_coverage,
     outlier_examples,
     write_report,
 )
@@ -58,8 +58,9 @@ def report(tmp_path_factory):  # noqa: ANN001, ANN201
 
 
 def layer(fig: Figure, label: str, axes: int = 0):  # noqa: ANN201
-    """The collection labelled ``label`` on the figure's ``axes``-th Axes."""
-    found = [c for c in fig.axes[axes].collections if c.get_label() == label]
+    """The collection whose label starts with ``label`` on the figure's ``axes``-th Axes
+    (legend labels add counts: "removed (3)")."""
+    found = [c for c in fig.axes[axes].collections if c.get_label().startswith(label)]
     assert len(found) == 1, [c.get_label() for c in fig.axes[axes].collections]
     return found[0]
 
@@ -67,6 +68,11 @@ def layer(fig: Figure, label: str, axes: int = 0):  # noqa: ANN201
 def plotted(fig: Figure, label: str, axes: int = 0) -> np.ndarray:
     """(N, 2) carpet (x, y) of a scatter layer (the figures plot (y, x))."""
     return np.asarray(layer(fig, label, axes).get_offsets())[:, ::-1]
+
+
+def plotted_mm(fig: Figure, label: str, origin: np.ndarray, axes: int = 0) -> np.ndarray:
+    """(N, 2) carpet (x, y) [m] of a close-up layer, plotted as (dy, dx) [mm] from ``origin``."""
+    return plotted(fig, label, axes) / 1000.0 + origin
 
 
 def test_report_opens_with_the_summary_numbers(report) -> None:
@@ -97,13 +103,23 @@ def test_report_opens_with_the_summary_numbers(report) -> None:
 def test_fig5_all_detections_before_calibration_at_two_alphas(report) -> None:
     p = moved_run().problem
     points, valid = p.ground_points(np.zeros(5), inliers_only=False)
-    fig = report.figures["fig5"].figure
-    for axes, alpha in ((0, 0.2), (1, 0.01)):
-        calculated = layer(fig, "calculated", axes)
-        assert calculated.get_alpha() == alpha
-        np.testing.assert_allclose(plotted(fig, "calculated", axes), points[valid, :2])
+    data = report.figures["fig5"]
+    fig = data.figure
+    assert layer(fig, "calculated").get_alpha() == 0.2
+    np.testing.assert_allclose(plotted(fig, "calculated"), points[valid, :2])
+    # (b): the same detections counted per cell over the view: all of those inside it
+    view = View.around(p.bound.dataset.carpet, p.ground_points(np.zeros(5))[0][:, :2])
+    inside = view.contains(points[valid, :2]).sum()
+    assert abs(data.layers["b"]["counts"].sum() - inside) <= 0.01 * inside
+    for axes in (0, 1):
         np.testing.assert_allclose(plotted(fig, "true", axes), p.bound.dataset.carpet.positions)
-        assert tuple(layer(fig, "true", axes).get_facecolor()[0][:3]) == (0.0, 0.0, 0.0)
+        true = layer(fig, "true", axes)
+        # open black circles on top of the detections
+        assert tuple(true.get_edgecolor()[0][:3]) == (0.0, 0.0, 0.0)
+        assert true.get_facecolor().size == 0 or true.get_facecolor()[0][3] == 0
+        assert true.get_zorder() > max(
+            c.get_zorder() for c in fig.axes[axes].collections if c is not true
+        )
 
 
 def test_fig6_fig7_outlier_removal_of_one_marker(report) -> None:
@@ -118,12 +134,20 @@ def test_fig6_fig7_outlier_removal_of_one_marker(report) -> None:
         sel = ~p.no_ground & (p.marker_ids_all == marker)
         removed = sel & (p.outliers.removed_in_pass > 0)
         fig = data.figure
-        red, blue = plotted(fig, "removed"), plotted(fig, "kept")
+        truth = p.bound.dataset.carpet.positions[p.bound.dataset.carpet.index_of([marker])[0]]
+        red, blue = plotted_mm(fig, "removed", truth), plotted_mm(fig, "kept", truth)
         assert len(red) == removed.sum() and len(blue) == (sel & p.inlier).sum()
         np.testing.assert_allclose(red, p.points_at_outlier_x[removed, :2])
-        np.testing.assert_allclose(plotted(fig, "mean")[0], p.points_at_outlier_x[sel, :2].mean(0))
-        truth = p.bound.dataset.carpet.positions[p.bound.dataset.carpet.index_of([marker])[0]]
-        np.testing.assert_allclose(plotted(fig, "true")[0], truth)
+        np.testing.assert_allclose(
+            plotted_mm(fig, "mean", truth)[0], p.points_at_outlier_x[sel, :2].mean(0)
+        )
+        np.testing.assert_allclose(plotted(fig, "true")[0], 0.0)  # mm from the true position
+        # the removed detections on top of the kept ones, in both panels
+        for axes in (0, 1):
+            assert layer(fig, "removed", axes).get_zorder() > layer(fig, "kept", axes).get_zorder()
+        # (b) really zooms: at most half of (a) wide
+        spans = [np.ptp(fig.axes[i].get_xlim()) for i in (0, 1)]
+        assert spans[1] <= 0.5 * spans[0], spans
         colours = {c: tuple(layer(fig, c).get_facecolor()[0][:3]) for c in ("removed", "mean")}
         assert colours["removed"][0] > 0.8 > colours["removed"][2]  # red
         assert colours["mean"] == pytest.approx((0.545, 0.271, 0.075), abs=0.01)  # saddle brown
@@ -144,8 +168,15 @@ def test_fig8_fig9_inliers_before_and_after_calibration(report) -> None:
     p = run.problem
     fig8, fig9 = report.figures["fig8"].figure, report.figures["fig9"].figure
     assert layer(fig8, "calculated").get_alpha() == 0.1 == layer(fig9, "calculated").get_alpha()
+    # close-ups A-D: the same markers in both, each the detections of that marker in mm
+    closeups = report.figures["fig9"].layers["closeups"]
+    assert list(closeups) == list(report.figures["fig8"].layers["closeups"]) and len(closeups) == 4
     before, valid0 = p.ground_points(np.zeros(5))
     after, valid = p.ground_points(run.result.x)
+    ids = p.marker_ids_all[p.inlier_index]
+    for i, (marker, data) in enumerate(closeups.items()):
+        mine = after[valid & (ids == marker), :2]
+        np.testing.assert_allclose(plotted_mm(fig9, "calculated", data["true"], i + 1), mine)
     np.testing.assert_allclose(plotted(fig8, "calculated"), before[valid0, :2])
     np.testing.assert_allclose(plotted(fig9, "calculated"), after[valid, :2])
     error8 = np.linalg.norm(plotted(fig8, "calculated") - p.targets[valid0], axis=1)
@@ -162,7 +193,7 @@ def test_residual_arrows_show_the_misplaced_marker_red(report) -> None:
     np.testing.assert_allclose(np.asarray(red.get_offsets())[0][::-1], moved.position)
     scale = data.layers["scale"]
     np.testing.assert_allclose([red.V[0], red.U[0]], scale * moved.mean)
-    blue = layer(fig, "marker")
+    blue = layer(fig, "mean residual")
     assert blue.N == len(report.misplaced.markers) - 1
     # the longest arrow is drawn at most 0.25 m long
     assert scale * np.linalg.norm(data.layers["residuals"], axis=1).max() <= 0.25 + 1e-12
@@ -172,15 +203,16 @@ def test_error_vs_distance_matches_the_distance_table(report) -> None:
     run = moved_run()
     data = report.figures["distance"]
     n = run.problem.n_detections
-    assert len(layer(data.figure, "after").get_offsets()) == n
-    assert len(layer(data.figure, "before").get_offsets()) == n
+    assert len(layer(data.figure, "after: one").get_offsets()) == n
+    assert len(layer(data.figure, "before: one").get_offsets()) == n
     table_after = [b.after.rms_m for b in report.by_distance]
     table_before = [b.before.rms_m for b in report.by_distance]
     np.testing.assert_allclose(data.layers["rms_after"], table_after, equal_nan=True)
     np.testing.assert_allclose(data.layers["rms_before"], table_before, equal_nan=True)
     # the after-errors plotted are the distances of p_hat - p at the solution
     expected = np.linalg.norm(run.problem.ground_errors(run.result.x), axis=1)
-    np.testing.assert_allclose(np.asarray(layer(data.figure, "after").get_offsets())[:, 1], np.maximum(expected, 1e-4))  # fmt: skip
+    drawn_mm = np.asarray(layer(data.figure, "after: one").get_offsets())[:, 1]
+    np.testing.assert_allclose(drawn_mm, np.maximum(1000 * expected, 0.1))
 
 
 def test_coverage_counts_inlier_detections_per_marker(report) -> None:
