@@ -400,9 +400,87 @@ def rasterize_carpet(carpet: Carpet, texel: float, *, margin: float = 0.0) -> np
     return np.clip(image, 0.0, 1.0).astype(np.float32)
 
 
+#: Preview ids: digit height [px] aimed at, and the least that still reads (else left out).
+PREVIEW_ID_PX = 16
+PREVIEW_ID_MIN_PX = 8
+#: Preview footer text height [px] (the title, the start point, the scale bar).
+PREVIEW_TEXT_PX = 15
+PREVIEW_FONT = cv2.FONT_HERSHEY_SIMPLEX
+PREVIEW_INK = 40  # dark grey: readable, not as heavy as the black cells
+
+
+def _font_scale(height_px: float, text: str = "0123456789") -> float:
+    """The Hershey font scale whose digits are ``height_px`` tall."""
+    (_, h1), _ = cv2.getTextSize(text, PREVIEW_FONT, 1.0, 1)
+    return height_px / h1
+
+
+def _put_text(
+    image: np.ndarray, text: str, x: float, top: float, height_px: float, *, centre: bool = False
+) -> tuple[int, int]:
+    """Draw ``text`` with its top at ``top`` [px], ``height_px`` tall; return its (w, h) [px]."""
+    scale = _font_scale(height_px)
+    thickness = 2 if height_px >= 13 else 1
+    (w, h), _ = cv2.getTextSize(text, PREVIEW_FONT, scale, thickness)
+    left = x - w / 2 if centre else x
+    cv2.putText(
+        image, text, (round(left), round(top + h)), PREVIEW_FONT, scale, PREVIEW_INK, thickness,
+        cv2.LINE_AA,
+    )  # fmt: skip
+    return w, h
+
+
+def preview_id_labels(carpet: Carpet, texel: float) -> list[tuple[str, float, float, float]]:
+    """Each marker's id under it: (text, y [m] of the centre, x [m] of the top, height [px]).
+
+    As tall as ``PREVIEW_ID_PX`` where it fits between half a module below
+    the marker and half a module above the next marker below (the quiet zones
+    the detector needs stay clear); ids with less room than
+    ``PREVIEW_ID_MIN_PX`` are left out.
+    """
+    cells = carpet.bits + 2
+    labels = []
+    for m in carpet.markers:
+        module = m.size / cells
+        top = m.x - m.size / 2 - max(0.5 * module, 2 * texel)
+        (w_px, _), _ = cv2.getTextSize(f"{m.id}", PREVIEW_FONT, _font_scale(PREVIEW_ID_PX), 2)
+        half_w = w_px * texel / 2
+        floor = -np.inf
+        for other in carpet.markers:
+            overlaps = abs(other.y - m.y) < other.size / 2 + half_w
+            if other is not m and overlaps and other.x < m.x:
+                floor = max(
+                    floor, other.x + other.size / 2 + max(0.5 * other.size / cells, 2 * texel)
+                )
+        room_px = (top - max(floor, -carpet.depth)) / texel
+        height = min(float(PREVIEW_ID_PX), room_px)
+        if height >= PREVIEW_ID_MIN_PX:
+            labels.append((f"{m.id}", m.y, top, height))
+    return labels
+
+
+def _nice_bar(length_m: float) -> float:
+    """A 1-2-5 length [m] at most ``length_m``."""
+    exponent = math.floor(math.log10(length_m))
+    for step in (5.0, 2.0, 1.0):
+        if step * 10.0**exponent <= length_m:
+            return step * 10.0**exponent
+    return 10.0**exponent
+
+
 def preview_image(carpet: Carpet, texel: float = 0.002, margin: float = 0.03) -> np.ndarray:
-    """(H, W) uint8 preview: the whole carpet at ``texel`` [m/px] with ids and outline."""
-    image = (rasterize_carpet(carpet, texel, margin=margin) * 255.0 + 0.5).astype(np.uint8)
+    """(H, W) uint8 preview: the carpet at ``texel`` [m/px], ids, outline, start point, and
+    below it a footer (what it is, where the robot starts, a scale bar).
+
+    Pixel (r, c) of the carpet part covers the same area as in
+    ``rasterize_carpet(carpet, texel, margin=margin)``; the footer adds rows below.
+    """
+    raster = (rasterize_carpet(carpet, texel, margin=margin) * 255.0 + 0.5).astype(np.uint8)
+    rows, width = raster.shape
+    text_px = min(float(PREVIEW_TEXT_PX), width / 60)  # narrow carpets: smaller footer text
+    footer = round(5.5 * text_px)
+    image = np.full((rows + footer, width), 255, np.uint8)
+    image[:rows] = raster
     x_top = carpet.depth + margin
     y_left = carpet.width / 2 + margin
 
@@ -412,30 +490,48 @@ def preview_image(carpet: Carpet, texel: float = 0.002, margin: float = 0.03) ->
     tl = to_px(carpet.depth, carpet.width / 2)
     br = to_px(0.0, -carpet.width / 2)
     cv2.rectangle(
-        image,
-        (round(tl[0]), round(tl[1])),
-        (round(br[0]), round(br[1])),
-        160,
-        1,
+        image, (round(tl[0]), round(tl[1])), (round(br[0]), round(br[1])), 160, 1,
         lineType=cv2.LINE_AA,
+    )  # fmt: skip
+    for text, y, top, height in preview_id_labels(carpet, texel):
+        cx, top_px = to_px(top, y)
+        _put_text(image, text, cx, top_px, height, centre=True)
+
+    # the start point: the feet centre at (0, 0), the robot facing +x (up)
+    sx, sy = to_px(0.0, 0.0)
+    arm = 0.01 / texel
+    cv2.line(image, (round(sx - arm), round(sy)), (round(sx + arm), round(sy)), 0, 1, cv2.LINE_AA)
+    cv2.line(image, (round(sx), round(sy)), (round(sx), round(sy - 1.6 * arm)), 0, 1, cv2.LINE_AA)
+    line1 = rows + 0.6 * text_px
+    cv2.arrowedLine(
+        image, (round(sx), round(line1 + text_px)), (round(sx), round(sy + 2)), PREVIEW_INK, 2,
+        cv2.LINE_AA, tipLength=0.3,
+    )  # fmt: skip
+    _put_text(
+        image, "start: feet centre (x = 0, y = 0), robot facing up (+x)", sx + 0.8 * text_px,
+        line1, text_px,
+    )  # fmt: skip
+
+    # a scale bar, bottom left, ticks every fifth of it
+    bar = _nice_bar(min(1.0, carpet.width / 3))
+    line2 = rows + 2.6 * text_px
+    x0, x1 = round(tl[0]), round(tl[0] + bar / texel)
+    y_bar = round(line2 + text_px)
+    cv2.rectangle(image, (x0, y_bar - 1), (x1 - 1, y_bar), 0, -1)  # exactly bar / texel px
+    for i in range(6):
+        tick = round(x0 + i * (x1 - x0) / 5)
+        cv2.line(image, (tick, y_bar - round(0.5 * text_px)), (tick, y_bar), 0, 1)
+    label = f"{100 * bar:g} cm" if bar < 1 else f"{bar:g} m"
+    _put_text(image, label, x1 + 0.6 * text_px, line2 + 0.2 * text_px, text_px)
+    # what it is, bottom right
+    what = (
+        f"{carpet.width:g} m x {carpet.depth:g} m, {len(carpet.markers)} markers "
+        f"({carpet.dictionary}), {1000 * texel:g} mm per pixel; y to the left"
     )
-    grey = round(255 * LABEL_GREY)
-    for item in label_items(carpet):
-        # Hershey digits are ~22 px tall at scale 1; small texts get a legible minimum,
-        # placed by their real height so they stay out of the quiet zone.
-        scale = max(item.height / texel / 22.0, 0.3)
-        (text_w, text_h), _ = cv2.getTextSize(item.text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
-        cx, top = to_px(item.top, item.y)
-        cv2.putText(
-            image,
-            item.text,
-            (round(cx - text_w / 2), round(top + text_h + 1)),
-            cv2.FONT_HERSHEY_SIMPLEX,
-            scale,
-            grey,
-            1,
-            cv2.LINE_AA,
-        )
+    scale = _font_scale(text_px)
+    (w, _), _ = cv2.getTextSize(what, PREVIEW_FONT, scale, 2)
+    if x1 + 8 * text_px + w < width:  # room for it beside the scale bar
+        _put_text(image, what, width - w - 0.5 * text_px, line2 + 0.2 * text_px, text_px)
     return image
 
 

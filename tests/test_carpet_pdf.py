@@ -21,6 +21,7 @@ from calibrate.carpet_pdf import (
     PT_PER_MM,
     carpet_pdf_bytes,
     plan_tiles,
+    preview_id_labels,
     preview_image,
     rasterize_carpet,
     tile_rectangles_pt,
@@ -295,6 +296,47 @@ def test_preview_decodes_every_marker_at_its_place() -> None:
     x = carpet.depth + margin - (detected.centres[:, 1] + 0.5) * texel
     truth = carpet.positions[carpet.index_of(detected.ids)]
     np.testing.assert_allclose(np.column_stack([x, y]), truth, atol=texel / 2)
+
+
+def _longest_dark_run(row: np.ndarray) -> int:
+    dark = np.r_[False, row < 100, False].astype(int)
+    edges = np.flatnonzero(np.diff(dark))
+    return int((edges[1::2] - edges[::2]).max()) if len(edges) else 0
+
+
+@pytest.mark.parametrize("size", [(3.0, 1.5), (1.0, 0.5)])
+def test_preview_ids_start_and_scale_bar_read_at_a_glance(size: tuple[float, float]) -> None:
+    texel, margin = 0.002, 0.03
+    if size == (3.0, 1.5):
+        carpet = default_carpet()
+    else:
+        carpet = Carpet(
+            "DICT_5X5_250", size, (Marker(9, 0.25, 0.0, 0.1), Marker(3, 0.25, 0.3, 0.1))
+        )
+    image = preview_image(carpet, texel, margin)
+    raster = rasterize_carpet(carpet, texel, margin=margin)
+    rows = raster.shape[0]
+    assert image.shape[1] == raster.shape[1] and image.shape[0] > rows  # a footer below
+    # every id drawn, digits at least 14 px tall, in ink under its own marker
+    labels = preview_id_labels(carpet, texel)
+    assert sorted(int(t) for t, *_ in labels) == sorted(carpet.ids.tolist())
+    x_top, y_left = carpet.depth + margin, carpet.width / 2 + margin
+    for text, y, top, height in labels:
+        assert height >= 14, (text, height)
+        col, row = round((y_left - y) / texel), round((x_top - top) / texel)
+        box = image[row : row + round(height) + 2, col - 4 : col + 5]
+        assert (box < 128).any(), f"id {text} not drawn"
+        assert raster[row : row + round(height) + 2, col - 4 : col + 5].min() == 1.0  # on white
+    # the scale bar: a dark line in the footer, a 1-2-5 length
+    footer = image[rows:]
+    runs = [_longest_dark_run(r) for r in footer]
+    bar_px = max(runs)
+    bar_m = 1.0 if carpet.width >= 3 else 0.2
+    assert abs(bar_px - bar_m / texel) <= 2, bar_px
+    # the start text beside the arrow at y = 0, in the footer
+    start_col = round(y_left / texel)
+    assert (footer[:, start_col + 5 : start_col + 200] < 128).any()
+    assert (footer[:, start_col - 1 : start_col + 2] < 128).any()  # the arrow
 
 
 def test_cli_writes_layout_pdf_and_preview(tmp_path: Path, capsys) -> None:
