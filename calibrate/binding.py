@@ -85,6 +85,50 @@ class BoundDataset:
     joints: dict[str, np.ndarray] | None = None
     #: [s] the joints (of a joint stream) and the EKF track are taken at stamp + this
     time_offset: float = 0.0
+    #: (F,) index into ``robot.camera_names`` of each frame's camera (None: all the first)
+    frame_cameras: np.ndarray | None = None
+
+    @property
+    def camera_index(self) -> np.ndarray:
+        """(F,) index into ``robot.camera_names`` of each frame's camera."""
+        if self.frame_cameras is None:
+            return np.zeros(len(self.dataset.frames), dtype=int)
+        return self.frame_cameras
+
+    @property
+    def camera_models(self) -> list:
+        """The intrinsics of each robot camera (index as ``robot.camera_names``), None for
+        a camera this dataset does not have."""
+        by_dataset = self.dataset.camera_models
+        if len(by_dataset) == 1 and len(self.robot.camera_names) == 1:
+            return list(by_dataset.values())
+        return [by_dataset.get(name) for name in self.robot.camera_names]
+
+
+def camera_index(dataset: Dataset, robot: RobotModel) -> np.ndarray | None:
+    """(F,) index into ``robot.camera_names`` of each frame's camera, or None when robot
+    and dataset have one camera each (whatever their names: that camera).
+
+    Raises DatasetError for a dataset camera the robot config does not name.
+    """
+    names = dataset.camera_names
+    robot_names = robot.camera_names
+    if len(names) == 1 and len(robot_names) == 1:
+        return None
+    unknown = [n for n in names if n not in robot_names]
+    if unknown:
+        hint = (
+            "; a one-camera dataset of a robot with several cameras names its camera "
+            "(version 2, cameras: {NAME: ...})"
+            if names == ("camera",)
+            else ""
+        )
+        raise DatasetError(
+            f"dataset.yaml: camera(s) {unknown} are not cameras of the robot config "
+            f"{robot.config.source} ({', '.join(robot_names)}){hint}"
+        )
+    index = {n: i for i, n in enumerate(robot_names)}
+    return np.array([index[str(c)] for c in dataset.frame_cameras()], dtype=int)
 
 
 def bind(
@@ -105,7 +149,10 @@ def bind(
         k: v for k, v in dataset.frame_joints(time_offset).items() if k in robot.joint_names
     }
     placement = dataset.placement
-    poses = robot.pose_function(joints, quaternions, (placement.x, placement.y, placement.yaw))
+    cameras = camera_index(dataset, robot)
+    poses = robot.pose_function(
+        joints, quaternions, (placement.x, placement.y, placement.yaw), cameras
+    )
     log.debug(
         "bound %d frames, %d detections to %d joints",
         len(dataset.frames), len(dataset.detections), len(joints),
@@ -119,4 +166,5 @@ def bind(
         track=track,
         joints=joints,
         time_offset=float(time_offset),
+        frame_cameras=cameras,
     )

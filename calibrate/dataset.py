@@ -1,7 +1,10 @@
 """Calibration dataset: ``dataset.yaml`` + ``frames.csv`` + ``detections.csv`` [+ ``imu.csv``]
 [+ ``joints.csv``, version 2].
 
-The contract is docs/dataset-format.md. ``load_dataset`` validates everything
+The contract is docs/dataset-format.md. Version 2 adds several cameras: a
+``cameras:`` map of intrinsics in dataset.yaml and a ``camera`` column in
+frames.csv naming the camera of each image; version 1 reads unchanged (one
+camera named ``camera``). ``load_dataset`` validates everything
 on load and raises DatasetError naming the file and line (CSV) or key (YAML);
 ``write_dataset`` writes every file atomically with ``repr`` floats, so a
 dataset round-trips bit-exactly.
@@ -29,6 +32,7 @@ from calibrate.joint_stream import JointStream
 from estimation.exceptions import ImuDataError
 from estimation.imu_log import ImuSamples, read_imu_csv, write_imu_csv
 from ipm.camera import CameraModel
+from robot_description.config import CAMERA_NAME
 from robot_description.exceptions import IpmcalError
 from robot_description.fileio import (
     atomic_path,
@@ -42,8 +46,14 @@ log = logging.getLogger(__name__)
 
 DATASET_FORMAT = "ipm-calibration-dataset"
 DATASET_VERSION = 1
-#: Versions this reader reads (a reader of version 2 reads version 1 unchanged).
+#: The versions this reader reads (a version-2 reader reads version 1 unchanged).
 DATASET_VERSIONS = (1, 2)
+#: The name of the one camera of a dataset with ``camera:`` (as in the robot config v1).
+SINGLE_CAMERA = "camera"
+#: frames.csv column naming the camera of each frame (version 2).
+CAMERA_COLUMN = "camera"
+#: Image of a frame of a several-camera dataset without an ``image`` column.
+CAMERA_IMAGE_PATTERN = "images/{camera}/frame_{frame:04d}.png"
 DATASET_FILE = "dataset.yaml"
 FRAMES_FILE = "frames.csv"
 DETECTIONS_FILE = "detections.csv"
@@ -76,6 +86,7 @@ TOP_LEVEL_KEYS = (
     "robot",
     "camera",
     "camera_info",
+    "cameras",
     "carpet",
     "placement",
     "orientation",
@@ -120,6 +131,8 @@ class FrameTable:
         joints: joint name -> (F,) joint positions [rad], in column order.
         imu_quaternions: (F, 4) measured IMU orientation (x, y, z, w), or None.
         extra_columns: ``extra_*`` column name -> (F,) float values (kept, not used).
+        cameras: (F,) name of the camera that took each frame (version 2), or None
+            (every frame the dataset's one camera).
     """
 
     frame_ids: np.ndarray
@@ -127,6 +140,7 @@ class FrameTable:
     joints: dict[str, np.ndarray]
     imu_quaternions: np.ndarray | None = None
     extra_columns: dict[str, np.ndarray] = field(default_factory=dict)
+    cameras: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         frame_ids = _ids(self.frame_ids, "FrameTable.frame_ids")
@@ -150,6 +164,13 @@ class FrameTable:
                     f"got {quaternions.shape}"
                 )
             set_(self, "imu_quaternions", _frozen(quaternions))
+        if self.cameras is not None:
+            names = np.array([str(c) for c in np.asarray(self.cameras).reshape(-1)], dtype=object)
+            if names.shape != (count,):
+                raise DatasetError(
+                    f"FrameTable: cameras must have shape ({count},), got {names.shape}"
+                )
+            set_(self, "cameras", _frozen(names))
         for name in self.extra_columns:
             if not name.startswith(EXTRA_PREFIX):
                 raise DatasetError(
@@ -245,6 +266,11 @@ class Dataset:
     relative to ``root`` or a bundled robot name); ``images`` maps frame id to
     an image path relative to ``root`` (None: no images); ``metadata`` holds
     the dataset.yaml keys ipmcal does not interpret.
+
+    ``cameras`` (version 2) maps camera name -> intrinsics, in dataset.yaml
+    order; None means the one camera ``camera`` (named :data:`SINGLE_CAMERA`).
+    With several cameras ``camera`` is the first of them, and
+    ``frames.cameras`` names each frame's camera.
     """
 
     root: Path | None
@@ -259,13 +285,17 @@ class Dataset:
     imu: ImuSamples | None = None
     images: dict[int, str] | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
+    cameras: dict[str, CameraModel] | None = None
     #: dataset v2 ``joints.csv``: the source of every frame's joints it names
     joint_stream: JointStream | None = None
 
     @property
     def version(self) -> int:
-        """The dataset version this dataset needs (2 with a joint stream, else 1)."""
-        return 2 if self.joint_stream is not None else DATASET_VERSION
+        """The dataset version this dataset needs (2 with a joint stream or ``cameras``,
+        else 1)."""
+        if self.joint_stream is not None or self.cameras is not None:
+            return 2
+        return DATASET_VERSION
 
     def frame_joints(self, time_offset: float = 0.0) -> dict[str, np.ndarray]:
         """Joint name -> (F,) joint positions of every frame [rad or m].
@@ -278,6 +308,25 @@ class Dataset:
         if self.joint_stream is not None:
             joints.update(self.joint_stream.at(self.frames.stamps + float(time_offset)))
         return joints
+
+    @property
+    def camera_models(self) -> dict[str, CameraModel]:
+        """Camera name -> intrinsics (``{"camera": camera}`` for a one-camera dataset)."""
+        return dict(self.cameras) if self.cameras else {SINGLE_CAMERA: self.camera}
+
+    @property
+    def camera_names(self) -> tuple[str, ...]:
+        return tuple(self.camera_models)
+
+    def frame_cameras(self) -> np.ndarray:
+        """(F,) object array: the name of each frame's camera."""
+        if self.frames.cameras is not None:
+            return self.frames.cameras
+        return np.full(len(self.frames), self.camera_names[0], dtype=object)
+
+    def detection_cameras(self) -> np.ndarray:
+        """(N,) object array: the name of the camera of each detection's frame."""
+        return self.frame_cameras()[self.detection_frame_index()]
 
     def detection_frame_index(self) -> np.ndarray:
         """(N,) int64 row in ``frames`` of each detection."""
@@ -387,6 +436,44 @@ def _load_camera(root: Path, mapping: Mapping[str, Any]) -> CameraModel:
         raise DatasetError(str(error)) from None
 
 
+def _load_cameras(
+    root: Path, mapping: Mapping[str, Any], version: int
+) -> tuple[CameraModel, dict[str, CameraModel] | None]:
+    """The first (or only) camera, and the ``cameras:`` map of a version-2 dataset (or None)."""
+    value = mapping.get("cameras")
+    if value is None:
+        return _load_camera(root, mapping), None
+    if version < 2:
+        raise DatasetError(
+            f"{DATASET_FILE}: cameras: several cameras need 'version: 2' (got version {version})"
+        )
+    for key in ("camera", "camera_info"):
+        if key in mapping:
+            raise DatasetError(
+                f"{DATASET_FILE}: give either '{key}' or 'cameras', not both"
+            )
+    if not isinstance(value, Mapping) or not value:
+        raise DatasetError(
+            f"{DATASET_FILE}: cameras: expected a map camera name -> intrinsics, got {value!r}"
+        )
+    cameras: dict[str, CameraModel] = {}
+    for name, entry in value.items():
+        if not isinstance(name, str) or not CAMERA_NAME.match(name):
+            raise DatasetError(
+                f"{DATASET_FILE}: cameras: {name!r} is not a camera name (letters, digits, "
+                "'_', '-', '.'; as in the robot config's cameras)"
+            )
+        key = f"cameras.{name}"
+        # the same forms as the top-level camera key: inline, {camera_info: FILE} or FILE
+        try:
+            cameras[name] = _load_camera(root, {"camera": entry})
+        except DatasetError as error:
+            raise DatasetError(
+                str(error).replace(f"{DATASET_FILE}: camera", f"{DATASET_FILE}: {key}", 1)
+            ) from None
+    return next(iter(cameras.values())), cameras
+
+
 def _load_carpet(root: Path, value: Any) -> tuple[Carpet, str]:
     if isinstance(value, str):
         path = root / value
@@ -488,7 +575,8 @@ class _FramesFile:
     image_paths: list[str] | None
 
 
-def _read_frames(path: Path) -> _FramesFile:
+def _read_frames(path: Path, camera_column: bool = False) -> _FramesFile:
+    """frames.csv; with ``camera_column`` (version 2) a ``camera`` column is names, not a joint."""
     name = path.name
     text = _read_text(path)
     reader = csv.reader(io.StringIO(text))
@@ -527,6 +615,15 @@ def _read_frames(path: Path) -> _FramesFile:
     stamps = _parse_numbers(name, "stamp", cells["stamp"], lines, integer=False)
     _check_finite(name, "stamp", stamps, lines)
     reserved = {"frame", "stamp", IMAGE_COLUMN, *QUATERNION_COLUMNS}
+    cameras = None
+    if camera_column and CAMERA_COLUMN in cells:
+        reserved.add(CAMERA_COLUMN)
+        cameras = np.array([c.strip() for c in cells[CAMERA_COLUMN]], dtype=object)
+        empty = [line for line, c in zip(lines, cameras, strict=True) if not c]
+        if empty:
+            raise DatasetError(
+                f"{name}:{empty[0]}: column '{CAMERA_COLUMN}': empty; every frame names its camera"
+            )
     joints: dict[str, np.ndarray] = {}
     extras: dict[str, np.ndarray] = {}
     for column in columns:
@@ -545,7 +642,7 @@ def _read_frames(path: Path) -> _FramesFile:
         )
         _check_finite(name, "imu_q*", quaternions, lines)
     image_paths = [c.strip() for c in cells[IMAGE_COLUMN]] if IMAGE_COLUMN in cells else None
-    table = FrameTable(frame_ids, stamps, joints, quaternions, extras)
+    table = FrameTable(frame_ids, stamps, joints, quaternions, extras, cameras)
     return _FramesFile(table, lines, image_paths)
 
 
@@ -774,10 +871,34 @@ def _validate_detections(
     name: str = DETECTIONS_FILE,
     camera: CameraModel | None = None,
     warn: bool = False,
+    cameras: Mapping[str, CameraModel] | None = None,
 ) -> None:
+    """``cameras`` (several cameras): each detection is checked against the image of
+    its frame's camera (``frames.cameras``) instead of ``camera``."""
     _check_finite(name, "u/v", detections.pixels, lines)
     if detections.corners is not None:
         _check_finite(name, "u0..v3", detections.corners, lines)
+    if cameras is not None and frames.cameras is not None:
+        rows = frames.row_of(detections.frame_ids)
+        seen = np.where(rows >= 0, frames.cameras[np.maximum(rows, 0)], None)
+        for camera_name, model in cameras.items():
+            picked = np.flatnonzero((rows >= 0) & (seen == camera_name))
+            if not picked.size:
+                continue
+            subset = Detections(
+                detections.frame_ids[picked],
+                detections.marker_ids[picked],
+                detections.pixels[picked],
+                None if detections.corners is None else detections.corners[picked],
+            )
+            outside, line = _check_in_image(subset, model, [lines[i] for i in picked], name)
+            if outside and warn:
+                log.warning(
+                    "%s: %d of %d detection(s) of camera %s lie outside the %d x %d image "
+                    "(first: line %d); they are kept: check the camera intrinsics",
+                    name, outside, len(subset), camera_name, model.width, model.height, line,
+                )  # fmt: skip
+        camera = None
     if camera is not None:
         outside, line = _check_in_image(detections, camera, lines, name)
         if outside and warn:
@@ -874,6 +995,32 @@ def _check_orientation(orientation: Any, frames: FrameTable, has_imu: bool) -> O
     return orientation
 
 
+def _validate_cameras(
+    frames: FrameTable, lines: Any, cameras: Mapping[str, CameraModel] | None
+) -> None:
+    """Every frame's camera is one of dataset.yaml's ``cameras``; several need the column."""
+    names = list(cameras) if cameras else [SINGLE_CAMERA]
+    if frames.cameras is None:
+        if len(names) > 1:
+            raise DatasetError(
+                f"{FRAMES_FILE}:1: missing column '{CAMERA_COLUMN}' (dataset.yaml has cameras "
+                f"{', '.join(names)}: each frame names the camera that took it)"
+            )
+        return
+    if cameras is None:
+        raise DatasetError(
+            f"{FRAMES_FILE}: column '{CAMERA_COLUMN}' needs 'version: 2' and 'cameras:' in "
+            f"{DATASET_FILE}"
+        )
+    unknown = np.flatnonzero(~np.isin(frames.cameras, names))
+    if unknown.size:
+        row = int(unknown[0])
+        raise DatasetError(
+            f"{FRAMES_FILE}:{lines[row]}: column '{CAMERA_COLUMN}': camera "
+            f"'{frames.cameras[row]}' is not in {DATASET_FILE} cameras ({', '.join(names)})"
+        )
+
+
 class _RowLines:
     """Line numbers of rows as ``write_dataset`` would write them (header on line 1)."""
 
@@ -888,6 +1035,7 @@ def validate_dataset(dataset: Dataset) -> None:
     """
     lines = _RowLines()
     _validate_frames(dataset.frames, lines)
+    _validate_cameras(dataset.frames, lines, dataset.cameras)
     _validate_detections(
         dataset.detections,
         dataset.frames,
@@ -895,6 +1043,7 @@ def validate_dataset(dataset: Dataset) -> None:
         lines,
         CARPET_FILE,
         camera=dataset.camera,
+        cameras=dataset.cameras,
     )
     _check_orientation(dataset.orientation, dataset.frames, dataset.imu is not None)
     if dataset.imu is not None:
@@ -913,7 +1062,21 @@ def validate_dataset(dataset: Dataset) -> None:
 # ------------------------------------------------------------------------------ load
 
 
-def _images(root: Path, frames: _FramesFile, check: bool) -> dict[int, str] | None:
+def default_image_paths(table: FrameTable, several: bool) -> dict[int, str]:
+    """Each frame's image path when frames.csv has no ``image`` column:
+    ``images/frame_0007.png``, or ``images/<camera>/frame_0007.png`` with several cameras."""
+    ids = table.frame_ids.tolist()
+    if not several or table.cameras is None:
+        return {int(i): IMAGE_PATTERN.format(int(i)) for i in ids}
+    return {
+        int(i): CAMERA_IMAGE_PATTERN.format(camera=c, frame=int(i))
+        for i, c in zip(ids, table.cameras.tolist(), strict=True)
+    }
+
+
+def _images(
+    root: Path, frames: _FramesFile, check: bool, several: bool = False
+) -> dict[int, str] | None:
     ids = frames.table.frame_ids.tolist()
     if frames.image_paths is not None:
         images = {}
@@ -929,7 +1092,8 @@ def _images(root: Path, frames: _FramesFile, check: bool) -> dict[int, str] | No
         return images
     if not (root / IMAGES_DIR).is_dir():
         return None
-    images = {int(i): IMAGE_PATTERN.format(int(i)) for i in ids}
+    images = default_image_paths(frames.table, several)
+    pattern = CAMERA_IMAGE_PATTERN if several else IMAGE_PATTERN
     pairs = zip(images.items(), frames.lines, strict=True)
     missing = [(i, p, line) for (i, p), line in pairs if check and not (root / p).is_file()]
     if missing:
@@ -937,7 +1101,7 @@ def _images(root: Path, frames: _FramesFile, check: bool) -> dict[int, str] | No
         raise DatasetError(
             f"{FRAMES_FILE}:{line}: image '{image}' of frame {frame_id} not found "
             f"({len(missing)} of {len(images)} frames lack their image; with an '{IMAGES_DIR}/' "
-            f"directory and no '{IMAGE_COLUMN}' column every frame needs {IMAGE_PATTERN})"
+            f"directory and no '{IMAGE_COLUMN}' column every frame needs {pattern})"
         )
     return images
 
@@ -984,14 +1148,18 @@ def load_dataset(
         )
     robot_urdf = _robot_reference(root, robot.get("urdf"), "robot.urdf", required=True)
     robot_config = _robot_reference(root, robot.get("config"), "robot.config", required=False)
-    camera = _load_camera(root, mapping)
+    camera, cameras = _load_cameras(root, mapping, version)
     if "carpet" not in mapping:
         raise DatasetError(f"{DATASET_FILE}: missing key 'carpet' (carpet.yaml or inline layout)")
     carpet, carpet_name = _load_carpet(root, mapping["carpet"])
     placement = _load_placement(mapping.get("placement"))
 
-    frames = _read_frames(root / FRAMES_FILE)
+    frames = _read_frames(root / FRAMES_FILE, camera_column=version >= 2)
     _validate_frames(frames.table, frames.lines)
+    if version >= 2 and cameras is None and frames.table.cameras is not None:
+        # a one-camera version-2 dataset that keeps 'camera:' may still name it
+        cameras = {str(frames.table.cameras[0]): camera}
+    _validate_cameras(frames.table, frames.lines, cameras)
     imu_path = root / IMU_FILE
     imu = None
     if imu_path.is_file():
@@ -1024,11 +1192,12 @@ def load_dataset(
     if require_detections or detections_path.exists():
         detections, det_lines = _read_detections(detections_path)
         _validate_detections(
-            detections, frames.table, carpet, det_lines, carpet_name, camera=camera, warn=True
-        )
+            detections, frames.table, carpet, det_lines, carpet_name,
+            camera=camera, warn=True, cameras=cameras,
+        )  # fmt: skip
     else:
         detections = Detections.empty()
-    images = _images(root, frames, check_images)
+    images = _images(root, frames, check_images, several=cameras is not None and len(cameras) > 1)
     metadata = {str(k): v for k, v in mapping.items() if k not in TOP_LEVEL_KEYS}
     return Dataset(
         root=root,
@@ -1044,6 +1213,7 @@ def load_dataset(
         images=images,
         metadata=metadata,
         joint_stream=joint_stream,
+        cameras=cameras,
     )
 
 
@@ -1064,6 +1234,9 @@ def frames_csv(frames: FrameTable, images: dict[int, str] | None = None) -> str:
         columns += [frames.imu_quaternions[:, i].tolist() for i in range(4)]
     header += list(frames.extra_columns)
     columns += [v.tolist() for v in frames.extra_columns.values()]
+    if frames.cameras is not None:
+        header.append(CAMERA_COLUMN)
+        columns.append(frames.cameras.tolist())
     if images is not None:
         for path in images.values():
             if any(c in path for c in ',"\n\r'):
@@ -1129,11 +1302,14 @@ def write_dataset(dataset: Dataset, path: str | os.PathLike[str]) -> None:
     if dataset.robot_config is not None:
         robot["config"] = _relocate(dataset, dataset.robot_config, target)
     placement = dataset.placement
+    cameras: dict[str, Any] = {"camera": dataset.camera.to_mapping()}
+    if dataset.cameras is not None:  # version 2: several cameras, or one named
+        cameras = {"cameras": {k: v.to_mapping() for k, v in dataset.cameras.items()}}
     mapping: dict[str, Any] = {
         "format": DATASET_FORMAT,
         "version": dataset.version,
         "robot": robot,
-        "camera": dataset.camera.to_mapping(),
+        **cameras,
         "carpet": CARPET_FILE,
         "placement": {
             "x": float(placement.x),
@@ -1146,7 +1322,8 @@ def write_dataset(dataset: Dataset, path: str | os.PathLike[str]) -> None:
     images = dataset.images
     image_column = None
     if images is not None:
-        default = {int(i): IMAGE_PATTERN.format(int(i)) for i in dataset.frames.frame_ids.tolist()}
+        several = dataset.cameras is not None and len(dataset.cameras) > 1
+        default = default_image_paths(dataset.frames, several)
         image_column = None if images == default else images
         same_place = dataset.root is not None and dataset.root.resolve() == target.resolve()
         for relative in images.values() if not same_place else ():

@@ -15,6 +15,10 @@ without any optimiser.
   ``J(x) = sum_i |p_hat_i(x) - p_i|^2`` over inliers is always available.
 - A ray that misses the ground at some x during optimisation contributes
   ``MISS_PENALTY_M`` per axis (and no gradient) instead of NaN.
+- Several cameras (dataset version 2): each detection is undistorted and
+  projected with its frame's camera, the outlier rule groups detections by
+  camera and marker, and :meth:`CalibrationProblem.camera_view` gives the
+  problem of one camera's frames (same inliers, same offsets x).
 """
 
 from __future__ import annotations
@@ -73,9 +77,20 @@ class CalibrationProblem:
         dataset = bound.dataset
         self.offsets: tuple[str, ...] = bound.robot.offsets
         self.camera = dataset.camera
-        normalized = self.camera.undistort(dataset.detections.pixels)
-        self.rays_all = np.column_stack([normalized, np.ones(len(normalized))])
+        #: intrinsics per robot camera (index as ``bound.robot.camera_names``)
+        self.camera_models = bound.camera_models
         self.pose_index_all = bound.detection_frames
+        #: (N,) index of each detection's camera
+        self.camera_index_all = bound.camera_index[self.pose_index_all]
+        if len(self.camera_models) == 1:
+            normalized = self.camera.undistort(dataset.detections.pixels)
+        else:
+            normalized = np.empty((len(self.pose_index_all), 2))
+            for c, mask in self._camera_masks(self.camera_index_all):
+                normalized[mask] = self.camera_models[c].undistort(
+                    dataset.detections.pixels[mask]
+                )
+        self.rays_all = np.column_stack([normalized, np.ones(len(normalized))])
         self.targets_all = dataset.marker_positions()
         self.marker_ids_all = dataset.detections.marker_ids
         self.pixels_all = dataset.detections.pixels
@@ -88,7 +103,7 @@ class CalibrationProblem:
         self.points_at_outlier_x = points0
         self.no_ground = ~valid0 | ~np.all(np.isfinite(self.rays_all), axis=1)
         self.outliers: OutlierResult = remove_outliers(
-            np.nan_to_num(points0[:, :2]), self.marker_ids_all, ~self.no_ground, self.rule
+            np.nan_to_num(points0[:, :2]), self.outlier_groups(), ~self.no_ground, self.rule
         )
         self.inlier = self.outliers.keep
         if self.inlier.sum() < max(3, len(self.offsets)):
@@ -106,8 +121,39 @@ class CalibrationProblem:
         self.pose_index = self.pose_index_all[self.inlier_index]
         self.targets = self.targets_all[self.inlier_index]
         self.pixels = self.pixels_all[self.inlier_index]
+        self.camera_index = self.camera_index_all[self.inlier_index]
         self._segment_starts = np.flatnonzero(np.r_[True, np.diff(self.pose_index) != 0])
         self._segment_frames = self.pose_index[self._segment_starts]
+
+    def _camera_masks(self, index: np.ndarray) -> list[tuple[int, np.ndarray]]:
+        """(camera, mask) of every camera that has rows in ``index`` (N,)."""
+        return [(int(c), index == c) for c in np.unique(index)]
+
+    def outlier_groups(self) -> np.ndarray:
+        """(N,) the outlier rule's group of each detection: its marker id, per camera when
+        the detections come from several cameras (each camera sees a marker's cluster
+        smeared by its own mount offsets)."""
+        cameras = np.unique(self.camera_index_all)
+        if len(cameras) <= 1:
+            return self.marker_ids_all
+        span = int(np.max(np.abs(self.marker_ids_all), initial=0)) + 1
+        return self.camera_index_all.astype(np.int64) * 2 * span + self.marker_ids_all
+
+    @property
+    def camera_names(self) -> tuple[str, ...]:
+        """The robot's cameras (index as ``camera_index``)."""
+        return self.bound.robot.camera_names
+
+    def cameras_present(self) -> list[int]:
+        """Indices of the cameras that have detections in this problem."""
+        return sorted(set(np.unique(self.camera_index_all).tolist()))
+
+    def camera_view(self, camera: int | str) -> CalibrationProblem:
+        """The problem of one camera's frames: the same offsets x, rule and outlier point
+        (so the same inliers: the rule groups by camera), for per-camera statistics."""
+        index = camera if isinstance(camera, int) else self.camera_names.index(camera)
+        rows = np.flatnonzero(self.bound.camera_index == index)
+        return self.frame_subset(rows)
 
     @classmethod
     def build(cls, bound: BoundDataset, **kwargs: object) -> CalibrationProblem:
@@ -148,8 +194,9 @@ class CalibrationProblem:
             joints = {k: v for k, v in frames.joints.items() if k in bound.robot.joint_names}
         joints = {k: v[rows] for k, v in joints.items()}
         placement = bound.dataset.placement
+        cameras = None if bound.frame_cameras is None else bound.frame_cameras[rows]
         poses = bound.robot.pose_function(
-            joints, bound.quaternions[rows], (placement.x, placement.y, placement.yaw)
+            joints, bound.quaternions[rows], (placement.x, placement.y, placement.yaw), cameras
         )
         new_row = np.full(len(frames.frame_ids), -1)
         new_row[rows] = np.arange(len(rows))
@@ -160,12 +207,14 @@ class CalibrationProblem:
             quaternions=bound.quaternions[rows],
             poses=poses,
             detection_frames=new_row[bound.detection_frames[keep]],
+            frame_cameras=cameras,
         )
         subset.rays_all = self.rays_all[keep]
         subset.pose_index_all = new_row[self.pose_index_all[keep]]
         subset.targets_all = self.targets_all[keep]
         subset.marker_ids_all = self.marker_ids_all[keep]
         subset.pixels_all = self.pixels_all[keep]
+        subset.camera_index_all = self.camera_index_all[keep]
         if rule is not None:
             subset.rule = rule
         subset._select(self.outlier_x if outlier_x is None else outlier_x)
@@ -234,14 +283,36 @@ class CalibrationProblem:
         return errors
 
     def _project(self, points_camera: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Pixels of camera-frame points; valid only in front of the camera and inside the
-        distortion's injective region (beyond it the polynomial folds back, or runs off to
-        1e30 px for a wrong-id target far outside the view: a miss, not a residual)."""
-        pixels, valid = self.camera.project(points_camera)
+        """Pixels of the inliers' camera-frame points (N, 3), each with its camera; valid
+        only in front of the camera and inside the distortion's injective region (beyond it
+        the polynomial folds back, or runs off to 1e30 px for a wrong-id target far outside
+        the view: a miss, not a residual)."""
+        if len(self.camera_models) == 1:
+            return self._project_with(self.camera, points_camera)
+        pixels = np.empty((len(points_camera), 2))
+        valid = np.zeros(len(points_camera), dtype=bool)
+        for c, mask in self._camera_masks(self.camera_index):
+            pixels[mask], valid[mask] = self._project_with(
+                self.camera_models[c], points_camera[mask]
+            )
+        return pixels, valid
+
+    @staticmethod
+    def _project_with(camera, points_camera: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
+        pixels, valid = camera.project(points_camera)
         if valid.any():
             front = points_camera[valid]
-            valid[valid] = self.camera.in_valid_domain(front[:, :2] / front[:, 2:3])
+            valid[valid] = camera.in_valid_domain(front[:, :2] / front[:, 2:3])
         return pixels, valid
+
+    def _project_jacobian(self, points_camera: np.ndarray) -> np.ndarray:
+        """(N, 2, 3) pixel derivatives of the inliers' camera-frame points, per camera."""
+        if len(self.camera_models) == 1:
+            return self.camera.project_jacobian(points_camera)
+        out = np.empty((len(points_camera), 2, 3))
+        for c, mask in self._camera_masks(self.camera_index):
+            out[mask] = self.camera_models[c].project_jacobian(points_camera[mask])
+        return out
 
     def objective(self, x: np.ndarray) -> float:
         """Sum of squared residuals of the chosen kind (what the solvers minimise)."""
@@ -333,7 +404,7 @@ class CalibrationProblem:
             pixels, valid = self._project(points_camera)
             residuals = pixels - self.pixels
             residuals[~valid] = IMAGE_MISS_PENALTY_PX
-            d_pixel = self.camera.project_jacobian(points_camera)  # (N, 2, 3)
+            d_pixel = self._project_jacobian(points_camera)  # (N, 2, 3)
             # P_C = R^T (P - t): dP_C = R^T [P - t]x w - R^T dt
             RT = np.swapaxes(R, 1, 2)
             d_point_pose = np.concatenate([RT @ skew(offset), -RT], axis=2)  # (N, 3, 6)

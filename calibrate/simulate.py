@@ -60,7 +60,14 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from calibrate.carpet import Carpet, default_carpet, marker_bits, marker_corners
-from calibrate.dataset import Dataset, Detections, FrameTable, Placement, write_dataset
+from calibrate.dataset import (
+    Dataset,
+    Detections,
+    FrameTable,
+    Placement,
+    default_image_paths,
+    write_dataset,
+)
 from calibrate.exceptions import CalibrationError
 from estimation.imu_sim import ImuSpec, mounted, simulate_imu, standing_sway
 from ipm.camera import CameraModel
@@ -568,22 +575,36 @@ def simulate(
     carpet: Carpet | None = None,
     robot_reference: str = "kidsize",
     robot_config_reference: str | None = None,
+    cameras: Mapping[str, CameraModel] | None = None,
 ) -> Simulation:
     """Simulate one calibration session of ``robot`` with the true offsets ``truth`` [rad].
 
     ``robot`` must have the truth's offsets in its offset set; ``robot_reference``
     is what dataset.yaml names as the robot (a bundled name or a URDF path).
+
+    ``cameras`` (a robot with several cameras): camera name -> intrinsics of the
+    cameras that record (a version-2 dataset). Every camera takes an image of
+    each of the ``n_frames`` robot states at the same stamp: frame id
+    ``state * len(cameras) + k`` is camera k's image of that state.
     """
     settings = settings or SimulationSettings()
     camera = camera or default_camera()
     carpet = carpet or default_carpet()
+    if cameras is not None:
+        unknown = [c for c in cameras if c not in robot.camera_names]
+        if unknown or not cameras:
+            raise CalibrationError(
+                f"simulate: camera(s) {unknown or '(none)'} are not cameras of the robot "
+                f"config ({', '.join(robot.camera_names)})"
+            )
+        camera = next(iter(cameras.values()))
     if robot.config.offsets_auto:
         # The default set of a robot without a neck depends on the sweep: decide it on
         # this very session (as calibration will), then simulate the truth on that set.
         from calibrate.offset_selection import choose_on
 
         fixed = RobotModel(dataclasses.replace(robot.config, offsets_auto=False), robot.offsets)
-        probe = simulate(fixed, truth, settings, camera=camera, carpet=carpet)
+        probe = simulate(fixed, truth, settings, camera=camera, carpet=carpet, cameras=cameras)
         robot, _ = choose_on(probe.dataset, robot)
         truth = {k: v for k, v in truth.items() if k in robot.offsets}
     unknown = sorted(set(truth) - set(robot.offsets))
@@ -628,8 +649,18 @@ def simulate(
     imu_fn = mounted(torso, R_torso_imu)
     clean_quats = imu_fn(stamps).as_quat()
     placement = settings.placement
+    # every camera's image of every state: rows state-major (frame id = row)
+    names = list(cameras) if cameras is not None else [robot.camera_names[0]]
+    n_cameras = len(names)
+    state = np.repeat(np.arange(n), n_cameras)
+    row_camera = np.tile(np.arange(n_cameras), n)
+    camera_of_row = np.array([robot.camera_names.index(c) for c in names])[row_camera]
     true_poses = robot.camera_poses(
-        clean, clean_quats, (placement.x, placement.y, placement.yaw), x_true
+        {k: v[state] for k, v in clean.items()},
+        clean_quats[state],
+        (placement.x, placement.y, placement.yaw),
+        x_true,
+        cameras=camera_of_row if cameras is not None else None,
     )
 
     imu_samples = None
@@ -643,24 +674,27 @@ def simulate(
         )
         frame_quats = (Rotation.from_quat(clean_quats) * error).as_quat()
 
-    images: list[np.ndarray] | None = None
-    if settings.render:
-        frame_rows, marker_ids, pixels, corners, images = _render_and_detect(
-            carpet, camera, true_poses, rng
+    models = list(cameras.values()) if cameras is not None else [camera]
+    parts, images_by_row = [], {}
+    for k, model in enumerate(models):
+        rows = np.flatnonzero(row_camera == k)
+        poses_k = (
+            true_poses
+            if n_cameras == 1
+            else CameraPoses(true_poses.R_world_camera[rows], true_poses.t_world_camera[rows])
         )
-    else:
-        frame_rows, marker_ids, pixels, corners = _project_markers(
-            carpet, camera, true_poses, settings.min_side_px
-        )
-        pixels = pixels + rng.normal(0.0, settings.noise_px, pixels.shape)
-        corners = corners + rng.normal(0.0, settings.noise_px, corners.shape)
-    frame_rows, marker_ids, pixels, corners, kinds = _add_false_detections(
-        settings, frame_rows, marker_ids, pixels, corners, carpet, camera, true_poses, rng
+        detected = _detect_simulated(settings, carpet, model, poses_k, rng)
+        parts.append((rows[detected[0]], *detected[1:5]))
+        for local, image in enumerate(detected[5] or []):
+            images_by_row[int(rows[local])] = image
+    frame_rows, marker_ids, pixels, corners, kinds = (
+        np.concatenate([p[i] for p in parts]) for i in range(5)
     )
+    images = [images_by_row[r] for r in range(len(state))] if settings.render else None
     order = np.argsort(frame_rows, kind="stable")
     kinds = kinds[order]
     n_false = int(np.count_nonzero(kinds != "true"))
-    frame_ids = np.arange(n, dtype=np.int64)
+    frame_ids = np.arange(len(state), dtype=np.int64)
     detections = Detections(
         frame_ids=frame_ids[frame_rows[order]],
         marker_ids=marker_ids[order].astype(np.int64),
@@ -669,9 +703,10 @@ def simulate(
     )
     frames = FrameTable(
         frame_ids=frame_ids,
-        stamps=stamps,
-        joints={k: recorded[k] for k in robot.joint_names if k in recorded},
-        imu_quaternions=frame_quats,
+        stamps=stamps[state],
+        joints={k: recorded[k][state] for k in robot.joint_names if k in recorded},
+        imu_quaternions=None if frame_quats is None else frame_quats[state],
+        cameras=None if cameras is None else np.array(names, dtype=object)[row_camera],
     )
     dataset = Dataset(
         root=None,
@@ -685,6 +720,7 @@ def simulate(
         detections=detections,
         imu=imu_samples,
         images=None,
+        cameras=None if cameras is None else dict(cameras),
         metadata={
             "simulated": {
                 "seed": settings.seed,
@@ -696,6 +732,33 @@ def simulate(
     )
     truth_rad = dict(zip(robot.offsets, x_true.tolist(), strict=True))
     return Simulation(dataset, truth_rad, true_poses, images, n_false, kinds != "true", kinds)
+
+
+def _detect_simulated(
+    settings: SimulationSettings,
+    carpet: Carpet,
+    camera: CameraModel,
+    poses: CameraPoses,
+    rng: np.random.Generator,
+) -> tuple:
+    """One camera's detections of its frames (rows of ``poses``): frame rows, marker ids,
+    pixels, corners, kinds (true ones and ``settings``' false ones), and the rendered
+    images (None without rendering)."""
+    images: list[np.ndarray] | None = None
+    if settings.render:
+        frame_rows, marker_ids, pixels, corners, images = _render_and_detect(
+            carpet, camera, poses, rng
+        )
+    else:
+        frame_rows, marker_ids, pixels, corners = _project_markers(
+            carpet, camera, poses, settings.min_side_px
+        )
+        pixels = pixels + rng.normal(0.0, settings.noise_px, pixels.shape)
+        corners = corners + rng.normal(0.0, settings.noise_px, corners.shape)
+    frame_rows, marker_ids, pixels, corners, kinds = _add_false_detections(
+        settings, frame_rows, marker_ids, pixels, corners, carpet, camera, poses, rng
+    )
+    return frame_rows, marker_ids, pixels, corners, kinds, images
 
 
 def _render_one(args: tuple) -> tuple[np.ndarray, object]:
@@ -786,8 +849,11 @@ def _write_simulation(simulation: Simulation, out: Path) -> None:
     dataset = simulation.dataset
     if simulation.images is not None:
         names: dict[int, str] = {}
+        # images/frame_0007.png, or images/<camera>/frame_0007.png with several cameras
+        several = dataset.cameras is not None and len(dataset.cameras) > 1
+        paths = default_image_paths(dataset.frames, several)
         for frame_id, image in zip(dataset.frames.frame_ids, simulation.images, strict=True):
-            name = f"images/frame_{int(frame_id):04d}.png"
+            name = paths[int(frame_id)]
             with atomic_path(out / name) as tmp:
                 if not cv2.imwrite(str(tmp), image):
                     raise CalibrationError(f"{out / name}: cannot write image")

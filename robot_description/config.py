@@ -1,8 +1,10 @@
-"""Robot config v1: which frames and joints of a URDF play which role.
+"""Robot config (v1, v2): which frames and joints of a URDF play which role.
 
 A config is loaded from YAML (``format: ipm-calibration-robot``), or guessed
 from the URDF when none is given. Guessing says what it chose and refuses
-where two answers fit (see :func:`detect_config`).
+where two answers fit (see :func:`detect_config`). Version 2 adds
+``cameras:``, a map from camera name to ``{frame, convention}`` for a robot
+with several cameras; a version-1 file is one camera named ``camera``.
 """
 
 from __future__ import annotations
@@ -20,7 +22,13 @@ import numpy as np
 
 from robot_description.exceptions import OffsetError, RobotConfigError, UnknownNameError
 from robot_description.fileio import read_yaml
-from robot_description.offsets import check_offset_names
+from robot_description.offsets import (
+    ALIASES,
+    CAMERA_MOUNT_OFFSETS,
+    MOUNT_NAMES,
+    check_offset_names,
+    split_camera,
+)
 from robot_description.urdf import (
     BUNDLED_ROBOTS,
     UrdfJoint,
@@ -43,15 +51,31 @@ NO_NECK_CANDIDATES = ("torso_roll", "torso_pitch", "camera_roll", "camera_pitch"
 AUTO = "auto"
 #: Largest accepted |value| of a fixed joint [rad or m]: beyond it a number is a typo.
 MAX_JOINT_VALUE = 1e3
+#: The name of the one camera of a version-1 config (and of a version-1 dataset).
+SINGLE_CAMERA = "camera"
+#: What a camera name may look like (it prefixes offset names: ``top/camera_roll``).
+CAMERA_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """One camera of a robot: its name (as datasets use it), URDF frame and convention."""
+
+    name: str
+    frame: str
+    convention: str = "optical"
 
 
 @dataclass(frozen=True)
 class RobotConfig:
-    """Roles of a robot's frames and joints (robot-config v1).
+    """Roles of a robot's frames and joints (robot-config v1 / v2).
 
     ``sole_offset`` is the sole point in each sole frame [m]; ``fixed_joints``
     holds joints that datasets do not record [rad]. ``notes`` lists what was
-    guessed when the config was detected rather than read.
+    guessed when the config was detected rather than read. ``cameras`` (v2)
+    lists every camera; empty means the one camera ``camera_frame`` named
+    :data:`SINGLE_CAMERA`. With several cameras ``camera_frame`` and
+    ``camera_convention`` are the first camera's.
     """
 
     urdf: Path
@@ -70,6 +94,30 @@ class RobotConfig:
     fixed_joints: Mapping[str, float] = field(default_factory=dict)
     source: str = "<detected>"
     notes: tuple[str, ...] = ()
+    cameras: tuple[CameraSpec, ...] = ()
+
+    @property
+    def camera_specs(self) -> tuple[CameraSpec, ...]:
+        """Every camera, in config order (one named ``camera`` for a version-1 config)."""
+        if self.cameras:
+            return self.cameras
+        return (CameraSpec(SINGLE_CAMERA, self.camera_frame, self.camera_convention),)
+
+    @property
+    def camera_names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.camera_specs)
+
+    @property
+    def multi_camera(self) -> bool:
+        """Whether the robot has several cameras (mount offsets are then ``<camera>/...``)."""
+        return len(self.camera_specs) > 1
+
+    def camera_spec(self, name: str) -> CameraSpec:
+        """The camera called ``name`` (raises with the valid names)."""
+        for spec in self.camera_specs:
+            if spec.name == name:
+                return spec
+        raise UnknownNameError("camera", name, self.camera_names, where=self.source)
 
     @property
     def imu(self) -> str:
@@ -82,15 +130,24 @@ class RobotConfig:
         return self.neck_yaw_joint is not None or self.neck_pitch_joint is not None
 
     def to_mapping(self) -> dict[str, Any]:
-        """The config as robot-config v1 keys, with ``urdf`` as an absolute path."""
+        """The config as robot-config keys, with ``urdf`` as an absolute path (version 1
+        for one camera, version 2 with ``cameras:`` for several)."""
+        cameras: dict[str, Any] = {
+            "camera_frame": self.camera_frame,
+            "camera_convention": self.camera_convention,
+        }
+        if self.cameras:
+            cameras = {
+                "cameras": {c.name: {"frame": c.frame, "convention": c.convention}
+                            for c in self.cameras}
+            }  # fmt: skip
         return {
             "format": FORMAT,
-            "version": 1,
+            "version": 2 if self.cameras else 1,
             "urdf": str(Path(self.urdf).resolve()),
             "torso_frame": self.torso_frame,
             "imu_frame": self.imu,
-            "camera_frame": self.camera_frame,
-            "camera_convention": self.camera_convention,
+            **cameras,
             "sole_frames": list(self.sole_frames),
             "sole_offset": [float(v) for v in self.sole_offset],
             "neck_yaw_joint": self.neck_yaw_joint,
@@ -123,13 +180,16 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
         raise RobotConfigError(
             f"{source}: key 'format' must be '{FORMAT}', got {mapping.get('format')!r}"
         )
-    if mapping.get("version") != 1 or isinstance(mapping.get("version"), bool):
-        raise RobotConfigError(f"{source}: key 'version' must be 1, got {mapping.get('version')!r}")
+    version = mapping.get("version")
+    if version not in (1, 2) or isinstance(version, bool):
+        raise RobotConfigError(f"{source}: key 'version' must be 1 or 2, got {version!r}")
     known = {
         "format", "version", "urdf", "torso_frame", "imu_frame", "camera_frame",
         "camera_convention", "sole_frames", "sole_offset", "neck_yaw_joint",
         "neck_pitch_joint", "offsets", "fixed_joints",
     }  # fmt: skip
+    if version == 2:
+        known.add("cameras")
     # keys may be any YAML scalar (1, true, null): compare and list them as text
     unknown = sorted(str(k) for k in mapping if k not in known)
     if unknown:
@@ -179,7 +239,6 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
             check_offset_names(offsets, f"{source}: key 'offsets'")
         except OffsetError as error:
             raise RobotConfigError(str(error)) from None
-    offsets, auto = default_offsets(neck_yaw, neck_pitch, offsets)
     fixed = mapping.get("fixed_joints") or {}
     if not isinstance(fixed, Mapping):
         raise RobotConfigError(f"{source}: key 'fixed_joints' must map joint names to [rad]")
@@ -200,12 +259,27 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
                 f"[rad or m, |value| <= {MAX_JOINT_VALUE:g}], got {value!r}"
             )
         fixed_values[joint] = float(value)
+    torso_frame = _name(mapping, "torso_frame", source)
+    imu_frame = _name(mapping, "imu_frame", source, required=False)
+    cameras = _cameras(mapping, source)
+    if cameras:
+        camera_frame, convention = cameras[0].frame, cameras[0].convention
+    else:
+        camera_frame = _name(mapping, "camera_frame", source)
+    offsets, auto = default_offsets(
+        neck_yaw, neck_pitch, offsets, tuple(c.name for c in cameras) if cameras else None
+    )
+    try:
+        check_camera_offsets(offsets, tuple(c.name for c in cameras), f"{source}: key 'offsets'")
+    except OffsetError as error:
+        raise RobotConfigError(str(error)) from None
     return RobotConfig(
         urdf=urdf,
-        torso_frame=_name(mapping, "torso_frame", source),  # type: ignore[arg-type]
-        imu_frame=_name(mapping, "imu_frame", source, required=False),
-        camera_frame=_name(mapping, "camera_frame", source),  # type: ignore[arg-type]
+        torso_frame=torso_frame,  # type: ignore[arg-type]
+        imu_frame=imu_frame,
+        camera_frame=camera_frame,  # type: ignore[arg-type]
         camera_convention=convention,
+        cameras=cameras,
         sole_frames=(soles[0], soles[1]),
         sole_offset=offset_values,  # type: ignore[arg-type]
         neck_yaw_joint=neck_yaw,
@@ -217,8 +291,83 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
     )
 
 
+def _cameras(mapping: Mapping[str, Any], source: str) -> tuple[CameraSpec, ...]:
+    """The ``cameras:`` map of a version-2 config (empty when the key is absent)."""
+    value = mapping.get("cameras")
+    if value is None:
+        if mapping.get("version") == 2 and "camera_frame" not in mapping:
+            raise RobotConfigError(
+                f"{source}: missing key 'cameras' (version 2: a map camera name -> "
+                "{frame, convention}) or 'camera_frame' (one camera)"
+            )
+        return ()
+    for key in ("camera_frame", "camera_convention"):
+        if key in mapping:
+            raise RobotConfigError(
+                f"{source}: key '{key}' and key 'cameras' both given; 'cameras' replaces "
+                "camera_frame and camera_convention"
+            )
+    if not isinstance(value, Mapping) or not value:
+        raise RobotConfigError(
+            f"{source}: key 'cameras' must map camera names to {{frame, convention}}, "
+            f"got {value!r}"
+        )
+    specs = []
+    for name, entry in value.items():
+        where = f"{source}: key 'cameras.{name}'"
+        if not isinstance(name, str) or not CAMERA_NAME.match(name):
+            raise RobotConfigError(
+                f"{source}: key 'cameras': {name!r} is not a camera name (letters, digits, "
+                "'_', '-', '.')"
+            )
+        if not isinstance(entry, Mapping) or set(entry) - {"frame", "convention"}:
+            raise RobotConfigError(
+                f"{where} must be {{frame: LINK, convention: optical|body}}, got {entry!r}"
+            )
+        frame = entry.get("frame")
+        if not isinstance(frame, str) or not frame:
+            raise RobotConfigError(f"{where}.frame must be a frame name, got {frame!r}")
+        convention = entry.get("convention", "optical")
+        if convention not in CONVENTIONS:
+            raise RobotConfigError(
+                f"{where}.convention must be one of {CONVENTIONS}, got {convention!r}"
+            )
+        specs.append(CameraSpec(name, frame, convention))
+    frames = [s.frame for s in specs]
+    twice = sorted({f for f in frames if frames.count(f) > 1})
+    if twice:
+        raise RobotConfigError(f"{source}: key 'cameras': frame(s) {twice} named by two cameras")
+    return tuple(specs)
+
+
+def check_camera_offsets(
+    offsets: Sequence[str], cameras: Sequence[str], where: str
+) -> None:
+    """Camera-mount offsets must name their camera when there are several
+    (``top/camera_roll``), and must not when there is one (``camera_roll``)."""
+    several = len(cameras) > 1
+    for name in offsets:
+        camera, base = split_camera(name)
+        if camera is None and several and base in MOUNT_NAMES:
+            valid = ", ".join(f"{c}/{ALIASES.get(base, base)}" for c in cameras)
+            raise OffsetError(
+                f"{where}: offset '{name}': this robot has several cameras; name the "
+                f"camera ({valid})"
+            )
+        if camera is not None and not several:
+            raise OffsetError(
+                f"{where}: offset '{name}': a robot with one camera names its mount offsets "
+                f"without a camera ('{base}')"
+            )
+        if camera is not None and camera not in cameras:
+            raise UnknownNameError("camera", camera, cameras, where=f"{where}: offset '{name}'")
+
+
 def default_offsets(
-    neck_yaw: str | None, neck_pitch: str | None, offsets: Sequence[str] | str = AUTO
+    neck_yaw: str | None,
+    neck_pitch: str | None,
+    offsets: Sequence[str] | str = AUTO,
+    cameras: Sequence[str] | None = None,
 ) -> tuple[tuple[str, ...], bool]:
     """The offset set of a config, and whether it is a candidate set (``auto``).
 
@@ -226,17 +375,37 @@ def default_offsets(
     five for a robot with neck yaw and pitch joints; without them, the torso
     offsets, the mount roll and the offsets of the neck joints it has, plus
     the camera-mount pitch and yaw as candidates the data must tell apart.
+
+    With several ``cameras`` the mount offsets are per camera: with a neck,
+    the first camera keeps the paper's ``<first>/camera_roll`` (its pitch and
+    yaw are the neck offsets) and every other camera gets its mount roll,
+    pitch and yaw (its rotation relative to the first); without a neck every
+    camera's mount roll, pitch and yaw are candidates.
     """
     if offsets != AUTO:
         return tuple(offsets), False
+    if cameras is None or len(cameras) < 2:
+        if neck_yaw is not None and neck_pitch is not None:
+            return DEFAULT_OFFSETS, False
+        chosen = list(NO_NECK_CANDIDATES)
+        if neck_yaw is not None:
+            chosen[chosen.index("camera_yaw")] = "neck_yaw"
+        if neck_pitch is not None:
+            chosen[chosen.index("camera_pitch")] = "neck_pitch"
+        return tuple(chosen), True
+    first, *others = cameras
+    mounts = [f"{c}/{m}" for c in others for m in CAMERA_MOUNT_OFFSETS]
     if neck_yaw is not None and neck_pitch is not None:
-        return DEFAULT_OFFSETS, False
-    chosen = list(NO_NECK_CANDIDATES)
+        shared = ["torso_roll", "torso_pitch", f"{first}/camera_roll", "neck_pitch", "neck_yaw"]
+        return (*shared, *mounts), False
+    chosen = ["torso_roll", "torso_pitch"]
+    first_mounts = {m: f"{first}/{m}" for m in CAMERA_MOUNT_OFFSETS}
     if neck_yaw is not None:
-        chosen[chosen.index("camera_yaw")] = "neck_yaw"
+        first_mounts["camera_yaw"] = "neck_yaw"
     if neck_pitch is not None:
-        chosen[chosen.index("camera_pitch")] = "neck_pitch"
-    return tuple(chosen), True
+        first_mounts["camera_pitch"] = "neck_pitch"
+    chosen += first_mounts.values()
+    return (*chosen, *mounts), True
 
 
 def load_config(path: str | Path, urdf: str | Path | None = None) -> RobotConfig:
@@ -263,17 +432,25 @@ def validate_config(config: RobotConfig, tree: UrdfTree) -> None:
     between the torso and the camera.
     """
     where = config.source
+    camera_keys = (
+        [(f"cameras.{c.name}.frame", c.frame) for c in config.cameras]
+        if config.cameras
+        else [("camera_frame", config.camera_frame)]
+    )
     for key, frame in (
         ("torso_frame", config.torso_frame),
         ("imu_frame", config.imu),
-        ("camera_frame", config.camera_frame),
+        *camera_keys,
         ("sole_frames", config.sole_frames[0]),
         ("sole_frames", config.sole_frames[1]),
     ):
         if frame not in tree.links:
             raise UnknownNameError("frame", frame, tree.links, where=f"{where}: key '{key}'")
-    up, down = tree.joints_between(config.torso_frame, config.camera_frame)
-    path_names = [j.name for j in up + down]
+    # a neck joint must turn at least one camera (with several, not necessarily all)
+    path_names = []
+    for spec in config.camera_specs:
+        up, down = tree.joints_between(config.torso_frame, spec.frame)
+        path_names += [j.name for j in up + down if j.name not in path_names]
     for key in ("neck_yaw_joint", "neck_pitch_joint"):
         name = getattr(config, key)
         if name is None:
@@ -554,7 +731,12 @@ def detect_config(urdf: str | Path) -> RobotConfig:
     if len(candidates) != 1:
         problems.append(
             f"camera_frame (candidates: {candidates or 'none'}"
-            + ("; several cameras: name the one to calibrate" if len(candidates) > 1 else "")
+            + (
+                "; several cameras: name the one to calibrate, or all of them under "
+                "'cameras' (robot config version 2)"
+                if len(candidates) > 1
+                else ""
+            )
             + ")"
         )
     else:

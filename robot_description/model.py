@@ -92,6 +92,11 @@ def _build(urdf_text: str, source: str) -> pin.Model:
     raise UrdfParseError(source, f"urdfdom cannot load the URDF: {detail}", line=line_number)
 
 
+def camera_key(index: int) -> str:
+    """The placement key of camera ``index`` in :meth:`RobotModel._forward`'s output."""
+    return "camera" if index == 0 else f"camera#{index}"
+
+
 @dataclass(frozen=True)
 class CameraPoses:
     """Camera poses of F frames: ``R_world_camera`` (F, 3, 3), ``t_world_camera`` (F, 3) [m]."""
@@ -131,17 +136,23 @@ class RobotModel:
             name for name in self.plain_model.names[1:] if self.plain_model.existJointName(name)
         )
         self._virtual_ids = [self._joint_id(site.virtual_joint) for site in self.sites]
+        specs = config.camera_specs
+        #: the cameras' names, in config order (index = a frame's camera index)
+        self.camera_names: tuple[str, ...] = tuple(c.name for c in specs)
         self._frame_ids = {
             "torso": self.frame_id(config.torso_frame),
             "imu": self.frame_id(self.imu_frame),
-            "camera": self.frame_id(config.camera_frame),
+            "camera": self.frame_id(specs[0].frame),
             "left": self.frame_id(config.sole_frames[0]),
             "right": self.frame_id(config.sole_frames[1]),
         }
+        for i, spec in enumerate(specs[1:], 1):
+            self._frame_ids[camera_key(i)] = self.frame_id(spec.frame)
         self._sole_offset = np.asarray(config.sole_offset, dtype=float)
-        self._R_camera_optical = (
-            np.eye(3) if config.camera_convention == "optical" else R_BODY_OPTICAL
-        )
+        self._R_camera_optical_all = [
+            np.eye(3) if c.convention == "optical" else R_BODY_OPTICAL for c in specs
+        ]
+        self._R_camera_optical = self._R_camera_optical_all[0]
 
     @classmethod
     def load(
@@ -268,18 +279,67 @@ class RobotModel:
                     joints[1][f, i] = self.data.oMi[joint_id].translation
         return out, jac, joints
 
-    def torso_kinematics(self, q: np.ndarray, with_derivative: bool = False):  # noqa: ANN201
+    def camera_index(self, cameras: Sequence[str] | np.ndarray | None, n_frames: int) -> np.ndarray:
+        """(F,) index into :attr:`camera_names` of each frame's camera (None: the first).
+
+        ``cameras`` holds camera names or indices (F,); unknown names raise."""
+        if cameras is None:
+            return np.zeros(n_frames, dtype=int)
+        values = np.asarray(cameras)
+        if values.shape != (n_frames,):
+            raise JointVectorError(f"cameras: expected ({n_frames},) values, got {values.shape}")
+        if values.dtype.kind in "iu":
+            if values.size and (values.min() < 0 or values.max() >= len(self.camera_names)):
+                raise JointVectorError(
+                    f"cameras: index out of range for {list(self.camera_names)}"
+                )
+            return values.astype(int)
+        index = {name: i for i, name in enumerate(self.camera_names)}
+        for name in np.unique(values):
+            if str(name) not in index:
+                raise UnknownNameError("camera", str(name), self.camera_names)
+        return np.array([index[str(v)] for v in values], dtype=int)
+
+    def torso_kinematics(  # noqa: ANN201
+        self,
+        q: np.ndarray,
+        with_derivative: bool = False,
+        cameras: Sequence[str] | np.ndarray | None = None,
+    ):
         """Torso-relative FK of F configurations (F, nq) via Pinocchio.
 
         Returns :class:`TorsoKinematics`, and with ``with_derivative`` also a
         :class:`TorsoKinematicsDerivative` from Pinocchio frame Jacobians
-        (columns of the offset virtual joints).
+        (columns of the offset virtual joints). ``cameras`` (F,): each frame's
+        camera (names or indices; default the first camera).
         """
-        out, jac, _ = self._forward(np.atleast_2d(q), with_derivative, False)
-        return self._torso_relative(out, jac if with_derivative else None)
+        q = np.atleast_2d(q)
+        out, jac, _ = self._forward(q, with_derivative, False)
+        index = self.camera_index(cameras, len(q))
+        return self._torso_relative(out, jac if with_derivative else None, index)
 
-    def _torso_relative(self, out: dict, jac: dict | None):  # noqa: ANN202
-        """:meth:`torso_kinematics` from the root-frame output of :meth:`_forward`."""
+    def _torso_relative(  # noqa: ANN202
+        self, out: dict, jac: dict | None, cameras: np.ndarray | None = None
+    ):
+        """:meth:`torso_kinematics` from the root-frame output of :meth:`_forward`;
+        the camera of frame f is camera ``cameras[f]`` (default the first)."""
+        if cameras is not None and np.any(cameras):
+            # each frame's own camera: select its placement (and Jacobian) per frame
+            keys = [camera_key(i) for i in range(len(self.camera_names))]
+            rows = np.arange(len(cameras))
+            out = dict(out)
+            R_all = np.stack(
+                [out[k][0] @ self._R_camera_optical_all[i] for i, k in enumerate(keys)]
+            )
+            t_all = np.stack([out[k][1] for k in keys])
+            # (the optical rotation is applied below: undo it for the first camera's slot)
+            out["camera"] = (
+                R_all[cameras, rows] @ self._R_camera_optical.T,
+                t_all[cameras, rows],
+            )
+            if jac is not None:
+                jac = dict(jac)
+                jac["camera"] = np.stack([jac[k] for k in keys])[cameras, rows]
         R_root_torso, t_root_torso = out["torso"]
         R_torso_root = np.swapaxes(R_root_torso, -1, -2)
 
@@ -342,6 +402,7 @@ class RobotModel:
         imu_quaternions: np.ndarray,
         placement: tuple[float, float, float] = (0.0, 0.0, 0.0),
         offsets: np.ndarray | Sequence[float] | None = None,
+        cameras: Sequence[str] | np.ndarray | None = None,
     ) -> CameraPoses:
         """Camera poses of F frames via Pinocchio FK (the reference path).
 
@@ -350,9 +411,10 @@ class RobotModel:
             imu_quaternions: (F, 4) measured IMU orientations (x, y, z, w).
             placement: feet centre on the carpet (x [m], y [m], yaw [rad]).
             offsets: (K,) offsets [rad] in the order of ``self.offsets``.
+            cameras: (F,) each frame's camera (names or indices; default the first).
         """
         q = self.configuration(joints, offsets)
-        kinematics = self.torso_kinematics(q)
+        kinematics = self.torso_kinematics(q, cameras=cameras)
         R, t, _ = camera_pose_chain(
             kinematics, quaternions_to_matrices(imu_quaternions, len(q)), placement
         )
@@ -363,11 +425,13 @@ class RobotModel:
         joints: Mapping[str, np.ndarray],
         imu_quaternions: np.ndarray,
         placement: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        cameras: Sequence[str] | np.ndarray | None = None,
     ) -> OffsetPoseFunction:
-        """The camera poses of these frames as a fast function of the offsets."""
+        """The camera poses of these frames (frame f seen by camera ``cameras[f]``,
+        default the first) as a fast function of the offsets."""
         q = self.configuration(joints)
         return OffsetPoseFunction(
-            self, q, quaternions_to_matrices(imu_quaternions, len(q)), placement
+            self, q, quaternions_to_matrices(imu_quaternions, len(q)), placement, cameras
         )
 
 
@@ -403,12 +467,19 @@ class OffsetPoseFunction:
         q: np.ndarray,
         R_world_imu: np.ndarray,
         placement: tuple[float, float, float],
+        cameras: Sequence[str] | np.ndarray | None = None,
     ) -> None:
         self.robot = robot
         self.R_world_imu = R_world_imu
         self.placement = tuple(float(v) for v in placement)
         self.n_frames = len(q)
         self.n_offsets = len(robot.sites)
+        #: (F,) index into robot.camera_names of each frame's camera
+        self.cameras = robot.camera_index(cameras, len(q))
+        used = sorted(set(self.cameras.tolist())) or [0]
+        self._camera_keys = [camera_key(i) for i in used]
+        # each frame's slot in self._camera_keys (None: every frame the first camera)
+        self._camera_slot = None if used == [0] else np.searchsorted(used, self.cameras)
         # one Pinocchio pass: the targets and each offset joint's screw at x = 0
         placements, _, (R_root_joint, t_root_joint) = robot._forward(q, False, True)
         kinematics = robot._torso_relative(placements, None)
@@ -416,7 +487,7 @@ class OffsetPoseFunction:
         ids = robot._frame_ids
         targets = {
             "imu": ids["imu"],
-            "camera": ids["camera"],
+            **{key: ids[key] for key in self._camera_keys},
             "left": ids["left"],
             "right": ids["right"],
         }
@@ -441,16 +512,20 @@ class OffsetPoseFunction:
         # targets at x = 0, torso frame
         self._R0 = {
             "imu": kinematics.R_torso_imu,
-            "camera": kinematics.R_torso_camera,
             "left": kinematics.sole_rotations[0],
             "right": kinematics.sole_rotations[1],
         }
         self._p0 = {
             "imu": np.zeros((self.n_frames, 3)),
-            "camera": kinematics.t_torso_camera,
             "left": kinematics.sole_points[0],
             "right": kinematics.sole_points[1],
         }
+        for index, key in zip(used, self._camera_keys, strict=True):
+            seen = kinematics
+            if index:
+                seen = robot._torso_relative(placements, None, np.full(self.n_frames, index))
+            self._R0[key] = seen.R_torso_camera
+            self._p0[key] = seen.t_torso_camera
 
     def _check(self, x: np.ndarray | Sequence[float]) -> np.ndarray:
         x = np.asarray(x, dtype=float)
@@ -482,6 +557,13 @@ class OffsetPoseFunction:
             if with_derivative:
                 phis[key] = phi
                 dps[key] = np.cross(phi, result_p[key][:, None, :] - moved_points)
+        if self._camera_slot is not None:  # each frame's own camera
+            rows, slot = np.arange(n), self._camera_slot
+            for result in (result_R, result_p, phis, dps):
+                if result:
+                    result["camera"] = np.stack([result[k] for k in self._camera_keys])[
+                        slot, rows
+                    ]
         kinematics = TorsoKinematics(
             R_torso_imu=result_R["imu"],
             R_torso_camera=result_R["camera"],

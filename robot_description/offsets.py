@@ -34,26 +34,62 @@ CAMERA_MOUNT_OFFSETS = ("camera_roll", "camera_pitch", "camera_yaw")
 #: Names that mean the same offset: the paper's neck roll is the camera-mount roll.
 ALIASES = {"neck_roll": "camera_roll"}
 JOINT_PREFIX = "joint:"
+#: Offset names a camera prefix may carry (``top/camera_roll``: that camera's mount).
+MOUNT_NAMES = (*CAMERA_MOUNT_OFFSETS, "neck_roll")
+CAMERA_SEPARATOR = "/"
 #: Largest |offset| an offsets file may hold [deg] (calibration reports within 180).
 MAX_OFFSET_DEG = 360.0
 
 
+def split_camera(name: str) -> tuple[str | None, str]:
+    """``"top/camera_roll"`` -> ``("top", "camera_roll")``; ``"torso_roll"`` -> ``(None, ...)``."""
+    if name.startswith(JOINT_PREFIX) or CAMERA_SEPARATOR not in name:
+        return None, name
+    camera, _, base = name.partition(CAMERA_SEPARATOR)
+    return camera, base
+
+
+def canonical(name: str) -> str:
+    """The offset's canonical name: ``neck_roll`` -> ``camera_roll``, per camera too."""
+    camera, base = split_camera(name)
+    base = ALIASES.get(base, base)
+    return base if camera is None else f"{camera}{CAMERA_SEPARATOR}{base}"
+
+
+def is_mount(name: str) -> bool:
+    """Whether ``name`` is a camera-mount offset (``camera_*``, ``neck_roll``, per camera)."""
+    return split_camera(name)[1] in MOUNT_NAMES
+
+
 def check_offset_names(names: Iterable[str], where: str = "offsets") -> tuple[str, ...]:
-    """Validate offset names (known, no duplicates); returns them as a tuple."""
+    """Validate offset names (known, no duplicates); returns them as a tuple.
+
+    A camera-mount offset may name its camera (``top/camera_roll``); whether
+    that camera exists is the robot config's to say.
+    """
     result = tuple(names)
     for name in result:
+        camera, base = split_camera(name)
+        if camera is not None:
+            if not camera or base not in MOUNT_NAMES:
+                raise OffsetError(
+                    f"{where}: unknown offset '{name}'; a camera prefix goes with a mount "
+                    f"offset: <camera>/{' | <camera>/'.join(MOUNT_NAMES)}"
+                )
+            continue
         if name not in NAMED_OFFSETS and not (name.startswith(JOINT_PREFIX) and len(name) > 6):
             raise OffsetError(
                 f"{where}: unknown offset '{name}'; valid: {', '.join(NAMED_OFFSETS)}, "
-                "or joint:<revolute joint name>"
+                "<camera>/camera_roll|camera_pitch|camera_yaw, or joint:<revolute joint name>"
             )
     duplicates = sorted({n for n in result if result.count(n) > 1})
     if duplicates:
         raise OffsetError(f"{where}: offset(s) {duplicates} given more than once")
-    for alias, name in ALIASES.items():
-        if alias in result and name in result:
+    canonical_names = [canonical(n) for n in result]
+    for name, canon in zip(result, canonical_names, strict=True):
+        if canon != name and canon in result:
             raise OffsetError(
-                f"{where}: '{alias}' and '{name}' are the same offset (the paper's name and "
+                f"{where}: '{name}' and '{canon}' are the same offset (the paper's name and "
                 "ours); give one of them"
             )
     return result

@@ -25,9 +25,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robot_description.config import RobotConfig
+from robot_description.config import CameraSpec, RobotConfig, check_camera_offsets
 from robot_description.exceptions import OffsetError, UnknownNameError
-from robot_description.offsets import ALIASES, JOINT_PREFIX, check_offset_names
+from robot_description.offsets import (
+    JOINT_PREFIX,
+    canonical,
+    check_offset_names,
+    split_camera,
+)
 from robot_description.urdf import UrdfTree
 
 VIRTUAL_PREFIX = "ipmcal_offset__"
@@ -46,7 +51,7 @@ class OffsetSite:
 
     @property
     def virtual_joint(self) -> str:
-        return VIRTUAL_PREFIX + self.offset.replace(":", "__")
+        return VIRTUAL_PREFIX + self.offset.replace(":", "__").replace("/", "__")
 
 
 #: The camera's body axes (forward, left, up) in its own frame, by convention.
@@ -62,9 +67,17 @@ _INSERTION_ORDER = {
 }  # fmt: skip
 
 
-def camera_axis(config: RobotConfig, which: str) -> np.ndarray:
-    """The camera's ``roll`` (forward), ``pitch`` (left) or ``yaw`` (up) axis in its frame."""
-    return np.array(_CAMERA_AXES[config.camera_convention][which])
+def camera_axis(config: RobotConfig, which: str, convention: str | None = None) -> np.ndarray:
+    """The camera's ``roll`` (forward), ``pitch`` (left) or ``yaw`` (up) axis in its frame
+    (of the config's first camera, or of a camera with ``convention``)."""
+    return np.array(_CAMERA_AXES[convention or config.camera_convention][which])
+
+
+def offset_camera(config: RobotConfig, offset: str) -> CameraSpec:
+    """The camera a mount offset acts on (``top/camera_roll``: top; ``camera_roll``: the one)."""
+    check_camera_offsets([offset], config.camera_names, "offsets")
+    camera, _ = split_camera(offset)
+    return config.camera_specs[0] if camera is None else config.camera_spec(camera)
 
 
 def camera_forward_axis(config: RobotConfig) -> np.ndarray:
@@ -75,7 +88,9 @@ def camera_forward_axis(config: RobotConfig) -> np.ndarray:
 def chain_order(sites: list[OffsetSite]) -> list[OffsetSite]:
     """The sites in the order their virtual joints follow each other from the root side
     (the order in which the export folds them into joint origins)."""
-    return sorted(sites, key=lambda s: -_INSERTION_ORDER.get(ALIASES.get(s.offset, s.offset), 0))
+    return sorted(
+        sites, key=lambda s: -_INSERTION_ORDER.get(split_camera(canonical(s.offset))[1], 0)
+    )
 
 
 def imu_mount_joint(config: RobotConfig, tree: UrdfTree) -> str | None:
@@ -97,14 +112,14 @@ def offset_sites(config: RobotConfig, tree: UrdfTree, offsets: tuple[str, ...]) 
     # joints whose reading changes the camera, IMU or soles relative to the torso
     relevant = {
         j.name
-        for frame in (config.camera_frame, config.imu, *config.sole_frames)
+        for frame in (*(c.frame for c in config.camera_specs), config.imu, *config.sole_frames)
         for side in tree.joints_between(config.torso_frame, frame)
         for j in side
     }
     sites: list[OffsetSite] = []
     real_joints: dict[str, str] = {}
     for offset in offsets:
-        canonical = ALIASES.get(offset, offset)
+        base = split_camera(canonical(offset))[1]
         if offset in ("neck_yaw", "neck_pitch") or offset.startswith(JOINT_PREFIX):
             if offset.startswith(JOINT_PREFIX):
                 name = offset[len(JOINT_PREFIX) :]
@@ -134,14 +149,15 @@ def offset_sites(config: RobotConfig, tree: UrdfTree, offsets: tuple[str, ...]) 
                 )
             real_joints[name] = offset
             sites.append(OffsetSite(offset, name, joint.axis.copy()))
-        elif canonical.startswith("camera_"):
-            mount = tree.parent_joint(config.camera_frame)
+        elif base.startswith("camera_"):
+            spec = offset_camera(config, offset)
+            mount = tree.parent_joint(spec.frame)
             if mount is None or mount.type != "fixed":
                 raise OffsetError(
-                    f"offset '{offset}': the camera mount joint (child '{config.camera_frame}') "
+                    f"offset '{offset}': the camera mount joint (child '{spec.frame}') "
                     "must be a fixed joint"
                 )
-            axis = camera_axis(config, canonical.removeprefix("camera_"))
+            axis = camera_axis(config, base.removeprefix("camera_"), spec.convention)
             sites.append(OffsetSite(offset, mount.name, axis))
         else:  # torso_roll / torso_pitch
             axis = (
