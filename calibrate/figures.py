@@ -342,7 +342,7 @@ def draw_residual_arrows(
     scale = nice_scale(largest)
     drawn = None
     for sel, colour, label in (
-        (~flagged, BLUE, f"mean residual (x{scale:g})"),
+        (~flagged, BLUE, f"mean residual (×{scale:g})"),
         (flagged, RED, f"misplaced marker ({int(flagged.sum())})"),
     ):
         start, d = _yx(positions[sel]), _yx(residuals[sel]) * scale
@@ -360,7 +360,7 @@ def draw_residual_arrows(
             coordinates="axes", fontproperties={"size": LEGEND_FONT},
         )  # fmt: skip
     ax.set_title(
-        f"{title} (arrows x{scale:g}; longest {1000 * largest:.1f} mm)", fontsize=TITLE_FONT
+        f"{title} (arrows ×{scale:g}; longest {1000 * largest:.1f} mm)", fontsize=TITLE_FONT
     )
     _legend(ax, loc="upper right")
     return {"positions": positions, "residuals": residuals, "flagged": flagged, "scale": scale}
@@ -518,7 +518,7 @@ def outlier_figure(
         c = _rel_mm(centre, truth)[0]
         half = CORE_SPREADS * spread * 1000.0
         box = (c - half, c + half)
-        zoom = f"(b) zoom on the core (+-{CORE_SPREADS:g} spreads of {1000 * spread:.1f} mm)"
+        zoom = f"(b) zoom on the core: ±{CORE_SPREADS:g} × the spread ({1000 * spread:.1f} mm)"
     fig = new_figure((10, 4.8))
     axes = fig.subplots(1, 2)
     n_far = int((removed & far).sum())
@@ -597,7 +597,7 @@ def residual_arrows_figure(
     positions: np.ndarray, residuals: np.ndarray, flagged: np.ndarray, carpet: Carpet
 ) -> tuple[Figure, dict[str, Any]]:
     """Mean residual (M, 2) [m] of each marker at its layout position (M, 2); ``flagged`` red."""
-    fig = new_figure((8, 5.0))
+    fig = new_figure((8, 4.4))
     layers = draw_residual_arrows(
         fig.add_subplot(), positions, residuals, flagged, carpet, "from the true position"
     )
@@ -620,7 +620,7 @@ def error_vs_distance_figure(
 
 def coverage_figure(carpet: Carpet, counts: np.ndarray) -> tuple[Figure, dict[str, Any]]:
     """Inlier detections per marker (M,), layout order."""
-    fig = new_figure((8, 5.0))
+    fig = new_figure((8, 4.4))
     layers = draw_coverage(fig.add_subplot(), carpet, counts)
     fig.suptitle("Coverage of the carpet: inlier detections per marker")
     return fig, layers
