@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import re
 from functools import cache
+from pathlib import Path
 
 import pytest
 from matplotlib.axes import Axes
@@ -145,3 +146,13 @@ def test_every_report_figure_is_checked() -> None:
     true = next(c for c in ax.collections if c.get_label().startswith("true"))
     assert true.get_facecolor().size == 0 or true.get_facecolor()[0][3] == 0
     assert all(true.get_zorder() > c.get_zorder() for c in ax.collections if c is not true)
+
+
+def test_docs_show_every_figure_small() -> None:
+    """docs/report.md shows each report figure (committed PNGs, each under 150 KB)."""
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    text = (docs / "report.md").read_text()
+    for data in figures().values():
+        png = docs / "figures" / data.file
+        assert f"](figures/{data.file})" in text, data.file
+        assert png.is_file() and png.stat().st_size < 150_000, png
