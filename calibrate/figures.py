@@ -16,10 +16,10 @@ Conventions, so a roboticist reads a figure without its caption:
 - sizes fit a Markdown viewer at 100 % (at most 10 in wide at 100 dpi, text
   at least 8 pt).
 
-The draw order of labelled collections is part of the contract (tests find
-layers by label): ``calculated``, ``true``, ``kept``, ``removed``, ``mean``,
-``marker``, ``misplaced``, ``before``, ``after``, ``detected``,
-``never detected``; a legend label may add a count in brackets.
+Tests find layers by the start of their label: ``calculated``, ``true``,
+``kept``, ``removed``, ``mean``, ``mean residual``, ``misplaced``,
+``before: one detection``, ``after: one detection``, ``detected``,
+``never detected``; the label may add a count, e.g. ``removed (33)``.
 """
 
 from __future__ import annotations
