@@ -34,6 +34,7 @@ COMMANDS: dict[str, str] = {
     "report": "report",
     "from-bag": "from_bag",
     "compare": "compare",
+    "plan": "plan",
 }
 
 log = logging.getLogger("ipmcal")

@@ -51,7 +51,7 @@ import dataclasses
 import logging
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -576,6 +576,7 @@ def simulate(
     robot_reference: str = "kidsize",
     robot_config_reference: str | None = None,
     cameras: Mapping[str, CameraModel] | None = None,
+    trajectory: Callable[[np.ndarray], Mapping[str, np.ndarray]] | None = None,
 ) -> Simulation:
     """Simulate one calibration session of ``robot`` with the true offsets ``truth`` [rad].
 
@@ -586,6 +587,9 @@ def simulate(
     cameras that record (a version-2 dataset). Every camera takes an image of
     each of the ``n_frames`` robot states at the same stamp: frame id
     ``state * len(cameras) + k`` is camera k's image of that state.
+    ``trajectory``: instead of :func:`neck_sweep`, the true angles [rad] of the
+    joints it names at the (F,) frame times since the first frame [s] (a plan,
+    calibrate/plan.py); the other joints stand as without it.
     """
     settings = settings or SimulationSettings()
     camera = camera or default_camera()
@@ -604,7 +608,10 @@ def simulate(
         from calibrate.offset_selection import choose_on
 
         fixed = RobotModel(dataclasses.replace(robot.config, offsets_auto=False), robot.offsets)
-        probe = simulate(fixed, truth, settings, camera=camera, carpet=carpet, cameras=cameras)
+        probe = simulate(
+            fixed, truth, settings, camera=camera, carpet=carpet, cameras=cameras,
+            trajectory=trajectory,
+        )  # fmt: skip
         robot, _ = choose_on(probe.dataset, robot)
         truth = {k: v for k, v in truth.items() if k in robot.offsets}
     unknown = sorted(set(truth) - set(robot.offsets))
@@ -623,7 +630,12 @@ def simulate(
         for name in robot.joint_names
         if name not in robot.config.fixed_joints
     }
-    true_joints.update(neck_sweep(robot, n, rng, true_joints))
+    if trajectory is None:
+        true_joints.update(neck_sweep(robot, n, rng, true_joints))
+    else:
+        true_joints.update(
+            {k: np.asarray(v, dtype=float) for k, v in trajectory(stamps - stamps[0]).items()}
+        )
     # what the encoders read without noise: true angle - offset
     clean = dict(true_joints)
     for site, value in zip(robot.sites, x_true, strict=True):

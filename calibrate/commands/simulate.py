@@ -32,7 +32,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="offset set (default: the robot config's)",
     )
-    parser.add_argument("--frames", type=int, default=600, help="number of images (default 600)")
+    parser.add_argument(
+        "--frames",
+        type=int,
+        default=None,
+        help="number of images (default 600; with --plan: the plan's length at 10 Hz)",
+    )
+    parser.add_argument(
+        "--plan",
+        default=None,
+        metavar="WAYPOINTS_CSV",
+        help="follow a plan's waypoints.csv (ipmcal plan) instead of the built-in neck sweep",
+    )
     parser.add_argument(
         "--render",
         action=argparse.BooleanOptionalAction,
@@ -84,7 +95,7 @@ def check_out(args: argparse.Namespace) -> None:
             f"--out {out}: holds a dataset already; pass --force to replace it, or choose "
             "another folder"
         )
-    inputs = [args.truth, args.robot, args.config]
+    inputs = [args.truth, args.robot, args.config, args.plan]
     for name in SIMULATION_FILES:
         refuse_inputs(out / name, inputs)
 
@@ -113,8 +124,21 @@ def run(args: argparse.Namespace) -> int:
         truth = random_truth(robot.offsets, args.random_truth, np.random.default_rng(args.seed + 1))
     else:
         truth = paper_truth(robot.offsets)
+    trajectory, frames = None, 600 if args.frames is None else args.frames
+    if args.plan is not None:
+        from calibrate.plan import PlanError, frames_of, read_waypoints
+
+        trajectory = read_waypoints(args.plan, robot)
+        interval = SimulationSettings.frame_interval
+        most = frames_of(trajectory.duration, 1.0 / interval)
+        frames = most if args.frames is None else args.frames
+        if frames > most:
+            raise PlanError(
+                f"--frames {frames}: the plan {args.plan} lasts {trajectory.duration:g} s, "
+                f"{most} frames at {1.0 / interval:g} Hz"
+            )
     settings = SimulationSettings(
-        n_frames=args.frames,
+        n_frames=frames,
         render=args.render,
         noise_px=args.noise_px,
         false_positive_rate=args.false_frac,
@@ -123,7 +147,12 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
     )
     simulation = simulate(
-        robot, truth, settings, robot_reference=str(args.robot), robot_config_reference=args.config
+        robot,
+        truth,
+        settings,
+        robot_reference=str(args.robot),
+        robot_config_reference=args.config,
+        trajectory=trajectory,
     )
     log.info(
         "simulated %d frames: %d detections (%d false) (%.1f s)",

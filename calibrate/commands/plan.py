@@ -1,0 +1,94 @@
+"""``ipmcal plan``: a head (or waist) trajectory to record, and what it will determine.
+
+Writes ``--out/waypoints.csv`` (time [s], joint angles [rad]),
+``--out/trajectory.yaml`` (a ROS 2 trajectory_msgs/msg/JointTrajectory) and
+``--out/plan.yaml`` (the rows, speeds and the predicted standard error of
+every offset). See docs/plan.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+from pathlib import Path
+
+from calibrate.commands._common import add_json_argument, add_robot_arguments, print_json
+
+HELP = "plan a head sweep over the carpet and predict each offset's standard error"
+
+log = logging.getLogger(__name__)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from calibrate.plan import DEFAULT_FRAME_RATE, DEFAULT_ROWS, MIN_MARKERS
+
+    add_robot_arguments(parser, required=False)
+    parser.add_argument("--carpet", default=None, help="carpet.yaml (default: the paper's carpet)")
+    parser.add_argument("--out", required=True, help="output directory (the plan's three files)")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="length of the recording; longer is more accurate (s.e. ~ 1/sqrt(duration)); "
+        "default: the shortest predicted to bring every offset to 0.02 deg (3 s.e.), 20..160 s",
+    )
+    parser.add_argument(
+        "--frame-rate",
+        type=float,
+        default=DEFAULT_FRAME_RATE,
+        metavar="HZ",
+        help=f"images per second the recording keeps (default {DEFAULT_FRAME_RATE:g}); "
+        "the prediction counts these frames",
+    )
+    parser.add_argument(
+        "--rows", type=int, default=DEFAULT_ROWS, help=f"rows of the sweep (default {DEFAULT_ROWS})"
+    )
+    parser.add_argument(
+        "--min-markers",
+        type=int,
+        default=MIN_MARKERS,
+        help=f"a row's yaw range ends where fewer markers are seen (default {MIN_MARKERS})",
+    )
+    parser.add_argument(
+        "--sessions",
+        type=int,
+        default=2,
+        help="simulated sessions the prediction averages (default 2)",
+    )
+    add_json_argument(parser, "plan.yaml's content and the files written")
+
+
+def run(args: argparse.Namespace) -> int:
+    from calibrate.carpet import load_carpet
+    from calibrate.plan import PLAN_FILES, PlanError, make_plan, write_plan
+    from robot_description.fileio import refuse_inputs
+    from robot_description.model import RobotModel
+
+    start = time.perf_counter()
+    if args.sessions < 1:
+        raise PlanError(f"plan: --sessions must be >= 1, got {args.sessions}")
+    for name in PLAN_FILES:
+        refuse_inputs(Path(args.out) / name, [args.robot, args.config, args.carpet])
+    robot = RobotModel.load(args.robot, args.config)
+    carpet = load_carpet(args.carpet) if args.carpet else None
+    plan = make_plan(
+        robot,
+        duration=args.duration,
+        frame_rate=args.frame_rate,
+        rows=args.rows,
+        min_markers=args.min_markers,
+        carpet=carpet,
+        seeds=tuple(range(args.sessions)),
+        robot_reference=str(args.robot),
+        config_reference=args.config,
+    )
+    written = write_plan(plan, args.out)
+    log.info("planned and predicted in %.1f s", time.perf_counter() - start)
+    if args.json:
+        print_json({"files": {k: str(v) for k, v in written.items()}, **plan.to_mapping()})
+        return 0
+    print(plan.summary())
+    print(f"\nwrote {', '.join(str(p) for p in written.values())}")
+    return 0
