@@ -26,12 +26,17 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from calibrate.compare import calibration_from_mapping, offset_changes  # noqa: E402
+from calibrate.outliers import OutlierRule  # noqa: E402
 from calibrate.run import calibrate_dataset  # noqa: E402
 from calibrate.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent.parent / "shared" / "urdf"
+# ../shared beside the repository (/work/main), or two levels up (a worktree /work/wt/NAME)
+SHARED = next(
+    (p / "shared" / "urdf" for p in (REPO.parent, REPO.parent.parent) if (p / "shared").is_dir()),
+    REPO.parent / "shared" / "urdf",
+)
 ROBOTS = {
     "kidsize": ("kidsize", None),
     "op3": (str(SHARED / "robotis_op3/robotis_op3.urdf"), str(REPO / "examples/robots/robotis_op3.yaml")),
@@ -39,10 +44,10 @@ ROBOTS = {
 }  # fmt: skip
 
 
-def calibrated(robot: RobotModel, urdf: str, config: str | None, truth: dict, settings):  # noqa: ANN001, ANN201
+def calibrated(robot: RobotModel, urdf: str, config: str | None, truth: dict, settings, rule=None):  # noqa: ANN001, ANN201
     """A simulated session calibrated as ``ipmcal calibrate`` does -> compare.Calibration."""
     sim = simulate(robot, truth, settings, robot_reference=urdf, robot_config_reference=config)
-    run = calibrate_dataset(sim.dataset, robot=urdf, config=config)
+    run = calibrate_dataset(sim.dataset, robot=urdf, config=config, rule=rule)
     return calibration_from_mapping(run.to_mapping(), f"seed {settings.seed}")
 
 
@@ -53,10 +58,19 @@ def main() -> int:
     parser.add_argument("--knock", type=float, default=0.3, help="[deg]")
     parser.add_argument("--orientation", choices=("frames", "imu"), default="frames")
     parser.add_argument("--robots", default="kidsize", help="comma-separated: kidsize,op3,wolfgang")
+    parser.add_argument(
+        "--outlier-passes",
+        type=int,
+        default=None,
+        help="passes of the 2-sigma outlier rule (default: until stable, as calibrate; 0: none)",
+    )
     args = parser.parse_args()
+    rule = None if args.outlier_passes is None else OutlierRule(passes=args.outlier_passes)
     print(
         f"`python tools/compare_seeds.py --seeds {args.seeds} --frames {args.frames} "
-        f"--knock {args.knock:g} --orientation {args.orientation} --robots {args.robots}`\n"
+        f"--knock {args.knock:g} --orientation {args.orientation} --robots {args.robots}"
+        + ("" if rule is None else f" --outlier-passes {args.outlier_passes}")
+        + "`\n"
     )
     print(
         "| robot | seeds | unchanged pairs flagged | largest \\|z\\| unchanged | knocks flagged "
@@ -78,8 +92,8 @@ def main() -> int:
                     n_frames=args.frames, orientation=args.orientation, seed=seed
                 )
 
-            a = calibrated(robot, urdf, config, truth, settings(10_000 + 2 * s))
-            b = calibrated(robot, urdf, config, truth, settings(10_000 + 2 * s + 1))
+            a = calibrated(robot, urdf, config, truth, settings(10_000 + 2 * s), rule)
+            b = calibrated(robot, urdf, config, truth, settings(10_000 + 2 * s + 1), rule)
             for c in (a, b):
                 z_true.append(
                     [
@@ -92,7 +106,7 @@ def main() -> int:
             largest = max(largest, max(abs(c.change_se) for c in changes))
             knocked = robot.offsets[s % len(robot.offsets)]
             moved = dict(truth, **{knocked: truth[knocked] + math.radians(args.knock)})
-            k = calibrated(robot, urdf, config, moved, settings(10_000 + 2 * s + 1))
+            k = calibrated(robot, urdf, config, moved, settings(10_000 + 2 * s + 1), rule)
             changes = offset_changes(a, k)
             hit = next(c for c in changes if c.offset == knocked)
             knocks += hit.flagged

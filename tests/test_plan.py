@@ -1,0 +1,174 @@
+"""``ipmcal plan``: the trajectory (limits, coverage, order), its files, its prediction,
+and ``ipmcal simulate --plan`` following it."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from calibrate.carpet import default_carpet
+from calibrate.cli import main
+from calibrate.dataset import Placement, load_dataset
+from calibrate.plan import (
+    PlanError,
+    Trajectory,
+    _limits,
+    _visible_counts,
+    joint_trajectory_mapping,
+    layout_rows,
+    plan_trajectory,
+    read_waypoints,
+    stance,
+    waypoints_csv,
+)
+from calibrate.simulate import default_camera, neck_sweep
+from robot_description.model import RobotModel
+from tests.conftest import THIRD_PARTY
+
+
+def _robot(spec):  # noqa: ANN001, ANN202
+    return RobotModel.load("kidsize") if spec == "kidsize" else RobotModel.load(*THIRD_PARTY[spec])
+
+
+@pytest.mark.parametrize(
+    "spec",
+    [
+        "kidsize",
+        *(
+            pytest.param(
+                name, marks=pytest.mark.skipif(not THIRD_PARTY[name][0].is_file(), reason="no URDF")
+            )
+            for name in ("op3", "wolfgang")
+        ),
+    ],
+)
+def test_trajectory_within_limits_covers_carpet_short(spec, tmp_path) -> None:
+    robot = _robot(spec)
+    carpet, camera = default_carpet(), default_camera()
+    layout = layout_rows(robot, carpet, camera, Placement())
+    trajectory = plan_trajectory(layout, 40.0)
+    assert trajectory.times[0] == 0.0 and trajectory.duration == pytest.approx(40.0)
+    assert np.all(np.diff(trajectory.times) > 0)
+    for j, name in enumerate(trajectory.joints):  # inside the URDF limits
+        lo, hi = _limits(robot, name)
+        assert lo - 1e-9 <= trajectory.positions[:, j].min()
+        assert trajectory.positions[:, j].max() <= hi + 1e-9
+    # no jumps: every 0.1 s step is small
+    assert np.degrees(np.abs(np.diff(trajectory.positions, axis=0))).max() < 3.0
+    # frames along the plan see the carpet, and together nearly every marker
+    t = np.arange(0.0, 40.0, 0.5)
+    joints = {k: np.full(len(t), v) for k, v in stance(robot).items()}
+    joints.update(trajectory(t))
+    counts = _visible_counts(robot, carpet, camera, Placement(), joints)
+    assert counts.min() >= 5
+    from calibrate.simulate import _feet_level_quaternions, _project_markers
+
+    poses = robot.camera_poses(joints, _feet_level_quaternions(robot, joints))
+    _, ids, _, _ = _project_markers(carpet, camera, poses, 12.0)
+    assert len(set(ids.tolist())) >= 0.9 * len(carpet.markers)
+    # ordered to be short: a shorter joint path than the demo's sweep over the same frames
+    sweep = neck_sweep(
+        robot, 401, np.random.default_rng(0), {k: np.full(401, v) for k, v in stance(robot).items()}
+    )
+    demo = np.column_stack([sweep[name] for name in trajectory.joints])
+    demo_length = np.linalg.norm(np.diff(demo, axis=0), axis=1).sum()
+    assert trajectory.path_length() < 0.8 * demo_length
+
+
+def test_waypoints_and_joint_trajectory_files(tmp_path) -> None:
+    trajectory = Trajectory(
+        ("neck_yaw", "neck_pitch"),
+        np.array([0.0, 0.5, 1.25]),
+        np.array([[0, 0.3], [0.2, 0.3], [0.2, 0.5]]),
+    )
+    path = tmp_path / "w.csv"
+    path.write_text(waypoints_csv(trajectory))
+    again = read_waypoints(path, RobotModel.load("kidsize"))
+    assert again.joints == trajectory.joints
+    np.testing.assert_allclose(again.times, trajectory.times)
+    np.testing.assert_allclose(again.positions, trajectory.positions, atol=1e-6)
+    np.testing.assert_allclose(again(np.array([0.25]))["neck_yaw"], [0.1], atol=1e-6)
+    message = joint_trajectory_mapping(trajectory)
+    assert message["joint_names"] == ["neck_yaw", "neck_pitch"]
+    stamps = [
+        p["time_from_start"]["sec"] + 1e-9 * p["time_from_start"]["nanosec"]
+        for p in message["points"]
+    ]
+    np.testing.assert_allclose(stamps, trajectory.times)
+    assert message["points"][0]["velocities"] == [0.0, 0.0]
+    assert 0.0 < message["points"][1]["velocities"][0] < 0.4  # between the two slopes
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("t,neck_yaw\n0,0\n1,0\n", "line 1 must be the header"),
+        ("time_s,neck_yow\n0,0\n1,0\n", "column 'neck_yow' is not a movable joint"),
+        ("time_s,neck_yaw\n0,0\n0,1\n", "line 3: time_s must start at >= 0 and increase"),
+        ("time_s,neck_yaw\n0,0\n1,x\n", "line 3: not a number"),
+        ("time_s,neck_yaw\n0,0\n1,0,2\n", "line 3: 3 values"),
+        ("time_s,neck_yaw\n0,0\n", "needs two waypoints"),
+    ],
+)
+def test_bad_waypoints_one_line_exit_2(tmp_path, capsys, text, message) -> None:
+    plan = tmp_path / "waypoints.csv"
+    plan.write_text(text)
+    assert main(["simulate", "--plan", str(plan), "--out", str(tmp_path / "d")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err, err
+    assert not (tmp_path / "d").exists()
+
+
+def test_plan_cli_prediction_holds_for_a_session_along_it(tmp_path, capsys) -> None:
+    """A short plan: the files, the prediction, and a session simulated along it whose
+    reported s.e. are within 1.3x of the prediction (the 20-session measurement at the
+    default duration is tools/plan_check.py, docs/plan.md)."""
+    out = tmp_path / "plan"
+    assert main(["plan", "--out", str(out), "--duration", "20", "--sessions", "1", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    saved = yaml.safe_load((out / "plan.yaml").read_text())
+    assert saved["format"] == "ipm-calibration-plan" and saved["frames"] == 201
+    assert result["predicted_standard_errors_deg"] == saved["predicted_standard_errors_deg"]
+    predicted = saved["predicted_standard_errors_deg"]
+    assert set(predicted) == {"torso_roll", "torso_pitch", "neck_roll", "neck_pitch", "neck_yaw"}
+    assert saved["target_met"] is False and saved["duration_for_target_s"] > 20
+    message = yaml.safe_load((out / "trajectory.yaml").read_text())
+    assert message["joint_names"] == ["neck_yaw", "neck_pitch"]
+    data = tmp_path / "data"
+    waypoints = str(out / "waypoints.csv")
+    assert main(["simulate", "--plan", waypoints, "--out", str(data), "--seed", "5"]) == 0
+    dataset = load_dataset(data)
+    assert len(dataset.frames) == 201
+    planned = read_waypoints(waypoints)
+    stamps = dataset.frames.stamps - dataset.frames.stamps[0]
+    recorded = dataset.frames.joints["neck_pitch"]
+    # the encoders read the plan minus the offset, plus noise
+    expected = planned(stamps)["neck_pitch"] - math.radians(0.9)
+    assert np.abs(recorded - expected).max() < 0.01
+    calib = tmp_path / "calib"
+    assert main(["calibrate", str(data), "--out", str(calib), "--no-report"]) == 0
+    measured = yaml.safe_load((calib / "calibration.yaml").read_text())["standard_errors_deg"]
+    for name, value in predicted.items():
+        assert 1 / 1.3 <= measured[name] / value <= 1.3, (name, measured[name], value)
+    # --frames beyond the plan's length is an error
+    assert (
+        main(["simulate", "--plan", waypoints, "--out", str(tmp_path / "x"), "--frames", "500"])
+        == 2
+    )
+    assert "lasts 20 s" in capsys.readouterr().err
+
+
+def test_plan_errors(tmp_path, capsys) -> None:
+    assert main(["plan", "--out", str(tmp_path / "p"), "--duration", "-1"]) == 2
+    assert "--duration must be > 0" in capsys.readouterr().err
+    assert main(["plan", "--out", str(tmp_path / "p"), "--rows", "0"]) == 2
+    assert "--rows must be >= 1" in capsys.readouterr().err
+    # a robot placed far from the carpet sees nothing of it
+    with pytest.raises(PlanError, match="sees"):
+        layout_rows(
+            RobotModel.load("kidsize"), default_carpet(), default_camera(), Placement(x=-30.0)
+        )
