@@ -300,19 +300,6 @@ def draw_outlier_example(
     }
 
 
-def nice_scale(largest: float, target: float = 0.25) -> float:
-    """A 1-2-5 factor that draws ``largest`` [m] as about ``target`` [m] (at most)."""
-    if not largest > 0:
-        return 1.0
-    raw = target / largest
-    exponent = math.floor(math.log10(raw))
-    for step in (5.0, 2.0, 1.0):
-        value = step * 10.0**exponent
-        if value <= raw:
-            return value
-    return 10.0**exponent
-
-
 def _nice_length(largest: float) -> float:
     """The largest 1-2-5 number <= ``largest`` (> 0)."""
     exponent = math.floor(math.log10(largest))
@@ -320,6 +307,11 @@ def _nice_length(largest: float) -> float:
         if step * 10.0**exponent <= largest:
             return step * 10.0**exponent
     return 10.0**exponent
+
+
+def nice_scale(largest: float, target: float = 0.25) -> float:
+    """A 1-2-5 factor that draws ``largest`` [m] as about ``target`` [m] (at most)."""
+    return _nice_length(target / largest) if largest > 0 else 1.0
 
 
 def draw_residual_arrows(
@@ -350,7 +342,8 @@ def draw_residual_arrows(
             start[:, 0], start[:, 1], d[:, 0], d[:, 1],
             angles="xy", scale_units="xy", scale=1.0, color=colour, width=0.004, label=label,
         )  # fmt: skip
-        drawn = drawn or q
+        if drawn is None:
+            drawn = q  # the key arrow's style
     ax.scatter(*_yx(positions).T, s=5, c=BLACK, label="true marker position", zorder=3)
     _carpet_axes(ax, carpet)
     if largest > 0 and drawn is not None:
