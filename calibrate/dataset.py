@@ -300,13 +300,15 @@ class Dataset:
     def frame_joints(self, time_offset: float = 0.0) -> dict[str, np.ndarray]:
         """Joint name -> (F,) joint positions of every frame [rad or m].
 
-        Joints of the stream (joints.csv) are interpolated at ``stamp +
+        Joints of the stream (joints.csv) are its trajectory (smoothed over
+        20 ms, :mod:`calibrate.joint_stream`) interpolated at ``stamp +
         time_offset`` [s]; joints only in frames.csv are taken as recorded
         there (frames.csv columns of joints the stream has are not used).
         """
         joints = dict(self.frames.joints)
         if self.joint_stream is not None:
-            joints.update(self.joint_stream.at(self.frames.stamps + float(time_offset)))
+            times = self.frames.stamps + float(time_offset)
+            joints.update(self.joint_stream.trajectory.at(times))
         return joints
 
     @property

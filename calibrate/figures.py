@@ -617,3 +617,45 @@ def coverage_figure(carpet: Carpet, counts: np.ndarray) -> tuple[Figure, dict[st
     layers = draw_coverage(fig.add_subplot(), carpet, counts)
     fig.suptitle("Coverage of the carpet: inlier detections per marker")
     return fig, layers
+
+
+# ----------------------------------------------------------------------------- camera latency
+def draw_residual_vs_velocity(
+    ax: Axes, joint: str, series: list[tuple[str, np.ndarray, np.ndarray]]
+) -> dict[str, Any]:
+    """Each frame's apparent error of the sweep joint [rad] (F,) vs its velocity [rad/s] (F,),
+    one scatter and one least-squares line through 0 per ``(label, velocity, apparent)``.
+
+    A camera latency L makes the apparent error L * velocity: a line of slope L
+    that changes sign with the sweep direction. Drawn in deg and deg/s; layers
+    ``<label>`` (F, 2) in deg, deg/s and ``<label>_slope_s`` [s].
+    """
+    layers: dict[str, Any] = {}
+    colours = {"before": (GREY, BLACK), "after": (BLUE, RED)}
+    for label, velocity, apparent in series:
+        dots, line = colours.get(label, (BLUE, RED))
+        v, a = np.degrees(np.asarray(velocity, float)), np.degrees(np.asarray(apparent, float))
+        slope = float(v @ a / (v @ v)) if v @ v > 0 else 0.0  # [deg / (deg/s)] = [s]
+        ax.scatter(
+            v, a, s=5, c=dots, alpha=0.5, lw=0, label=f"{label}: one frame", rasterized=True
+        )
+        ends = np.array([v.min(), v.max()]) if len(v) else np.zeros(2)
+        ax.plot(ends, slope * ends, c=line, lw=2, label=f"{label}: slope {1000 * slope:+.1f} ms")
+        layers[label] = np.column_stack([v, a])
+        layers[f"{label}_slope_s"] = slope
+    ax.axhline(0.0, c=BLACK, lw=0.5)
+    ax.set_xlabel(f"{joint} velocity [deg/s]")
+    ax.set_ylabel(f"apparent {joint} error of the frame [deg]")
+    ax.grid(True, alpha=0.3)
+    _legend(ax, loc="upper left", markerscale=3)
+    return layers
+
+
+def residual_vs_velocity_figure(
+    joint: str, series: list[tuple[str, np.ndarray, np.ndarray]]
+) -> tuple[Figure, dict[str, Any]]:
+    """The residual against the sweep joint's velocity (camera latency), before and after."""
+    fig = new_figure((8, 5.0))
+    layers = draw_residual_vs_velocity(fig.add_subplot(), joint, series)
+    fig.suptitle(f"Residual vs {joint} velocity: a slope is a camera latency")
+    return fig, layers

@@ -1,21 +1,35 @@
 """A joint stream: joint positions at their own rate (dataset v2 ``joints.csv``).
 
 The stream is what a robot's joint-state topic publishes (100 Hz or more),
-independent of the camera. A frame's joints are the stream interpolated
-linearly at the frame's ``stamp + time_offset``; the time derivative of that
-interpolant (the slope of the segment the time falls in) is the joint
-velocity the calibration uses for the derivative w.r.t. ``time_offset``, so
-the derivative is exact for the model being fitted.
+independent of the camera. A frame's joints are the stream's trajectory
+(:attr:`JointStream.trajectory`) at the frame's ``stamp + time_offset``: the
+samples smoothed by a centred moving average over ``SMOOTHING_S`` (20 ms),
+then interpolated linearly. The time derivative of that interpolant (the
+slope of the segment the time falls in) is the joint velocity the calibration
+uses for the derivative w.r.t. ``time_offset``, so the derivative is exact for
+the model being fitted.
+
+Why smooth: encoder readings carry noise at every sample (their resolution).
+Interpolated raw, the slope between two samples is mostly that noise (0.5 mrad
+at 200 Hz is 8 deg/s), the cost as a function of the time offset is jagged at
+the sample spacing, and the solver stops in a jag near its start: on the
+simulated 25 ms session the estimate fell 1.5 to 3 ms short. A centred average
+does not delay the trajectory (it only rounds a sweep's reversal, by ``v W / 4``
+at the turning point).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from calibrate.exceptions import DatasetError
+
+#: Width of the centred moving average of :attr:`JointStream.trajectory` [s].
+SMOOTHING_S = 0.02
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,3 +105,22 @@ class JointStream:
         return {
             name: np.where(inside, (v[k + 1] - v[k]) / dt, 0.0) for name, v in self.joints.items()
         }
+
+    def smoothed(self, window: float) -> JointStream:
+        """The stream with every sample replaced by the mean of the samples within
+        ``window / 2`` [s] of it (the window shrinks symmetrically at the ends)."""
+        t = self.stamps
+        half = np.minimum(0.5 * float(window), np.minimum(t - t[0], t[-1] - t))
+        lo = np.searchsorted(t, t - half - 1e-12, side="left")
+        hi = np.searchsorted(t, t + half + 1e-12, side="right")
+        count = hi - lo
+        joints = {}
+        for name, values in self.joints.items():
+            total = np.concatenate([[0.0], np.cumsum(values)])
+            joints[name] = (total[hi] - total[lo]) / count
+        return JointStream(t, joints)
+
+    @cached_property
+    def trajectory(self) -> JointStream:
+        """What a frame's joints are interpolated on: :meth:`smoothed` over ``SMOOTHING_S``."""
+        return self.smoothed(SMOOTHING_S)

@@ -29,8 +29,10 @@ from calibrate.figures import (
     outlier_figure,
     positions_figure,
     residual_arrows_figure,
+    residual_vs_velocity_figure,
     zoom_markers,
 )
+from calibrate.latency import DIRECTION_MIN_RAD, DIRECTION_Z
 from calibrate.run import CalibrationRun
 from calibrate.selfcheck import HOLDOUT, HOLDOUT_FRACTION, SelfCheck, self_check
 from calibrate.uncertainty import Uncertainty
@@ -232,6 +234,9 @@ def build_figures(
         "Coverage of the carpet: inlier detections per marker; red x: never detected.",
         fig, layers,
     )  # fmt: skip
+    latency = latency_figure(run)
+    if latency is not None:
+        figures["latency"] = latency
     return figures
 
 
@@ -492,6 +497,7 @@ def report_markdown(
             f"after, {_cm(validation.before.rms_m)} cm before; held-out 95 % {_cm(validation.after.p95_m)} cm.",
             "",
         ]
+    lines += latency_markdown(run)
     lines += ["## Figures", ""]
     if "fig6" not in figures:
         lines += [
@@ -567,3 +573,75 @@ def write_report(
         examples=examples,
         selfcheck=check,
     )
+
+
+# ----------------------------------------------------------------------------- camera latency
+def latency_figure(run: CalibrationRun) -> FigureData | None:
+    """The residual-vs-velocity figure, or None when no joint velocity is known."""
+    latency = run.time_offset
+    if latency is None or (latency.before is None and latency.after is None):
+        return None
+    series = []
+    if latency.before is latency.after or latency.before is None:
+        series.append(("calibration", latency.after))
+    else:
+        series += [("before", latency.before), ("after", latency.after)]
+    sweep = latency.after or latency.before
+    fig, layers = residual_vs_velocity_figure(
+        sweep.joint,  # type: ignore[union-attr]
+        [(label, s.velocity, s.apparent) for label, s in series if s is not None],
+    )
+    source = sweep.source  # type: ignore[union-attr]
+    caption = (
+        "Each frame's apparent error of the sweep joint (the joint value that best explains "
+        f"its residuals) vs the joint's velocity ({source}); a slope is a camera latency"
+        + (
+            ": before (grey) with the time offset at its start, after (blue) at the estimate."
+            if latency.estimated
+            else "."
+        )
+    )
+    return FigureData("latency", "latency_residual_vs_velocity.png", caption, fig, layers)
+
+
+def latency_markdown(run: CalibrationRun) -> list[str]:
+    """The report's "Camera latency" section."""
+    latency = run.time_offset
+    if latency is None:
+        return []
+    lines = ["## Camera latency", "", f"{latency.message[0].upper()}{latency.message[1:]}."]
+    if latency.estimated and latency.offsets_at_start is not None:
+        lines += [
+            "",
+            f"Offsets with the time offset fixed at {1000 * latency.start:+.1f} ms, and what "
+            "estimating it changed:",
+            "",
+        ]
+        lines += _table(
+            ["offset", f"at {1000 * latency.start:+.1f} ms [deg]", "final [deg]", "change [deg]"],
+            [
+                [
+                    name,
+                    _deg(latency.offsets_at_start[name]),
+                    _deg(value),
+                    f"{math.degrees(value - latency.offsets_at_start[name]):+.4f}",
+                ]
+                for name, value in run.result.offsets.items()
+                if name in latency.offsets_at_start
+            ],
+        )
+    warning = latency.direction_message()
+    check = latency.direction_after
+    if warning:
+        lines += ["", f"**{warning}.**"]
+    elif check is not None:
+        lines += [
+            "",
+            f"The residuals do not depend on the sweep direction: frames turning '{check.joint}' "
+            f"one way and the other differ by {math.degrees(check.difference):+.4f} deg "
+            f"({check.z:.1f} s.e.; flagged above {DIRECTION_Z:g} s.e. and "
+            f"{math.degrees(DIRECTION_MIN_RAD):g} deg).",
+        ]
+    else:
+        lines += ["", "Too few frames sweep in both directions to test the residuals for latency."]
+    return lines + [""]

@@ -21,7 +21,8 @@ import yaml
 
 from calibrate.binding import BoundDataset, bind
 from calibrate.dataset import Dataset
-from calibrate.exceptions import CalibrationError, ImplausibleResultError
+from calibrate.exceptions import CalibrationError, ImplausibleResultError, ObservabilityError
+from calibrate.latency import MAX_TIME_OFFSET_SE, TimeOffset, sweep_residuals, time_offset_problem
 from calibrate.offset_selection import model_for_dataset
 from calibrate.outliers import OutlierRule
 from calibrate.problem import CalibrationProblem
@@ -147,6 +148,8 @@ class CalibrationRun:
     residual_check: ResidualCheck | None = None
     #: when the calibration ran: UTC, ISO 8601 (``ipmcal compare`` orders a robot's history by it)
     calibrated_at: str = field(default_factory=lambda: utc_now())
+    #: the camera's time offset (estimated with a joint stream; :mod:`calibrate.latency`)
+    time_offset: TimeOffset | None = None
 
     @property
     def implausible(self) -> dict[str, float]:
@@ -238,6 +241,10 @@ class CalibrationRun:
             "plausibility_limit_deg": self.plausibility_limit_deg,
             "self_check": self.selfcheck.to_mapping(),
         }
+        latency = self.time_offset
+        extra["time_offset_s"] = self.bound.time_offset
+        extra["time_offset_se_s"] = None if latency is None else latency.standard_error
+        extra["latency"] = None if latency is None else latency.to_mapping()
         if dataset_path is not None:
             extra["dataset"] = dataset_path
         return offsets_mapping(result.offsets, **extra)
@@ -259,6 +266,7 @@ def calibrate_dataset(
     f_scale: float | None = None,
     global_stage: bool | None = None,
     paper: bool = False,
+    time_offset: float | None = None,
 ) -> CalibrationRun:
     """Build the problem for ``dataset`` and solve it.
 
@@ -278,7 +286,20 @@ def calibrate_dataset(
     :data:`PAPER_RULE`, :data:`PAPER_LOSS`, no refinement, no global stage,
     from x = 0); conflicting arguments raise :class:`CalibrationError`.
     ``refine=False`` without the global stage is the paper's single solve.
+
+    ``time_offset`` [s]: None (default) estimates the camera's time offset
+    with the offsets when the dataset has a joint stream (joints.csv; not with
+    ``paper``), else 0 (:func:`estimate_time_offset`); a number fixes it
+    (joints and EKF orientation at ``stamp + time_offset``; needs a stream).
     """
+    if time_offset is not None:
+        if not math.isfinite(time_offset) or abs(time_offset) >= 1.0:
+            raise CalibrationError(f"--time-offset: expected seconds within +-1, got {time_offset}")
+        if dataset.joint_stream is None:
+            raise CalibrationError(
+                "--time-offset: this dataset has no joint stream (dataset v2 joints.csv); "
+                "without one the frames' joints are those of frames.csv and cannot be shifted"
+            )
     if paper:
         conflicts = [
             text
@@ -316,7 +337,8 @@ def calibrate_dataset(
     else:
         estimator = "robust" if f_scale is None else "fixed-scale"
     model, _ = model_for_dataset(dataset, offsets, robot, config)
-    bound = bind(dataset, model)
+    start_offset = 0.0 if time_offset is None else float(time_offset)
+    bound = bind(dataset, model, start_offset)
     rule = OutlierRule() if rule is None else rule
     # with the global stage and the refinement the rule runs at the stage's solution
     # only (at x = 0 it would be undone there): build without it
@@ -348,6 +370,14 @@ def calibrate_dataset(
         x0=start,
         global_stage=stage,
     )
+    latency = None
+    if time_offset is None and dataset.joint_stream is not None and not paper:
+        problem, result, latency = estimate_time_offset(
+            problem, result, rule=rule, refine=refine, method=method, options=options
+        )
+        bound = problem.bound
+    else:
+        latency = _fixed_time_offset(problem, result, start_offset, paper)
     linear = None
     if result.loss != "linear":
         linear = solve(problem, "lm", x0=result.x, loss="linear", xtol=STEP_TOLERANCE)
@@ -368,7 +398,117 @@ def calibrate_dataset(
         linear_result=linear,
         estimator=estimator,
         residual_check=check,
+        time_offset=latency,
     )
+
+
+def _fixed_time_offset(
+    problem: CalibrationProblem, result: SolverResult, value: float, paper: bool
+) -> TimeOffset:
+    """The time offset of a run that does not estimate it, and why not."""
+    stream = problem.bound.dataset.joint_stream is not None
+    if not stream:
+        message = (
+            "latency could not be estimated: the dataset has no joint stream (dataset v2 "
+            "joints.csv); the frames' joints are used as recorded with each image"
+        )
+    elif paper:
+        message = f"time offset fixed at {1000 * value:+.1f} ms (--paper does not estimate it)"
+    else:
+        message = f"time offset fixed at {1000 * value:+.1f} ms (--time-offset)"
+    sweep = sweep_residuals(problem, result.x)
+    return TimeOffset(value, False, message, start=value, before=sweep, after=sweep)
+
+
+def estimate_time_offset(
+    problem: CalibrationProblem,
+    result: SolverResult,
+    *,
+    rule: OutlierRule,
+    refine: bool,
+    method: str,
+    options: dict[str, Any],
+) -> tuple[CalibrationProblem, SolverResult, TimeOffset]:
+    """The time offset estimated together with the offsets, from ``result`` (the fit
+    at the problem's time offset).
+
+    LM on ``(x, time_offset)`` (:func:`calibrate.latency.time_offset_problem`,
+    exact derivatives) with the run's loss; then the problem is rebound at the
+    estimate, the outlier rule applied again (at the joint solution with
+    ``refine``, else where it was), and solved again when the inliers changed.
+    Returns the problem bound at the estimate, the offsets' result on it, and
+    the :class:`TimeOffset`. When the data does not determine the time offset
+    (standard error above MAX_TIME_OFFSET_SE) the problem and result are
+    returned unchanged and the message says so.
+    """
+    from calibrate.uncertainty import offset_uncertainty
+
+    bound = problem.bound
+    start = bound.time_offset
+    before = sweep_residuals(problem, result.x)
+    fixed = dict(result.offsets)
+    x = np.r_[result.x, start]
+    iterations = 0
+    current = problem
+    for _ in range(3):
+        extended = time_offset_problem(current)
+        try:
+            joint = solve(extended, "lm", x0=x, warm_start=True, **options)
+            se = offset_uncertainty(
+                extended, joint.x, loss=joint.loss, scale=joint.f_scale
+            ).standard_errors[-1]
+        except (CalibrationError, np.linalg.LinAlgError) as error:
+            joint, se = None, math.inf
+            log.info("time offset: the joint solve failed: %s", error)
+        iterations += 0 if joint is None else joint.iterations
+        if joint is None or not (math.isfinite(se) and se <= MAX_TIME_OFFSET_SE):
+            text = "inf" if not math.isfinite(se) else f"{1000 * se:.1f} ms"
+            message = (
+                f"latency could not be estimated: this session does not determine the time "
+                f"offset (standard error {text}); the joints hardly move while images are "
+                f"taken; record a continuous sweep. The time offset is fixed at "
+                f"{1000 * start:+.1f} ms"
+            )
+            return problem, result, TimeOffset(
+                start, False, message, start=start, offsets_at_start=fixed,
+                iterations=iterations, before=before, after=before,
+            )  # fmt: skip
+        x = joint.x
+        rebound = bind(bound.dataset, bound.robot, float(x[-1]), track=bound.track)
+        outlier_x = x[:-1] if refine else current.outlier_x
+        try:
+            rebuilt = CalibrationProblem.build(
+                rebound, rule=rule, residual=current.residual_kind, outlier_x=outlier_x
+            )
+            rebuilt.check_observable()
+        except (CalibrationError, ObservabilityError):
+            rebuilt = None
+        if rebuilt is None:
+            break
+        same = np.array_equal(rebuilt.inlier, current.inlier)
+        current = rebuilt
+        if same:
+            break
+    final = solve(current, method, x0=x[:-1], warm_start=True, **options)
+    value = current.bound.time_offset
+    message = (
+        f"time offset {1000 * value:+.2f} +- {1000 * se:.2f} ms estimated with the offsets "
+        f"(image stamps {'late' if value < 0 else 'early'} by {1000 * abs(value):.1f} ms)"
+    )
+    log.info("%s", message)
+    latency = TimeOffset(
+        value, True, message, standard_error=float(se), start=start, offsets_at_start=fixed,
+        iterations=iterations, before=before, after=sweep_residuals(current, final.x),
+    )  # fmt: skip
+    total = dataclasses.replace(
+        final,
+        iterations=result.iterations + iterations + final.iterations,
+        evaluations=result.evaluations + final.evaluations,
+        seconds=result.seconds + final.seconds,
+        x0=result.x0,
+        global_stage=result.global_stage,
+    )
+    return current, total, latency
 
 
 def write_results(
@@ -456,6 +596,11 @@ def summary_table(run: CalibrationRun, truth: dict[str, float] | None = None) ->
         lines.append(
             f"IMPLAUSIBLE: {', '.join(run.implausible)} beyond {run.plausibility_limit_deg:g} deg"
         )
+    if run.time_offset is not None:  # the camera's latency (calibrate/latency.py)
+        lines.append(run.time_offset.message)
+        warning = run.time_offset.direction_message()
+        if warning:
+            lines.append(warning)
     # the offset set chosen on this data (a robot without a neck): what was left out, and why
     lines += [note for note in run.bound.robot.config.notes if note.startswith("offsets: ")]
     # how sure, and does the fit agree with itself (calibrate/selfcheck.py)

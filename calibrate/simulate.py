@@ -69,6 +69,7 @@ from calibrate.dataset import (
     write_dataset,
 )
 from calibrate.exceptions import CalibrationError
+from calibrate.joint_stream import JointStream
 from estimation.imu_sim import ImuSpec, mounted, simulate_imu, standing_sway
 from ipm.camera import CameraModel
 from ipm.ground import ground_to_pixels
@@ -138,8 +139,19 @@ class SimulationSettings:
     min_side_px: float = 12.0
     placement: Placement = field(default_factory=Placement)
     false_kind: str = "random"  # one of FALSE_KINDS
+    #: None: no joint stream (dataset v1, joints in frames.csv). A number [s]: a
+    #: continuous sweep recorded as joints.csv at ``joint_rate``, with image stamps
+    #: late by this much (the dataset's true time offset is its negative)
+    latency: float | None = None
+    joint_rate: float = 200.0  # [Hz] of joints.csv
 
     def __post_init__(self) -> None:
+        if self.latency is not None and not abs(self.latency) < 1.0:  # also refuses NaN
+            raise CalibrationError(f"simulate: --latency must be within +-1 s, got {self.latency}")
+        if not (math.isfinite(self.joint_rate) and self.joint_rate >= 10.0):
+            raise CalibrationError(
+                f"simulate: --joint-rate must be at least 10 Hz, got {self.joint_rate}"
+            )
         if self.n_frames < 1:
             raise CalibrationError(f"simulate: --frames must be >= 1, got {self.n_frames}")
         if self.orientation not in ("frames", "imu"):
@@ -264,7 +276,12 @@ def _depression(robot: RobotModel, joints: dict[str, np.ndarray]) -> np.ndarray:
 
 
 def neck_sweep(
-    robot: RobotModel, n_frames: int, rng: np.random.Generator, stance: dict[str, np.ndarray]
+    robot: RobotModel,
+    n_frames: int,
+    rng: np.random.Generator,
+    stance: dict[str, np.ndarray],
+    progress: np.ndarray | None = None,
+    jitter: float = 0.01,
 ) -> dict[str, np.ndarray]:
     """(F,) sweep joint angles [rad]: a serpentine over the carpet, within joint limits.
 
@@ -273,6 +290,12 @@ def neck_sweep(
     horizon, whatever the camera's mounting (the pitch joint's zero and sign
     are measured on the model). Other waist and head joints on the way to the
     camera wander slowly by a few degrees.
+
+    ``progress`` (S,): where along the sweep, 0 .. 1, to sample it (default
+    ``n_frames`` even steps); ``stance`` values then have S entries. ``jitter``
+    [rad]: independent noise on every sample of yaw and pitch (0 for a
+    continuous trajectory: the rows become a back-and-forth sweep at constant
+    speed, as a joint stream records it).
     """
     model = robot.plain_model
     yaw_name, pitch_name, others = sweep_joints(robot)
@@ -298,22 +321,86 @@ def neck_sweep(
         if high <= low:
             low = high = float(np.clip(0.5 * (low + high), *reach))
     depression_levels = np.linspace(low, high, rows)
-    s = np.linspace(0.0, rows, n_frames, endpoint=False)
+    if progress is None:
+        s = np.linspace(0.0, rows, n_frames, endpoint=False)
+        t = np.linspace(0.0, 1.0, n_frames)
+    else:
+        t = np.clip(np.asarray(progress, dtype=float), 0.0, 1.0)
+        s = np.minimum(t * rows, rows - 1e-9)
+    count = len(s)
     row = np.minimum(s.astype(int), rows - 1)
     phase = s - row
     phase = np.where(row % 2 == 0, phase, 1.0 - phase)
-    yaw = (2.0 * phase - 1.0) * yaw_limit + rng.normal(0.0, 0.01, n_frames)
-    pitch = (depression_levels[row] - at_zero) / slope + rng.normal(0.0, 0.01, n_frames)
+    yaw = (2.0 * phase - 1.0) * yaw_limit + rng.normal(0.0, jitter, count)
+    depression = depression_levels[row]
+    if progress is not None:  # continuous: to the next row's level in the first tenth of it
+        blend = np.clip((s - row) / 0.1, 0.0, 1.0)
+        previous = depression_levels[np.maximum(row - 1, 0)]
+        depression = previous + blend * (depression - previous)
+    pitch = (depression - at_zero) / slope + rng.normal(0.0, jitter, count)
     if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
         pitch = np.clip(pitch, lo, hi)
     sweep = {yaw_name: yaw, pitch_name: pitch}
-    t = np.linspace(0.0, 1.0, n_frames)
     for name in others:  # slow wander: a few sines of random phase, +-0.1 rad
         phases = rng.uniform(0.0, 2.0 * np.pi, 3)
         wander = sum(np.sin(2.0 * np.pi * (k + 1) * t + p) for k, p in enumerate(phases)) / 3.0
         lo, hi = limits(name)
         sweep[name] = np.clip(stance[name] + 0.1 * wander, lo, hi)
     return sweep
+
+
+_STAMPS = "__stamps__"
+
+
+def _stream_noise(stamps: np.ndarray, sigma: float, rng: np.random.Generator) -> np.ndarray:
+    """(M,) encoder error of a joint stream [rad]: independent noise of ``sigma / 2``
+    per sample (a servo's reading resolution; a per-frame reading, which also
+    holds the frame's timing error, gets ``sigma``)."""
+    return rng.normal(0.0, 0.5 * sigma, len(stamps))
+
+
+def _continuous_joints(
+    robot: RobotModel,
+    settings: SimulationSettings,
+    stamps: np.ndarray,
+    stance_values: dict[str, float],
+    rng: np.random.Generator,
+    trajectory: Callable[[np.ndarray], Mapping[str, np.ndarray]] | None = None,
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """True joints at the exposure ``stamps`` (F,) and on the joint stream's clock.
+
+    One continuous trajectory (the serpentine without per-sample jitter: a
+    back-and-forth sweep at constant speed; legs and arms at the stance with a
+    per-session error; or ``trajectory``, a plan) sampled at the frames and at
+    ``joint_rate`` from 1 s
+    before the first exposure to 1 s after the last image stamp (the grid at
+    a random phase, so frames fall between samples). Returns the frames' true
+    joints and the stream's (true) joints with its stamps under ``_STAMPS``.
+    """
+    step = 1.0 / settings.joint_rate
+    first = stamps[0] - 1.0 + rng.uniform(0.0, step)
+    last = stamps[-1] + max(settings.latency or 0.0, 0.0) + 1.0
+    stream_stamps = first + step * np.arange(int(math.ceil((last - first) / step)) + 1)
+    times = np.concatenate([stamps, stream_stamps])
+    span = settings.frame_interval * settings.n_frames
+    stance = {
+        name: np.full(
+            len(times), stance_values.get(name, 0.0) + rng.normal(0.0, settings.joint_noise)
+        )
+        for name in robot.joint_names
+        if name not in robot.config.fixed_joints
+    }
+    if trajectory is None:
+        progress = (times - stamps[0]) / span
+        stance.update(neck_sweep(robot, settings.n_frames, rng, stance, progress, jitter=0.0))
+    else:  # a plan: its joints at these times (held at its ends)
+        moved = trajectory(np.clip(times - stamps[0], 0.0, None))
+        stance.update({k: np.asarray(v, dtype=float) for k, v in moved.items()})
+    n = len(stamps)
+    frames = {k: v[:n] for k, v in stance.items()}
+    stream = {k: v[n:] for k, v in stance.items()}
+    stream[_STAMPS] = stream_stamps
+    return frames, stream
 
 
 def _project_markers(
@@ -623,25 +710,48 @@ def simulate(
     rng = np.random.default_rng(settings.seed)
     n = settings.n_frames
     stamps = settings.settle_time + settings.frame_interval * np.arange(n)
+    if settings.latency is not None:
+        # exposures are not locked to the joint clock: +-1 ms of jitter (a camera's
+        # frame timing), so the frames fall anywhere between two joint samples
+        stamps = stamps + rng.uniform(-1e-3, 1e-3, n)
 
     stance_values = STANCES.get(robot.tree.name, {})
-    true_joints = {
-        name: stance_values.get(name, 0.0) + rng.normal(0.0, settings.joint_noise, n)
-        for name in robot.joint_names
-        if name not in robot.config.fixed_joints
-    }
-    if trajectory is None:
-        true_joints.update(neck_sweep(robot, n, rng, true_joints))
+    stream = None
+    if settings.latency is None:
+        true_joints = {
+            name: stance_values.get(name, 0.0) + rng.normal(0.0, settings.joint_noise, n)
+            for name in robot.joint_names
+            if name not in robot.config.fixed_joints
+        }
+        if trajectory is None:
+            true_joints.update(neck_sweep(robot, n, rng, true_joints))
+        else:
+            true_joints.update(
+                {k: np.asarray(v, dtype=float) for k, v in trajectory(stamps - stamps[0]).items()}
+            )
     else:
-        true_joints.update(
-            {k: np.asarray(v, dtype=float) for k, v in trajectory(stamps - stamps[0]).items()}
+        true_joints, stream = _continuous_joints(
+            robot, settings, stamps, stance_values, rng, trajectory
         )
     # what the encoders read without noise: true angle - offset
     clean = dict(true_joints)
     for site, value in zip(robot.sites, x_true, strict=True):
         if site.offset in ("neck_yaw", "neck_pitch") or site.offset.startswith(JOINT_PREFIX):
             clean[site.joint] = clean[site.joint] - value
+            if stream is not None:
+                stream[site.joint] = stream[site.joint] - value
     recorded = {k: v + rng.normal(0.0, settings.encoder_noise, n) for k, v in clean.items()}
+    joint_stream = None
+    if stream is not None:
+        stream_stamps = stream.pop(_STAMPS)
+        joint_stream = JointStream(
+            stream_stamps,
+            {
+                k: v + _stream_noise(stream_stamps, settings.encoder_noise, rng)
+                for k, v in stream.items()
+            },
+        )
+        recorded = {}  # frames.csv has no joint columns: they come from joints.csv
 
     duration = float(stamps[-1] + 1.0)
     sway = standing_sway(
@@ -715,7 +825,8 @@ def simulate(
     )
     frames = FrameTable(
         frame_ids=frame_ids,
-        stamps=stamps[state],
+        # the image stamps, late by the latency (exposure at ``stamps``)
+        stamps=(stamps if settings.latency is None else stamps + settings.latency)[state],
         joints={k: recorded[k][state] for k in robot.joint_names if k in recorded},
         imu_quaternions=None if frame_quats is None else frame_quats[state],
         cameras=None if cameras is None else np.array(names, dtype=object)[row_camera],
@@ -739,8 +850,10 @@ def simulate(
                 "render": settings.render,
                 "false_detections": n_false,
                 "false_kind": settings.false_kind,
+                **({} if settings.latency is None else {"latency_s": settings.latency}),
             }
         },
+        joint_stream=joint_stream,
     )
     truth_rad = dict(zip(robot.offsets, x_true.tolist(), strict=True))
     return Simulation(dataset, truth_rad, true_poses, images, n_false, kinds != "true", kinds)
@@ -838,8 +951,8 @@ def _render_and_detect(
 
 #: What :func:`write_simulation` writes into its folder: all replaced at once on a rerun.
 SIMULATION_FILES = (
-    "dataset.yaml", "carpet.yaml", "frames.csv", "detections.csv", "imu.csv", "truth.yaml",
-    "images",
+    "dataset.yaml", "carpet.yaml", "frames.csv", "detections.csv", "imu.csv", "joints.csv",
+    "truth.yaml", "images",
 )  # fmt: skip
 
 

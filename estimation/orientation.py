@@ -211,6 +211,23 @@ class OrientationTrack:
             out = self._slerp(flat).as_quat()
         return out[0] if s.ndim == 0 else out
 
+    def angular_velocity(self, stamps: ArrayLike) -> NDArray[np.float64]:
+        """(N, 3) world-frame angular velocity of :meth:`at` at ``stamps`` [rad/s].
+
+        The time derivative of the SLERP between the neighbouring samples
+        (constant along a segment; a stamp on a sample takes the segment that
+        starts there); zero for a one-sample track. Stamps must be inside the span.
+        """
+        flat = np.atleast_1d(np.asarray(stamps, dtype=np.float64))
+        self.at(flat)  # range and shape checks, one message
+        if len(self) < 2:
+            return np.zeros((flat.size, 3))
+        k = np.clip(np.searchsorted(self.stamps, flat, side="right") - 1, 0, len(self) - 2)
+        start = Rotation.from_quat(self.quaternions[k])
+        step = (start.inv() * Rotation.from_quat(self.quaternions[k + 1])).as_rotvec()
+        # R(t) = R_k exp(s [w_k]): body rate w_k / dt, world rate R_k w_k / dt
+        return start.apply(step) / (self.stamps[k + 1] - self.stamps[k])[:, None]
+
 
 def frames_orientation_table(
     track: OrientationTrack, frame_ids: ArrayLike, stamps: ArrayLike

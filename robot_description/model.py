@@ -395,6 +395,44 @@ class RobotModel:
         )
         return kinematics, derivative
 
+    def velocity_vector(self, rates: Mapping[str, np.ndarray], n_frames: int) -> np.ndarray:
+        """(F, nv) velocity vectors of the augmented model from URDF joint rates.
+
+        ``rates``: joint name -> (F,) [rad/s or m/s]; joints not named (and the
+        offset joints) move at 0.
+        """
+        v = np.zeros((n_frames, self.model.nv))
+        for name, rate in rates.items():
+            joint = self.model.joints[self._joint_id(name)]
+            v[:, joint.idx_v] = np.broadcast_to(np.asarray(rate, dtype=float), (n_frames,))
+        return v
+
+    def torso_kinematics_rate(self, q: np.ndarray, v: np.ndarray):  # noqa: ANN201
+        """Torso-relative FK of F configurations (F, nq) and its time derivative
+        along the joint velocities ``v`` (F, nv), via Pinocchio frame velocities.
+
+        Returns (:class:`TorsoKinematics`, :class:`TorsoKinematicsDerivative`
+        with one column, K = 1: the rate of change per second).
+        """
+        q, v = np.atleast_2d(q), np.atleast_2d(v)
+        n = len(q)
+        ids = self._frame_ids
+        out = {key: (np.empty((n, 3, 3)), np.empty((n, 3))) for key in ids}
+        jac = {key: np.zeros((n, 6, 1)) for key in ids}
+        aligned = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        for f in range(n):
+            pin.forwardKinematics(self.model, self.data, q[f], v[f])
+            pin.updateFramePlacements(self.model, self.data)
+            for key, frame_id in ids.items():
+                placement = self.data.oMf[frame_id]
+                out[key][0][f] = placement.rotation
+                out[key][1][f] = placement.translation
+                # the same layout as a Jacobian column: [linear; angular]
+                velocity = pin.getFrameVelocity(self.model, self.data, frame_id, aligned)
+                jac[key][f, :3, 0] = velocity.linear
+                jac[key][f, 3:, 0] = velocity.angular
+        return self._torso_relative(out, jac)
+
     # -- camera poses ----------------------------------------------------------
     def camera_poses(
         self,

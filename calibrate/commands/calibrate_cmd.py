@@ -26,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from calibrate.solvers import LOSSES, METHODS, ROBUST_LOSS
     from robot_description.offsets import parse_offset_list
 
-    parser.add_argument("dataset", help="dataset directory (dataset v1)")
+    parser.add_argument("dataset", help="dataset directory (dataset v1 or v2)")
     parser.add_argument("--out", required=True, help="output directory")
     parser.add_argument(
         "--method", choices=METHODS, default=None, help="solver (default lm; --paper: nelder-mead)"
@@ -91,6 +91,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--robot", default=None, help="override the dataset's robot (URDF or bundled name)"
     )
     parser.add_argument("--config", default=None, help="override the dataset's robot config")
+    parser.add_argument(
+        "--time-offset",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="fix the camera's time offset (image exposure = stamp + SECONDS; negative when "
+        "image stamps are late; needs joints.csv); default: estimated with the offsets when "
+        "the dataset has joints.csv, else 0",
+    )
     parser.add_argument("--plausibility-deg", type=float, default=DEFAULT_PLAUSIBILITY_DEG)
     parser.add_argument(
         "--accept-implausible",
@@ -164,6 +173,7 @@ def run(args: argparse.Namespace) -> int:
         f_scale=args.f_scale,
         global_stage=args.global_start,
         paper=args.paper,
+        time_offset=args.time_offset,
     )
     result = run_.result
     log.info(

@@ -154,7 +154,15 @@ def load_calibration(calibration_dir: str | Path) -> tuple[CalibrationRun, Path]
             f"{path}: the calibration used {total} detections but {dataset_path} has "
             f"{len(dataset.detections)}: the dataset changed since; rerun ipmcal calibrate"
         )
-    bound = bind(dataset, robot)
+    time_offset = mapping.get("time_offset_s", 0.0)  # older files: no time offset
+    if isinstance(time_offset, bool) or not isinstance(time_offset, int | float):
+        raise CalibrationError(f"{path}: key 'time_offset_s' must be a number [s]")
+    if time_offset and dataset.joint_stream is None:
+        raise CalibrationError(
+            f"{path}: time_offset_s {time_offset} needs the dataset's joints.csv, which "
+            f"{dataset_path} does not have: the dataset changed since; rerun ipmcal calibrate"
+        )
+    bound = bind(dataset, robot, float(time_offset))
     problem = CalibrationProblem.build(bound, rule=rule, residual=residual, outlier_x=outlier_x)
     used = mapping.get("detections_used")
     if used != problem.n_detections:
@@ -188,8 +196,50 @@ def load_calibration(calibration_dir: str | Path) -> tuple[CalibrationRun, Path]
             mapping.get("plausibility_limit_deg", DEFAULT_PLAUSIBILITY_DEG)
         ),
         loss=loss,
+        time_offset=_time_offset(mapping, path, problem, x, rule, outlier_x),
     )
     return run, dataset_path
+
+
+def _time_offset(mapping, path, problem, x, rule, outlier_x):  # noqa: ANN001, ANN202
+    """The run's :class:`~calibrate.latency.TimeOffset` from calibration.yaml's ``latency``,
+    with the residuals against the sweep velocity before and after rebuilt."""
+    import numpy as np
+
+    from calibrate.binding import bind
+    from calibrate.latency import TimeOffset, sweep_residuals
+    from calibrate.problem import CalibrationProblem
+
+    block = mapping.get("latency")
+    if block is None:
+        return None
+    if not isinstance(block, dict):
+        raise CalibrationError(f"{path}: key 'latency' must be a mapping")
+    after = sweep_residuals(problem, x)
+    before = after
+    start = block.get("start_s", 0.0)
+    at_start = block.get("offsets_at_start_deg")
+    estimated = bool(block.get("estimated", False))
+    offsets_at_start = None
+    if estimated and isinstance(at_start, dict) and list(at_start) == list(problem.offsets):
+        offsets_at_start = {k: math.radians(float(v)) for k, v in at_start.items()}
+        bound = bind(problem.bound.dataset, problem.bound.robot, float(start))
+        first = CalibrationProblem.build(
+            bound, rule=rule, residual=problem.residual_kind, outlier_x=outlier_x
+        )
+        before = sweep_residuals(first, np.array(list(offsets_at_start.values())))
+    se = mapping.get("time_offset_se_s")
+    return TimeOffset(
+        problem.bound.time_offset,
+        estimated,
+        str(block.get("message", "")),
+        standard_error=None if se is None else float(se),
+        start=float(start),
+        offsets_at_start=offsets_at_start,
+        iterations=int(block.get("iterations", 0)),
+        before=before,
+        after=after,
+    )
 
 
 def report_for(run: CalibrationRun, out: str | Path, args: argparse.Namespace, source: str) -> Path:

@@ -75,6 +75,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="frames",
         help="per-frame IMU quaternions, or raw imu.csv for the EKF",
     )
+    parser.add_argument(
+        "--latency",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="record a continuous back-and-forth sweep with a joint stream (joints.csv, "
+        "dataset v2) and image stamps late by SECONDS (e.g. 0.025; 0: a stream, no latency)",
+    )
+    parser.add_argument(
+        "--joint-rate",
+        type=float,
+        default=200.0,
+        metavar="HZ",
+        help="rate of joints.csv with --latency (default 200 Hz)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--force",
@@ -145,6 +160,8 @@ def run(args: argparse.Namespace) -> int:
         false_kind=args.false_kind,
         orientation=args.orientation,
         seed=args.seed,
+        latency=args.latency,
+        joint_rate=args.joint_rate,
     )
     simulation = simulate(
         robot,
@@ -174,6 +191,8 @@ def run(args: argparse.Namespace) -> int:
                 "false_detections": simulation.n_false,
                 "false_kind": settings.false_kind,
                 "seed": settings.seed,
+                "latency_s": settings.latency,
+                "joint_stream": simulation.dataset.joint_stream is not None,
                 "truth_deg": degrees(simulation.truth),
             }
         )
