@@ -577,9 +577,12 @@ def write_report(
 
 # ----------------------------------------------------------------------------- camera latency
 def latency_figure(run: CalibrationRun) -> FigureData | None:
-    """The residual-vs-velocity figure, or None when no joint velocity is known."""
+    """The residual-vs-velocity figure; None when no joint velocity is known, and
+    without a joint stream unless the residuals correlate with the sweep direction."""
     latency = run.time_offset
     if latency is None or (latency.before is None and latency.after is None):
+        return None
+    if run.bound.dataset.joint_stream is None and latency.direction_message() is None:
         return None
     series = []
     if latency.before is latency.after or latency.before is None:

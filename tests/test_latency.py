@@ -1,0 +1,114 @@
+"""Camera latency: the time offset's derivative, its estimate on a simulated session, the report."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from calibrate.binding import bind
+from calibrate.cli import main
+from calibrate.latency import time_offset_problem
+from calibrate.problem import CalibrationProblem
+from calibrate.report import latency_figure, latency_markdown
+from calibrate.run import calibrate_dataset
+from calibrate.simulate import SimulationSettings, paper_truth, simulate
+from robot_description.model import RobotModel
+
+LATENCY = 0.025
+
+
+@pytest.fixture(scope="module")
+def robot() -> RobotModel:
+    return RobotModel.load("kidsize")
+
+
+@pytest.mark.parametrize("orientation", ["frames", "imu"])
+def test_time_offset_jacobian_matches_finite_differences(robot, orientation: str) -> None:
+    """d residual / d (offsets, time_offset), ground and image residuals, vs central differences
+    (sway of 2 deg: with orientation 'imu' the EKF track's angular velocity matters)."""
+    settings = SimulationSettings(
+        n_frames=40, latency=LATENCY, orientation=orientation, sway_deg=2.0, seed=5
+    )
+    sim = simulate(robot, paper_truth(robot.offsets), settings)
+    problem = time_offset_problem(CalibrationProblem.build(bind(sim.dataset, robot, -0.0213)))
+    x = np.r_[0.7 * np.array(list(sim.truth.values())), -0.0213]
+    for residual in ("ground", "image"):
+        view = problem.with_residual(residual)
+        jacobian = view.jacobian(x)
+        numeric = np.empty_like(jacobian)
+        for k in range(len(x)):
+            step = np.zeros(len(x))
+            step[k] = 1e-7
+            numeric[:, k] = (view.residuals(x + step) - view.residuals(x - step)) / 2e-7
+        scale = np.abs(numeric).max(axis=0)
+        assert np.all(np.abs(jacobian - numeric).max(axis=0) <= 1e-6 * scale), residual
+    assert np.abs(jacobian[:, -1]).max() > 0  # the time offset moves the residuals
+
+
+@pytest.fixture(scope="module")
+def session(robot):  # noqa: ANN201
+    """A continuous session: 10 s at 30 fps, back-and-forth sweep, stamps 25 ms late."""
+    settings = SimulationSettings(n_frames=300, frame_interval=1 / 30, latency=LATENCY, seed=2)
+    return simulate(robot, paper_truth(robot.offsets), settings)
+
+
+def test_latency_estimated_with_the_offsets(session) -> None:
+    run = calibrate_dataset(session.dataset)
+    latency = run.time_offset
+    assert latency.estimated
+    assert abs(run.bound.time_offset + LATENCY) < 0.002  # within 2 ms
+    assert 0 < latency.standard_error < 0.002
+    errors = [math.degrees(v - session.truth[k]) for k, v in run.result.offsets.items()]
+    assert max(map(abs, errors)) < 0.02, errors
+    assert latency.direction_before.correlated and not latency.direction_after.correlated
+    assert abs(latency.direction_before.slope - LATENCY) < 0.003  # the apparent latency
+    mapping = run.to_mapping()
+    assert mapping["time_offset_s"] == run.bound.time_offset
+    assert mapping["time_offset_se_s"] == latency.standard_error
+    assert "estimated with the offsets" in "\n".join(latency_markdown(run))
+    figure = latency_figure(run)
+    assert abs(figure.layers["before_slope_s"] - LATENCY) < 0.003
+    assert abs(figure.layers["after_slope_s"]) < 0.001
+
+    # without estimating it, the latency moves the offsets and the check says so
+    fixed = calibrate_dataset(session.dataset, time_offset=0.0)
+    assert not fixed.time_offset.estimated and fixed.bound.time_offset == 0.0
+    errors = [math.degrees(v - session.truth[k]) for k, v in fixed.result.offsets.items()]
+    assert max(map(abs, errors)) > 0.1, errors
+    assert "correlate with the sweep direction" in fixed.time_offset.direction_message()
+
+
+def test_without_a_joint_stream_latency_is_not_estimated(robot) -> None:
+    settings = SimulationSettings(n_frames=120, seed=1)
+    sim = simulate(robot, paper_truth(robot.offsets), settings)
+    run = calibrate_dataset(sim.dataset)
+    assert run.bound.time_offset == 0.0 and sim.dataset.joint_stream is None
+    assert run.time_offset.message.startswith("latency could not be estimated")
+    assert run.to_mapping()["time_offset_se_s"] is None
+    text = "\n".join(latency_markdown(run))
+    assert "Latency could not be estimated" in text
+    assert run.time_offset.after.source == "frames.csv differences"
+
+
+def test_cli_simulate_latency_and_time_offset_errors(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    out = str(tmp_path / "a")
+    assert main(["simulate", "--out", out, "--frames", "30", "--latency", "0.02"]) == 0
+    meta = yaml.safe_load((tmp_path / "a" / "dataset.yaml").read_text())
+    assert meta["version"] == 2 and meta["simulated"]["latency_s"] == 0.02
+    header = (tmp_path / "a" / "frames.csv").read_text().splitlines()[0]
+    assert header == "frame,stamp,imu_qx,imu_qy,imu_qz,imu_qw"  # joints: in joints.csv
+    assert (tmp_path / "a" / "joints.csv").read_text().startswith("stamp,")
+    capsys.readouterr()
+    assert main(["simulate", "--out", str(tmp_path / "b"), "--frames", "30", "--latency", "2"]) == 2
+    error = capsys.readouterr().err
+    assert "--latency must be within +-1 s" in error and "Traceback" not in error
+    assert main(["simulate", "--out", str(tmp_path / "c"), "--frames", "30"]) == 0
+    capsys.readouterr()
+    args = ["calibrate", str(tmp_path / "c"), "--out", str(tmp_path / "d")]
+    assert main([*args, "--time-offset", "-0.02"]) == 2
+    error = capsys.readouterr().err
+    assert "--time-offset: this dataset has no joint stream" in error and "Traceback" not in error
