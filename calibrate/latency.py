@@ -68,7 +68,9 @@ def _time_derivative(
         velocity = stream.trajectory.velocity(dataset.frames.stamps + time_offset)
         rates = {k: v for k, v in velocity.items() if k in robot.joint_names}
     q = robot.configuration(joints, x)
-    kinematics, derivative = robot.torso_kinematics_rate(q, robot.velocity_vector(rates, n))
+    kinematics, derivative = robot.torso_kinematics_rate(
+        q, robot.velocity_vector(rates, n), bound.frame_cameras
+    )
     if imu_rate is not None:
         # R_world_imu -> exp(w dt) R_world_imu moves R0 = R_world_imu R_imu_torso by w (world),
         # which camera_pose_chain reads as phi0 = -R0 phi_imu: phi_imu = -R0^T w
@@ -121,8 +123,9 @@ class TimeOffsetPoseFunction:
             quaternions, _ = frame_orientations(dataset, time_offset, self.bound.track)
             placement = dataset.placement
             poses = robot.pose_function(
-                joints, quaternions, (placement.x, placement.y, placement.yaw)
-            )
+                joints, quaternions, (placement.x, placement.y, placement.yaw),
+                self.bound.frame_cameras,
+            )  # fmt: skip
         else:
             joints, quaternions, poses = dict(bound.joints or {}), bound.quaternions, bound.poses
         imu_rate = None

@@ -407,12 +407,18 @@ class RobotModel:
             v[:, joint.idx_v] = np.broadcast_to(np.asarray(rate, dtype=float), (n_frames,))
         return v
 
-    def torso_kinematics_rate(self, q: np.ndarray, v: np.ndarray):  # noqa: ANN201
+    def torso_kinematics_rate(  # noqa: ANN201
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        cameras: Sequence[str] | np.ndarray | None = None,
+    ):
         """Torso-relative FK of F configurations (F, nq) and its time derivative
         along the joint velocities ``v`` (F, nv), via Pinocchio frame velocities.
 
         Returns (:class:`TorsoKinematics`, :class:`TorsoKinematicsDerivative`
-        with one column, K = 1: the rate of change per second).
+        with one column, K = 1: the rate of change per second). ``cameras``
+        (F,): each frame's camera, as in :meth:`torso_kinematics`.
         """
         q, v = np.atleast_2d(q), np.atleast_2d(v)
         n = len(q)
@@ -431,7 +437,7 @@ class RobotModel:
                 velocity = pin.getFrameVelocity(self.model, self.data, frame_id, aligned)
                 jac[key][f, :3, 0] = velocity.linear
                 jac[key][f, 3:, 0] = velocity.angular
-        return self._torso_relative(out, jac)
+        return self._torso_relative(out, jac, self.camera_index(cameras, n))
 
     # -- camera poses ----------------------------------------------------------
     def camera_poses(

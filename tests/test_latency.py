@@ -11,6 +11,7 @@ import yaml
 
 from calibrate.binding import bind
 from calibrate.cli import main
+from calibrate.dataset import load_dataset, write_dataset
 from calibrate.latency import time_offset_problem
 from calibrate.problem import CalibrationProblem
 from calibrate.report import latency_figure, latency_markdown
@@ -112,3 +113,25 @@ def test_cli_simulate_latency_and_time_offset_errors(tmp_path: Path, capsys) -> 
     assert main([*args, "--time-offset", "-0.02"]) == 2
     error = capsys.readouterr().err
     assert "--time-offset: this dataset has no joint stream" in error and "Traceback" not in error
+
+
+def test_two_cameras_and_a_joint_stream_compose(tmp_path: Path) -> None:
+    """Dataset v2 with both additions: two cameras and joints.csv; the time-offset derivative
+    through each frame's own camera."""
+    from tests.test_cameras import TRUTH_DEG, cameras, two_camera_model
+
+    robot = two_camera_model()
+    truth = {k: math.radians(v) for k, v in TRUTH_DEG.items()}
+    settings = SimulationSettings(n_frames=30, latency=LATENCY, seed=3)
+    sim = simulate(robot, truth, settings, cameras=cameras())
+    write_dataset(sim.dataset, tmp_path)
+    loaded = load_dataset(tmp_path)
+    assert loaded.version == 2 and loaded.joint_stream is not None
+    assert set(loaded.frame_cameras()) == {"top", "bottom"}
+    problem = time_offset_problem(CalibrationProblem.build(bind(loaded, robot, -0.02)))
+    x = np.r_[0.5 * np.array([truth[k] for k in robot.offsets]), -0.02]
+    jacobian = problem.jacobian(x)
+    step = np.zeros(len(x))
+    step[-1] = 1e-7
+    numeric = (problem.residuals(x + step) - problem.residuals(x - step)) / 2e-7
+    assert np.abs(jacobian[:, -1] - numeric).max() <= 1e-6 * np.abs(numeric).max()
