@@ -80,6 +80,10 @@ MAX_ID = 2**53
 #: Largest accepted | |q| - 1 | of an imu_q* quaternion.
 QUATERNION_TOLERANCE = 1e-3
 ORIENTATIONS = ("frames", "imu")
+#: What a dataset calibrates against (``target`` in dataset.yaml; default carpet).
+#: A ``field`` dataset (calibrate/field/) has no carpet and no detections.csv:
+#: its ``field`` key names the field.yaml and line_points.csv holds its detections.
+TARGETS = ("carpet", "field")
 TOP_LEVEL_KEYS = (
     "format",
     "version",
@@ -494,6 +498,11 @@ def _load_carpet(root: Path, value: Any) -> tuple[Carpet, str]:
         f"{DATASET_FILE}: carpet: expected a file name (carpet.yaml) or an inline layout, "
         f"got {value!r}"
     )
+
+
+def no_carpet() -> Carpet:
+    """The empty carpet of a ``target: field`` dataset (no markers)."""
+    return Carpet(dictionary="DICT_4X4_1000", size=(1.0, 1.0), markers=())
 
 
 def _load_placement(value: Any) -> Placement:
@@ -1151,9 +1160,18 @@ def load_dataset(
     robot_urdf = _robot_reference(root, robot.get("urdf"), "robot.urdf", required=True)
     robot_config = _robot_reference(root, robot.get("config"), "robot.config", required=False)
     camera, cameras = _load_cameras(root, mapping, version)
-    if "carpet" not in mapping:
+    target = mapping.get("target", "carpet")
+    if target not in TARGETS:
+        raise DatasetError(
+            f"{DATASET_FILE}: target: expected one of {', '.join(TARGETS)}, got {target!r}"
+        )
+    if target == "field":  # no carpet: the field and its line points (calibrate/field/)
+        carpet, carpet_name = no_carpet(), f"{DATASET_FILE}: (no carpet, target: field)"
+        require_detections = False
+    elif "carpet" not in mapping:
         raise DatasetError(f"{DATASET_FILE}: missing key 'carpet' (carpet.yaml or inline layout)")
-    carpet, carpet_name = _load_carpet(root, mapping["carpet"])
+    else:
+        carpet, carpet_name = _load_carpet(root, mapping["carpet"])
     placement = _load_placement(mapping.get("placement"))
 
     frames = _read_frames(root / FRAMES_FILE, camera_column=version >= 2)
@@ -1307,12 +1325,13 @@ def write_dataset(dataset: Dataset, path: str | os.PathLike[str]) -> None:
     cameras: dict[str, Any] = {"camera": dataset.camera.to_mapping()}
     if dataset.cameras is not None:  # version 2: several cameras, or one named
         cameras = {"cameras": {k: v.to_mapping() for k, v in dataset.cameras.items()}}
+    field_target = dataset.metadata.get("target") == "field"
     mapping: dict[str, Any] = {
         "format": DATASET_FORMAT,
         "version": dataset.version,
         "robot": robot,
         **cameras,
-        "carpet": CARPET_FILE,
+        **({} if field_target else {"carpet": CARPET_FILE}),
         "placement": {
             "x": float(placement.x),
             "y": float(placement.y),
@@ -1339,9 +1358,10 @@ def write_dataset(dataset: Dataset, path: str | os.PathLike[str]) -> None:
                 continue
             with atomic_path(destination) as tmp:
                 shutil.copyfile(dataset.resolve(relative), tmp)
-    atomic_write_text(target / CARPET_FILE, carpet_yaml(dataset.carpet))
+    if not field_target:  # a field dataset's line points are written by calibrate/field/
+        atomic_write_text(target / CARPET_FILE, carpet_yaml(dataset.carpet))
+        write_detections(dataset.detections, target / DETECTIONS_FILE)
     atomic_write_text(target / FRAMES_FILE, frames_csv(dataset.frames, image_column))
-    write_detections(dataset.detections, target / DETECTIONS_FILE)
     if dataset.imu is not None:
         write_imu_csv(target / IMU_FILE, dataset.imu)
     elif (target / IMU_FILE).exists():
