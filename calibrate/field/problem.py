@@ -45,6 +45,11 @@ from calibrate.outliers import OutlierResult, OutlierRule
 from calibrate.problem import MISS_PENALTY_M, CalibrationProblem
 
 PLACE_NAMES = ("place_x", "place_y", "place_yaw")
+#: Units of the placement parameters in x: place_x, place_y in cm (the solvers'
+#: step limit, 30 "degrees" = 0.52 units, then is 5 mm a step: a field is
+#: periodic in its lines, a metre-long first step lands on another line),
+#: place_yaw in rad like the offsets.
+PLACE_UNITS = {"place_x": 0.01, "place_y": 0.01, "place_yaw": 1.0}
 #: A point farther than this from every field line at the selection's x is not used [m].
 DEFAULT_GATE_M = 0.5
 #: The carpet problem's one reference target (any point of a valid one-marker carpet).
@@ -80,6 +85,9 @@ class FieldProblem:
     """Residuals, Jacobian and normal equations of a field session (x: offsets, placement).
 
     ``placement``: which of :data:`PLACE_NAMES` are estimated (default all);
+    ``fixed``: robot offsets held at the given values [rad] instead of estimated
+    (e.g. neck_yaw from a carpet calibration: on the field it cannot be told
+    apart from place_yaw);
     ``gate`` [m]: points farther than this from every line at ``select_x`` are
     left out (default x = 0: the gate must exceed what the offsets move a point).
     """
@@ -92,6 +100,7 @@ class FieldProblem:
         session: FieldSession,
         *,
         placement: Sequence[str] = PLACE_NAMES,
+        fixed: dict[str, float] | None = None,
         gate: float = 2.0,
         select_x: np.ndarray | None = None,
     ) -> None:
@@ -102,7 +111,20 @@ class FieldProblem:
             raise CalibrationError("line_points.csv has no line points: nothing to calibrate on")
         self.session = session
         self.field: FieldModel = session.field
-        self.robot_offsets: tuple[str, ...] = bound.robot.offsets
+        fixed = dict(fixed or {})
+        unknown = sorted(set(fixed) - set(bound.robot.offsets))
+        if unknown:
+            raise CalibrationError(
+                f"fixed offset(s) {unknown} not in the robot's offsets {list(bound.robot.offsets)}"
+            )
+        self.fixed = fixed
+        #: the robot's whole offset set (the pose function's x) and the estimated ones
+        self.all_robot_offsets: tuple[str, ...] = bound.robot.offsets
+        self.robot_offsets = tuple(n for n in bound.robot.offsets if n not in fixed)
+        self._estimated = np.array(
+            [bound.robot.offsets.index(n) for n in self.robot_offsets], dtype=int
+        )
+        self._fixed_x = np.array([fixed.get(n, 0.0) for n in bound.robot.offsets])
         self.placement_names = tuple(p for p in PLACE_NAMES if p in placement)
         self.offsets = self.robot_offsets + self.placement_names
         self.gate = float(gate)
@@ -119,13 +141,29 @@ class FieldProblem:
         return self.base.bound
 
     def split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(robot offsets x_r, placement (dx, dy, dyaw)) of x (unestimated ones 0)."""
+        """(all robot offsets x_r (fixed ones at their values), placement (dx, dy [m],
+        dyaw [rad]), unestimated ones 0) of the parameters x."""
         x = np.asarray(x, dtype=float)
         k = len(self.robot_offsets)
         place = np.zeros(3)
         for name, value in zip(self.placement_names, x[k:], strict=True):
-            place[PLACE_NAMES.index(name)] = value
-        return x[:k], place
+            place[PLACE_NAMES.index(name)] = value * PLACE_UNITS[name]
+        x_r = self._fixed_x.copy()
+        x_r[self._estimated] = x[:k]
+        return x_r, place
+
+    def parameters(self, offsets: dict[str, float], placement: Sequence[float]) -> np.ndarray:
+        """x of the estimated robot offsets [rad] and placement (dx, dy [m], dyaw [rad])."""
+        place = dict(zip(PLACE_NAMES, placement, strict=True))
+        return np.array(
+            [offsets.get(n, 0.0) for n in self.robot_offsets]
+            + [place[n] / PLACE_UNITS[n] for n in self.placement_names]
+        )
+
+    def values(self, x: np.ndarray) -> dict[str, float]:
+        """{name: value} of x in SI units: offsets [rad], place_x / place_y [m], place_yaw [rad]."""
+        units = [1.0] * len(self.robot_offsets) + [PLACE_UNITS[n] for n in self.placement_names]
+        return {n: float(v) * u for n, v, u in zip(self.offsets, x, units, strict=True)}
 
     # -- selection -------------------------------------------------------------------
     def _select(self, x: np.ndarray) -> None:
@@ -306,7 +344,8 @@ class FieldProblem:
         k_r = len(self.robot_offsets)
         jac = np.zeros((n, 2, len(self.offsets)))
         if k_r:
-            dp0 = self.base.jacobian(x_r).reshape(-1, 2, k_r)[self.keep]  # (N, 2, K_r)
+            dp0 = self.base.jacobian(x_r).reshape(-1, 2, len(self.all_robot_offsets))
+            dp0 = dp0[self.keep][:, :, self._estimated]  # (N, 2, K_r)
             dp = np.einsum("ij,njk->nik", rotation, dp0)
             jac[:, :, :k_r] = np.einsum("nij,njk->nik", grad, dp)
         c, s = np.cos(place[2]), np.sin(place[2])
@@ -317,7 +356,7 @@ class FieldProblem:
             "place_yaw": (p0 - self.centre) @ d_rotation.T,
         }
         for column, name in enumerate(self.placement_names, start=k_r):
-            jac[:, :, column] = np.einsum("nij,nj->ni", grad, d_place[name])
+            jac[:, :, column] = PLACE_UNITS[name] * np.einsum("nij,nj->ni", grad, d_place[name])
         jac[~valid] = 0.0
         return residuals, valid, jac
 

@@ -1,0 +1,396 @@
+"""A field calibration run: field session -> staged ICP-like solve -> results.
+
+The solve (:func:`calibrate_field`) uses the carpet's solvers on the
+:class:`~calibrate.field.problem.FieldProblem`, in stages that free the
+parameters from the most to the least constrained, each from the previous
+solution: a field's lines repeat (goal area and penalty area lines are
+parallel, a metre apart), so from x = 0, with the paper's 7 deg of torso roll,
+a free yaw or placement lands on the wrong line:
+
+1. the torso's roll and pitch offsets (they tilt every ray);
+2. every offset but the yaw-like ones;
+3. every estimated offset;
+4. with the placement (``place_x``, ``place_y`` and, where it can be told
+   apart, ``place_yaw``).
+
+Stages 1-3 run on the global stage's subsample of frames with a wide gate
+(points within ``WIDE_GATE_M`` of a line); stage 4 on every frame. After
+stage 4 the points are selected again at the solution (``GATE_M``) and it is
+solved again until the selection no longer changes (the outer ICP loop; the
+association to the nearest line is redone at every evaluation inside). Robust
+loss (``auto``: Cauchy, scale from the residuals) throughout, as for the carpet.
+
+**Placement yaw and the robot's yaw offset.** ``place_yaw`` turns the whole
+robot about the vertical through its feet; ``neck_yaw`` (``camera_yaw`` on a
+robot without a neck) turns the camera about the neck's axis, nearly the
+same vertical: the field's lines see only their sum (correlation -0.999,
+docs/field.md). ``placement='auto'`` therefore estimates ``place_yaw`` only
+when no estimated offset is that degenerate with it (the design correlation
+at the start, :data:`calibrate.uncertainty.PAIR_CORRELATION_LIMIT`); else the
+placement's yaw is taken as given and its error goes into the yaw offset,
+which the summary says. Hold the yaw offset at a carpet calibration's value
+(``fixed``) to estimate ``place_yaw`` instead.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from calibrate.binding import BoundDataset, bind
+from calibrate.field.problem import PLACE_NAMES, PLACE_UNITS, FieldProblem
+from calibrate.field.session import FieldSession
+from calibrate.offset_selection import model_for_dataset
+from calibrate.run import DEFAULT_PLAUSIBILITY_DEG, STEP_TOLERANCE
+from calibrate.solvers import GLOBAL_FRAMES, resolve_loss, solve
+from calibrate.uncertainty import (
+    PAIR_CORRELATION_LIMIT,
+    OffsetWarning,
+    Uncertainty,
+    offset_uncertainty,
+)
+from robot_description.export import export_calibrated_urdf
+from robot_description.fileio import atomic_write_text, output_error
+from robot_description.offsets import offsets_mapping
+
+log = logging.getLogger(__name__)
+
+#: Points within this of a line at the start of stages 1-3 are used [m].
+WIDE_GATE_M = 1.0
+#: ... and within this at the solution of stage 4 and after [m].
+GATE_M = 0.25
+#: At most this many outer (re-selection) iterations.
+MAX_OUTER = 5
+PLACEMENT_CHOICES = ("auto", "xy", "xyz", "none")
+
+
+@dataclass(frozen=True)
+class FieldRun:
+    """A solved field calibration.
+
+    ``values``: every estimated parameter in SI units (offsets [rad], place_x /
+    place_y [m], place_yaw [rad]); ``offsets``: the robot's whole offset set
+    [rad] (fixed ones at their values); ``placement``: the estimated feet
+    centre (x, y [m], yaw [rad]) in the field frame; ``notes``: what the user
+    must know (a parameter not estimated, and why).
+    """
+
+    session: FieldSession
+    bound: BoundDataset
+    problem: FieldProblem
+    x: np.ndarray
+    values: dict[str, float]
+    offsets: dict[str, float]
+    fixed: dict[str, float]
+    placement: tuple[float, float, float]
+    before: dict[str, float]
+    after: dict[str, float]
+    uncertainty: Uncertainty
+    loss: str
+    f_scale: float | None
+    stages: list[dict[str, Any]]
+    seconds: float
+    notes: tuple[str, ...] = field(default_factory=tuple)
+    plausibility_limit_deg: float = DEFAULT_PLAUSIBILITY_DEG
+
+    @property
+    def standard_errors(self) -> dict[str, float]:
+        """{name: s.e.} in SI units (as ``values``)."""
+        se = self.uncertainty.standard_errors
+        return {
+            n: float(s) * PLACE_UNITS.get(n, 1.0)
+            for n, s in zip(self.problem.offsets, se, strict=True)
+        }
+
+    @property
+    def implausible(self) -> dict[str, float]:
+        return {
+            n: math.degrees(v)
+            for n, v in self.offsets.items()
+            if abs(math.degrees(v)) > self.plausibility_limit_deg
+        }
+
+    def to_mapping(self, dataset_path: str | None = None) -> dict[str, Any]:
+        """calibration.yaml: the offsets file keys, then the field results."""
+        se = self.standard_errors
+        nominal = self.session.dataset.placement
+        extra: dict[str, Any] = {
+            "target": "field",
+            "field": self.session.field.name,
+            "estimated": list(self.problem.offsets),
+            "fixed_offsets_deg": {k: math.degrees(v) for k, v in self.fixed.items()},
+            "standard_errors": {
+                n: (math.degrees(v) if n not in ("place_x", "place_y") else v)
+                for n, v in se.items()
+            },
+            "standard_errors_units": "deg; place_x, place_y in m",
+            "placement_nominal": {
+                "x": nominal.x,
+                "y": nominal.y,
+                "yaw_deg": math.degrees(nominal.yaw),
+            },
+            "placement_estimated": {
+                "x": self.placement[0],
+                "y": self.placement[1],
+                "yaw_deg": math.degrees(self.placement[2]),
+            },
+            "placement_error": {
+                "place_x": self.values.get("place_x", 0.0),
+                "place_y": self.values.get("place_y", 0.0),
+                "place_yaw_deg": math.degrees(self.values.get("place_yaw", 0.0)),
+            },
+            "line_points_total": len(self.session.points),
+            "line_points_used": self.problem.n_detections,
+            "rms_before_m": self.before["rms_m"],
+            "rms_m": self.after["rms_m"],
+            "median_distance_m": self.after["median_error_m"],
+            "loss": self.loss,
+            "loss_scale_m": self.f_scale,
+            "stages": self.stages,
+            "seconds": self.seconds,
+            "observability_warnings": [w.message for w in self.uncertainty.warnings],
+            "notes": list(self.notes),
+            "plausible": not self.implausible,
+            "robot_config": self.bound.robot.config.to_mapping(),
+        }
+        if dataset_path is not None:
+            extra["dataset"] = dataset_path
+        return offsets_mapping(self.offsets, **extra)
+
+
+def _yaw_degenerate(problem: FieldProblem, x: np.ndarray) -> list[str]:
+    """Estimated offsets that cannot be told apart from place_yaw at x: design
+    correlation (of (J^T J)^-1, as :mod:`calibrate.uncertainty` reports it) at or
+    beyond :data:`calibrate.uncertainty.PAIR_CORRELATION_LIMIT`."""
+    if "place_yaw" not in problem.offsets:
+        return []
+    jac = problem.jacobian(x)
+    norms = np.linalg.norm(jac, axis=0)
+    unit = jac / np.where(norms > 0, norms, 1.0)
+    covariance = np.linalg.pinv(unit.T @ unit)
+    d = np.sqrt(np.clip(np.diag(covariance), 1e-300, None))
+    correlation = covariance / np.outer(d, d)
+    yaw = problem.offsets.index("place_yaw")
+    return [
+        n
+        for i, n in enumerate(problem.robot_offsets)
+        if abs(float(correlation[i, yaw])) >= PAIR_CORRELATION_LIMIT
+    ]
+
+
+def advice(warning: OffsetWarning) -> str:
+    """The advice of an observability warning, for a pair with a placement parameter
+    the field's (the carpet's advice is about neck poses)."""
+    if any(n.startswith("place_") for n in warning.offsets):
+        return (
+            "hold the offset at a carpet calibration's value (--fix-offsets FILE) or do not "
+            "estimate the placement parameter (--placement xy / none)"
+        )
+    return warning.advice
+
+
+def _placement_names(choice: str) -> tuple[str, ...]:
+    return {"auto": PLACE_NAMES, "xyz": PLACE_NAMES, "xy": PLACE_NAMES[:2], "none": ()}[choice]
+
+
+def calibrate_field(
+    session: FieldSession,
+    *,
+    offsets: tuple[str, ...] | None = None,
+    robot: str | Path | None = None,
+    config: str | Path | None = None,
+    placement: str = "auto",
+    fixed: dict[str, float] | None = None,
+    loss: str | None = None,
+    plausibility_limit_deg: float = DEFAULT_PLAUSIBILITY_DEG,
+) -> FieldRun:
+    """Calibrate the offsets (and the placement) on a field session; see the module doc.
+
+    ``placement``: ``auto`` (x, y, and yaw where it can be told apart from the
+    offsets), ``xyz``, ``xy`` or ``none``; ``fixed``: offsets held at values [rad].
+    """
+    from calibrate.exceptions import CalibrationError
+
+    if placement not in PLACEMENT_CHOICES:
+        raise CalibrationError(
+            f"placement must be one of {', '.join(PLACEMENT_CHOICES)}, got {placement!r}"
+        )
+    begin = time.perf_counter()
+    loss = resolve_loss("auto" if loss is None else loss)
+    model, _ = model_for_dataset(session.dataset, offsets, robot, config)
+    bound = bind(session.dataset, model)
+    fixed = dict(fixed or {})
+    unknown = sorted(set(fixed) - set(model.offsets))
+    if unknown:
+        raise CalibrationError(
+            f"fixed offset(s) {unknown} are not in the robot's offsets {list(model.offsets)}"
+        )
+    estimated = [n for n in model.offsets if n not in fixed]
+    values: dict[str, float] = {}
+    stages: list[dict[str, Any]] = []
+    full = FieldProblem(bound, session, placement=(), fixed=fixed, gate=WIDE_GATE_M)
+    rows = np.unique(full.pose_index_all)
+    if len(rows) > GLOBAL_FRAMES:
+        rows = rows[np.round(np.linspace(0, len(rows) - 1, GLOBAL_FRAMES)).astype(int)]
+    torso = [n for n in estimated if n.startswith("torso_") and not n.endswith("_yaw")]
+    untwisted = [n for n in estimated if not n.endswith("_yaw")]
+    plan = [torso, untwisted, estimated]
+    done: list[list[str]] = []
+    for names in plan:
+        if not names or names in done:
+            continue
+        done.append(names)
+        held = {n: values.get(n, fixed.get(n, 0.0)) for n in model.offsets if n not in names}
+        problem = FieldProblem(bound, session, placement=(), fixed=held, gate=WIDE_GATE_M)
+        x0 = problem.parameters(values, (0.0, 0.0, 0.0))
+        problem = problem.with_outliers_at(x0).frame_subset(rows)
+        result = solve(problem, "lm", x0=x0, loss=loss, xtol=1e-4, max_evaluations=400)
+        values.update(problem.values(result.x))
+        stages.append(
+            {"parameters": list(names), "frames": len(rows), "iterations": result.iterations}
+        )
+    names = _placement_names(placement)
+    notes: list[str] = []
+    problem = FieldProblem(bound, session, placement=names, fixed=fixed, gate=GATE_M)
+    x = problem.parameters(values, (0.0, 0.0, 0.0))
+    if placement == "auto":
+        degenerate = _yaw_degenerate(problem, x)
+        if degenerate:
+            names = PLACE_NAMES[:2]
+            notes.append(
+                f"place_yaw not estimated: on the field it cannot be told apart from "
+                f"{', '.join(degenerate)} (only their sum is seen); the placement's yaw is taken "
+                f"as given and its error goes into {', '.join(degenerate)} (1 deg of placement "
+                f"yaw = 1 deg of {degenerate[0]}). Hold {degenerate[0]} at a carpet calibration's "
+                "value (--fix-offsets FILE) to estimate place_yaw instead"
+            )
+            problem = FieldProblem(bound, session, placement=names, fixed=fixed, gate=GATE_M)
+            x = problem.parameters(values, (0.0, 0.0, 0.0))
+    problem = problem.with_outliers_at(x)
+    result = None
+    for outer in range(MAX_OUTER):
+        result = solve(problem, "lm", x0=x, loss=loss, xtol=STEP_TOLERANCE, warm_start=outer > 0)
+        x = result.x
+        again = problem.with_outliers_at(x)
+        same = np.array_equal(again.keep, problem.keep)
+        problem = again
+        stages.append(
+            {
+                "parameters": list(problem.offsets),
+                "frames": len(np.unique(problem.pose_index)),
+                "iterations": result.iterations,
+                "points": problem.n_detections,
+            }
+        )
+        if same:
+            break
+    assert result is not None
+    result_values = problem.values(x)
+    x_r, place = problem.split(x)
+    robot_offsets = dict(zip(model.offsets, (float(v) for v in x_r), strict=True))
+    nominal = session.dataset.placement
+    # place_yaw turns about the nominal feet centre; the shift adds
+    estimated_placement = (nominal.x + place[0], nominal.y + place[1], nominal.yaw + place[2])
+    uncertainty = offset_uncertainty(problem, x, loss=loss, scale=result.f_scale)
+    for warning in uncertainty.warnings:
+        log.warning("%s", warning.message)
+    zero = problem.parameters({}, (0.0, 0.0, 0.0))
+    return FieldRun(
+        session=session,
+        bound=bound,
+        problem=problem,
+        x=x,
+        values=result_values,
+        offsets=robot_offsets,
+        fixed=fixed,
+        placement=estimated_placement,
+        before=problem.statistics(zero),
+        after=problem.statistics(x),
+        uncertainty=uncertainty,
+        loss=loss,
+        f_scale=result.f_scale,
+        stages=stages,
+        seconds=time.perf_counter() - begin,
+        notes=tuple(notes),
+        plausibility_limit_deg=plausibility_limit_deg,
+    )
+
+
+def summary_table(
+    run: FieldRun, truth: dict[str, float] | None = None, placement_truth: tuple | None = None
+) -> str:
+    """The field run's numbers as plain text (``truth`` [rad]; ``placement_truth``
+    (dx, dy [m], dyaw [rad]) of the placement error, for simulations)."""
+    p, se = run.problem, run.standard_errors
+    lines = [
+        f"field {run.session.field.name}: {p.n_detections} line points used of "
+        f"{len(run.session.points)} ({run.seconds:.1f} s, {len(run.stages)} stages)",
+        f"distance to the nearest line: median {100 * run.before['median_error_m']:.2f} cm "
+        f"before, {100 * run.after['median_error_m']:.2f} cm after (RMS "
+        f"{100 * run.after['rms_m']:.2f} cm)",
+        "",
+        f"{'parameter':<14}{'found':>12}{'s.e.':>10}"
+        + (f"{'true':>12}{'error':>10}" if truth else ""),
+    ]
+    true_values = dict(truth or {})
+    if placement_truth is not None:
+        true_values.update(zip(PLACE_NAMES, placement_truth, strict=True))
+    for name in p.offsets:
+        value, s = run.values[name], se[name]
+        metric = name in ("place_x", "place_y")
+        shown = (lambda v: f"{100 * v:.2f} cm") if metric else (lambda v: f"{math.degrees(v):.4f}")
+        row = f"{name:<14}{shown(value):>12}{shown(s):>10}"
+        if truth is not None and name in true_values:
+            row += f"{shown(true_values[name]):>12}{shown(value - true_values[name]):>10}"
+        lines.append(row)
+    for name, value in run.fixed.items():
+        lines.append(f"{name:<14}{math.degrees(value):>12.4f}  (held, not estimated)")
+    px, py, pyaw = run.placement
+    lines.append(f"placement: x {px:.3f} m, y {py:.3f} m, yaw {math.degrees(pyaw):.2f} deg")
+    lines += [f"NOTE: {n}" for n in run.notes]
+    lines += [f"WARNING: {w.message}; {advice(w)}" for w in run.uncertainty.warnings]
+    if run.implausible:
+        lines.append(
+            f"IMPLAUSIBLE: {', '.join(run.implausible)} beyond {run.plausibility_limit_deg:g} deg"
+        )
+    return "\n".join(lines)
+
+
+def write_field_results(
+    run: FieldRun,
+    out_dir: str | Path,
+    *,
+    dataset_path: str | None = None,
+    accept_implausible: bool = False,
+) -> dict[str, Path]:
+    """calibration.yaml (offsets file + field results) and calibrated.urdf (when plausible)."""
+    from calibrate.exceptions import ImplausibleResultError
+
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise output_error(out, exc) from None
+    paths = {"calibration": out / "calibration.yaml"}
+    implausible = bool(run.implausible) and not accept_implausible
+    if implausible:
+        (out / "calibrated.urdf").unlink(missing_ok=True)
+    atomic_write_text(
+        paths["calibration"], yaml.safe_dump(run.to_mapping(dataset_path), sort_keys=False)
+    )
+    if implausible:
+        bad = ", ".join(f"{k} {v:+.2f} deg" for k, v in run.implausible.items())
+        raise ImplausibleResultError(
+            f"implausible offsets ({bad}; limit {run.plausibility_limit_deg:g} deg): no calibrated "
+            f"URDF written (see {paths['calibration']}); check the data or pass --accept-implausible"
+        )
+    paths["urdf"] = out / "calibrated.urdf"
+    export_calibrated_urdf(run.bound.robot, run.offsets, paths["urdf"])
+    return paths
