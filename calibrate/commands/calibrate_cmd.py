@@ -121,6 +121,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=True,
         help="write report.md and figures/ (default on; --no-report to skip)",
     )
+    field = parser.add_argument_group("field datasets (target: field)")
+    field.add_argument(
+        "--estimate-placement",
+        choices=("auto", "xyz", "xy", "none"),
+        default="auto",
+        help="placement errors to estimate: auto (x, y, and yaw where the data tell it apart "
+        "from the robot's yaw offset), xyz, xy or none",
+    )
+    field.add_argument(
+        "--fix-offsets",
+        default=None,
+        metavar="FILE",
+        help="hold offsets at the values of an offsets file / calibration.yaml (e.g. neck_yaw "
+        "from a carpet calibration) instead of estimating them",
+    )
+    field.add_argument(
+        "--fix-only",
+        type=parse_offset_list,
+        default=None,
+        metavar="NAMES",
+        help="with --fix-offsets: hold only these (comma-separated) of the file's offsets",
+    )
 
 
 #: What ``ipmcal calibrate`` writes into its ``--out`` folder: the run owns these and
@@ -144,11 +166,16 @@ def check_out(out: str | Path, dataset: Dataset, robot: str | None, config: str 
 def run(args: argparse.Namespace) -> int:
     from calibrate.commands.report import simulation_truth
     from calibrate.dataset import load_dataset
+    from calibrate.field.session import is_field_dataset
     from calibrate.outliers import OutlierRule
     from calibrate.report import write_report
     from calibrate.run import calibrate_dataset, summary_table, write_results
     from robot_description.fileio import output_folder
 
+    if is_field_dataset(args.dataset):
+        from calibrate.commands import _field
+
+        return _field.calibrate(args)
     start = time.perf_counter()
     dataset = load_dataset(args.dataset)
     log.info(

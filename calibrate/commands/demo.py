@@ -38,6 +38,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--frames", type=int, default=None, help="images to simulate (default 400, --fast 1600)"
     )
     parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument(
+        "--field",
+        action="store_true",
+        help="on the kidsize field from its white lines instead of the carpet (render, detect "
+        "the lines, calibrate offsets and placement; --fast: projected line points)",
+    )
     add_json_argument(
         parser, "the files written and calibration.yaml's content (the steps go to stderr)"
     )
@@ -51,6 +57,10 @@ def run(args: argparse.Namespace) -> int:
     from robot_description.fileio import output_folder
     from robot_description.model import RobotModel
 
+    if args.field:
+        from calibrate.commands import _field
+
+        return _field.demo(args)
     # with --json, stdout is the JSON object only: the step lines go to stderr
     say = functools.partial(print, file=sys.stderr if args.json else sys.stdout)
     start = time.perf_counter()

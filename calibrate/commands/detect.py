@@ -8,7 +8,10 @@ from pathlib import Path
 
 from calibrate.commands._common import add_json_argument, print_json
 
-HELP = "detect ArUco markers in DATASET_DIR/images and write DATASET_DIR/detections.csv"
+HELP = (
+    "detect ArUco markers in DATASET_DIR/images and write DATASET_DIR/detections.csv "
+    "(a field dataset: the white lines -> line_points.csv)"
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -21,6 +24,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from calibrate.detect import detect_dataset
+    from calibrate.field.session import is_field_dataset
+
+    if is_field_dataset(args.dataset):
+        from calibrate.commands import _field
+
+        return _field.detect(args)
 
     # a progress line on a terminal only; -v logs the counts and timings instead
     progress = sys.stderr.isatty()

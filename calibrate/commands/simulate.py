@@ -10,7 +10,10 @@ from pathlib import Path
 
 from calibrate.commands._common import add_json_argument, add_robot_arguments, degrees, print_json
 
-HELP = "simulate a robot on the carpet sweeping its neck; write a dataset and truth.yaml"
+HELP = (
+    "simulate a robot on the carpet (or the field: --target field) sweeping its neck; "
+    "write a dataset and truth.yaml"
+)
 
 log = logging.getLogger(__name__)
 
@@ -92,6 +95,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
+        "--target",
+        choices=("carpet", "field"),
+        default="carpet",
+        help="what the robot sees: the marker carpet (default) or a soccer field's lines "
+        "(a target: field dataset with line_points.csv; --render renders the field)",
+    )
+    parser.add_argument(
+        "--field",
+        default="kidsize",
+        metavar="kidsize|adultsize|spl|FILE",
+        help="--target field: the field (a bundled one or a field.yaml; default kidsize)",
+    )
+    parser.add_argument(
+        "--placement",
+        default="penalty_mark",
+        metavar="penalty_mark|centre",
+        help="--target field: where the feet centre stands, facing the +x goal",
+    )
+    parser.add_argument(
+        "--placement-error",
+        default=None,
+        metavar="DX,DY,DYAW",
+        help="--target field: the true placement's error [m, m, deg] (default: random within "
+        "+-4 cm, +-4 cm, +-3 deg)",
+    )
+    parser.add_argument(
         "--force",
         action="store_true",
         help="replace the dataset already in --out (its files and images; others are kept)",
@@ -101,6 +130,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def check_out(args: argparse.Namespace) -> None:
     """Refuse to replace an existing dataset without ``--force``, or any input file."""
+    from calibrate.field.simulate import FIELD_SIMULATION_FILES
     from calibrate.simulate import SIMULATION_FILES
     from robot_description.fileio import OutputError, refuse_inputs
 
@@ -111,7 +141,7 @@ def check_out(args: argparse.Namespace) -> None:
             "another folder"
         )
     inputs = [args.truth, args.robot, args.config, args.plan]
-    for name in SIMULATION_FILES:
+    for name in (*SIMULATION_FILES, *FIELD_SIMULATION_FILES):
         refuse_inputs(out / name, inputs)
 
 
@@ -163,6 +193,10 @@ def run(args: argparse.Namespace) -> int:
         latency=args.latency,
         joint_rate=args.joint_rate,
     )
+    if args.target == "field":
+        from calibrate.commands import _field
+
+        return _field.simulate(args, robot, truth, settings, trajectory)
     simulation = simulate(
         robot,
         truth,

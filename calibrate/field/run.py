@@ -162,7 +162,20 @@ class FieldRun:
         }
         if dataset_path is not None:
             extra["dataset"] = dataset_path
-        return offsets_mapping(self.offsets, **extra)
+        return _plain(offsets_mapping(self.offsets, **extra))
+
+
+def _plain(value: Any) -> Any:
+    """``value`` with numpy scalars and arrays as plain Python (for YAML and JSON)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 def _yaw_degenerate(problem: FieldProblem, x: np.ndarray) -> list[str]:

@@ -137,6 +137,7 @@ def simulate_field(
     robot_reference: str = "kidsize",
     robot_config_reference: str | None = None,
     features: bool = True,
+    trajectory: object | None = None,
 ) -> FieldSimulation:
     """Simulate a field session of ``robot`` with true offsets ``truth`` [rad].
 
@@ -144,7 +145,8 @@ def simulate_field(
     ``placement_error``: (dx, dy [m], dyaw [rad]) of the truth from it (default:
     drawn within :data:`PLACEMENT_ERROR` from the settings' seed). ``settings.render``
     renders images and detects the line points in them. ``features``: keep the
-    crossings and marks of the projected (unrendered) points.
+    crossings and marks of the projected (unrendered) points; ``trajectory``: the
+    neck's (``ipmcal plan``), as for :func:`calibrate.simulate.simulate`.
     """
     settings = settings or SimulationSettings()
     nominal = named_placement(field, placement)
@@ -168,6 +170,7 @@ def simulate_field(
         camera=camera,
         robot_reference=robot_reference,
         robot_config_reference=robot_config_reference,
+        **({} if trajectory is None else {"trajectory": trajectory}),
     )
     base = carpet_session.dataset
     poses = carpet_session.true_poses
