@@ -14,7 +14,7 @@ import numpy as np
 
 from calibrate.field.model import FieldModel
 from calibrate.field.run import FieldRun, advice, summary_table
-from calibrate.report import FIGURE_DIR, REPORT_FILE, _figure
+from calibrate.report import FIGURE_DIR, REPORT_FILE
 from robot_description.fileio import atomic_path, atomic_write_text
 
 FIELD_FIGURE = "field_points.png"
@@ -50,7 +50,12 @@ def field_figure(run: FieldRun, seed: int = 0):  # noqa: ANN201 - a matplotlib F
     lo = np.percentile(after[valid_after], 1, axis=0) - 0.7
     hi = np.percentile(after[valid_after], 99, axis=0) + 0.7
     view = (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
-    fig = _figure((11.0, 5.6), left=0.07, right=0.98, wspace=0.25)
+    from matplotlib.figure import Figure  # calibrate.report has chosen the Agg backend
+
+    # panel size from the view's aspect: no empty bands above and below
+    aspect = (view[1] - view[0]) / max(view[3] - view[2], 1e-6)
+    fig = Figure(figsize=(11.0, min(9.0, max(3.5, 5.0 * aspect + 1.2))))
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.1, top=0.86, wspace=0.25)
     stats = (run.before, run.after)
     for i, (points, valid, title) in enumerate(
         ((before, valid_before, "before (x = 0)"), (after, valid_after, "after (the solution)"))
