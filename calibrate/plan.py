@@ -326,6 +326,10 @@ class Prediction:
         """Every offset's 3 s.e. within the target (0.02 deg)."""
         return bool(np.all(TARGET_SIGMAS * self.standard_errors <= math.radians(TARGET_DEG)))
 
+    def scaled(self, frames: int) -> np.ndarray:
+        """(K,) predicted s.e. [rad] of the same plan shape with ``frames`` frames."""
+        return self.standard_errors * math.sqrt(self.frames / frames)
+
     def frames_for_target(self) -> int:
         """Frames of this plan's shape for 3 s.e. <= 0.02 deg (s.e. ~ 1/sqrt(frames))."""
         ratio = TARGET_SIGMAS * float(self.standard_errors.max()) / math.radians(TARGET_DEG)
@@ -451,11 +455,24 @@ class Plan:
                     for k, lo, hi in zip(p.offsets, p.lowest, p.highest, strict=True)
                 },
             },
+            "what_duration_buys": [
+                {
+                    "duration_s": d,
+                    "largest_3se_deg": float(
+                        TARGET_SIGMAS * math.degrees(p.scaled(frames_of(d, self.frame_rate)).max())
+                    ),
+                }
+                for d in self.durations_shown()
+            ],
             "target_deg": TARGET_DEG,
             "target_sigmas": TARGET_SIGMAS,
             "target_met": p.met,
             "duration_for_target_s": float((needed - 1) / self.frame_rate),
         }
+
+    def durations_shown(self) -> list[float]:
+        """Half, this, twice and four times the plan's duration [s]."""
+        return [round(f * self.trajectory.duration, 1) for f in (0.5, 1.0, 2.0, 4.0)]
 
     def summary(self) -> str:
         """Plain-text lines: the plan, the predicted s.e. and what the duration buys."""
@@ -486,9 +503,14 @@ class Plan:
                 f"{TARGET_SIGMAS * math.degrees(p.standard_errors[p.worst]):.3f} deg; about "
                 f"{needed:.0f} s of this plan (--duration) would bring every offset there"
             )
+        buys = ", ".join(
+            f"{d:g} s: {TARGET_SIGMAS * math.degrees(p.scaled(frames_of(d, self.frame_rate)).max()):.3f} deg"
+            for d in self.durations_shown()
+        )
+        lines.append(f"what --duration buys (largest 3 s.e.): {buys}")
         lines.append(
             f"(predicted from {len(p.seeds)} simulated sessions along the plan; s.e. ~ "
-            "1/sqrt(duration): twice the time, 0.71x the s.e.)"
+            "1/sqrt(duration))"
         )
         return "\n".join(lines)
 

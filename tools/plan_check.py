@@ -57,9 +57,12 @@ def main() -> int:
         "| robot | plan [s] | frames | demo sweep frames | predicted largest 3 s.e. [deg] "
         "| reported / predicted s.e. | spread / predicted s.e. | largest error [deg] "
         "| sessions with every \\|error\\| <= 0.02 deg | demo sweep at these frames: largest 3 s.e. "
+        "| demo sweep, 400 frames: largest 3 s.e. | plan --duration 40: predicted largest 3 s.e. "
         "| time [s] |"
     )
-    print("| --- | ---: | ---: | --- | ---: | --- | --- | ---: | ---: | ---: | ---: |")
+    print(
+        "| --- | ---: | ---: | --- | ---: | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |"
+    )
     for name in args.robots.split(","):
         start = time.perf_counter()
         urdf, config = ROBOTS[name]
@@ -77,19 +80,29 @@ def main() -> int:
         reported = se / predicted
         spread = np.sqrt(np.mean(err**2, axis=0)) / predicted
         within = int(np.sum(np.all(np.abs(err) <= 0.02, axis=1)))
-        demo = np.sqrt(
-            np.mean(
-                [session(robot, urdf, config, truth, frames, 2000 + s)[0] ** 2 for s in range(2)],
-                axis=0,
+
+        demo, demo_400 = (
+            np.sqrt(
+                np.mean(
+                    [
+                        np.square(session(robot, urdf, config, truth, n, 2000 + s)[0])
+                        for s in range(2)
+                    ],
+                    axis=0,
+                )
             )
+            for n in (frames, DEMO_FRAMES[0])
         )
+        short = make_plan(robot, duration=40.0, robot_reference=urdf, config_reference=config)
         print(
             f"| {name} | {plan.trajectory.duration:.0f} | {frames} | {DEMO_FRAMES[0]} "
             f"(--fast {DEMO_FRAMES[1]}) | {3 * predicted.max():.4f} "
             f"| {reported.min():.2f}..{reported.max():.2f} "
             f"| {spread.min():.2f}..{spread.max():.2f} "
             f"| {np.abs(err).max():.4f} | {within} of {args.sessions} "
-            f"| {3 * demo.max():.4f} | {time.perf_counter() - start:.0f} |",
+            f"| {3 * demo.max():.4f} | {3 * demo_400.max():.4f} "
+            f"| {3 * np.degrees(short.prediction.standard_errors.max()):.4f} "
+            f"| {time.perf_counter() - start:.0f} |",
             flush=True,
         )
         cells = ", ".join(
