@@ -70,13 +70,13 @@ def test_trajectory_within_limits_covers_carpet_short(spec, tmp_path) -> None:
     poses = robot.camera_poses(joints, _feet_level_quaternions(robot, joints))
     _, ids, _, _ = _project_markers(carpet, camera, poses, 12.0)
     assert len(set(ids.tolist())) >= 0.9 * len(carpet.markers)
-    # ordered to be short: a shorter joint path than the demo's sweep over the same frames
-    sweep = neck_sweep(
-        robot, 401, np.random.default_rng(0), {k: np.full(401, v) for k, v in stance(robot).items()}
-    )
-    demo = np.column_stack([sweep[name] for name in trajectory.joints])
-    demo_length = np.linalg.norm(np.diff(demo, axis=0), axis=1).sum()
-    assert trajectory.path_length() < 0.8 * demo_length
+    # ordered to be short: less joint travel than the demo's sweep (its rows x its yaw span)
+    frames = 401
+    base = {k: np.full(frames, v) for k, v in stance(robot).items()}
+    sweep = neck_sweep(robot, frames, np.random.default_rng(0), base)
+    yaw = sweep[trajectory.joints[0]]
+    demo_travel = min(6, frames // 20) * (yaw.max() - yaw.min())
+    assert trajectory.path_length() < 0.8 * demo_travel
 
 
 def test_waypoints_and_joint_trajectory_files(tmp_path) -> None:
