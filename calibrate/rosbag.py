@@ -1,7 +1,8 @@
 """Calibration datasets from ROS 2 bags (sqlite3 or MCAP), read with the pure-Python ``rosbags``.
 
-``import_bag`` turns one recording of the robot on the carpet into a dataset v1
-(docs/dataset-format.md) with its images, then detects the markers. What is read
+``import_bag`` turns one recording of the robot on the carpet into a dataset
+(docs/dataset-format.md) with its images, then detects the markers: version 2
+with the joint states as joints.csv (default), else version 1. What is read
 (docs/ros2-bags.md):
 
 - images: ``sensor_msgs/Image`` (mono8, rgb8, bgr8, rgba8, bgra8, 8-bit Bayer,
@@ -63,6 +64,7 @@ from calibrate.exceptions import (
     BagTopicError,
     DatasetError,
 )
+from calibrate.joint_stream import JointStream
 from estimation.imu_log import ImuSamples
 from ipm.camera import CameraModel
 from robot_description.exceptions import IpmcalError, close_names
@@ -954,6 +956,36 @@ def _frames(
     return frames, samples, report
 
 
+def joint_stream_of(session: _Session) -> JointStream:
+    """joints.csv: the JointState samples at their own stamps [s after the origin].
+
+    Joints published together (one stamp series, the usual /joint_states) are
+    written as recorded. Joints on several series are written on the union of
+    their stamps within the span they all cover, each series interpolated
+    linearly there (what pairing does for an image).
+    """
+    series = session.series
+    if len(series) == 1:
+        group = series[0]
+        stamps, columns = group.stream.stamps, dict(zip(group.names, group.values.T, strict=True))
+    else:
+        start = max(g.stream.stamps[0] for g in series)
+        end = min(g.stream.stamps[-1] for g in series)
+        stamps = np.unique(np.concatenate([g.stream.stamps for g in series]))
+        stamps = stamps[(stamps >= start) & (stamps <= end)]
+        columns = {
+            name: np.interp(stamps, g.stream.stamps, g.values[:, j])
+            for g in series
+            for j, name in enumerate(g.names)
+        }
+    if len(stamps) < 2:
+        raise BagMessageError(
+            "the JointState series do not overlap in time: no joint stream to write "
+            "(pass --no-joint-stream)"
+        )
+    return JointStream(stamps, {name: columns[name] for name in session.joint_names})
+
+
 # ---------------------------------------------------------------------------- import
 
 
@@ -976,8 +1008,9 @@ def import_bag(
     overwrite: bool = False,
     progress: bool = False,
     stream: TextIO | None = None,
+    joint_stream: bool = True,
 ) -> BagImport:
-    """Write the dataset v1 of a ROS 2 bag into ``out_dir``, then detect the markers.
+    """Write the dataset of a ROS 2 bag into ``out_dir``, then detect the markers.
 
     Args:
         bag: rosbag2 directory (metadata.yaml + .db3 or .mcap), or one .db3 / .mcap file.
@@ -1000,6 +1033,9 @@ def import_bag(
         workers: detection processes.
         overwrite: write into a non-empty ``out_dir``.
         progress: progress lines on ``stream`` (default stderr).
+        joint_stream: also write the JointState samples as joints.csv (a dataset
+            v2: calibration then estimates the camera's time offset); frames.csv
+            keeps the joints paired at each image's stamp either way.
 
     Raises:
         BagReadError, BagTopicError, BagMessageTypeError, BagMessageError,
@@ -1099,6 +1135,7 @@ def import_bag(
             imu=imu_samples,
             images={k[0]: k[2] for k in images.kept},
             metadata=metadata,
+            joint_stream=joint_stream_of(session) if joint_stream else None,
         )
         write_dataset(dataset, out)
     except BaseException:

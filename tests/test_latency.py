@@ -135,3 +135,52 @@ def test_two_cameras_and_a_joint_stream_compose(tmp_path: Path) -> None:
     step[-1] = 1e-7
     numeric = (problem.residuals(x + step) - problem.residuals(x - step)) / 2e-7
     assert np.abs(jacobian[:, -1] - numeric).max() <= 1e-6 * np.abs(numeric).max()
+
+
+def test_a_bag_with_latency_gives_the_direct_numbers(robot, tmp_path: Path) -> None:
+    """Simulated session (stamps 25 ms late, raw IMU) -> bag (JointState and Imu at their
+    own rates, images at their stamps) -> from-bag (joints.csv) -> calibrate: the direct
+    path's time offset and offsets. Images are blank PNGs: the simulation's detections
+    are put in (detection from rendered images is tests/test_from_bag.py's)."""
+    from calibrate.dataset import write_detections
+    from calibrate.rosbag import import_bag
+    from tests.test_from_bag import EPOCH_NS, NS, Recording, write_bag
+
+    settings = SimulationSettings(
+        n_frames=150, frame_interval=1 / 30, latency=LATENCY, orientation="imu", seed=4
+    )
+    sim = simulate(robot, paper_truth(robot.offsets), settings)
+    data = sim.dataset
+    stream, imu = data.joint_stream, data.imu
+    blank = np.zeros((data.camera.height, data.camera.width), np.uint8)
+
+    def ns(seconds: np.ndarray) -> np.ndarray:
+        return EPOCH_NS + np.round(np.asarray(seconds) * NS).astype(np.int64)
+
+    recording = Recording(
+        camera=data.camera,
+        image_stamps=ns(data.frames.stamps),
+        images=[blank] * len(data.frames),
+        joint_names=list(stream.joints),
+        joint_stamps=ns(stream.stamps),
+        joint_values=np.column_stack(list(stream.joints.values())),
+        imu_stamps=ns(imu.stamps),
+        imu_gyro=imu.gyro,
+        imu_accel=imu.accel,
+        compressed=True,
+    )
+    bag = write_bag(tmp_path / "bag", recording, storage="mcap")
+    done = import_bag(bag, tmp_path / "ds", robot="kidsize", detect=False)
+    assert done.orientation == "ekf"
+    write_detections(data.detections, tmp_path / "ds" / "detections.csv")
+    from_bag = load_dataset(tmp_path / "ds")
+    assert from_bag.version == 2 and len(from_bag.joint_stream) == len(stream)
+    direct, via_bag = calibrate_dataset(data), calibrate_dataset(from_bag)
+    assert via_bag.time_offset.estimated
+    assert abs(via_bag.bound.time_offset - direct.bound.time_offset) < 1e-6  # (1e-10 s seen)
+    assert abs(direct.bound.time_offset + LATENCY) < 0.002
+    for name, value in direct.result.offsets.items():
+        assert abs(math.degrees(via_bag.result.offsets[name] - value)) < 1e-4, name
+    # without the stream the bag gives a version-1 dataset: nothing to estimate
+    import_bag(bag, tmp_path / "v1", robot="kidsize", detect=False, joint_stream=False)
+    assert load_dataset(tmp_path / "v1", require_detections=False).joint_stream is None

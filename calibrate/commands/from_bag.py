@@ -1,4 +1,5 @@
-"""``ipmcal from-bag``: a dataset (images, frames.csv, imu.csv, detections.csv) from a ROS 2 bag."""
+"""``ipmcal from-bag``: a dataset (images, frames.csv, joints.csv, imu.csv, detections.csv)
+from a ROS 2 bag."""
 
 from __future__ import annotations
 
@@ -74,6 +75,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--ignore-unknown-joints",
         action="store_true",
         help="leave JointState names that the URDF lacks out (listed) instead of failing",
+    )
+    parser.add_argument(
+        "--joint-stream",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="write the JointState samples as joints.csv (dataset v2; calibrate then "
+        "estimates the camera's latency); default on",
     )
     parser.add_argument(
         "--detect",
@@ -163,6 +171,7 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers,
         overwrite=args.force,
         progress=progress,
+        joint_stream=args.joint_stream,
     )
     log.info(
         "%s: %d frames from %d images (%.1f s)",
