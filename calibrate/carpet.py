@@ -23,7 +23,7 @@ import numpy as np
 import yaml
 
 from calibrate.exceptions import CarpetError
-from robot_description.fileio import atomic_write_text, read_yaml
+from robot_description.fileio import atomic_write_text, finite_number, read_yaml, shown_value
 
 CARPET_FORMAT = "ipm-calibration-carpet"
 CARPET_VERSION = 1
@@ -183,7 +183,8 @@ class Carpet:
             raise CarpetError(
                 f"{source}: format: expected '{CARPET_FORMAT}', got {mapping['format']!r}"
             )
-        if "version" in mapping and mapping["version"] != CARPET_VERSION:
+        version = mapping.get("version", CARPET_VERSION)
+        if version != CARPET_VERSION or isinstance(version, bool):
             raise CarpetError(
                 f"{source}: version: expected {CARPET_VERSION}, got {mapping['version']!r}"
             )
@@ -239,11 +240,12 @@ def _read_only(array: np.ndarray) -> np.ndarray:
 
 
 def _number(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise CarpetError(f"{where}: expected a number, got {value!r}")
-    number = float(value)
-    if not math.isfinite(number):
-        raise CarpetError(f"{where}: expected a finite number, got {value!r}")
+    number = finite_number(value)
+    if number is None:
+        kind = "number" if isinstance(value, bool) or not isinstance(value, int | float) else (
+            "finite number"
+        )
+        raise CarpetError(f"{where}: expected a {kind}, got {shown_value(value)}")
     return number
 
 

@@ -15,7 +15,6 @@ from __future__ import annotations
 import csv
 import io
 import logging
-import math
 import os
 import shutil
 from collections.abc import Iterable, Mapping
@@ -37,9 +36,11 @@ from robot_description.exceptions import IpmcalError
 from robot_description.fileio import (
     atomic_path,
     atomic_write_text,
+    finite_number,
     output_error,
     read_text,
     read_yaml,
+    shown_value,
 )
 
 log = logging.getLogger(__name__)
@@ -388,9 +389,10 @@ def _read_yaml(path: Path) -> Any:
 
 
 def _number(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise DatasetError(f"{where}: expected a finite number, got {value!r}")
-    return float(value)
+    number = finite_number(value)
+    if number is None:
+        raise DatasetError(f"{where}: expected a finite number, got {shown_value(value)}")
+    return number
 
 
 def _looks_like_path(text: str) -> bool:

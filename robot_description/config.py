@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from robot_description.exceptions import OffsetError, RobotConfigError, UnknownNameError
-from robot_description.fileio import read_yaml
+from robot_description.fileio import finite_number, read_yaml, shown_value
 from robot_description.offsets import (
     ALIASES,
     CAMERA_MOUNT_OFFSETS,
@@ -214,11 +214,9 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
     ):
         raise RobotConfigError(f"{source}: key 'sole_frames' must be [left, right], got {soles!r}")
     offset = mapping.get("sole_offset", [0.0, 0.0, 0.0])
-    try:
-        offset_values = tuple(float(v) for v in offset)
-    except (TypeError, ValueError):
-        offset_values = ()
-    if len(offset_values) != 3 or not np.all(np.isfinite(offset_values)):
+    numbers = [finite_number(v) for v in offset] if isinstance(offset, list | tuple) else []
+    offset_values = tuple(v for v in numbers if v is not None)
+    if len(numbers) != 3 or len(offset_values) != 3:
         raise RobotConfigError(f"{source}: key 'sole_offset' must be 3 finite numbers [m]")
     neck_yaw = _name(mapping, "neck_yaw_joint", source, required=False)
     neck_pitch = _name(mapping, "neck_pitch_joint", source, required=False)
@@ -248,17 +246,13 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
             raise RobotConfigError(
                 f"{source}: key 'fixed_joints': {joint!r} is not a joint name"
             )
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not math.isfinite(value)
-            or abs(value) > MAX_JOINT_VALUE
-        ):
+        number = finite_number(value, MAX_JOINT_VALUE)
+        if number is None:
             raise RobotConfigError(
                 f"{source}: key 'fixed_joints.{joint}' must be a finite number "
-                f"[rad or m, |value| <= {MAX_JOINT_VALUE:g}], got {value!r}"
+                f"[rad or m, |value| <= {MAX_JOINT_VALUE:g}], got {shown_value(value)}"
             )
-        fixed_values[joint] = float(value)
+        fixed_values[joint] = number
     torso_frame = _name(mapping, "torso_frame", source)
     imu_frame = _name(mapping, "imu_frame", source, required=False)
     cameras = _cameras(mapping, source)

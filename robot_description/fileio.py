@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import codecs
+import math
 import os
 import shutil
 import signal
@@ -422,6 +423,16 @@ def _loader_class(fast: bool) -> type:
             _check_yaml_size(node, self.ipmcal_name, self.ipmcal_error)
             return self.construct_document(node)
 
+        def construct_object(self, node: Any, deep: bool = False) -> Any:
+            # typed scalars (``!!float abc``, ``!!int abc``, ``!!timestamp 2001-13-45``,
+            # ``!!bool maybe``) raise plain ValueError/KeyError in PyYAML's constructors
+            try:
+                return super().construct_object(node, deep=deep)
+            except _YAMLValueError as exc:
+                raise exc  # already named (an inner node)
+            except (ValueError, KeyError, TypeError, OverflowError, ArithmeticError) as exc:
+                raise _YAMLValueError(self.ipmcal_name, node, exc) from None
+
     def construct_mapping(loader: Any, node: Any, deep: bool = False) -> Any:
         # PyYAML keeps the last of duplicate keys silently
         seen: set[Any] = set()
@@ -445,6 +456,20 @@ def _loader_class(fast: bool) -> type:
 
 
 _LOADERS: dict[type, type] = {}
+
+
+class _YAMLValueError(Exception):
+    """A typed YAML value that its tag's constructor cannot build (internal)."""
+
+    def __init__(self, name: str, node: Any, exc: Exception) -> None:
+        tag = str(node.tag).replace("tag:yaml.org,2002:", "!!")
+        value = node.value if isinstance(node.value, str) else type(node.value).__name__
+        value = value if len(value) <= 40 else f"{value[:20]}...({len(value)} characters)"
+        reason = "not one of its values" if isinstance(exc, KeyError) else _one_line(str(exc))
+        reason = reason if len(reason) <= 120 else reason[:117] + "..."
+        super().__init__(
+            f"{name}:{node.start_mark.line + 1}: value {value!r} is not a valid {tag} ({reason})"
+        )
 
 
 def parse_yaml(
@@ -471,6 +496,8 @@ def parse_yaml(
         return loader.get_single_data()
     except yaml.YAMLError as exc:
         raise error(yaml_error_message(exc, name, text)) from None
+    except _YAMLValueError as exc:
+        raise error(str(exc)) from None
     except RecursionError:
         raise error(f"{name}: YAML nested deeper than {MAX_YAML_DEPTH} levels") from None
     finally:
@@ -493,3 +520,25 @@ def read_yaml(
     name = str(path) if name is None else name
     text = read_text(path, error, name, max_bytes=MAX_YAML_BYTES)
     return parse_yaml(text, error, name, fast=fast)
+
+
+def finite_number(value: Any, limit: float = math.inf) -> float | None:
+    """``value`` as a float when it is a real number (not a bool) with ``|value| <= limit``
+    (finite), else None. Integers too big for a float (401 digits) are None, not an
+    OverflowError."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    try:
+        number = float(value)
+    except OverflowError:
+        return None
+    return number if math.isfinite(number) and abs(number) <= limit else None
+
+
+def shown_value(value: Any, limit: int = 40) -> str:
+    """``repr`` of a value read from a file, for messages: plain Python types (no
+    ``np.float64(5.0)``), cut to ``limit`` characters (a 401-digit integer)."""
+    if hasattr(value, "item") and callable(value.item):  # numpy scalars
+        value = value.item()
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[: limit // 2]}...({len(text)} characters)"

@@ -22,7 +22,7 @@ from typing import Any
 import yaml
 
 from robot_description.exceptions import OffsetError
-from robot_description.fileio import atomic_write_text, read_yaml
+from robot_description.fileio import atomic_write_text, finite_number, read_yaml, shown_value
 
 FORMAT = "ipm-calibration-offsets"
 NAMED_OFFSETS = (
@@ -125,7 +125,7 @@ def offsets_from_mapping(mapping: Any, path: str | Path) -> dict[str, float]:
     """The offsets [rad] of a parsed offsets file (``path`` names it in errors)."""
     if not isinstance(mapping, dict) or mapping.get("format") != FORMAT:
         raise OffsetError(f"{path}: key 'format' must be '{FORMAT}'")
-    if mapping.get("version") != 1:
+    if mapping.get("version") != 1 or isinstance(mapping.get("version"), bool):
         raise OffsetError(f"{path}: key 'version' must be 1, got {mapping.get('version')!r}")
     degrees = mapping.get("offsets_deg")
     if not isinstance(degrees, dict):
@@ -139,15 +139,11 @@ def offsets_from_mapping(mapping: Any, path: str | Path) -> dict[str, float]:
     check_offset_names(degrees, f"{path}: key 'offsets_deg'")
     values: dict[str, float] = {}
     for name, value in degrees.items():
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not math.isfinite(value)
-            or abs(value) > MAX_OFFSET_DEG
-        ):
+        number = finite_number(value, MAX_OFFSET_DEG)
+        if number is None:
             raise OffsetError(
                 f"{path}: key 'offsets_deg.{name}' must be a finite number of degrees "
-                f"(|value| <= {MAX_OFFSET_DEG:g}), got {value!r}"
+                f"(|value| <= {MAX_OFFSET_DEG:g}), got {shown_value(value)}"
             )
-        values[name] = math.radians(float(value))
+        values[name] = math.radians(number)
     return values
