@@ -138,7 +138,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(argv) if argv is not None else sys.argv[1:]
     command = command_in(argv)
     parser = build_parser(() if command is None else (command,))
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except IpmcalError as error:  # from an option's type (--offsets): one line, like argparse
+        print(f"ipmcal {command or ''}: error: {error}".replace(" :", ":"), file=sys.stderr)
+        return 2
     level = [logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)]
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     if not getattr(args, "_run", None):

@@ -788,5 +788,7 @@ def _urdf_path(robot: str | Path) -> Path:
 
 
 def with_offsets(config: RobotConfig, offsets: Sequence[str]) -> RobotConfig:
-    """A copy of ``config`` with another default offset set."""
+    """A copy of ``config`` with another default offset set (at least one)."""
+    if not tuple(offsets):
+        raise OffsetError(f"{config.source}: an empty offset set has nothing to calibrate")
     return replace(config, offsets=tuple(offsets))

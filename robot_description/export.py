@@ -31,6 +31,9 @@ from robot_description.model import RobotModel
 from robot_description.urdf import matrix_to_rpy, rpy_to_matrix
 from robot_description.virtual_joints import ADDED_IMU_JOINT, ADDED_IMU_LINK, chain_order
 
+#: A document type declaration, with an optional internal subset ``[...]``.
+_DOCTYPE = re.compile(r"<!DOCTYPE(?:[^\[>]|\[[^\]]*\])*>[ \t]*\n?", re.IGNORECASE)
+
 
 def _parse_keeping_comments(text: str) -> ET.Element:
     parser = ET.XMLParser(target=ET.TreeBuilder(insert_comments=True))
@@ -79,6 +82,9 @@ def calibrated_urdf_text(robot: RobotModel, offsets_rad: Mapping[str, float]) ->
     # ElementTree drops what precedes the root (declaration, header comments): keep it
     start = re.search(r"<robot[\s>]", robot.urdf_text)
     prologue = robot.urdf_text[: start.start()] if start else '<?xml version="1.0"?>\n'
+    # ... but not a <!DOCTYPE>: its SYSTEM/PUBLIC URL (or entities) would make every
+    # reader of the calibrated URDF fetch or expand it; URDF has no DTD
+    prologue = _DOCTYPE.sub("", prologue)
     return prologue + ET.tostring(root, encoding="unicode") + "\n"
 
 

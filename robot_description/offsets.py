@@ -97,7 +97,13 @@ def check_offset_names(names: Iterable[str], where: str = "offsets") -> tuple[st
 
 def parse_offset_list(text: str) -> tuple[str, ...]:
     """``"torso_roll,neck_yaw"`` -> ``("torso_roll", "neck_yaw")`` (validated)."""
-    return check_offset_names((p.strip() for p in text.split(",") if p.strip()), "--offsets")
+    names = check_offset_names((p.strip() for p in text.split(",") if p.strip()), "--offsets")
+    if not names:  # an empty set has nothing to calibrate (it failed deep in numpy)
+        raise OffsetError(
+            f"--offsets: {text!r} names no offset; give comma-separated names such as "
+            "torso_roll,neck_yaw"
+        )
+    return names
 
 
 def offsets_mapping(values_rad: Mapping[str, float], **extra: Any) -> dict[str, Any]:

@@ -14,7 +14,12 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("robot", nargs="?", default="kidsize", help="URDF path or bundled name")
+    parser.add_argument(
+        "robot",
+        nargs="?",
+        default=None,
+        help="URDF path or bundled name (default: the --config's own urdf, else kidsize)",
+    )
     parser.add_argument("--config", default=None, help="robot config YAML (robot-config v1)")
     parser.add_argument("--json", action="store_true", help="print the resolved config as JSON")
 
@@ -25,7 +30,9 @@ def run(args: argparse.Namespace) -> int:
     from robot_description.model import RobotModel
 
     log.debug("imports: %.2f s", time.perf_counter() - start)
-    config = resolve_config(args.robot, args.config)
+    # no URDF given: a config names its own (checking it against kidsize would be wrong)
+    robot = "kidsize" if args.robot is None and args.config is None else args.robot
+    config = resolve_config(robot, args.config)
     log.info("robot config: %s (URDF %s)", config.source, config.urdf)
     model = RobotModel(config)
     log.info(
