@@ -18,6 +18,7 @@ from calibrate.dataset import Dataset
 from calibrate.exceptions import DatasetError
 from estimation.ekf import estimate_orientation
 from estimation.orientation import OrientationTrack, frames_orientation_table
+from robot_description.exceptions import close_names
 from robot_description.model import OffsetPoseFunction, RobotModel
 from robot_description.urdf import BUNDLED_ROBOTS
 
@@ -71,6 +72,107 @@ def frame_orientations(
     return frames_orientation_table(track, dataset.frames.frame_ids, stamps), track
 
 
+#: A revolute joint may read this far beyond its URDF ``<limit>`` [rad] (encoder noise,
+#: limits written loosely) before the reading counts as wrong.
+JOINT_LIMIT_MARGIN_RAD = 0.1
+#: Refuse the dataset when more than this share of its frames read a joint beyond its
+#: limits (a wrong column, degrees for radians, or the wrong URDF); fewer are reported.
+MAX_SHARE_BEYOND_LIMITS = 0.1
+
+
+def _role_paths(robot: RobotModel) -> list[str]:
+    """The joints between the torso and the IMU, the camera and the soles (in path order)."""
+    config, tree = robot.config, robot.tree
+    names: list[str] = []
+    cameras = [c.frame for c in config.cameras] if config.cameras else [config.camera_frame]
+    for frame in (robot.imu_frame, *cameras, *config.sole_frames):
+        if frame not in tree.links:  # the IMU link ipmcal adds is not in the URDF
+            continue
+        up, down = tree.joints_between(config.torso_frame, frame)
+        names += [j.name for j in up + down if j.name not in names]
+    return names
+
+
+def _joint_source(dataset: Dataset) -> str:
+    return "frames.csv" if dataset.joint_stream is None else "joints.csv (and frames.csv)"
+
+
+def check_joint_limits(
+    dataset: Dataset, joints: dict[str, np.ndarray], robot: RobotModel
+) -> str | None:
+    """Compare the readings ``joints`` (name -> (F,) at the frames) of the revolute joints
+    between torso, camera and soles with their URDF ``<limit>`` (+- JOINT_LIMIT_MARGIN_RAD).
+
+    Returns a note counting the frames beyond (None when there are none); raises
+    DatasetError naming the joint, frame and limit when more than
+    MAX_SHARE_BEYOND_LIMITS of the frames are.
+    """
+    frames = dataset.frames
+    bad = np.zeros(len(frames), dtype=bool)
+    per_joint: dict[str, int] = {}
+    first: dict[str, tuple[int, float, tuple[float, float]]] = {}
+    for name in _role_paths(robot):
+        joint = robot.tree.joints[name]
+        if joint.type != "revolute" or joint.limits is None or name not in joints:
+            continue
+        lower, upper = joint.limits
+        values = joints[name]
+        beyond = (values < lower - JOINT_LIMIT_MARGIN_RAD) | (
+            values > upper + JOINT_LIMIT_MARGIN_RAD
+        )
+        if beyond.any():
+            row = int(np.flatnonzero(beyond)[0])
+            per_joint[name] = int(beyond.sum())
+            first[name] = (int(frames.frame_ids[row]), float(values[row]), joint.limits)
+            bad |= beyond
+    if not per_joint:
+        return None
+    worst = max(per_joint, key=per_joint.__getitem__)
+    frame, value, (lower, upper) = first[worst]
+    detail = (
+        f"joint '{worst}' reads {value:.4g} rad in frame {frame}, beyond its URDF <limit> "
+        f"[{lower:g}, {upper:g}] rad (+-{JOINT_LIMIT_MARGIN_RAD:g} rad)"
+    )
+    counts = ", ".join(f"{name} {count}" for name, count in per_joint.items())
+    share = bad.sum() / len(frames)
+    if share > MAX_SHARE_BEYOND_LIMITS:
+        raise DatasetError(
+            f"{_joint_source(dataset)}: {int(bad.sum())} of {len(frames)} frames read joints "
+            f"beyond their "
+            f"URDF limits ({counts}; more than {100 * MAX_SHARE_BEYOND_LIMITS:g} %): {detail}; "
+            f"a wrong column, degrees for radians, or another robot's URDF?"
+        )
+    return (
+        f"{_joint_source(dataset)}: {int(bad.sum())} of {len(frames)} frames read joints "
+        f"beyond their URDF "
+        f"limits ({counts}; kept): {detail}"
+    )
+
+
+def unknown_joint_columns(dataset: Dataset, robot: RobotModel) -> str | None:
+    """A note naming the joint columns of frames.csv that the robot does not have."""
+    unknown = [name for name in dataset.frame_joints() if name not in robot.joint_names]
+    if not unknown:
+        return None
+    shown = ", ".join(f"'{name}'" for name in unknown)
+    close = ", ".join(close_names(unknown[0], robot.joint_names, 3))
+    return (
+        f"{_joint_source(dataset)}: column(s) {shown} name no joint of {Path(robot.config.urdf).name}; "
+        f"ignored (a typo? closest joints to '{unknown[0]}': {close})"
+    )
+
+
+def imu_skip_note(dataset: Dataset, track: OrientationTrack | None) -> str | None:
+    """A note counting the imu.csv samples the EKF skipped (non-finite or out of range)."""
+    if track is None or not track.n_skipped or dataset.imu is None:
+        return None
+    return (
+        f"imu.csv: {track.n_skipped} of {len(dataset.imu.stamps)} samples skipped (a gyro or "
+        f"accel value not finite or beyond any IMU's range; first: data row "
+        f"{int(track.skipped_rows[0]) + 1})"
+    )
+
+
 @dataclass(frozen=True)
 class BoundDataset:
     """A dataset with its robot: camera poses as a function of the offsets."""
@@ -103,6 +205,9 @@ class BoundDataset:
         if len(by_dataset) == 1 and len(self.robot.camera_names) == 1:
             return list(by_dataset.values())
         return [by_dataset.get(name) for name in self.robot.camera_names]
+
+    #: counted skips and oddities of the input, one line each (summary and report)
+    notes: tuple[str, ...] = ()
 
 
 def camera_index(dataset: Dataset, robot: RobotModel) -> np.ndarray | None:
@@ -145,9 +250,18 @@ def bind(
     """
     dataset.require_joints(robot.joint_names, robot.config.fixed_joints)
     quaternions, track = frame_orientations(dataset, time_offset, track)
-    joints = {
-        k: v for k, v in dataset.frame_joints(time_offset).items() if k in robot.joint_names
-    }
+    joints = {k: v for k, v in dataset.frame_joints(time_offset).items() if k in robot.joint_names}
+    notes = tuple(
+        note
+        for note in (
+            unknown_joint_columns(dataset, robot),
+            check_joint_limits(dataset, joints, robot),
+            imu_skip_note(dataset, track),
+        )
+        if note is not None
+    )
+    for note in notes:  # once per binding, at the default verbosity
+        log.warning("%s", note)
     placement = dataset.placement
     cameras = camera_index(dataset, robot)
     poses = robot.pose_function(
@@ -167,4 +281,5 @@ def bind(
         joints=joints,
         time_offset=float(time_offset),
         frame_cameras=cameras,
+        notes=notes,
     )

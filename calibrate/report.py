@@ -325,6 +325,7 @@ def report_markdown(
         f"Detections: {p.n_detections} used of {len(p.inlier)} ({int(p.no_ground.sum())} miss the "
         f"ground, {removed} removed as outliers). Method {r.method}, {r.iterations} iterations, "
         f"residual {p.residual_kind}.",
+        *(["", "Input notes:", ""] + [f"- {note}" for note in p.bound.notes] if p.bound.notes else []),
         "",
         "Checks:",
         "",

@@ -35,6 +35,9 @@ if TYPE_CHECKING:
     from calibrate.selfcheck import SelfCheck
 
 DEFAULT_PLAUSIBILITY_DEG = 15.0
+#: Least share of a dataset's detections that a calibration must use (hit the ground
+#: and pass the outlier rule at the solution); fewer: refused (docs/reliability.md).
+MIN_USABLE_SHARE = 0.25
 #: ``paper=True``: the paper's procedure (section 3.2): one 2-sigma pass of the
 #: outlier rule at x = 0, least squares (J itself), Nelder-Mead from x = 0.
 PAPER_METHOD, PAPER_RULE, PAPER_LOSS = "nelder-mead", OutlierRule(passes=1), "linear"
@@ -386,6 +389,7 @@ def calibrate_dataset(
         check = residual_check(problem, result)
         if not check.agree:
             log.warning("%s", check.message)
+    check_usable(problem, len(dataset.detections))  # before anything is written
     zero = np.zeros(len(problem.offsets))
     return CalibrationRun(
         bound=bound,
@@ -511,6 +515,24 @@ def estimate_time_offset(
     return current, total, latency
 
 
+def check_usable(problem: CalibrationProblem, total: int) -> None:
+    """Refuse a fit on fewer than MIN_USABLE_SHARE of the ``total`` detections.
+
+    A wrong camera model (k1 = -1000) or robot config sends most rays off the
+    ground; a fit on the few that are left looks excellent and is wrong.
+    """
+    used = problem.n_detections
+    if total and used < MIN_USABLE_SHARE * total:
+        missed = int(problem.no_ground.sum())
+        removed = int((problem.outliers.removed_in_pass > 0).sum())
+        raise CalibrationError(
+            f"only {used} of {total} detections usable ({100 * used / total:.1f} %; {missed} "
+            f"miss the ground, {removed} outliers): a calibration needs at least "
+            f"{100 * MIN_USABLE_SHARE:g} %; check the camera intrinsics (distortion) and the "
+            "robot config"
+        )
+
+
 def write_results(
     run: CalibrationRun,
     out_dir: str | Path,
@@ -577,6 +599,7 @@ def summary_table(run: CalibrationRun, truth: dict[str, float] | None = None) ->
         *([run.residual_check.message] if run.residual_check is not None else []),
         f"detections: {p.n_detections} used of {len(p.inlier)} "
         f"({int(p.no_ground.sum())} miss the ground, {int((p.outliers.removed_in_pass > 0).sum())} outliers removed)",
+        *run.bound.notes,  # counted skips of the input (imu.csv samples, joint readings)
         "",
         f"{'':<22}{'before':>12}{'after':>12}",
         f"{'J [m^2]':<22}{b['J']:>12.3f}{a['J']:>12.3f}   ({run.reduction_percent:.2f} % reduction)",

@@ -134,6 +134,24 @@ class UrdfJoint:
     xyz: np.ndarray  # (3,) [m]
     rotation: np.ndarray  # (3, 3) origin rotation
     axis: np.ndarray  # (3,) unit axis (x by default, as URDF says)
+    #: (lower, upper) of ``<limit>`` [rad or m] for revolute / prismatic joints; None when
+    #: absent, unreadable or empty (lower >= upper: some URDFs write 0 0 for "unknown")
+    limits: tuple[float, float] | None = None
+
+
+def _limits(element: ET.Element) -> tuple[float, float] | None:
+    if element.get("type") not in ("revolute", "prismatic"):
+        return None
+    limit = element.find("limit")
+    if limit is None:
+        return None
+    try:
+        lower, upper = float(limit.get("lower", "0")), float(limit.get("upper", "0"))
+    except ValueError:
+        return None  # urdfdom names the bad number when the model is built
+    if not (np.isfinite(lower) and np.isfinite(upper) and lower < upper):
+        return None
+    return lower, upper
 
 
 def _check_tree(links: tuple[str, ...], joints: dict[str, UrdfJoint], source: str) -> None:
@@ -217,6 +235,7 @@ class UrdfTree:
                 xyz=xyz,
                 rotation=rpy_to_matrix(rpy),
                 axis=axis / norm if norm > 0 else axis,
+                limits=_limits(element),
             )
         _check_tree(links, joints, source)
         children = {j.child for j in joints.values()}
