@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import re
 import signal
 import sys
 import threading
@@ -158,7 +159,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         set_package_paths([*(args.package_path or []), *after])
         return int(args._run(args))
     except IpmcalError as error:
-        print(f"ipmcal {args.command}: error: {error}", file=sys.stderr)
+        print(f"ipmcal {args.command}: error: {plain_message(error)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as interrupt:
         print("ipmcal: interrupted", file=sys.stderr)
@@ -166,6 +167,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+#: numpy 2's scalar reprs (``np.float64(5.0)``, ``np.int64(3)``): a message shows the number
+_NUMPY_REPR = re.compile(r"\bnp\.(?:float|int|uint|bool|str)_?\d*\(([^()]*)\)")
+
+
+def plain_message(error: BaseException) -> str:
+    """The one line printed for ``error``: numpy scalar reprs shown as plain numbers, and
+    never more than one line (a last guard; messages are written as one line)."""
+    text = _NUMPY_REPR.sub(r"\1", str(error))
+    return " ".join(text.split()) if "\n" in text else text
 
 
 class Terminated(KeyboardInterrupt):

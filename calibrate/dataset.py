@@ -977,15 +977,15 @@ def _validate_imu(imu: ImuSamples, frames: FrameTable, frame_lines: Any) -> None
     if step.size:
         k = int(step[0]) + 1
         raise DatasetError(
-            f"{IMU_FILE}:{k + 2}: stamp {stamps[k]!r} is not after the previous one "
-            f"{stamps[k - 1]!r}; IMU stamps must be sorted (strictly increasing)"
+            f"{IMU_FILE}:{k + 2}: stamp {float(stamps[k])!r} is not after the previous one "
+            f"{float(stamps[k - 1])!r}; IMU stamps must be sorted (strictly increasing)"
         )
     outside = np.flatnonzero((frames.stamps < stamps[0]) | (frames.stamps > stamps[-1]))
     if outside.size:
         row = int(outside[0])
         raise DatasetError(
-            f"{FRAMES_FILE}:{frame_lines[row]}: stamp {frames.stamps[row]!r} is outside the "
-            f"IMU samples ({stamps[0]!r} .. {stamps[-1]!r} s in {IMU_FILE}); the IMU log must "
+            f"{FRAMES_FILE}:{frame_lines[row]}: stamp {float(frames.stamps[row])!r} is outside the "
+            f"IMU samples ({float(stamps[0])!r} .. {float(stamps[-1])!r} s in {IMU_FILE}); the IMU log must "
             f"cover every frame"
         )
 

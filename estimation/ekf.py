@@ -418,7 +418,16 @@ def estimate_orientation(
     )
     if magnitude_ok.any():
         init_accel = init_accel[magnitude_ok]
-    ekf = OrientationEKF(config, sample_rate=rate, quaternion=quaternion_from_accel(init_accel))
+    try:
+        start = quaternion_from_accel(init_accel)
+    except ImuDataError:
+        mean = [float(v) for v in init_accel.mean(axis=0)] if len(init_accel) else []
+        raise ImuDataError(
+            f"{source}: the accelerometer reads {mean} m/s^2 (mean of the first "
+            f"{config.init_window:g} s, {len(init_accel)} samples): no gravity to start the "
+            "filter from; are the accel_x, accel_y, accel_z columns filled, in m/s^2?"
+        ) from None
+    ekf = OrientationEKF(config, sample_rate=rate, quaternion=start)
 
     quaternions = np.empty((m, 4))
     tilt_cov = np.empty((m, 2, 2))

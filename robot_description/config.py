@@ -469,6 +469,88 @@ def validate_config(config: RobotConfig, tree: UrdfTree) -> None:
     for name in config.fixed_joints:
         if name not in tree.joints:
             raise UnknownNameError("joint", name, tree.joints, where=f"{where}: key 'fixed_joints'")
+    _check_path_joint_types(config, tree)
+    _check_soles(config, tree)
+
+
+#: Joint types that one frames.csv column cannot drive (several coordinates).
+_MULTI_DOF = ("floating", "planar")
+#: At the standing posture (joint positions zero) a sole may sit this far above another
+#: link of its leg (cleats, toes: Wolfgang-OP's cleats are 2.1 cm below its sole) [m] ...
+_SOLE_BELOW_TOLERANCE_M = 0.03
+#: ... and the two soles this far apart in height [m].
+_SOLE_TOLERANCE_M = 0.02
+
+
+def _check_path_joint_types(config: RobotConfig, tree: UrdfTree) -> None:
+    """Refuse floating / planar joints between the torso and the IMU, camera or soles
+    unless fixed_joints holds them at 0 (their neutral pose): one column per joint
+    would drive only their first coordinate, silently."""
+    for key, frame in (
+        ("imu_frame", config.imu),
+        ("camera_frame", config.camera_frame),
+        ("sole_frames", config.sole_frames[0]),
+        ("sole_frames", config.sole_frames[1]),
+    ):
+        up, down = tree.joints_between(config.torso_frame, frame)
+        for joint in up + down:
+            if joint.type in _MULTI_DOF and config.fixed_joints.get(joint.name) != 0.0:
+                raise RobotConfigError(
+                    f"{config.source}: key '{key}': joint '{joint.name}' between "
+                    f"'{config.torso_frame}' and '{frame}' is {joint.type}: one frames.csv "
+                    f"column cannot drive it; make it fixed in the URDF, or hold it with "
+                    f"fixed_joints: {{{joint.name}: 0}}"
+                )
+
+
+def _check_soles(config: RobotConfig, tree: UrdfTree) -> None:
+    """At the standing posture (joint positions zero) each sole must be the lowest point
+    of its leg and the two soles level (within _SOLE_TOLERANCE_M, along the torso's z):
+    a sole frame on another body part (``sole_frames: [head, r_sole]``) would calibrate
+    the torso against a wrong ground, silently."""
+    torso, soles = config.torso_frame, config.sole_frames
+
+    def height(link: str, offset: tuple[float, ...] = (0.0, 0.0, 0.0)) -> float:
+        rotation, position = tree.placement_between(torso, link)
+        return float((position + rotation @ np.asarray(offset, dtype=float))[2])
+
+    where = f"{config.source}: key 'sole_frames'"
+    if soles[0] == soles[1]:
+        raise RobotConfigError(f"{where}: left and right are the same frame '{soles[0]}'")
+    z = [height(sole, config.sole_offset) for sole in soles]
+    branch = tree.common_ancestor(*soles)
+    for sole, z_sole in zip(soles, z, strict=True):
+        path = tree.path(branch, sole)
+        if not path:  # one sole is an ancestor of the other: caught as not level below
+            continue
+        leg = _descendants(tree, path[0].child)
+        lowest = min(leg, key=height)
+        if height(lowest) < z_sole - _SOLE_BELOW_TOLERANCE_M:
+            raise RobotConfigError(
+                f"{where}: '{sole}' is not the lowest point of its leg at the standing posture "
+                f"(joint positions zero): link '{lowest}' is {z_sole - height(lowest):.3f} m "
+                f"below it; a sole frame sits under the foot"
+            )
+    if abs(z[0] - z[1]) > _SOLE_TOLERANCE_M:
+        high = 0 if z[0] > z[1] else 1
+        raise RobotConfigError(
+            f"{where}: '{soles[high]}' is {abs(z[0] - z[1]):.3f} m above '{soles[1 - high]}' "
+            f"at the standing posture (joint positions zero); the soles stand level "
+            f"(within {_SOLE_TOLERANCE_M:g} m): is '{soles[high]}' a sole frame?"
+        )
+
+
+def _descendants(tree: UrdfTree, link: str) -> list[str]:
+    """``link`` and every link below it."""
+    children: dict[str, list[str]] = {}
+    for joint in tree.joints.values():
+        children.setdefault(joint.parent, []).append(joint.child)
+    out, todo = [], [link]
+    while todo:
+        current = todo.pop()
+        out.append(current)
+        todo.extend(children.get(current, ()))
+    return out
 
 
 def _check_neck_axes(config: RobotConfig, tree: UrdfTree) -> None:

@@ -167,6 +167,10 @@ class RobotModel:
     # -- names ---------------------------------------------------------------
     def frame_id(self, name: str) -> int:
         """Pinocchio frame id of a link/frame name (raises with close names)."""
+        # a link's BODY frame: a joint of the same name (a joint renamed 'l_sole') has a
+        # JOINT frame too, and getFrameId(name) then fails with "Several frames match"
+        if self.model.existFrame(name, pin.FrameType.BODY):
+            return self.model.getFrameId(name, pin.FrameType.BODY)
         if not self.model.existFrame(name):
             valid = [f.name for f in self.model.frames if not f.name.startswith("ipmcal_offset__")]
             raise UnknownNameError("frame", name, valid)

@@ -200,6 +200,7 @@ class UrdfTree:
     links: tuple[str, ...]
     joints: dict[str, UrdfJoint]
     root: str
+    source: str = "<urdf>"  # the file, for messages
 
     @classmethod
     def from_element(cls, robot: ET.Element, source: str = "<urdf>") -> UrdfTree:
@@ -242,7 +243,9 @@ class UrdfTree:
         roots = [link for link in links if link not in children]
         if len(roots) != 1:
             raise UrdfParseError(source, f"expected one root link, found {roots}")
-        return cls(name=robot.get("name", ""), links=links, joints=joints, root=roots[0])
+        return cls(
+            name=robot.get("name", ""), links=links, joints=joints, root=roots[0], source=source
+        )
 
     def parent_joint(self, link: str) -> UrdfJoint | None:
         """The joint whose child is ``link`` (None for the root)."""
@@ -272,7 +275,9 @@ class UrdfTree:
                 return full[index:]
         if ancestor == link:
             return []
-        raise UrdfParseError(self.name, f"link '{ancestor}' is not an ancestor of '{link}'")
+        raise UrdfParseError(
+            self.source, f"link '{ancestor}' is not an ancestor of '{link}' (robot '{self.name}')"
+        )
 
     def common_ancestor(self, a: str, b: str) -> str:
         """The deepest link that is an ancestor of (or equal to) both ``a`` and ``b``."""

@@ -127,25 +127,27 @@ def offset_sites(config: RobotConfig, tree: UrdfTree, offsets: tuple[str, ...]) 
                 name = getattr(config, f"{offset}_joint")
                 if name is None:
                     raise OffsetError(
-                        f"offset '{offset}': the robot config names no {offset}_joint "
+                        f"{config.source}: offset '{offset}': the robot config names no {offset}_joint "
                         "(a camera fixed to the torso has camera_pitch / camera_yaw instead)"
                     )
             if name not in tree.joints:
-                raise UnknownNameError("joint", name, tree.joints, where=f"offset '{offset}'")
+                raise UnknownNameError(
+                    "joint", name, tree.joints, where=f"{config.source}: offset '{offset}'"
+                )
             joint = tree.joints[name]
             if joint.type not in ("revolute", "continuous"):
                 raise OffsetError(
-                    f"offset '{offset}': joint '{name}' is {joint.type}; offsets apply to "
+                    f"{config.source}: offset '{offset}': joint '{name}' is {joint.type}; offsets apply to "
                     "revolute joints only"
                 )
             if name not in relevant:
                 raise OffsetError(
-                    f"offset '{offset}': joint '{name}' is not between the torso and the "
+                    f"{config.source}: offset '{offset}': joint '{name}' is not between the torso and the "
                     "camera, IMU or soles, so no data can constrain it"
                 )
             if name in real_joints:
                 raise OffsetError(
-                    f"offsets '{real_joints[name]}' and '{offset}' both act on joint '{name}'"
+                    f"{config.source}: offsets '{real_joints[name]}' and '{offset}' both act on joint '{name}'"
                 )
             real_joints[name] = offset
             sites.append(OffsetSite(offset, name, joint.axis.copy()))
@@ -154,7 +156,7 @@ def offset_sites(config: RobotConfig, tree: UrdfTree, offsets: tuple[str, ...]) 
             mount = tree.parent_joint(spec.frame)
             if mount is None or mount.type != "fixed":
                 raise OffsetError(
-                    f"offset '{offset}': the camera mount joint (child '{spec.frame}') "
+                    f"{config.source}: offset '{offset}': the camera mount joint (child '{spec.frame}') "
                     "must be a fixed joint"
                 )
             axis = camera_axis(config, base.removeprefix("camera_"), spec.convention)
