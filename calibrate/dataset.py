@@ -555,18 +555,29 @@ def _parse_numbers(
     """Parse one column; on failure find the first bad line (slow path)."""
     dtype = np.int64 if integer else np.float64
     try:
-        return np.array([f.strip() for f in fields], dtype=dtype)
+        # Python's float() reads "1_0" as 10; a CSV number has no underscores
+        if not any("_" in f for f in fields):
+            return np.array([f.strip() for f in fields], dtype=dtype)
     except (ValueError, OverflowError):
         pass
     for text, line in zip(fields, lines, strict=True):
-        try:
-            np.array([text.strip()], dtype=dtype)
-        except (ValueError, OverflowError):
+        if not _number_text(text, dtype):
             kind = "an integer" if integer else "a number"
             raise DatasetError(
                 f"{name}:{line}: column '{column}': expected {kind}, got {text.strip()!r}"
             ) from None
     raise DatasetError(f"{name}: column '{column}': cannot parse")  # pragma: no cover
+
+
+def _number_text(text: str, dtype: type = np.float64) -> bool:
+    """Whether ``text`` is one CSV number of ``dtype`` (no underscores: "1_0" is not 10)."""
+    if "_" in text:
+        return False
+    try:
+        np.array([text.strip()], dtype=dtype)
+    except (ValueError, OverflowError):
+        return False
+    return True
 
 
 def _check_finite(name: str, column: str, values: np.ndarray, lines: Any) -> None:
@@ -825,9 +836,7 @@ def _detections_parse_error(
                 f"({','.join(columns)})"
             )
         for column, text in zip(columns, fields, strict=True):
-            try:
-                np.array([text.strip()], dtype=np.float64)
-            except ValueError:
+            if not _number_text(text):
                 return DatasetError(
                     f"{name}:{number}: column '{column}': expected a number, got {text.strip()!r}"
                 )

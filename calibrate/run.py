@@ -157,11 +157,7 @@ class CalibrationRun:
     @property
     def implausible(self) -> dict[str, float]:
         """Offsets beyond the plausibility limit [deg]."""
-        return {
-            name: math.degrees(v)
-            for name, v in self.result.offsets.items()
-            if abs(math.degrees(v)) > self.plausibility_limit_deg
-        }
+        return implausible_offsets(self.result.offsets, self.plausibility_limit_deg)
 
     @property
     def reduction_percent(self) -> float:
@@ -513,6 +509,13 @@ def estimate_time_offset(
         global_stage=result.global_stage,
     )
     return current, total, latency
+
+
+def implausible_offsets(offsets_rad: dict[str, float], limit_deg: float) -> dict[str, float]:
+    """The offsets [rad] beyond ``limit_deg``, as {name: degrees} (calibrate and apply)."""
+    return {
+        name: math.degrees(v) for name, v in offsets_rad.items() if abs(math.degrees(v)) > limit_deg
+    }
 
 
 def check_usable(problem: CalibrationProblem, total: int) -> None:

@@ -25,6 +25,8 @@ def output_error(path: str | os.PathLike[str], exc: OSError) -> OutputError:
     """The one-line :class:`OutputError` for an ``OSError`` raised writing ``path``."""
     reason = exc.strerror or str(exc)
     where = exc.filename if exc.filename is not None else path
+    if Path(where).name.startswith(".") and ".tmp" in Path(where).name:
+        where = Path(where).parent  # our temporary file or folder: name where it was made
     if isinstance(exc, IsADirectoryError):
         reason, where = "is a directory, expected a file name", path
     elif isinstance(exc, FileExistsError | NotADirectoryError):

@@ -26,6 +26,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="robot config YAML (robot-config v1; default: the one of calibration.yaml)",
     )
     parser.add_argument("--out", required=True, help="calibrated URDF to write")
+    parser.add_argument(
+        "--plausibility-deg",
+        type=float,
+        default=None,
+        help="largest plausible |offset| [deg] (default: as ipmcal calibrate's, "
+        "the DEFAULT_PLAUSIBILITY_DEG of calibrate/run.py)",
+    )
+    parser.add_argument(
+        "--accept-implausible",
+        action="store_true",
+        help="write the URDF even with offsets beyond the plausibility limit",
+    )
     add_json_argument(parser, "the URDF written and the offsets [deg]")
 
 
@@ -51,6 +63,24 @@ def _model(args: argparse.Namespace, offsets: dict[str, float]):  # noqa: ANN202
     return RobotModel(config, offsets=list(offsets))
 
 
+def check_plausible(offsets: dict[str, float], args: argparse.Namespace) -> None:
+    """The plausibility limit of ``ipmcal calibrate``: refuse beyond it unless
+    ``--accept-implausible`` (a typo of 1e9 deg must not become a URDF)."""
+    from calibrate.exceptions import ImplausibleResultError
+    from calibrate.run import DEFAULT_PLAUSIBILITY_DEG, implausible_offsets
+
+    limit = DEFAULT_PLAUSIBILITY_DEG if args.plausibility_deg is None else args.plausibility_deg
+    bad = implausible_offsets(offsets, limit)
+    if bad and not args.accept_implausible:
+        shown = ", ".join(f"{name} {value:+.2f} deg" for name, value in bad.items())
+        raise ImplausibleResultError(
+            f"{args.offsets}: implausible offsets ({shown}; limit {limit:g} deg): no URDF "
+            "written; check the file or pass --accept-implausible"
+        )
+    if bad:
+        log.warning("implausible offsets written (--accept-implausible): %s", ", ".join(bad))
+
+
 def run(args: argparse.Namespace) -> int:
     from robot_description.export import export_calibrated_urdf
     from robot_description.fileio import refuse_inputs
@@ -59,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
     refuse_inputs(args.out, [args.offsets, args.robot, args.config])
     offsets = read_offsets(args.offsets)
     log.info("offsets from %s: %s", args.offsets, ", ".join(offsets))
+    check_plausible(offsets, args)
     model = _model(args, offsets)
     refuse_inputs(args.out, [model.config.urdf])
     export_calibrated_urdf(model, offsets, args.out)

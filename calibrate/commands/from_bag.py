@@ -142,37 +142,53 @@ def _mapping(result: BagImport) -> dict[str, Any]:
     }
 
 
+#: What ``ipmcal from-bag`` writes into DATASET_DIR: replaced together on a rerun (--force).
+BAG_OUTPUTS = (
+    "dataset.yaml", "carpet.yaml", "frames.csv", "detections.csv", "imu.csv", "images",
+    "robot.urdf",
+)  # fmt: skip
+
+
 def run(args: argparse.Namespace) -> int:
-    from calibrate.rosbag import BagTopics, import_bag
+    import dataclasses
+
+    from calibrate.rosbag import BagTopics, _check_out_dir, import_bag
+    from robot_description.fileio import output_folder
 
     start = time.perf_counter()
     placement = parse_placement(args.placement) if args.placement is not None else None
     # a progress line on a terminal only; -v logs the counts and timings instead
     progress = sys.stderr.isatty()
-    result = import_bag(
-        args.bag,
-        args.out,
-        topics=BagTopics(
-            image=args.image_topic,
-            camera_info=args.camera_info_topic,
-            joints=args.joint_topic,
-            imu=args.imu_topic,
-        ),
-        robot=args.robot,
-        config=args.config,
-        carpet=args.carpet,
-        camera=args.camera,
-        orientation=args.orientation,
-        max_pairing_gap=args.max_pairing_gap,
-        placement=placement,
-        skip_unpaired=args.skip_unpaired,
-        ignore_unknown_joints=args.ignore_unknown_joints,
-        detect=args.detect,
-        workers=args.workers,
-        overwrite=args.force,
-        progress=progress,
-        joint_stream=args.joint_stream,
-    )
+    _check_out_dir(Path(args.out), args.force)  # a non-empty DATASET_DIR needs --force
+    # the dataset (and its detections) go to a fresh folder that replaces DATASET_DIR at the
+    # end: a failed or interrupted import leaves the previous dataset whole, a rerun leaves
+    # no image of the previous one (the folder is a sibling: relative paths stay right)
+    with output_folder(args.out, BAG_OUTPUTS) as folder:
+        result = import_bag(
+            args.bag,
+            folder,
+            topics=BagTopics(
+                image=args.image_topic,
+                camera_info=args.camera_info_topic,
+                joints=args.joint_topic,
+                imu=args.imu_topic,
+            ),
+            robot=args.robot,
+            config=args.config,
+            carpet=args.carpet,
+            camera=args.camera,
+            orientation=args.orientation,
+            max_pairing_gap=args.max_pairing_gap,
+            placement=placement,
+            skip_unpaired=args.skip_unpaired,
+            ignore_unknown_joints=args.ignore_unknown_joints,
+            detect=args.detect,
+            workers=args.workers,
+            overwrite=True,  # the fresh folder is empty; --force was checked on DATASET_DIR
+            progress=progress,
+            joint_stream=args.joint_stream,
+        )
+    result = dataclasses.replace(result, dataset_dir=Path(args.out))
     log.info(
         "%s: %d frames from %d images (%.1f s)",
         args.out, result.frames, result.images, time.perf_counter() - start,

@@ -258,7 +258,13 @@ def report_for(run: CalibrationRun, out: str | Path, args: argparse.Namespace, s
     return report.markdown
 
 
+#: What ``ipmcal report`` writes into its folder: replaced together on a rerun.
+REPORT_OUTPUTS = ("report.md", "figures")
+
+
 def run(args: argparse.Namespace) -> int:
+    from robot_description.fileio import output_folder
+
     start = time.perf_counter()
     calibration_run, dataset_path = load_calibration(args.calibration_dir)
     log.info(
@@ -266,9 +272,17 @@ def run(args: argparse.Namespace) -> int:
         args.calibration_dir, calibration_run.problem.n_detections, time.perf_counter() - start,
     )  # fmt: skip
     out = Path(args.out) if args.out else Path(args.calibration_dir)
-    markdown = report_for(
-        calibration_run, out, args, f"dataset {dataset_path}, calibration {args.calibration_dir}"
-    )
+    # the report and its figures go to a fresh folder that replaces them at the end: an
+    # interrupted or failed rerun leaves the previous report whole (calibration.yaml and
+    # the other files in the folder are kept)
+    with output_folder(out, REPORT_OUTPUTS) as folder:
+        written = report_for(
+            calibration_run,
+            folder,
+            args,
+            f"dataset {dataset_path}, calibration {args.calibration_dir}",
+        )
+    markdown = out / written.relative_to(folder)
     log.info("wrote %s (%.1f s in all)", markdown, time.perf_counter() - start)
     if args.json:
         print_json(
