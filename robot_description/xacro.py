@@ -317,6 +317,10 @@ def expand_xacro(path: str | Path) -> str:
                 line=error.lineno,
             ) from None
         except Exception as error:  # xacro raises XacroException and plain errors alike
+            if isinstance(error, UnicodeError) or isinstance(
+                getattr(error, "exc", None), UnicodeError
+            ):
+                raise _encoding_error(source) from None
             raise _expansion_error(error, source, finder, missing) from None
     if chatter.getvalue().strip():
         log.debug("xacro on %s: %s", source, _one_line(chatter.getvalue()))
@@ -325,6 +329,22 @@ def expand_xacro(path: str | Path) -> str:
         log.debug("%s: package '%s' not found; its paths stay package://%s", source, name, name)
     # an unknown package whose files were not needed (meshes, plugin files): keep it portable
     return _MISSING_RE.sub(r"package://\1", text)
+
+
+def _encoding_error(source: str) -> XacroError:
+    """The file xacro could not decode (innermost include first), named with the byte,
+    line and column (robot_description.fileio.decode_text)."""
+    from robot_description.fileio import TextDecodeError, decode_text
+
+    for name in [*reversed([f for f in (xacro.filestack or []) if f]), source]:
+        try:
+            decode_text(Path(name).read_bytes())
+        except TextDecodeError as exc:
+            included = "" if _same_file(name, source) else f" (included from {source})"
+            return XacroError(name, f"{exc}{included}", line=exc.line)
+        except OSError:
+            continue
+    return XacroError(source, "xacro: a file is not UTF-8 text; save it as UTF-8")
 
 
 def _expansion_error(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import cv2
@@ -75,3 +76,40 @@ def opencv_undistort(camera, pixels: np.ndarray) -> np.ndarray:  # noqa: ANN001 
             src, camera.camera_matrix, camera.distortion, criteria=OPENCV_CRITERIA
         )
     return out.reshape(-1, 2)
+
+
+# ------------------------------------------- the hardening tests' broken-input folders
+
+
+@pytest.fixture(scope="session")
+def simulated(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """Two small simulated datasets of the bundled robot: orientation frames and imu."""
+    from calibrate.cli import main
+
+    base = tmp_path_factory.mktemp("hardening")
+    out: dict[str, Path] = {}
+    for orientation in ("frames", "imu"):
+        path = base / orientation
+        argv = ["simulate", "--robot", "kidsize", "--out", str(path), "--frames", "30"]
+        assert main([*argv, "--orientation", orientation, "--seed", "3"]) == 0
+        out[orientation] = path
+    return out
+
+
+@pytest.fixture
+def root(tmp_path: Path, simulated: dict[str, Path], capsys: pytest.CaptureFixture) -> Path:
+    """tmp_path with data/ (frames), imu/ (imu.csv), robot.urdf, robot.yaml, offsets.yaml."""
+    from robot_description.urdf import bundled_path
+
+    urdf = bundled_path("kidsize")
+    shutil.copytree(simulated["frames"], tmp_path / "data")
+    shutil.copytree(simulated["imu"], tmp_path / "imu")
+    shutil.copy(urdf, tmp_path / "robot.urdf")
+    config = urdf.with_suffix(".yaml").read_text().replace("urdf: kidsize.urdf", "urdf: robot.urdf")
+    (tmp_path / "robot.yaml").write_text(config)
+    (tmp_path / "offsets.yaml").write_text(
+        "format: ipm-calibration-offsets\nversion: 1\noffsets_deg: {torso_roll: 1.0}\n"
+    )
+    (tmp_path / "out").mkdir()
+    capsys.readouterr()  # the simulation's output
+    return tmp_path

@@ -9,7 +9,6 @@ input files left as they were. docs/reliability.md counts these cases per class.
 from __future__ import annotations
 
 import hashlib
-import shutil
 import signal
 import time
 import tracemalloc
@@ -37,35 +36,6 @@ PYTHON_TAG = 'evil: !!python/object/apply:os.system ["touch {sentinel}"]\n'
 
 
 # ----------------------------------------------------------------------------- fixtures
-
-
-@pytest.fixture(scope="session")
-def simulated(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """Two small simulated datasets of the bundled robot: orientation frames and imu."""
-    base = tmp_path_factory.mktemp("hardening")
-    out: dict[str, Path] = {}
-    for orientation in ("frames", "imu"):
-        path = base / orientation
-        argv = ["simulate", "--robot", "kidsize", "--out", str(path), "--frames", "30"]
-        assert main([*argv, "--orientation", orientation, "--seed", "3"]) == 0
-        out[orientation] = path
-    return out
-
-
-@pytest.fixture
-def root(tmp_path: Path, simulated: dict[str, Path], capsys: pytest.CaptureFixture) -> Path:
-    """tmp_path with data/ (frames), imu/ (imu.csv), robot.urdf, robot.yaml, offsets.yaml."""
-    shutil.copytree(simulated["frames"], tmp_path / "data")
-    shutil.copytree(simulated["imu"], tmp_path / "imu")
-    shutil.copy(KIDSIZE_URDF, tmp_path / "robot.urdf")
-    config = KIDSIZE_CONFIG.read_text().replace("urdf: kidsize.urdf", "urdf: robot.urdf")
-    (tmp_path / "robot.yaml").write_text(config)
-    (tmp_path / "offsets.yaml").write_text(
-        "format: ipm-calibration-offsets\nversion: 1\noffsets_deg: {torso_roll: 1.0}\n"
-    )
-    (tmp_path / "out").mkdir()
-    capsys.readouterr()  # the simulation's output
-    return tmp_path
 
 
 @pytest.fixture(autouse=True)
