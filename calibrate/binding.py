@@ -84,7 +84,7 @@ def _role_paths(robot: RobotModel) -> list[str]:
     """The joints between the torso and the IMU, the camera and the soles (in path order)."""
     config, tree = robot.config, robot.tree
     names: list[str] = []
-    cameras = [c.frame for c in config.cameras] if config.cameras else [config.camera_frame]
+    cameras = [spec.frame for spec in config.camera_specs]
     for frame in (robot.imu_frame, *cameras, *config.sole_frames):
         if frame not in tree.links:  # the IMU link ipmcal adds is not in the URDF
             continue

@@ -486,9 +486,14 @@ def _check_path_joint_types(config: RobotConfig, tree: UrdfTree) -> None:
     """Refuse floating / planar joints between the torso and the IMU, camera or soles
     unless fixed_joints holds them at 0 (their neutral pose): one column per joint
     would drive only their first coordinate, silently."""
+    camera_keys = (
+        [(f"cameras.{c.name}.frame", c.frame) for c in config.cameras]
+        if config.cameras
+        else [("camera_frame", config.camera_frame)]
+    )
     for key, frame in (
         ("imu_frame", config.imu),
-        ("camera_frame", config.camera_frame),
+        *camera_keys,
         ("sole_frames", config.sole_frames[0]),
         ("sole_frames", config.sole_frames[1]),
     ):

@@ -115,7 +115,7 @@ def _version_true(file: str) -> Case:
         if "version: 1" not in text:  # carpet.yaml inline style
             text = text.replace("version:", "version: true #", 1)
         path.write_text(text.replace("version: 1", "version: true", 1))
-        return argv, r"version.*(must be 1|expected 1), got True"
+        return argv, r"version.*(must be|expected).*\b1\b.*, got True"
 
     return case
 
