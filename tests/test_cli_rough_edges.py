@@ -141,9 +141,33 @@ def test_sigint_early_is_one_line(tmp_path) -> None:
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(0.4)  # Python is up; ipmcal is importing or simulating
-    child.send_signal(signal.SIGINT)
-    _, stderr = child.communicate(timeout=120)
+    # wait until ipmcal is importing its heavy modules (numpy mapped: main() is running;
+    # before Python installs its handler a SIGINT would kill it outright, which is not
+    # what a user's Ctrl-C a second in meets), then interrupt; a SIGINT can be lost while
+    # an extension module swaps handlers during its import: resend until the child reacts
+    maps = Path(f"/proc/{child.pid}/maps")
+    start = time.monotonic()
+    while child.poll() is None and time.monotonic() - start < 60:
+        if not maps.exists():  # no /proc: Python is up well within a second
+            time.sleep(1.0)
+            break
+        try:
+            if "numpy" in maps.read_text():
+                break
+        except OSError:
+            break
+        time.sleep(0.01)
+    stderr = ""
+    for _ in range(12):
+        child.send_signal(signal.SIGINT)
+        try:
+            stderr = child.communicate(timeout=10)[1]
+            break
+        except subprocess.TimeoutExpired:
+            continue
+    else:
+        child.kill()
+        pytest.fail("the child ignored SIGINT for two minutes")
     assert child.returncode == 130, stderr
     assert "Traceback" not in stderr and stderr.strip().splitlines()[-1] == "ipmcal: interrupted"
 
