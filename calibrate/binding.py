@@ -249,6 +249,7 @@ def bind(
     ``track``: the EKF track of this dataset when already computed.
     """
     dataset.require_joints(robot.joint_names, robot.config.fixed_joints)
+    rebinding = track is not None  # at another time offset: the notes were logged before
     quaternions, track = frame_orientations(dataset, time_offset, track)
     joints = {k: v for k, v in dataset.frame_joints(time_offset).items() if k in robot.joint_names}
     notes = tuple(
@@ -260,7 +261,7 @@ def bind(
         )
         if note is not None
     )
-    for note in notes:  # once per binding, at the default verbosity
+    for note in notes if not rebinding else ():  # at the default verbosity
         log.warning("%s", note)
     placement = dataset.placement
     cameras = camera_index(dataset, robot)

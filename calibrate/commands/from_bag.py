@@ -144,8 +144,8 @@ def _mapping(result: BagImport) -> dict[str, Any]:
 
 #: What ``ipmcal from-bag`` writes into DATASET_DIR: replaced together on a rerun (--force).
 BAG_OUTPUTS = (
-    "dataset.yaml", "carpet.yaml", "frames.csv", "detections.csv", "imu.csv", "images",
-    "robot.urdf",
+    "dataset.yaml", "carpet.yaml", "frames.csv", "detections.csv", "imu.csv", "joints.csv",
+    "images", "robot.urdf",
 )  # fmt: skip
 
 
