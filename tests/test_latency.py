@@ -75,6 +75,16 @@ def test_latency_estimated_with_the_offsets(session) -> None:
     assert abs(figure.layers["before_slope_s"] - LATENCY) < 0.003
     assert abs(figure.layers["after_slope_s"]) < 0.001
 
+    # ipmcal ipm with the calibration's time offset maps the detections better than without
+    from calibrate.commands.ipm_cmd import ground_table
+
+    truth = session.dataset.marker_positions()
+    rms = []
+    for offset in (run.bound.time_offset, 0.0):
+        points, valid = ground_table(session.dataset, run.result.offsets, time_offset=offset)
+        rms.append(np.sqrt(np.mean(np.sum((points[valid, :2] - truth[valid]) ** 2, axis=1))))
+    assert rms[0] < 0.5 * rms[1], rms
+
     # without estimating it, the latency moves the offsets and the check says so
     fixed = calibrate_dataset(session.dataset, time_offset=0.0)
     assert not fixed.time_offset.estimated and fixed.bound.time_offset == 0.0

@@ -27,15 +27,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_json_argument(parser, "the file written, the counts and the offsets [deg]")
 
 
-def ground_table(dataset, offsets: dict[str, float], height: float = 0.0, robot=None, config=None):  # noqa: ANN001, ANN201
-    """(points (N, 3), valid (N,)) of every detection with ``offsets`` [rad]."""
+def ground_table(  # noqa: ANN201
+    dataset, offsets: dict[str, float], height: float = 0.0, robot=None, config=None,  # noqa: ANN001
+    time_offset: float = 0.0,
+):  # fmt: skip
+    """(points (N, 3), valid (N,)) of every detection with ``offsets`` [rad], the joints
+    of a joint stream taken at ``stamp + time_offset`` [s]."""
     import numpy as np
 
     from calibrate.binding import bind, robot_for_dataset
     from ipm.ground import pixels_to_ground
 
     model = robot_for_dataset(dataset, list(offsets), robot, config)
-    bound = bind(dataset, model)
+    bound = bind(dataset, model, time_offset if dataset.joint_stream is not None else 0.0)
     poses = bound.poses(np.array([offsets[name] for name in model.offsets]))
     return pixels_to_ground(
         dataset.camera,
@@ -47,13 +51,26 @@ def ground_table(dataset, offsets: dict[str, float], height: float = 0.0, robot=
     )
 
 
+def _time_offset(path: str) -> float:
+    """``time_offset_s`` [s] of an offsets file (a calibration.yaml), 0 when it has none."""
+    import math
+
+    from robot_description.exceptions import OffsetError
+    from robot_description.fileio import read_yaml
+
+    value = read_yaml(Path(path), OffsetError).get("time_offset_s", 0.0) or 0.0
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise OffsetError(f"{path}: time_offset_s must be a number [s], got {value!r}")
+    return float(value)
+
+
 def dataset_inputs(dataset, *others: str | None) -> list[Path]:  # noqa: ANN001
     """The files a command reads: the dataset's own (images too) and ``others``."""
     files = [Path(p) for p in others if p]
     if dataset.root is not None:
         root = Path(dataset.root)
         files += [root / name for name in ("dataset.yaml", "frames.csv", "detections.csv")]
-        files += [root / "imu.csv", root / "carpet.yaml", root / "truth.yaml"]
+        files += [root / "imu.csv", root / "joints.csv", root / "carpet.yaml", root / "truth.yaml"]
         for reference in (dataset.robot_urdf, dataset.robot_config):
             if reference:
                 files.append(dataset.resolve(reference))
@@ -75,7 +92,11 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     offsets = read_offsets(args.offsets) if args.offsets else {}
     log.info("offsets: %s", ", ".join(offsets) or "none")
-    points, valid = ground_table(dataset, offsets, args.height, args.robot, args.config)
+    # a calibration.yaml also holds the camera's time offset (calibrate/latency.py)
+    time_offset = _time_offset(args.offsets) if args.offsets else 0.0
+    points, valid = ground_table(
+        dataset, offsets, args.height, args.robot, args.config, time_offset
+    )
     d = dataset.detections
     buffer = io.StringIO()
     buffer.write("frame,marker_id,u,v,x,y,valid\n")
@@ -98,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
                 "on_ground": int(valid.sum()),
                 "height_m": args.height,
                 "offsets_deg": degrees(offsets),
+                "time_offset_s": time_offset if dataset.joint_stream is not None else 0.0,
             }
         )
         return 0
