@@ -596,12 +596,12 @@ def joint_trajectory_mapping(trajectory: Trajectory) -> dict[str, Any]:
     velocity[0] = velocity[-1] = 0.0
     points = []
     for time, position, speed in zip(t, q, velocity, strict=True):
-        sec = int(math.floor(time))
+        sec, nanosec = divmod(int(round(time * 1e9)), 1_000_000_000)  # nanosec < 1e9
         points.append(
             {
                 "positions": [round(float(v), 6) for v in position],
                 "velocities": [round(float(v), 6) for v in speed],
-                "time_from_start": {"sec": sec, "nanosec": int(round((time - sec) * 1e9))},
+                "time_from_start": {"sec": sec, "nanosec": nanosec},
             }
         )
     return {

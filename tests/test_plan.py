@@ -101,6 +101,9 @@ def test_waypoints_and_joint_trajectory_files(tmp_path) -> None:
     np.testing.assert_allclose(stamps, trajectory.times)
     assert message["points"][0]["velocities"] == [0.0, 0.0]
     assert 0.0 < message["points"][1]["velocities"][0] < 0.4  # between the two slopes
+    edge = Trajectory(("neck_yaw",), np.array([0.0, 1.9999999999, 3.0]), np.zeros((3, 1)))
+    stamp = joint_trajectory_mapping(edge)["points"][1]["time_from_start"]
+    assert stamp == {"sec": 2, "nanosec": 0}  # never nanosec = 1e9
 
 
 @pytest.mark.parametrize(
