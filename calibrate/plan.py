@@ -415,6 +415,7 @@ class Plan:
     prediction: Prediction
     frame_rate: float
     robot: str
+    camera: CameraModel | None = None
 
     def to_mapping(self) -> dict[str, Any]:
         p, t, lay = self.prediction, self.trajectory, self.layout
@@ -466,6 +467,7 @@ class Plan:
             ],
             "target_deg": TARGET_DEG,
             "target_sigmas": TARGET_SIGMAS,
+            "camera": None if self.camera is None else self.camera.to_mapping(),
             "target_met": p.met,
             "duration_for_target_s": float((needed - 1) / self.frame_rate),
         }
@@ -571,7 +573,7 @@ def make_plan(
             trajectory = plan_trajectory(layout, chosen)
             prediction = predict(robot, trajectory, **options)
     check_speeds(robot, trajectory)
-    return Plan(layout, trajectory, prediction, frame_rate, robot.tree.name)
+    return Plan(layout, trajectory, prediction, frame_rate, robot.tree.name, camera)
 
 
 #: What ``ipmcal plan`` writes into its ``--out`` folder (replaced all at once).

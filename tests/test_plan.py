@@ -170,6 +170,8 @@ def test_plan_errors(tmp_path, capsys) -> None:
     assert "--duration must be > 0" in capsys.readouterr().err
     assert main(["plan", "--out", str(tmp_path / "p"), "--rows", "0"]) == 2
     assert "--rows must be >= 1" in capsys.readouterr().err
+    assert main(["plan", "--out", str(tmp_path / "p"), "--camera", str(tmp_path / "no.yaml")]) == 2
+    assert "no.yaml: cannot read camera file" in capsys.readouterr().err
     # a robot placed far from the carpet sees nothing of it
     with pytest.raises(PlanError, match="sees"):
         layout_rows(

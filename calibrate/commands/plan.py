@@ -25,6 +25,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     add_robot_arguments(parser, required=False)
     parser.add_argument("--carpet", default=None, help="carpet.yaml (default: the paper's carpet)")
+    parser.add_argument(
+        "--camera",
+        default=None,
+        help="the camera's intrinsics: a ROS camera_info / camera_calibration YAML or an OpenCV "
+        "file (default: the simulator's 640x480, 67 deg camera)",
+    )
     parser.add_argument("--out", required=True, help="output directory (the plan's three files)")
     parser.add_argument(
         "--duration",
@@ -63,6 +69,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from calibrate.carpet import load_carpet
     from calibrate.plan import PLAN_FILES, PlanError, make_plan, write_plan
+    from ipm.camera import CameraModel
     from robot_description.fileio import refuse_inputs
     from robot_description.model import RobotModel
 
@@ -70,9 +77,10 @@ def run(args: argparse.Namespace) -> int:
     if args.sessions < 1:
         raise PlanError(f"plan: --sessions must be >= 1, got {args.sessions}")
     for name in PLAN_FILES:
-        refuse_inputs(Path(args.out) / name, [args.robot, args.config, args.carpet])
+        refuse_inputs(Path(args.out) / name, [args.robot, args.config, args.carpet, args.camera])
     robot = RobotModel.load(args.robot, args.config)
     carpet = load_carpet(args.carpet) if args.carpet else None
+    camera = CameraModel.from_file(args.camera) if args.camera else None
     plan = make_plan(
         robot,
         duration=args.duration,
@@ -80,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
         rows=args.rows,
         min_markers=args.min_markers,
         carpet=carpet,
+        camera=camera,
         seeds=tuple(range(args.sessions)),
         robot_reference=str(args.robot),
         config_reference=args.config,
