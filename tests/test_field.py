@@ -255,7 +255,7 @@ def test_rendered_line_points_lie_on_the_lines(kidsize, field) -> None:
 def test_cli_simulate_detect_calibrate_a_field_dataset(tmp_path: Path, capsys) -> None:
     data, out = tmp_path / "field", tmp_path / "calibration"
     assert main(["simulate", "--target", "field", "--frames", "40", "--out", str(data),
-                 "--placement-error", "0.02,-0.01,0.5"]) == 0  # fmt: skip
+                 "--placement-error", "0.05,-0.06,0.5"]) == 0  # fmt: skip
     session = load_field_session(data)
     assert session.dataset.metadata["target"] == "field" and len(session.points) > 1000
     assert not (data / "detections.csv").exists() and not (data / "carpet.yaml").exists()
@@ -264,7 +264,9 @@ def test_cli_simulate_detect_calibrate_a_field_dataset(tmp_path: Path, capsys) -
     assert "place_x" in text and "line points used" in text
     result = yaml.safe_load((out / "calibration.yaml").read_text())
     assert result["target"] == "field" and result["estimated"][-2:] == ["place_x", "place_y"]
-    assert result["placement_error"]["place_x"] == pytest.approx(0.02, abs=0.01)
+    # (beyond +-pi cm: the solvers wrap parameters at +-pi units as angles)
+    assert result["placement_error"]["place_x"] == pytest.approx(0.05, abs=0.01)
+    assert result["placement_error"]["place_y"] == pytest.approx(-0.06, abs=0.01)
     assert (out / "calibrated.urdf").is_file() and (out / "figures" / "field_points.png").is_file()
     # carpet-only options are refused in one line, exit 2
     assert main(["calibrate", str(data), "--out", str(out), "--paper"]) == 2

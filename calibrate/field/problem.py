@@ -45,11 +45,12 @@ from calibrate.outliers import OutlierResult, OutlierRule
 from calibrate.problem import MISS_PENALTY_M, CalibrationProblem
 
 PLACE_NAMES = ("place_x", "place_y", "place_yaw")
-#: Units of the placement parameters in x: place_x, place_y in cm (the solvers'
-#: step limit, 30 "degrees" = 0.52 units, then is 5 mm a step: a field is
-#: periodic in its lines, a metre-long first step lands on another line),
-#: place_yaw in rad like the offsets.
-PLACE_UNITS = {"place_x": 0.01, "place_y": 0.01, "place_yaw": 1.0}
+#: Units of the placement parameters in x: place_x, place_y in decimetres, place_yaw
+#: in rad like the offsets. Why: the solvers limit a step to 30 "degrees" (0.52
+#: units: 5 cm) -- a field is periodic in its lines and a metre-long first step
+#: lands on another line -- and report every parameter within +-pi units as an
+#: angle (31 cm: far beyond a placement error; calibrate/field/run.py refuses more).
+PLACE_UNITS = {"place_x": 0.1, "place_y": 0.1, "place_yaw": 1.0}
 #: A point farther than this from every field line at the selection's x is not used [m].
 DEFAULT_GATE_M = 0.5
 #: The carpet problem's one reference target (any point of a valid one-marker carpet).

@@ -69,6 +69,9 @@ GATE_M = 0.25
 #: At most this many outer (re-selection) iterations.
 MAX_OUTER = 5
 PLACEMENT_CHOICES = ("auto", "xy", "xyz", "none")
+#: A placement error beyond these is refused [m, deg]: the lines then fit another
+#: place as well (and place_x, place_y wrap at +-pi decimetres in the solvers).
+PLACE_LIMIT_M, PLACE_YAW_LIMIT_DEG = 0.25, 15.0
 
 
 @dataclass(frozen=True)
@@ -306,6 +309,21 @@ def calibrate_field(
             break
     assert result is not None
     result_values = problem.values(x)
+    far = {
+        n: v
+        for n, v in result_values.items()
+        if (n in ("place_x", "place_y") and abs(v) > PLACE_LIMIT_M)
+        or (n == "place_yaw" and abs(math.degrees(v)) > PLACE_YAW_LIMIT_DEG)
+    }
+    if far:
+        shown = ", ".join(
+            f"{n} {100 * v:+.1f} cm" if n != "place_yaw" else f"{n} {math.degrees(v):+.1f} deg"
+            for n, v in far.items()
+        )
+        raise CalibrationError(
+            f"the robot stood far from its placement ({shown}; at most {100 * PLACE_LIMIT_M:g} cm "
+            f"and {PLACE_YAW_LIMIT_DEG:g} deg): check dataset.yaml's placement and the field"
+        )
     x_r, place = problem.split(x)
     robot_offsets = dict(zip(model.offsets, (float(v) for v in x_r), strict=True))
     nominal = session.dataset.placement

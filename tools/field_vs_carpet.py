@@ -1,0 +1,158 @@
+"""Field (white lines) against carpet (markers) calibration, side by side, per robot.
+
+For each robot (the bundled kidsize, OP3 and Wolfgang from ../shared/urdf with
+examples/robots/*.yaml) and seed, with the paper's truth and default settings:
+
+- **carpet**: a rendered carpet session (``--frames``), ArUco detection, the
+  default estimator (:func:`calibrate.run.calibrate_dataset`);
+- **field**: a rendered field session of the same robot and truth on the
+  kidsize field's penalty mark, a random placement error (+-4 cm, +-4 cm,
+  +-3 deg), line detection, the default field calibration
+  (:func:`calibrate.field.run.calibrate_field`: neck_yaw absorbs the
+  placement's yaw error, which it cannot be told apart from);
+- **field + carpet neck_yaw**: the same field session with neck_yaw held at
+  the carpet's value (the lab's carpet calibration, then recalibration on the
+  field): place_yaw estimated too.
+
+Reported: the worst offset error [deg] (and which), the placement errors
+[cm, deg] and the held-out RMS ratio: the RMS ground error of a separate
+projected carpet session (same robot and truth, another seed, 600 frames) at
+the found offsets over that at the true offsets (1.00: as good as the truth).
+
+Usage: python tools/field_vs_carpet.py [--frames 300] [--seeds 1 2] [--robots kidsize op3 wolfgang]
+Paste the markdown into docs/field.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from calibrate.binding import bind  # noqa: E402
+from calibrate.field.model import load_field  # noqa: E402
+from calibrate.field.run import calibrate_field  # noqa: E402
+from calibrate.field.session import FieldSession  # noqa: E402
+from calibrate.field.simulate import simulate_field  # noqa: E402
+from calibrate.outliers import OutlierRule  # noqa: E402
+from calibrate.problem import CalibrationProblem  # noqa: E402
+from calibrate.run import calibrate_dataset  # noqa: E402
+from calibrate.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
+from robot_description.model import RobotModel  # noqa: E402
+
+SHARED = REPO.parent / "shared" / "urdf"
+if not SHARED.is_dir():  # a worktree: ../shared is beside the worktrees' folder
+    SHARED = REPO.parents[1] / "shared" / "urdf"
+ROBOTS = {
+    "kidsize": ("kidsize", None),
+    "op3": (SHARED / "robotis_op3" / "robotis_op3.urdf", REPO / "examples/robots/robotis_op3.yaml"),
+    "wolfgang": (SHARED / "wolfgang_op" / "wolfgang.urdf", REPO / "examples/robots/wolfgang.yaml"),
+}
+
+
+def held_out_ratio(
+    robot: RobotModel, truth: dict[str, float], offsets: dict[str, float], seed: int
+):
+    """RMS ground error of a separate projected carpet session at ``offsets`` / at the truth."""
+    urdf, config = ROBOTS_REF[robot]
+    sim = simulate(
+        robot, truth, SimulationSettings(n_frames=600, seed=1000 + seed),
+        robot_reference=str(urdf), robot_config_reference=None if config is None else str(config),
+    )  # fmt: skip
+    problem = CalibrationProblem(bind(sim.dataset, robot), rule=OutlierRule(passes=0))
+    x_true = np.array([truth[n] for n in problem.offsets])
+    x = np.array([offsets[n] for n in problem.offsets])
+    return problem.statistics(x)["rms_m"] / problem.statistics(x_true)["rms_m"]
+
+
+ROBOTS_REF: dict[RobotModel, tuple] = {}
+
+
+def worst(found: dict[str, float], truth: dict[str, float]) -> tuple[float, str]:
+    errors = {n: abs(math.degrees(found[n] - truth[n])) for n in truth}
+    name = max(errors, key=errors.get)
+    return errors[name], name
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--frames", type=int, default=300)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=list(ROBOTS))
+    args = parser.parse_args()
+    field = load_field("kidsize")
+    print(f"`python tools/field_vs_carpet.py --frames {args.frames} --seeds "
+          f"{' '.join(map(str, args.seeds))} --robots {' '.join(args.robots)}`\n")  # fmt: skip
+    print("| robot | seed | method | worst offset error [deg] | place x, y [cm] | place yaw [deg] "
+          "| held-out RMS / truth's | line points or detections | seconds |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name in args.robots:
+        urdf, config = ROBOTS[name]
+        if name != "kidsize" and not Path(urdf).is_file():
+            print(f"| {name} | - | skipped: {urdf} not found | | | | | | |")
+            continue
+        robot = RobotModel.load(urdf, config)
+        ROBOTS_REF[robot] = (urdf, config)
+        truth = paper_truth(robot.offsets)
+        ref = dict(
+            robot_reference=str(urdf),
+            robot_config_reference=None if config is None else str(config),
+        )
+        for seed in args.seeds:
+            begin = time.perf_counter()
+            carpet_sim = simulate(
+                robot,
+                truth,
+                SimulationSettings(n_frames=args.frames, render=True, seed=seed),
+                **ref,
+            )
+            carpet = calibrate_dataset(carpet_sim.dataset)
+            found = carpet.result.offsets
+            error, which = worst(found, truth)
+            ratio = held_out_ratio(robot, truth, found, seed)
+            print(f"| {name} | {seed} | carpet | {error:.3f} ({which}) | - | - | {ratio:.3f} | "
+                  f"{len(carpet_sim.dataset.detections)} | {time.perf_counter() - begin:.0f} |")  # fmt: skip
+            sys.stdout.flush()
+            begin = time.perf_counter()
+            sim = simulate_field(
+                robot, truth, field,
+                SimulationSettings(n_frames=args.frames, render=True, seed=seed), **ref,
+            )  # fmt: skip
+            session = FieldSession(sim.dataset, field, sim.points)
+            dx, dy, dyaw = sim.placement_error
+            yaw_name = next((n for n in robot.offsets if n.endswith("_yaw")), None)
+            variants = [("field (default)", {})]
+            if yaw_name is not None:
+                variants.append((f"field + carpet {yaw_name}", {yaw_name: found[yaw_name]}))
+            for label, fixed in variants:
+                start = time.perf_counter()
+                run = calibrate_field(session, fixed=fixed)
+                error, which = worst(run.offsets, truth)
+                place = (
+                    f"{100 * (run.values.get('place_x', 0) - dx):+.2f}, "
+                    f"{100 * (run.values.get('place_y', 0) - dy):+.2f}"
+                )
+                yaw = (
+                    f"{math.degrees(run.values['place_yaw'] - dyaw):+.3f}"
+                    if "place_yaw" in run.values
+                    else f"not estimated (true error {math.degrees(dyaw):+.2f})"
+                )
+                ratio = held_out_ratio(robot, truth, run.offsets, seed)
+                seconds = (
+                    time.perf_counter() - start + (time.perf_counter() - begin if not fixed else 0)
+                )
+                print(f"| {name} | {seed} | {label} | {error:.3f} ({which}) | {place} | {yaw} | "
+                      f"{ratio:.3f} | {len(session.points)} | {seconds:.0f} |")  # fmt: skip
+                sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
