@@ -319,6 +319,33 @@ def sweep_residuals(problem: CalibrationProblem, x: np.ndarray) -> SweepResidual
 #: Beyond this standard error [s] the data does not determine the time offset
 #: (a stop-and-go session: the joints hardly move while images are taken).
 MAX_TIME_OFFSET_SE = 0.005
+#: The time offset is determined only if moving it MAX_TIME_OFFSET_SE either way
+#: from the estimate raises the sum of squared residuals by this much (in units
+#: of the noise variance, a chi-square of 1 dof: 25 = 5 sigma). The standard
+#: error alone can mislead: in a stop-and-go recording the cost is flat while
+#: the joints stand still around each image, and the estimate ends on the edge
+#: of that plateau, where the joints start to move and the local slope is steep.
+MIN_PROFILE_RISE = 25.0
+
+
+def profile_rise(problem: CalibrationProblem, x: np.ndarray, delta: float) -> tuple[float, float]:
+    """How much the sum of squared residuals of ``problem`` (a :func:`time_offset_problem`)
+    rises when the time offset in ``x`` moves by ``-delta`` and ``+delta`` [s], the
+    offsets held, in units of the residuals' robust noise variance at ``x``."""
+    from calibrate.solvers import noise_sigma
+
+    residuals = problem.residuals(x)
+    sigma2 = noise_sigma(residuals.reshape(-1, 2)) ** 2
+    base = float(residuals @ residuals)
+    rises = []
+    for sign in (-1.0, 1.0):
+        shifted = np.array(x, dtype=float)
+        shifted[-1] += sign * delta
+        r = problem.residuals(shifted)
+        rises.append((float(r @ r) - base) / sigma2)
+    # back at x: the pose function caches the last time offset
+    problem.residuals(x)
+    return rises[0], rises[1]
 
 
 @dataclass(frozen=True)

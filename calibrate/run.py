@@ -22,7 +22,14 @@ import yaml
 from calibrate.binding import BoundDataset, bind
 from calibrate.dataset import Dataset
 from calibrate.exceptions import CalibrationError, ImplausibleResultError, ObservabilityError
-from calibrate.latency import MAX_TIME_OFFSET_SE, TimeOffset, sweep_residuals, time_offset_problem
+from calibrate.latency import (
+    MAX_TIME_OFFSET_SE,
+    MIN_PROFILE_RISE,
+    TimeOffset,
+    profile_rise,
+    sweep_residuals,
+    time_offset_problem,
+)
 from calibrate.offset_selection import model_for_dataset
 from calibrate.outliers import OutlierRule
 from calibrate.problem import CalibrationProblem
@@ -438,8 +445,9 @@ def estimate_time_offset(
     ``refine``, else where it was), and solved again when the inliers changed.
     Returns the problem bound at the estimate, the offsets' result on it, and
     the :class:`TimeOffset`. When the data does not determine the time offset
-    (standard error above MAX_TIME_OFFSET_SE) the problem and result are
-    returned unchanged and the message says so.
+    (standard error above MAX_TIME_OFFSET_SE, or the fit changes by less than
+    MIN_PROFILE_RISE noise variances when it moves that much either way) the
+    problem and result are returned unchanged and the message says so.
     """
     from calibrate.uncertainty import offset_uncertainty
 
@@ -461,13 +469,22 @@ def estimate_time_offset(
             joint, se = None, math.inf
             log.info("time offset: the joint solve failed: %s", error)
         iterations += 0 if joint is None else joint.iterations
-        if joint is None or not (math.isfinite(se) and se <= MAX_TIME_OFFSET_SE):
-            text = "inf" if not math.isfinite(se) else f"{1000 * se:.1f} ms"
+        rise = (0.0, 0.0)
+        if joint is not None and math.isfinite(se) and se <= MAX_TIME_OFFSET_SE:
+            rise = profile_rise(extended, joint.x, MAX_TIME_OFFSET_SE)
+        if min(rise) < MIN_PROFILE_RISE:
+            why = (
+                f"standard error {'inf' if not math.isfinite(se) else f'{1000 * se:.1f} ms'}"
+                if joint is None or not se <= MAX_TIME_OFFSET_SE
+                else f"moving it {1000 * MAX_TIME_OFFSET_SE:g} ms from "
+                f"{1000 * joint.x[-1]:+.1f} ms changes the fit by {min(rise):.1f} noise "
+                f"variances only"
+            )
             message = (
                 f"latency could not be estimated: this session does not determine the time "
-                f"offset (standard error {text}); the joints hardly move while images are "
-                f"taken; record a continuous sweep. The time offset is fixed at "
-                f"{1000 * start:+.1f} ms"
+                f"offset ({why}); the joints hardly move while images are taken (a "
+                f"stop-and-go recording?); record a continuous sweep. The time offset is "
+                f"fixed at {1000 * start:+.1f} ms"
             )
             return problem, result, TimeOffset(
                 start, False, message, start=start, offsets_at_start=fixed,

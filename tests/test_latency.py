@@ -194,3 +194,26 @@ def test_a_bag_with_latency_gives_the_direct_numbers(robot, tmp_path: Path) -> N
     # without the stream the bag gives a version-1 dataset: nothing to estimate
     import_bag(bag, tmp_path / "v1", robot="kidsize", detect=False, joint_stream=False)
     assert load_dataset(tmp_path / "v1", require_detections=False).joint_stream is None
+
+
+def test_stop_and_go_with_a_stream_does_not_determine_the_latency(robot) -> None:
+    """Joints held still +-40 ms around every image (a stop-and-go recording as a stream):
+    any time offset within the stillness fits, so none is reported; the offsets are those
+    of the fit at the start."""
+    from dataclasses import replace
+
+    from calibrate.joint_stream import JointStream
+
+    sim = simulate(robot, paper_truth(robot.offsets), SimulationSettings(n_frames=120, seed=1))
+    data = sim.dataset
+    stamps = np.repeat(data.frames.stamps, 2) + np.tile([-0.04, 0.04], len(data.frames))
+    rows = np.repeat(np.arange(len(data.frames)), 2)
+    held = JointStream(stamps, {k: v[rows] for k, v in data.frames.joints.items()})
+    grid = np.arange(stamps[0], stamps[-1], 0.005)
+    run = calibrate_dataset(replace(data, joint_stream=JointStream(grid, held.at(grid))))
+    assert not run.time_offset.estimated and run.bound.time_offset == 0.0
+    assert run.time_offset.message.startswith("latency could not be estimated")
+    assert "stop-and-go" in run.time_offset.message
+    assert run.to_mapping()["time_offset_se_s"] is None
+    plain = calibrate_dataset(data)
+    np.testing.assert_allclose(run.result.x, plain.result.x, atol=1e-9)
