@@ -432,7 +432,14 @@ def _loader_class(fast: bool) -> type:
                 return super().construct_object(node, deep=deep)
             except _YAMLValueError as exc:
                 raise exc  # already named (an inner node)
-            except (ValueError, KeyError, TypeError, OverflowError, ArithmeticError) as exc:
+            except (
+                ValueError,
+                KeyError,
+                TypeError,
+                AttributeError,
+                IndexError,
+                ArithmeticError,
+            ) as exc:
                 raise _YAMLValueError(self.ipmcal_name, node, exc) from None
 
     def construct_mapping(loader: Any, node: Any, deep: bool = False) -> Any:
@@ -467,7 +474,9 @@ class _YAMLValueError(Exception):
         tag = str(node.tag).replace("tag:yaml.org,2002:", "!!")
         value = node.value if isinstance(node.value, str) else type(node.value).__name__
         value = value if len(value) <= 40 else f"{value[:20]}...({len(value)} characters)"
-        reason = "not one of its values" if isinstance(exc, KeyError) else _one_line(str(exc))
+        # PyYAML's own failures (a regex that did not match) say nothing to a user
+        plain = isinstance(exc, ValueError | ArithmeticError) and not isinstance(exc, KeyError)
+        reason = _one_line(str(exc)) if plain else "not a value of that type"
         reason = reason if len(reason) <= 120 else reason[:117] + "..."
         super().__init__(
             f"{name}:{node.start_mark.line + 1}: value {value!r} is not a valid {tag} ({reason})"

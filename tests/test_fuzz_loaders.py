@@ -61,6 +61,17 @@ TOKENS = [
     b"99999999999999999999", b"0x10", b"1_0", b"true", b"null", b"~", b"[]", b"{}", b"[1, [2]]",
     b"\xff", b"\x00", b"\xc3", b"\xef\xbb\xbf", b"<", b">", b"/>", b"</robot>", b"<joint ",
     b"<link name=\"x\"/>", b"<!ENTITY ", b"&amp;", b'"' * 3, b"%YAML:1.0", b"!!opencv-matrix",
+    b"!!float ", b"!!int ", b"!!timestamp ", b"!!bool ", b"!!float abc", b"!!int 0x",
+    b"!!timestamp 2001-13-45", b"!!bool maybe", b"!!str ", b"!!null ", b"!!set ", b"!!omap ",
+]  # fmt: skip
+#: Typed YAML values (issue #17): tags whose constructors raise ValueError / KeyError /
+#: OverflowError on these texts, and texts they accept.
+TAGS = [b"!!float", b"!!int", b"!!timestamp", b"!!bool", b"!!str", b"!!null", b"!!binary",
+        b"!!seq", b"!!map", b"!!set", b"!!omap", b"!!pairs", b"!!merge", b"!!value"]  # fmt: skip
+TYPED_TEXTS = [
+    b"abc", b"0x", b"0b2", b"0o9", b"1e999", b"-", b".", b"2001-13-45", b"2001-02-30",
+    b"2001-01-01 25:00:00", b"maybe", b"1_0", b"9" * 401, b"''", b"[]", b"{}", b"@@@", b"7.0",
+    b"0", b"yes", b"",
 ]  # fmt: skip
 NUMBERS = [
     b"nan", b"inf", b"-inf", b"1e308", b"-1e308", b"1e999", b"1e18", b"100000", b"0", b"-0",
@@ -143,6 +154,19 @@ def mutate(base: bytes, numbers: list[tuple[int, int]], seed: int) -> bytes:
             data[pos : pos + length] = rng.randbytes(rng.randint(0, 6))
         else:
             data[pos : pos + length] = rng.choice(TOKENS)
+    return bytes(data)
+
+
+_SCALAR = re.compile(rb"(?<=: )[^\s,\]\}#][^,\]\}\n#]*|-?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
+
+
+def mutate_typed(base: bytes, scalars: list[tuple[int, int]], seed: int) -> bytes:
+    """``base`` with 1..3 of its scalar values replaced by ``TAG TEXT`` (``!!float abc``)."""
+    rng = random.Random(seed)
+    data = bytearray(base)
+    for start, end in sorted({rng.choice(scalars) for _ in range(rng.choice((1, 1, 2, 3)))})[::-1]:
+        text = rng.choice(TYPED_TEXTS) if rng.random() < 0.7 else bytes(data[start:end])
+        data[start:end] = rng.choice(TAGS) + b" " + text
     return bytes(data)
 
 
@@ -322,3 +346,38 @@ LOADERS: dict[str, tuple[str, Callable[[Path], Any]]] = {
 def test_loader_raises_only_ipmcal_errors(loader: str, folder: Path) -> None:
     relative, load = LOADERS[loader]
     _fuzz(folder, loader, relative, load)
+
+
+#: The YAML readers (one shared loader, robot_description.fileio.parse_yaml) and how many
+#: typed-value examples each: fewer than the byte fuzz's 2000 (which splices typed tags
+#: too), as every example here reaches a constructor.
+YAML_LOADERS = ("robot-config", "dataset.yaml", "carpet.yaml", "ros-camera", "offsets")
+TYPED_EXAMPLES = 300
+
+
+@pytest.mark.parametrize("loader", YAML_LOADERS)
+def test_typed_yaml_values_raise_only_ipmcal_errors(loader: str, folder: Path) -> None:
+    relative, load = LOADERS[loader]
+    box = scratch(folder, f"typed-{loader}")
+    base = original(folder, relative)
+    scalars = [m.span() for m in _SCALAR.finditer(base)]
+    assert len(scalars) >= 5, scalars
+    refused = []
+
+    @settings(FUZZ, max_examples=TYPED_EXAMPLES)
+    @given(st.integers(0, 2**64 - 1))
+    def run(seed: int) -> None:
+        path = box.put(relative, mutate_typed(base, scalars, seed))
+        try:
+            load(path)
+        except IpmcalError as error:
+            refused.append(str(error))
+
+    try:
+        run()
+    finally:
+        box.put(relative, base)
+    # the typed values reach the constructors: many are refused, by line, as one line
+    typed = [m for m in refused if "is not a valid !!" in m]
+    assert typed, refused[:5]
+    assert all("\n" not in m for m in refused)
