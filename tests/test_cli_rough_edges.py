@@ -307,3 +307,23 @@ def test_moved_dataset_still_finds_its_robot(tmp_path, monkeypatch) -> None:
         assert main(["calibrate", str(moved / name), "--out", str(out), "--no-report"]) == 0
     urdf = yaml.safe_load((moved / "data" / "a" / "dataset.yaml").read_text())["robot"]["urdf"]
     assert urdf == "../../robots/mine.urdf"
+
+
+def test_readme_command_table_matches_the_parsers() -> None:
+    """Every option the README's command table shows exists on that command, and every
+    command has a row (the table was stale: apply --robot, --json, --paper, --loss)."""
+    import re
+
+    text = (REPO / "README.md").read_text()
+    table = text[text.index("| command | what it does |") : text.index("Every command takes")]
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    seen = set()
+    for cell in re.findall(r"^\| `ipmcal ([^`]*)`", table, flags=re.MULTILINE):
+        name, *words = cell.split()
+        assert name in COMMANDS, name
+        seen.add(name)
+        options = set(sub.choices[name]._option_string_actions)
+        for option in re.findall(r"(--[a-z][a-z-]*)", " ".join(words)):
+            assert option in options, f"README: ipmcal {name} has no {option}"
+    assert seen == set(COMMANDS), set(COMMANDS) - seen
