@@ -8,18 +8,18 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from calibrate.dataset import Dataset
-from calibrate.exceptions import DatasetError
+from calibrate.exceptions import CalibrationError, DatasetError
 from estimation.ekf import estimate_orientation
 from estimation.orientation import OrientationTrack, frames_orientation_table
 from robot_description.exceptions import close_names
-from robot_description.model import OffsetPoseFunction, RobotModel
+from robot_description.model import CameraPoses, OffsetPoseFunction, RobotModel
 from robot_description.urdf import BUNDLED_ROBOTS
 
 log = logging.getLogger(__name__)
@@ -173,6 +173,55 @@ def imu_skip_note(dataset: Dataset, track: OrientationTrack | None) -> str | Non
     )
 
 
+class HeldPoseFunction:
+    """A pose function of the free offsets only: the others are held at given values.
+
+    ``free`` (K_free,) indices into the model's offsets; ``held_x`` (K,) the full
+    offset vector [rad] whose free entries are replaced by the argument. The
+    Jacobian keeps the free columns: held offsets are not estimated.
+    """
+
+    def __init__(self, poses: OffsetPoseFunction, free: np.ndarray, held_x: np.ndarray) -> None:
+        self.poses = poses
+        self.free = np.asarray(free, dtype=int)
+        self.held_x = np.asarray(held_x, dtype=float)
+        self.n_offsets = len(self.free)
+        self.n_frames = poses.n_frames
+        self.cameras = poses.cameras
+
+    def full(self, x: np.ndarray | Sequence[float]) -> np.ndarray:
+        """(K,) the model's offset vector for free values ``x`` (K_free,)."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.n_offsets,):
+            raise CalibrationError(f"offsets: expected {self.n_offsets} values, got {x.shape}")
+        full = self.held_x.copy()
+        full[self.free] = x
+        return full
+
+    def __call__(self, x: np.ndarray | Sequence[float]) -> CameraPoses:
+        return self.poses(self.full(x))
+
+    def with_jacobian(self, x: np.ndarray | Sequence[float]) -> tuple[CameraPoses, np.ndarray]:
+        poses, jacobian = self.poses.with_jacobian(self.full(x))
+        return poses, jacobian[:, self.free]
+
+
+def hold(
+    poses: OffsetPoseFunction, robot: RobotModel, held: Mapping[str, float] | None
+) -> OffsetPoseFunction | HeldPoseFunction:
+    """``poses`` with the offsets ``held`` (name -> [rad]) held at their values."""
+    if not held:
+        return poses
+    unknown = sorted(set(held) - set(robot.offsets))
+    if unknown:
+        raise CalibrationError(
+            f"held offsets {unknown} are not in the model's offset set {list(robot.offsets)}"
+        )
+    free = np.array([i for i, n in enumerate(robot.offsets) if n not in held], dtype=int)
+    values = np.array([float(held.get(n, 0.0)) for n in robot.offsets])
+    return HeldPoseFunction(poses, free, values)
+
+
 @dataclass(frozen=True)
 class BoundDataset:
     """A dataset with its robot: camera poses as a function of the offsets."""
@@ -189,6 +238,20 @@ class BoundDataset:
     time_offset: float = 0.0
     #: (F,) index into ``robot.camera_names`` of each frame's camera (None: all the first)
     frame_cameras: np.ndarray | None = None
+    #: offsets held at these values [rad], not estimated (camera-only mode); None: none
+    held: dict[str, float] | None = None
+
+    @property
+    def offsets(self) -> tuple[str, ...]:
+        """The offsets the poses are a function of: the model's, but the held ones."""
+        held = self.held or {}
+        return tuple(n for n in self.robot.offsets if n not in held)
+
+    def full_offsets(self, values: Mapping[str, float]) -> dict[str, float]:
+        """Every model offset [rad]: ``values`` of the free ones and the held ones, in
+        the model's order."""
+        merged = {**(self.held or {}), **values}
+        return {n: float(merged[n]) for n in self.robot.offsets if n in merged}
 
     @property
     def camera_index(self) -> np.ndarray:
@@ -241,12 +304,14 @@ def bind(
     robot: RobotModel,
     time_offset: float = 0.0,
     track: OrientationTrack | None = None,
+    held: Mapping[str, float] | None = None,
 ) -> BoundDataset:
     """Check the dataset's joints against the robot and build the pose function.
 
     ``time_offset`` [s]: joints of the dataset's joint stream and the EKF
     orientation are taken at each frame's ``stamp + time_offset``;
     ``track``: the EKF track of this dataset when already computed.
+    ``held``: offsets held at these values [rad] (not estimated).
     """
     dataset.require_joints(robot.joint_names, robot.config.fixed_joints)
     rebinding = track is not None  # at another time offset: the notes were logged before
@@ -265,8 +330,10 @@ def bind(
         log.warning("%s", note)
     placement = dataset.placement
     cameras = camera_index(dataset, robot)
-    poses = robot.pose_function(
-        joints, quaternions, (placement.x, placement.y, placement.yaw), cameras
+    poses = hold(
+        robot.pose_function(joints, quaternions, (placement.x, placement.y, placement.yaw), cameras),
+        robot,
+        held,
     )
     log.debug(
         "bound %d frames, %d detections to %d joints",
@@ -283,4 +350,5 @@ def bind(
         time_offset=float(time_offset),
         frame_cameras=cameras,
         notes=notes,
+        held=None if not held else {k: float(v) for k, v in held.items()},
     )

@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from calibrate.binding import BoundDataset, frame_orientations
+from calibrate.binding import BoundDataset, HeldPoseFunction, frame_orientations, hold
 from calibrate.exceptions import CalibrationError
 from calibrate.joint_stream import JointStream
 from robot_description.kinematics import camera_pose_chain
@@ -112,7 +112,7 @@ class TimeOffsetPoseFunction:
                 "has none"
             )
         self.bound, self.stream = bound, stream
-        self.n_offsets = len(bound.robot.offsets) + 1
+        self.n_offsets = len(bound.offsets) + 1  # the free offsets (held ones stay held)
         self._state = self._build(bound.time_offset, bound)
 
     def _build(self, time_offset: float, bound: BoundDataset | None = None) -> _State:
@@ -122,9 +122,13 @@ class TimeOffsetPoseFunction:
             joints = {k: v for k, v in joints.items() if k in robot.joint_names}
             quaternions, _ = frame_orientations(dataset, time_offset, self.bound.track)
             placement = dataset.placement
-            poses = robot.pose_function(
-                joints, quaternions, (placement.x, placement.y, placement.yaw),
-                self.bound.frame_cameras,
+            poses = hold(
+                robot.pose_function(
+                    joints, quaternions, (placement.x, placement.y, placement.yaw),
+                    self.bound.frame_cameras,
+                ),
+                robot,
+                self.bound.held,
             )  # fmt: skip
         else:
             joints, quaternions, poses = dict(bound.joints or {}), bound.quaternions, bound.poses
@@ -158,8 +162,9 @@ class TimeOffsetPoseFunction:
         offsets, time_offset = self._split(x)
         state = self._at(time_offset)
         poses, jacobian = state.poses.with_jacobian(offsets)
+        full = state.poses.full(offsets) if isinstance(state.poses, HeldPoseFunction) else offsets
         d_time = _time_derivative(
-            self.bound, self.stream, time_offset, state.joints, state.R_world_imu, offsets,
+            self.bound, self.stream, time_offset, state.joints, state.R_world_imu, full,
             imu_rate=state.imu_rate,
         )  # fmt: skip
         return poses, np.concatenate([jacobian, d_time], axis=1)

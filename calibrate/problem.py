@@ -25,12 +25,12 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from calibrate.binding import BoundDataset
+from calibrate.binding import BoundDataset, HeldPoseFunction, hold
 from calibrate.exceptions import CalibrationError, ObservabilityError
 from calibrate.outliers import OutlierResult, OutlierRule, remove_outliers
 from ipm.ground import rays_to_ground
@@ -75,7 +75,8 @@ class CalibrationProblem:
         self.height = float(height)
         self.rule = rule or OutlierRule()
         dataset = bound.dataset
-        self.offsets: tuple[str, ...] = bound.robot.offsets
+        #: the estimated offsets (the model's, but those ``bound`` holds)
+        self.offsets: tuple[str, ...] = bound.offsets
         self.camera = dataset.camera
         #: intrinsics per robot camera (index as ``bound.robot.camera_names``)
         self.camera_models = bound.camera_models
@@ -155,6 +156,24 @@ class CalibrationProblem:
         rows = np.flatnonzero(self.bound.camera_index == index)
         return self.frame_subset(rows)
 
+    def holding(self, held: Mapping[str, float]) -> CalibrationProblem:
+        """The same problem (same inliers) with the offsets ``held`` (name -> [rad])
+        held at those values as well: fewer offsets to estimate."""
+        bound = self.bound
+        merged = {**(bound.held or {}), **{k: float(v) for k, v in held.items()}}
+        if isinstance(bound.poses, HeldPoseFunction):
+            base = bound.poses.poses
+        else:
+            base = bound.poses
+        view = copy.copy(self)
+        view.bound = dataclasses.replace(
+            bound, poses=hold(base, bound.robot, merged), held=merged
+        )
+        keep = [i for i, n in enumerate(self.offsets) if n not in merged]
+        view.offsets = view.bound.offsets
+        view.outlier_x = self.outlier_x[keep]
+        return view
+
     @classmethod
     def build(cls, bound: BoundDataset, **kwargs: object) -> CalibrationProblem:
         """Build the problem (outlier removal at x = 0 included); see the class docstring."""
@@ -195,8 +214,12 @@ class CalibrationProblem:
         joints = {k: v[rows] for k, v in joints.items()}
         placement = bound.dataset.placement
         cameras = None if bound.frame_cameras is None else bound.frame_cameras[rows]
-        poses = bound.robot.pose_function(
-            joints, bound.quaternions[rows], (placement.x, placement.y, placement.yaw), cameras
+        poses = hold(
+            bound.robot.pose_function(
+                joints, bound.quaternions[rows], (placement.x, placement.y, placement.yaw), cameras
+            ),
+            bound.robot,
+            bound.held,
         )
         new_row = np.full(len(frames.frame_ids), -1)
         new_row[rows] = np.arange(len(rows))

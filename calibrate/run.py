@@ -12,6 +12,7 @@ import datetime
 import functools
 import logging
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -36,9 +37,11 @@ from calibrate.problem import CalibrationProblem
 from calibrate.solvers import SolverResult, global_start, resolve_loss, solve
 from robot_description.export import export_calibrated_urdf
 from robot_description.fileio import atomic_write_text, output_error
+from robot_description.model import RobotModel
 from robot_description.offsets import offsets_mapping
 
 if TYPE_CHECKING:
+    from calibrate.per_camera import CameraResult
     from calibrate.selfcheck import SelfCheck
 
 DEFAULT_PLAUSIBILITY_DEG = 15.0
@@ -170,6 +173,24 @@ class CalibrationRun:
     def reduction_percent(self) -> float:
         return 100.0 * (1.0 - self.after["J"] / self.before["J"]) if self.before["J"] > 0 else 0.0
 
+    @property
+    def offsets(self) -> dict[str, float]:
+        """Every offset of the model [rad]: the ones found and the held ones (``fixed``)."""
+        return self.bound.full_offsets(self.result.offsets)
+
+    @property
+    def fixed(self) -> dict[str, float]:
+        """The offsets held at given values, not estimated (camera-only mode) [rad]."""
+        return dict(self.bound.held or {})
+
+    @functools.cached_property
+    def cameras(self) -> list[CameraResult]:
+        """Per camera: its numbers at the joint solution and its fit alone
+        (:mod:`calibrate.per_camera`); empty for one camera. Computed once."""
+        from calibrate.per_camera import camera_results
+
+        return camera_results(self)
+
     @functools.cached_property
     def selfcheck(self) -> SelfCheck:
         """Robust vs linear vs held-out fit (:mod:`calibrate.selfcheck`), computed once."""
@@ -181,12 +202,13 @@ class CalibrationRun:
         """calibration.yaml: the offsets file keys, then the results."""
         problem, result = self.problem, self.result
         removed = problem.outliers.removed_in_pass > 0
-        se = np.degrees(self.selfcheck.uncertainty.standard_errors)
+        se = dict(zip(problem.offsets, np.degrees(self.selfcheck.uncertainty.standard_errors), strict=False))
         extra: dict[str, Any] = {
             # what `ipmcal compare` needs: the s.e. of each offset, the robot, the time
+            # (a held offset was not estimated: no uncertainty from this data)
             "standard_errors_deg": {
-                name: float(v) if math.isfinite(v) else "inf"
-                for name, v in zip(problem.offsets, se, strict=True)
+                name: float(se.get(name, 0.0)) if math.isfinite(se.get(name, 0.0)) else "inf"
+                for name in self.offsets
             },
             "robot": self.bound.robot.tree.name,
             "calibrated_at": self.calibrated_at,
@@ -251,9 +273,13 @@ class CalibrationRun:
         extra["time_offset_s"] = self.bound.time_offset
         extra["time_offset_se_s"] = None if latency is None else latency.standard_error
         extra["latency"] = None if latency is None else latency.to_mapping()
+        if self.fixed:  # camera-only mode: these were held, the rest estimated
+            extra["fixed_offsets_deg"] = {k: float(math.degrees(v)) for k, v in self.fixed.items()}
+        if self.cameras:  # several cameras: each camera's numbers and its fit alone
+            extra["cameras"] = {r.name: r.to_mapping() for r in self.cameras}
         if dataset_path is not None:
             extra["dataset"] = dataset_path
-        return offsets_mapping(result.offsets, **extra)
+        return offsets_mapping(self.offsets, **extra)
 
 
 def calibrate_dataset(
@@ -273,6 +299,7 @@ def calibrate_dataset(
     global_stage: bool | None = None,
     paper: bool = False,
     time_offset: float | None = None,
+    fixed: Mapping[str, float] | None = None,
 ) -> CalibrationRun:
     """Build the problem for ``dataset`` and solve it.
 
@@ -287,6 +314,11 @@ def calibrate_dataset(
     stable). Without the global stage, ``refine`` applies the rule at the
     first solution and solves again from there. ``linear_result`` is the
     least-squares fit on the final inliers, from the robust solution.
+
+    ``fixed``: offsets held at these values [rad], not estimated (camera-only
+    mode: a new camera against torso offsets known from an earlier
+    calibration); offsets not in the model's set are added to it. They enter
+    the camera poses, calibration.yaml and the calibrated URDF.
 
     ``paper``: exactly the paper's procedure instead (:data:`PAPER_METHOD`,
     :data:`PAPER_RULE`, :data:`PAPER_LOSS`, no refinement, no global stage,
@@ -343,8 +375,17 @@ def calibrate_dataset(
     else:
         estimator = "robust" if f_scale is None else "fixed-scale"
     model, _ = model_for_dataset(dataset, offsets, robot, config)
+    if fixed:
+        # held offsets act on the poses (and go into the URDF) but are not estimated
+        extra = tuple(name for name in fixed if name not in model.offsets)
+        if extra:
+            model = RobotModel(model.config, (*model.offsets, *extra))
+        if all(name in fixed for name in model.offsets):
+            raise CalibrationError(
+                f"every offset ({', '.join(model.offsets)}) is fixed: nothing to calibrate"
+            )
     start_offset = 0.0 if time_offset is None else float(time_offset)
-    bound = bind(dataset, model, start_offset)
+    bound = bind(dataset, model, start_offset, held=fixed)
     rule = OutlierRule() if rule is None else rule
     # with the global stage and the refinement the rule runs at the stage's solution
     # only (at x = 0 it would be undone there): build without it
@@ -491,7 +532,9 @@ def estimate_time_offset(
                 iterations=iterations, before=before, after=before,
             )  # fmt: skip
         x = joint.x
-        rebound = bind(bound.dataset, bound.robot, float(x[-1]), track=bound.track)
+        rebound = bind(
+            bound.dataset, bound.robot, float(x[-1]), track=bound.track, held=bound.held
+        )
         outlier_x = x[:-1] if refine else current.outlier_x
         try:
             rebuilt = CalibrationProblem.build(
@@ -589,7 +632,7 @@ def write_results(
             f"URDF written (see {shown}); check the data or pass --accept-implausible"
         )
     paths["urdf"] = out / "calibrated.urdf"
-    export_calibrated_urdf(run.bound.robot, run.result.offsets, paths["urdf"])
+    export_calibrated_urdf(run.bound.robot, run.offsets, paths["urdf"])
     return paths
 
 
@@ -630,10 +673,12 @@ def summary_table(run: CalibrationRun, truth: dict[str, float] | None = None) ->
         f"{'offset':<22}{'found [deg]':>12}"
         + (f"{'true [deg]':>12}{'error':>10}" if truth else ""),
     ]
-    for name, value in r.offsets.items():
+    for name, value in run.offsets.items():
         row = f"{name:<22}{math.degrees(value):>12.4f}"
         if truth and name in truth:
             row += f"{math.degrees(truth[name]):>12.4f}{math.degrees(value - truth[name]):>+10.4f}"
+        if name in run.fixed:
+            row += "   (fixed)"
         lines.append(row)
     if run.implausible:
         lines.append(
@@ -648,4 +693,7 @@ def summary_table(run: CalibrationRun, truth: dict[str, float] | None = None) ->
     lines += [note for note in run.bound.robot.config.notes if note.startswith("offsets: ")]
     # how sure, and does the fit agree with itself (calibrate/selfcheck.py)
     lines += ["", run.selfcheck.uncertainty.frames_needed().message, run.selfcheck.message]
+    from calibrate.per_camera import camera_table
+
+    lines += camera_table(run.cameras, run)
     return "\n".join(lines)

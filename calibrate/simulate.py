@@ -269,9 +269,12 @@ def feet_to_torso_track(
     return lambda t: slerp(np.clip(t, stamps[0], stamps[-1]))
 
 
-def _depression(robot: RobotModel, joints: dict[str, np.ndarray]) -> np.ndarray:
-    """(F,) angle of the optical axis below the horizon [rad], feet level."""
-    poses = robot.camera_poses(joints, _feet_level_quaternions(robot, joints))
+def _depression(robot: RobotModel, joints: dict[str, np.ndarray], camera: int = 0) -> np.ndarray:
+    """(F,) angle of camera ``camera``'s optical axis below the horizon [rad], feet level."""
+    n = len(next(iter(joints.values())))
+    poses = robot.camera_poses(
+        joints, _feet_level_quaternions(robot, joints), cameras=np.full(n, camera)
+    )
     return -np.arcsin(np.clip(poses.R_world_camera[:, 2, 2], -1.0, 1.0))
 
 
@@ -282,6 +285,7 @@ def neck_sweep(
     stance: dict[str, np.ndarray],
     progress: np.ndarray | None = None,
     jitter: float = 0.01,
+    cameras: tuple[int, ...] = (0,),
 ) -> dict[str, np.ndarray]:
     """(F,) sweep joint angles [rad]: a serpentine over the carpet, within joint limits.
 
@@ -295,7 +299,10 @@ def neck_sweep(
     ``n_frames`` even steps); ``stance`` values then have S entries. ``jitter``
     [rad]: independent noise on every sample of yaw and pitch (0 for a
     continuous trajectory: the rows become a back-and-forth sweep at constant
-    speed, as a joint stream records it).
+    speed, as a joint stream records it). With several ``cameras`` (indices
+    into ``robot.camera_names``) the rows cover each camera's 17..60 deg in
+    turn (up to 6 rows per camera): a camera mounted lower looks at the carpet
+    in the rows where the first one looks far.
     """
     model = robot.plain_model
     yaw_name, pitch_name, others = sweep_joints(robot)
@@ -310,11 +317,14 @@ def neck_sweep(
     yaw_limit = min(1.25, -yaw_lo if yaw_lo < 0 else 1.25, yaw_hi if yaw_hi > 0 else 1.25)
     probe = {k: v[:2] for k, v in stance.items()}
     probe[pitch_name] = np.array([0.0, 0.1])
-    at_zero, at_probe = _depression(robot, probe)
+    at_zero, at_probe = _depression(robot, probe, cameras[0])
     slope = (at_probe - at_zero) / 0.1  # depression per pitch angle, about +-1
-    rows = max(1, min(6, n_frames // 20))
+    rows = max(len(cameras), min(6 * len(cameras), n_frames // 20))
     lo, hi = limits(pitch_name)
     low, high = 0.3, 1.05
+    if len(cameras) > 1:  # in the first camera's depression: every camera's 0.3..1.05 rad
+        shifts = [float(_depression(robot, probe, c)[0] - at_zero) for c in cameras]
+        low, high = low - max(shifts), high - min(shifts)
     if np.isfinite(lo) and np.isfinite(hi) and hi > lo:  # rows the joint can reach
         reach = sorted((at_zero + slope * lo, at_zero + slope * hi))
         low, high = max(low, reach[0]), min(high, reach[1])
@@ -366,6 +376,7 @@ def _continuous_joints(
     stance_values: dict[str, float],
     rng: np.random.Generator,
     trajectory: Callable[[np.ndarray], Mapping[str, np.ndarray]] | None = None,
+    cameras: tuple[int, ...] = (0,),
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """True joints at the exposure ``stamps`` (F,) and on the joint stream's clock.
 
@@ -392,7 +403,9 @@ def _continuous_joints(
     }
     if trajectory is None:
         progress = (times - stamps[0]) / span
-        stance.update(neck_sweep(robot, settings.n_frames, rng, stance, progress, jitter=0.0))
+        stance.update(
+            neck_sweep(robot, settings.n_frames, rng, stance, progress, 0.0, cameras)
+        )
     else:  # a plan: its joints at these times (held at its ends)
         moved = trajectory(np.clip(times - stamps[0], 0.0, None))
         stance.update({k: np.asarray(v, dtype=float) for k, v in moved.items()})
@@ -716,6 +729,9 @@ def simulate(
         stamps = stamps + rng.uniform(-1e-3, 1e-3, n)
 
     stance_values = STANCES.get(robot.tree.name, {})
+    sweep_cameras = (
+        (0,) if cameras is None else tuple(robot.camera_names.index(c) for c in cameras)
+    )
     stream = None
     if settings.latency is None:
         true_joints = {
@@ -724,14 +740,14 @@ def simulate(
             if name not in robot.config.fixed_joints
         }
         if trajectory is None:
-            true_joints.update(neck_sweep(robot, n, rng, true_joints))
+            true_joints.update(neck_sweep(robot, n, rng, true_joints, cameras=sweep_cameras))
         else:
             true_joints.update(
                 {k: np.asarray(v, dtype=float) for k, v in trajectory(stamps - stamps[0]).items()}
             )
     else:
         true_joints, stream = _continuous_joints(
-            robot, settings, stamps, stance_values, rng, trajectory
+            robot, settings, stamps, stance_values, rng, trajectory, sweep_cameras
         )
     # what the encoders read without noise: true angle - offset
     clean = dict(true_joints)

@@ -204,3 +204,185 @@ def test_dataset_v1_has_one_camera_named_camera(tmp_path) -> None:
     mapping = yaml.safe_load((tmp_path / "d" / "dataset.yaml").read_text())
     assert mapping["version"] == 1 and "camera" in mapping and "cameras" not in mapping
     assert "camera" not in (tmp_path / "d" / "frames.csv").read_text().splitlines()[0].split(",")
+
+
+# ------------------------------------------------------------------------- the model
+
+
+def _random_frames(model: RobotModel, rng: np.random.Generator, n: int):
+    from scipy.spatial.transform import Rotation
+
+    joints = {k: rng.uniform(-0.4, 0.4, n) for k in model.joint_names}
+    quaternions = Rotation.from_euler("xy", rng.normal(0.0, 0.05, (n, 2))).as_quat()
+    return joints, quaternions
+
+
+def test_pose_function_per_camera_matches_one_camera_models() -> None:
+    """Each frame's pose is its camera's: the same as a one-camera (v1) config of that
+    camera gives with the same offsets, and the Jacobian matches finite differences."""
+    model = two_camera_model()
+    rng = np.random.default_rng(4)
+    joints, quaternions = _random_frames(model, rng, 8)
+    cameras_of = np.array([0, 1, 1, 0, 1, 0, 0, 1])
+    x = rng.normal(0.0, 0.05, len(model.offsets))
+    poses = model.pose_function(joints, quaternions, (0.1, -0.2, 0.3), cameras_of)
+    reference = model.camera_poses(joints, quaternions, (0.1, -0.2, 0.3), x, cameras=cameras_of)
+    np.testing.assert_allclose(poses(x).R_world_camera, reference.R_world_camera, atol=1e-12)
+    np.testing.assert_allclose(poses(x).t_world_camera, reference.t_world_camera, atol=1e-12)
+    values = dict(zip(model.offsets, x, strict=True))
+    for index, name in enumerate(model.camera_names):
+        spec = model.config.camera_spec(name)
+        single = dataclasses.replace(
+            model.config, cameras=(), camera_frame=spec.frame, camera_convention=spec.convention
+        )
+        mine = {n: v for n, v in values.items() if "/" not in n or n.startswith(name + "/")}
+        one = RobotModel(single, offsets=[n.removeprefix(name + "/") for n in mine])
+        rows = cameras_of == index
+        expected = one.camera_poses(
+            {k: v[rows] for k, v in joints.items()}, quaternions[rows], (0.1, -0.2, 0.3),
+            list(mine.values()),
+        )  # fmt: skip
+        np.testing.assert_allclose(reference.t_world_camera[rows], expected.t_world_camera, atol=1e-12)
+        np.testing.assert_allclose(reference.R_world_camera[rows], expected.R_world_camera, atol=1e-12)
+    assert np.abs(np.diff(reference.t_world_camera[[0, 1]], axis=0)).max() > 0.01
+    _, jacobian = poses.with_jacobian(x)
+    for k in range(len(x)):
+        step = np.zeros_like(x)
+        step[k] = 1e-6
+        plus, minus = poses(x + step), poses(x - step)
+        dt = (plus.t_world_camera - minus.t_world_camera) / 2e-6
+        np.testing.assert_allclose(jacobian[:, k, 3:], dt, atol=1e-7)
+        dR = (plus.R_world_camera - minus.R_world_camera) / 2e-6 @ np.swapaxes(
+            reference.R_world_camera, 1, 2
+        )
+        phi = np.stack([dR[:, 2, 1], dR[:, 0, 2], dR[:, 1, 0]], axis=1)
+        np.testing.assert_allclose(jacobian[:, k, :3], phi, atol=1e-7)
+        mount = model.offsets[k].partition("/")[0] if "/" in model.offsets[k] else None
+        if mount is not None:  # a camera's mount moves that camera's frames only
+            other = cameras_of != model.camera_names.index(mount)
+            assert np.abs(jacobian[other, k]).max() == 0.0
+
+
+def check_export(model: RobotModel, offsets: dict[str, float], path: Path) -> None:
+    """The exported URDF (yourdfpy FK) equals the augmented model at ``offsets`` for every
+    camera frame and the IMU, to 1e-9."""
+    import pinocchio as pin
+
+    from robot_description.export import export_calibrated_urdf
+    from tests.test_robot_model import load_yourdfpy
+
+    export_calibrated_urdf(model, offsets, path)
+    reference = load_yourdfpy(path)
+    x = np.array([offsets.get(n, 0.0) for n in model.offsets])
+    rng = np.random.default_rng(5)
+    frames = [c.frame for c in model.config.camera_specs] + [model.imu_frame]
+    for _ in range(10):
+        joints = {k: float(rng.uniform(-0.5, 0.5)) for k in model.joint_names}
+        pin.framesForwardKinematics(model.model, model.data, model.configuration(joints, x)[0])
+        reference.update_cfg(joints)
+        for frame in frames:
+            np.testing.assert_allclose(
+                reference.get_transform(frame, reference.base_link),
+                model.data.oMf[model.frame_id(frame)].homogeneous,
+                atol=1e-9,
+            )
+
+
+def test_export_writes_every_camera_mount(tmp_path) -> None:
+    model = two_camera_model()
+    rng = np.random.default_rng(6)
+    check_export(
+        model, dict(zip(model.offsets, rng.uniform(-0.1, 0.1, len(model.offsets)), strict=True)),
+        tmp_path / "calibrated.urdf",
+    )  # fmt: skip
+    text = (tmp_path / "calibrated.urdf").read_text()
+    original = TWO_URDF.read_text()
+    for joint in ("camera_joint", "bottom_camera_joint"):  # both mounts moved
+        line = next(i for i in text.splitlines() if f'name="{joint}"' in i)
+        start = text.index(line)
+        assert text[start : start + 300] != original[original.index(line) : original.index(line) + 300]
+
+
+# -------------------------------------------------------------------- one joint solve
+
+
+def _run(dataset, **kwargs):
+    from calibrate.run import calibrate_dataset
+
+    dataset = dataclasses.replace(dataset, root=Path("."))
+    return calibrate_dataset(dataset, **kwargs)
+
+
+def test_joint_calibration(tmp_path) -> None:
+    from calibrate.run import summary_table, write_results
+
+    simulation = small_session(n_frames=80, seed=2)
+    run = _run(simulation.dataset)
+    se = run.selfcheck.uncertainty.standard_errors
+    for (name, value), s in zip(run.result.offsets.items(), se, strict=True):
+        error = abs(value - simulation.truth[name])
+        assert error < max(4 * s, math.radians(0.01)), (name, math.degrees(error))
+    assert [r.name for r in run.cameras] == ["top", "bottom"]
+    for r in run.cameras:
+        assert r.detections_used > 500 and r.after["rms_m"] < 0.01 < r.before["rms_m"]
+        assert r.alone_x is not None and "torso_roll" in r.alone_offsets
+    assert run.cameras[1].mount_offsets == (
+        "bottom/camera_roll", "bottom/camera_pitch", "bottom/camera_yaw"
+    )
+    table = summary_table(run)
+    assert "per camera" in table and "bottom alone" in table
+    paths = write_results(run, tmp_path / "out")
+    written = yaml.safe_load(paths["calibration"].read_text())
+    assert set(written["cameras"]) == {"top", "bottom"}
+    assert set(written["offsets_deg"]) == set(TRUTH_DEG)
+    assert written["robot_config"]["version"] == 2
+    check_export(run.bound.robot, run.offsets, tmp_path / "again.urdf")
+    assert (tmp_path / "again.urdf").read_text() == paths["urdf"].read_text()
+
+
+def test_joint_standard_errors_smaller_than_either_camera_alone() -> None:
+    """Shared offsets: the joint fit's standard errors are below those of each camera
+    alone (both cameras with the paper's five, so both alone fits estimate the same)."""
+    offsets = (
+        "torso_roll", "torso_pitch", "neck_pitch", "neck_yaw", "top/camera_roll",
+        "bottom/camera_roll",
+    )  # fmt: skip
+    model = two_camera_model(offsets)
+    truth = {n: math.radians(TRUTH_DEG[n]) for n in offsets}
+    simulation = simulate(
+        model, truth, SimulationSettings(n_frames=80, seed=3), cameras=cameras(),
+        robot_reference=str(TWO_URDF), robot_config_reference=str(TWO_CONFIG),
+    )  # fmt: skip
+    run = _run(simulation.dataset, offsets=offsets)
+    joint = dict(zip(run.problem.offsets, run.selfcheck.uncertainty.standard_errors, strict=True))
+    for camera in run.cameras:
+        alone = dict(zip(camera.alone_offsets, camera.alone_standard_errors, strict=True))
+        assert set(alone) == {*offsets[:4], f"{camera.name}/camera_roll"}
+        for name in offsets[:4]:
+            assert joint[name] < alone[name], (camera.name, name, joint[name], alone[name])
+
+
+def test_version_1_and_one_camera_version_2_agree(tmp_path) -> None:
+    """A one-camera dataset written as version 2 (cameras: {camera: ...}, a camera
+    column) calibrates exactly as the same data in version 1."""
+    model = RobotModel.load("kidsize")
+    from calibrate.simulate import paper_truth
+
+    dataset = simulate(model, paper_truth(model.offsets), SimulationSettings(n_frames=60)).dataset
+    write_dataset(dataset, tmp_path / "v1")
+    v2 = dataclasses.replace(
+        dataset,
+        cameras={"camera": dataset.camera},
+        frames=dataclasses.replace(
+            dataset.frames, cameras=np.full(len(dataset.frames), "camera", dtype=object)
+        ),
+    )
+    write_dataset(v2, tmp_path / "v2")
+    assert yaml.safe_load((tmp_path / "v2" / "dataset.yaml").read_text())["version"] == 2
+    from calibrate.run import calibrate_dataset
+
+    a = calibrate_dataset(load_dataset(tmp_path / "v1"))
+    b = calibrate_dataset(load_dataset(tmp_path / "v2"))
+    np.testing.assert_array_equal(a.result.x, b.result.x)
+    assert a.problem.n_detections == b.problem.n_detections
+    assert b.cameras == []
