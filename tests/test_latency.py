@@ -74,6 +74,20 @@ def test_latency_estimated_with_the_offsets(session) -> None:
     figure = latency_figure(run)
     assert abs(figure.layers["before_slope_s"] - LATENCY) < 0.003
     assert abs(figure.layers["after_slope_s"]) < 0.001
+    # the report's figure style (tests/test_figures.py): nothing clipped, units, legend, title
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from tests import test_figures as style
+
+    FigureCanvasAgg(figure.figure)
+    figure.figure.canvas.draw()
+    for check in (
+        style.test_no_text_is_clipped,
+        style.test_every_axis_has_a_label_with_units,
+        style.test_a_legend_names_every_series_and_the_figure_has_a_title,
+        style.test_readable_at_100_percent,
+    ):
+        check(("latency", figure.figure))
 
     # ipmcal ipm with the calibration's time offset maps the detections better than without
     from calibrate.commands.ipm_cmd import ground_table
