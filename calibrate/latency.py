@@ -31,7 +31,6 @@ import numpy as np
 
 from calibrate.binding import BoundDataset, HeldPoseFunction, frame_orientations, hold
 from calibrate.exceptions import CalibrationError
-from calibrate.joint_stream import JointStream
 from robot_description.kinematics import camera_pose_chain
 from robot_description.model import CameraPoses, OffsetPoseFunction, quaternions_to_matrices
 
@@ -48,25 +47,21 @@ DIRECTION_Z = 4.0
 DIRECTION_MIN_RAD = math.radians(0.01)
 
 
-def _time_derivative(
+def pose_rate(
     bound: BoundDataset,
-    stream: JointStream,
-    time_offset: float,
     joints: dict[str, np.ndarray],
     R_world_imu: np.ndarray,
     x: np.ndarray,
-    rates: dict[str, np.ndarray] | None = None,
+    rates: dict[str, np.ndarray],
     imu_rate: np.ndarray | None = None,
 ) -> np.ndarray:
-    """(F, 1, 6) derivative ``[phi_world_camera, d t_world_camera]`` of the camera poses
-    at offsets ``x`` w.r.t. time, along the joint ``rates`` (default: the stream's
-    velocities at stamp + time_offset) and the world angular velocity ``imu_rate``
-    (F, 3) of the IMU (default none)."""
+    """(F, 1, 6) rate of change ``[phi_world_camera, d t_world_camera]`` per second of
+    the camera poses of ``bound``'s frames at ``joints`` (name -> (F,)), measured IMU
+    orientations ``R_world_imu`` (F, 3, 3) and offsets ``x`` (K,) [rad], when the
+    joints move at ``rates`` (name -> (F,) [rad/s or m/s]) and the IMU turns at the
+    world angular velocity ``imu_rate`` (F, 3) [rad/s] (None: still)."""
     robot, dataset = bound.robot, bound.dataset
     n = len(dataset.frames)
-    if rates is None:
-        velocity = stream.trajectory.velocity(dataset.frames.stamps + time_offset)
-        rates = {k: v for k, v in velocity.items() if k in robot.joint_names}
     q = robot.configuration(joints, x)
     kinematics, derivative = robot.torso_kinematics_rate(
         q, robot.velocity_vector(rates, n), bound.frame_cameras
@@ -163,10 +158,10 @@ class TimeOffsetPoseFunction:
         state = self._at(time_offset)
         poses, jacobian = state.poses.with_jacobian(offsets)
         full = state.poses.full(offsets) if isinstance(state.poses, HeldPoseFunction) else offsets
-        d_time = _time_derivative(
-            self.bound, self.stream, time_offset, state.joints, state.R_world_imu, full,
-            imu_rate=state.imu_rate,
-        )  # fmt: skip
+        # d q(stamp + time_offset) / d time_offset: the stream's velocity there
+        velocity = self.stream.trajectory.velocity(self.bound.dataset.frames.stamps + time_offset)
+        rates = {k: v for k, v in velocity.items() if k in self.bound.robot.joint_names}
+        d_time = pose_rate(self.bound, state.joints, state.R_world_imu, full, rates, state.imu_rate)
         return poses, np.concatenate([jacobian, d_time], axis=1)
 
 
@@ -305,7 +300,8 @@ def sweep_residuals(problem: CalibrationProblem, x: np.ndarray) -> SweepResidual
     }
     unit = {joint: np.ones(len(dataset.frames))}
     R_world_imu = quaternions_to_matrices(bound.quaternions, len(dataset.frames))
-    d_pose = _time_derivative(bound, None, 0.0, joints, R_world_imu, x, rates=unit)  # type: ignore[arg-type]
+    full = bound.poses.full(x) if isinstance(bound.poses, HeldPoseFunction) else x
+    d_pose = pose_rate(bound, joints, R_world_imu, full, unit)  # per rad of the sweep joint
     residuals, blocks, valid, _ = problem._blocks(x)
     e = np.einsum("ijn,nj->ni", blocks, d_pose[problem.pose_index, 0])  # (N, 2)
     e[~valid] = 0.0
