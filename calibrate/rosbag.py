@@ -652,6 +652,8 @@ class BagImport:
     dropped_samples: dict[str, int]
     ignored_joints: tuple[str, ...]
     detection: DetectionReport | None = None
+    #: samples written to joints.csv (0: no joint stream, a version-1 dataset)
+    joint_samples: int = 0
 
     def summary(self) -> str:
         """A few lines for the terminal."""
@@ -665,6 +667,11 @@ class BagImport:
             f"orientation from {source}",
             self.pairing.summary(),
         ]
+        if self.joint_samples:
+            lines.append(
+                f"joints.csv: {self.joint_samples} joint states (dataset v2: calibrate "
+                "estimates the camera's time offset)"
+            )
         dropped = {k: v for k, v in self.dropped_samples.items() if v}
         if dropped:
             lines.append(
@@ -1157,6 +1164,7 @@ def import_bag(
         pairing=report,
         dropped_samples=session.dropped,
         ignored_joints=session.ignored,
+        joint_samples=0 if dataset.joint_stream is None else len(dataset.joint_stream),
     )
     if detect:
         _, detection = detect_dataset(out, workers=workers, progress=progress, stream=stream)

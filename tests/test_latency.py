@@ -195,7 +195,8 @@ def test_a_bag_with_latency_gives_the_direct_numbers(robot, tmp_path: Path) -> N
     )
     bag = write_bag(tmp_path / "bag", recording, storage="mcap")
     done = import_bag(bag, tmp_path / "ds", robot="kidsize", detect=False)
-    assert done.orientation == "ekf"
+    assert done.orientation == "ekf" and done.joint_samples == len(stream)
+    assert f"joints.csv: {len(stream)} joint states" in done.summary()
     write_detections(data.detections, tmp_path / "ds" / "detections.csv")
     from_bag = load_dataset(tmp_path / "ds")
     assert from_bag.version == 2 and len(from_bag.joint_stream) == len(stream)

@@ -138,6 +138,7 @@ def _mapping(result: BagImport) -> dict[str, Any]:
         },
         "dropped_samples": dict(result.dropped_samples),
         "ignored_joints": list(result.ignored_joints),
+        "joint_samples": result.joint_samples,
         "detection": None if result.detection is None else result.detection.to_mapping(),
     }
 
