@@ -240,6 +240,7 @@ def demo(args: argparse.Namespace) -> int:
     dataset_dir = write_field_simulation(simulation, out / "dataset")
     if args.fast:
         say(f"      {len(simulation.points)} projected line points -> {dataset_dir}")
+        say("[2/4] no images (--fast): the projected points are the line points")
     else:
         say("[2/4] detecting the white lines in the images")
         _, report = detect_field_dataset(dataset_dir)
