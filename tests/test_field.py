@@ -247,9 +247,37 @@ def test_rendered_line_points_lie_on_the_lines(kidsize, field) -> None:
     ground, valid = pixels_to_ground(
         camera, sim.true_poses.R_world_camera, sim.true_poses.t_world_camera, points.pixels, rows
     )
-    distance = nearest_line_distance(field, ground[valid, :2])
+    lines = points.kinds[valid] == "line"
+    distance = nearest_line_distance(field, ground[valid, :2][lines])
     assert np.median(distance) < 0.01
     assert np.mean(distance < 0.05) > 0.9  # the ball, the posts' feet: a few
+
+
+def test_crossings_are_found_where_the_lines_meet() -> None:
+    """An L and a T seen from 0.5 m: their kinds, and positions within 1 cm on the ground."""
+    from calibrate.field.crossings import frame_crossings
+    from calibrate.render import look_pose
+    from calibrate.simulate import default_camera
+    from ipm.ground import ground_to_pixels
+
+    camera = default_camera()
+    R, t = look_pose(0.5, math.radians(40.0), 0.0)
+    lines = [((0.6, -0.3), (0.6, 0.3)), ((0.6, 0.3), (1.2, 0.3)), ((0.9, -0.3), (0.9, 0.3))]
+    # an L at (0.6, 0.3); a T where (0.9, y) meets the x line (0.6..1.2, 0.3)
+    samples = np.concatenate(
+        [a + np.linspace(0, 1, 60)[:, None] * (np.subtract(b, a)) for a, b in lines]
+    )
+    world = np.column_stack([samples, np.zeros(len(samples))])
+    pixels, valid = ground_to_pixels(camera, R[None], t[None], world, np.zeros(len(world), int))
+    rng = np.random.default_rng(1)
+    found, kinds = frame_crossings(
+        pixels[valid] + rng.normal(0, 0.3, (valid.sum(), 2)), camera, rng
+    )
+    ground, _ = pixels_to_ground(camera, R[None], t[None], found, np.zeros(len(found), int))
+    by_kind = {k: ground[kinds == k, :2] for k in set(kinds.tolist())}
+    assert set(by_kind) == {"L", "T"}
+    assert np.min(np.linalg.norm(by_kind["L"] - (0.6, 0.3), axis=1)) < 0.01
+    assert np.min(np.linalg.norm(by_kind["T"] - (0.9, 0.3), axis=1)) < 0.01
 
 
 def test_cli_simulate_detect_calibrate_a_field_dataset(tmp_path: Path, capsys) -> None:

@@ -19,8 +19,8 @@ Per image (BGR, any exposure):
    lies off the field lines and is left to the robust loss and the gate of the
    problem.
 
-L/T/X crossings are *not* detected in images (the problem uses them where a
-dataset has them: ``kind`` L, T, X or mark in line_points.csv).
+5. **crossings** (with the camera model): L, T and X crossings of the frame's
+   straight lines (:mod:`calibrate.field.crossings`), kind L / T / X.
 """
 
 from __future__ import annotations
@@ -36,12 +36,14 @@ import numpy as np
 
 from calibrate.dataset import IMAGE_PATTERN
 from calibrate.exceptions import DetectionError
+from calibrate.field.crossings import frame_crossings
 from calibrate.field.session import (
     LINE_POINTS_FILE,
     LinePoints,
     load_field_session,
     write_line_points,
 )
+from ipm.camera import CameraModel
 
 log = logging.getLogger(__name__)
 
@@ -150,17 +152,34 @@ def detect_lines(image: np.ndarray, *, step: int | None = None) -> np.ndarray:
     return result
 
 
-def detect_line_points(images: list[np.ndarray], frame_ids: np.ndarray) -> LinePoints:
-    """Line points of images (one per frame id) as :class:`LinePoints` (kind ``line``)."""
-    frames, pixels = [], []
+def detect_frame(
+    image: np.ndarray, camera: CameraModel | None, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 2) pixels and (N,) kinds of one image: line points, then (with ``camera``)
+    the crossings among them."""
+    found = detect_lines(image)
+    kinds = np.full(len(found), "line", "<U4")
+    if camera is not None and len(found):
+        crossings, crossing_kinds = frame_crossings(found, camera, rng)
+        found = np.concatenate([found, crossings])
+        kinds = np.concatenate([kinds, crossing_kinds])
+    return found, kinds
+
+
+def detect_line_points(
+    images: list[np.ndarray], frame_ids: np.ndarray, camera: CameraModel | None = None
+) -> LinePoints:
+    """Line points (and with ``camera`` the crossings) of images, one per frame id."""
+    rng = np.random.default_rng(0)  # RANSAC: the same points give the same crossings
+    frames, pixels, kinds = [], [], []
     for frame_id, image in zip(frame_ids.tolist(), images, strict=True):
-        found = detect_lines(image)
+        found, kind = detect_frame(image, camera, rng)
         frames.append(np.full(len(found), frame_id, dtype=np.int64))
         pixels.append(found)
+        kinds.append(kind)
     if not frames:
         return LinePoints.empty()
-    all_pixels = np.concatenate(pixels)
-    return LinePoints(np.concatenate(frames), all_pixels, np.full(len(all_pixels), "line", "<U4"))
+    return LinePoints(np.concatenate(frames), np.concatenate(pixels), np.concatenate(kinds))
 
 
 @dataclass
@@ -168,13 +187,15 @@ class LineDetectionReport:
     frames: int = 0
     images: int = 0
     points: int = 0
+    crossings: int = 0
     frames_with_points: int = 0
     seconds: float = 0.0
 
     def summary(self) -> str:
         return (
             f"{self.frames} frames, {self.images} images read\n"
-            f"{self.points} line points in {self.frames_with_points} frames ({self.seconds:.1f} s)"
+            f"{self.points} line points and {self.crossings} L/T/X crossings in "
+            f"{self.frames_with_points} frames ({self.seconds:.1f} s)"
         )
 
     def to_mapping(self) -> dict[str, object]:
@@ -182,6 +203,7 @@ class LineDetectionReport:
             "frames": self.frames,
             "images": self.images,
             "line_points": self.points,
+            "crossings": self.crossings,
             "frames_with_points": self.frames_with_points,
             "seconds": round(self.seconds, 3),
         }
@@ -200,7 +222,8 @@ def detect_field_dataset(
             f"({IMAGE_PATTERN} per frame id) or an 'image' column in frames.csv"
         )
     report = LineDetectionReport(frames=len(dataset.frames))
-    frames, pixels = [], []
+    rng = np.random.default_rng(0)
+    frames, pixels, kinds = [], [], []
     for frame_id in dataset.frames.frame_ids.tolist():
         if int(frame_id) not in dataset.images:
             continue
@@ -211,18 +234,19 @@ def detect_field_dataset(
         if image is None:
             raise DetectionError(f"{path}: cannot read the image (not an image file, or corrupt)")
         report.images += 1
-        found = detect_lines(image)
+        found, kind = detect_frame(image, dataset.camera, rng)
         if len(found):
             report.frames_with_points += 1
         frames.append(np.full(len(found), frame_id, dtype=np.int64))
         pixels.append(found)
-    all_pixels = np.concatenate(pixels) if pixels else np.zeros((0, 2))
+        kinds.append(kind)
     points = LinePoints(
         np.concatenate(frames) if frames else np.zeros(0, np.int64),
-        all_pixels,
-        np.full(len(all_pixels), "line", "<U4"),
+        np.concatenate(pixels) if pixels else np.zeros((0, 2)),
+        np.concatenate(kinds) if kinds else np.zeros(0, "<U4"),
     )
-    report.points = len(points)
+    report.points = int(np.sum(points.kinds == "line"))
+    report.crossings = len(points) - report.points
     if write:
         write_line_points(points, dataset.resolve(LINE_POINTS_FILE))
     report.seconds = time.perf_counter() - start

@@ -180,7 +180,7 @@ def simulate_field(
         from calibrate.field.render import render_session
 
         images = render_session(field, base.camera, poses, rng)
-        points = detect_line_points(images, base.frames.frame_ids)
+        points = detect_line_points(images, base.frames.frame_ids, base.camera)
     else:
         points = project_field(field, base.camera, poses, rng, settings.noise_px)
         if not features:
