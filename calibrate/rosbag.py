@@ -46,6 +46,7 @@ from scipy.spatial.transform import Rotation
 
 from calibrate.carpet import Carpet, default_carpet, load_carpet
 from calibrate.dataset import (
+    CAMERA_IMAGE_PATTERN,
     IMAGE_PATTERN,
     Dataset,
     Detections,
@@ -330,6 +331,37 @@ _ROLES = {
 }
 
 
+@dataclass(frozen=True)
+class BagCamera:
+    """One camera of a several-camera bag: its name (the robot config's), its image topic,
+    and its CameraInfo topic or intrinsics file (``--camera NAME:IMAGE_TOPIC:INFO_TOPIC``)."""
+
+    name: str
+    image: str
+    camera_info: str | None = None
+    file: CameraModel | None = None
+
+
+def parse_bag_camera(text: str) -> BagCamera:
+    """``top:/top/image_raw:/top/camera_info`` -> BagCamera (the last part may be an
+    intrinsics file: camera_info YAML / OpenCV)."""
+    from robot_description.config import CAMERA_NAME
+
+    parts = text.split(":")
+    if len(parts) != 3 or not CAMERA_NAME.match(parts[0]) or not parts[1] or not parts[2]:
+        raise BagError(
+            f"--camera {text!r}: expected NAME:IMAGE_TOPIC:INFO_TOPIC (e.g. "
+            "top:/top/image_raw:/top/camera_info), or one camera_info file"
+        )
+    name, image, info = parts
+    if Path(info).is_file():
+        try:
+            return BagCamera(name, image, None, CameraModel.from_file(info))
+        except IpmcalError as error:
+            raise BagError(f"--camera {name}: {error}") from None
+    return BagCamera(name, image, info)
+
+
 def _topic_list(present: dict[str, str | None]) -> str:
     if not present:
         return "the bag has no topics"
@@ -424,6 +456,8 @@ class _Recording:
     imu_rows: list[list[float]] = field(default_factory=list)  # q(4), cov0, w(3), cov0, a(3), cov0
     imu_frame: str = ""
     urdf_text: str | None = None
+    #: several cameras: CameraInfo topic -> its messages
+    camera_infos_by_topic: dict[str, list[Any]] = field(default_factory=dict)
 
 
 def _add_joint_state(recording: _Recording, message: Any, where: str) -> None:
@@ -458,10 +492,15 @@ def _add_imu(recording: _Recording, message: Any) -> None:
 
 
 def _read_small_topics(
-    reader: Reader, selected: dict[str, str | None], want_urdf: bool, source: str
+    reader: Reader,
+    selected: dict[str, str | None],
+    want_urdf: bool,
+    source: str,
+    info_topics: Sequence[str] = (),
 ) -> _Recording:
-    recording = _Recording()
+    recording = _Recording(camera_infos_by_topic={t: [] for t in info_topics})
     topics = [t for role, t in selected.items() if role != "image" and t is not None]
+    topics += [t for t in info_topics if t not in topics]
     if want_urdf:
         topics.append(ROBOT_DESCRIPTION_TOPIC)
     counts: Counter[str] = Counter()
@@ -474,6 +513,8 @@ def _read_small_topics(
             _add_imu(recording, message)
         elif topic == selected.get("camera_info"):
             recording.camera_infos.append(message)
+        elif topic in recording.camera_infos_by_topic:
+            recording.camera_infos_by_topic[topic].append(message)
         elif topic == ROBOT_DESCRIPTION_TOPIC and recording.urdf_text is None:
             recording.urdf_text = str(message.data)
     return recording
@@ -736,10 +777,15 @@ def _check_joint_names(
 
 def _camera_model(recording: _Recording, where: str) -> CameraModel:
     """The intrinsics of the CameraInfo messages (all must be the same)."""
-    if not recording.camera_infos:
+    return _camera_model_of(recording.camera_infos, where)
+
+
+def _camera_model_of(infos: list[Any], where: str) -> CameraModel:
+    """The intrinsics of CameraInfo messages ``infos`` (all must be the same)."""
+    if not infos:
         raise BagMessageError(f"{where}: no CameraInfo message")
-    first = recording.camera_infos[0]
-    for index, message in enumerate(recording.camera_infos):
+    first = infos[0]
+    for index, message in enumerate(infos):
         if not _same_camera(first, message):
             raise BagMessageError(
                 f"{where}: message {index} has other intrinsics than message 0; the "
@@ -874,11 +920,20 @@ def _write_images(
     skip_unpaired: bool,
     bar: Progress,
     source: str,
+    camera: CameraModel | None = None,
+    camera_name: str | None = None,
+    slot: tuple[int, int] = (0, 1),
 ) -> _Images:
-    """Pair each image as it is read (fail early), write the paired ones."""
+    """Pair each image as it is read (fail early), write the paired ones.
+
+    Several cameras: ``camera`` and ``camera_name`` are this topic's; image i of
+    camera k of n (``slot`` (k, n)) is frame ``i * n + k``, written under
+    ``images/<camera_name>/``.
+    """
     images = _Images()
     seen: dict[int, int] = {}
-    camera = session.camera
+    camera = camera or session.camera
+    k, n_cameras = slot
     for index, (_, message) in enumerate(_messages(reader, [topic], source)):
         images.count = index + 1
         where = f"{source}: {topic} message {index}"
@@ -911,10 +966,16 @@ def _write_images(
                 f"{where}: image is {grey.shape[1]} x {grey.shape[0]} px but the camera model "
                 f"is {camera.width} x {camera.height} px"
             )
-        relative = IMAGE_PATTERN.format(index).removesuffix(".png") + suffix
+        frame_id = index * n_cameras + k
+        pattern = (
+            IMAGE_PATTERN.format(frame_id)
+            if camera_name is None
+            else CAMERA_IMAGE_PATTERN.format(camera=camera_name, frame=frame_id)
+        )
+        relative = pattern.removesuffix(".png") + suffix
         atomic_write_bytes(out / relative, data)
         written.append(out / relative)
-        images.kept.append((index, stamp, relative))
+        images.kept.append((frame_id, stamp, relative))
         bar.update(index + 1)
     if images.count == 0:
         raise BagMessageError(f"{source}: {topic} has no image message")
@@ -930,9 +991,14 @@ def _write_images(
 
 
 def _frames(
-    session: _Session, images: _Images, max_gap: float
+    session: _Session,
+    images: _Images,
+    max_gap: float,
+    cameras_of: dict[int, str] | None = None,
 ) -> tuple[FrameTable, ImuSamples | None, PairingReport]:
-    """frames.csv (interpolated joints, SLERPed orientation, gap columns), imu.csv, report."""
+    """frames.csv (interpolated joints, SLERPed orientation, gap columns), imu.csv, report.
+
+    ``cameras_of``: frame id -> camera name (several cameras: the ``camera`` column)."""
     kept = sorted(images.kept, key=lambda item: item[1])
     frame_ids = np.array([k[0] for k in kept], dtype=np.int64)
     stamps = session.seconds(np.array([k[1] for k in kept], dtype=np.int64))
@@ -958,6 +1024,7 @@ def _frames(
         joints={name: joints[name] for name in session.joint_names},
         imu_quaternions=quaternions,
         extra_columns={"extra_joint_gap": joint_gap, "extra_imu_gap": imu_pairing.nearest},
+        cameras=None if cameras_of is None else np.array([cameras_of[k[0]] for k in kept], object),
     )
     report = PairingReport(joint_gap, imu_pairing.nearest, max_gap, dict(images.left_out))
     return frames, samples, report
@@ -1016,6 +1083,7 @@ def import_bag(
     progress: bool = False,
     stream: TextIO | None = None,
     joint_stream: bool = True,
+    cameras: Sequence[BagCamera] | None = None,
 ) -> BagImport:
     """Write the dataset of a ROS 2 bag into ``out_dir``, then detect the markers.
 
@@ -1043,6 +1111,11 @@ def import_bag(
         joint_stream: also write the JointState samples as joints.csv (a dataset
             v2: calibration then estimates the camera's time offset); frames.csv
             keeps the joints paired at each image's stamp either way.
+        cameras: several cameras (a dataset v2 with ``cameras:`` and a ``camera``
+            column): each camera's name (the robot config's), image topic and
+            CameraInfo topic or intrinsics; replaces ``topics.image``,
+            ``topics.camera_info`` and ``camera``. Image i of camera k (of n) is
+            frame ``i * n + k``, in ``images/<camera>/``.
 
     Raises:
         BagReadError, BagTopicError, BagMessageTypeError, BagMessageError,
@@ -1062,6 +1135,17 @@ def import_bag(
         )
     if camera is not None and topics.camera_info is not None:
         raise BagError("give either a camera file or a CameraInfo topic, not both")
+    cameras = list(cameras or [])
+    if cameras:
+        if topics.image is not None or topics.camera_info is not None or camera is not None:
+            raise BagError(
+                "--camera NAME:IMAGE_TOPIC:INFO_TOPIC (several cameras) replaces --image-topic, "
+                "--camera-info-topic and a camera file: give one or the other"
+            )
+        names = [c.name for c in cameras]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise BagError(f"--camera: camera(s) {twice} given more than once")
     created = not out.exists()
     fresh = _check_out_dir(out, overwrite)
     if not isinstance(carpet, Carpet):
@@ -1076,16 +1160,29 @@ def import_bag(
             present = {name: info.msgtype for name, info in reader.topics.items()}
             selected: dict[str, str | None] = {
                 role: None
-                if role == "camera_info" and camera is not None
+                if (role == "camera_info" and camera is not None)
+                or (cameras and role in ("image", "camera_info"))
                 else _select_topic(present, getattr(topics, role), role, source)
                 for role in _ROLES
+            }
+            camera_topics = {  # several cameras: name -> (image topic, CameraInfo topic)
+                c.name: (
+                    _select_topic(present, c.image, "image", source),
+                    None
+                    if c.file is not None
+                    else _select_topic(present, c.camera_info, "camera_info", source),
+                )
+                for c in cameras
             }
             if model is None and present.get(ROBOT_DESCRIPTION_TOPIC) != STRING_TYPE:
                 raise BagTopicError(
                     f"{source}: no robot given and no {ROBOT_DESCRIPTION_TOPIC} ({STRING_TYPE}) "
                     f"topic to read the URDF from; pass --robot URDF|NAME; {_topic_list(present)}"
                 )
-            recording = _read_small_topics(reader, selected, model is None, source)
+            recording = _read_small_topics(
+                reader, selected, model is None, source,
+                [t for _, t in camera_topics.values() if t is not None],
+            )  # fmt: skip
             out.mkdir(parents=True, exist_ok=True)
             if robot is None:  # the URDF of /robot_description, kept in the dataset
                 robot_reference = "robot.urdf"
@@ -1095,26 +1192,59 @@ def import_bag(
                 robot_reference = _reference(robot, out)
             if model is None:
                 model = RobotModel.load(out / robot_reference, config)
+            models: dict[str, CameraModel] = {}
+            for c in cameras:
+                if c.name not in model.camera_names:
+                    raise BagError(
+                        f"--camera {c.name}: not a camera of the robot config "
+                        f"{model.config.source} ({', '.join(model.camera_names)})"
+                    )
+                info = camera_topics[c.name][1]
+                models[c.name] = c.file or _camera_model_of(
+                    recording.camera_infos_by_topic[str(info)], f"{source}: {info}"
+                )
             session = _session(
-                recording, selected, model, camera, orientation, ignore_unknown_joints, source
+                recording, selected, model, next(iter(models.values())) if models else camera,
+                orientation, ignore_unknown_joints, source,
+            )  # fmt: skip
+            jobs = (
+                [(str(selected["image"]), None)]
+                if not cameras
+                else [(camera_topics[c.name][0], c.name) for c in cameras]
             )
-            image_topic = str(selected["image"])
-            image_type = str(present[image_topic])
-            total = sum(c.msgcount for c in reader.connections if c.topic == image_topic)
-            images = _write_images(
-                reader,
-                session,
-                image_topic,
-                image_type == COMPRESSED_IMAGE_TYPE,
-                out,
-                written,
-                max_gap=float(max_pairing_gap),
-                skip_unpaired=skip_unpaired,
-                bar=Progress(total, "images", stream, progress),
-                source=source,
-            )
-        frames, imu_samples, report = _frames(session, images, float(max_pairing_gap))
+            images, cameras_of, types = _Images(), {}, []
+            for k, (image_topic, name) in enumerate(jobs):
+                image_type = str(present[image_topic])
+                types.append(image_type)
+                total = sum(c.msgcount for c in reader.connections if c.topic == image_topic)
+                these = _write_images(
+                    reader,
+                    session,
+                    image_topic,
+                    image_type == COMPRESSED_IMAGE_TYPE,
+                    out,
+                    written,
+                    max_gap=float(max_pairing_gap),
+                    skip_unpaired=skip_unpaired,
+                    bar=Progress(total, f"images {name}" if name else "images", stream, progress),
+                    source=source,
+                    camera=models.get(name) if name else None,
+                    camera_name=name,
+                    slot=(k, len(jobs)),
+                )
+                images.kept += these.kept
+                images.count += these.count
+                images.left_out.update(these.left_out)
+                cameras_of.update({kept[0]: name for kept in these.kept})
+            image_type = ", ".join(sorted(set(types)))
+        frames, imu_samples, report = _frames(
+            session, images, float(max_pairing_gap), cameras_of if cameras else None
+        )
         role_topics = {role: t for role, t in selected.items() if t is not None}
+        for name, (image_topic, info_topic) in camera_topics.items():
+            role_topics[f"image:{name}"] = image_topic
+            if info_topic is not None:
+                role_topics[f"camera_info:{name}"] = info_topic
         metadata = {
             METADATA_KEY: {
                 "bag": str(bag.resolve()),
@@ -1143,6 +1273,7 @@ def import_bag(
             images={k[0]: k[2] for k in images.kept},
             metadata=metadata,
             joint_stream=joint_stream_of(session) if joint_stream else None,
+            cameras=models or None,
         )
         write_dataset(dataset, out)
     except BaseException:

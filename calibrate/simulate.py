@@ -198,7 +198,12 @@ def random_truth(
 
 def paper_truth(offsets: tuple[str, ...]) -> dict[str, float]:
     """The paper-like truth for the named offsets [rad] (0 for offsets it does not name)."""
-    return {name: math.radians(PAPER_TRUTH_DEG.get(name, 0.0)) for name in offsets}
+    from robot_description.offsets import split_camera
+
+    # a camera's mount offsets (top/camera_roll) take the camera_* values
+    return {
+        name: math.radians(PAPER_TRUTH_DEG.get(split_camera(name)[1], 0.0)) for name in offsets
+    }
 
 
 def sweep_joints(robot: RobotModel) -> tuple[str, str, tuple[str, ...]]:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -386,3 +387,140 @@ def test_version_1_and_one_camera_version_2_agree(tmp_path) -> None:
     np.testing.assert_array_equal(a.result.x, b.result.x)
     assert a.problem.n_detections == b.problem.n_detections
     assert b.cameras == []
+
+
+# ------------------------------------------------------------- rendered sessions, bags
+
+
+@cache
+def rendered_session():
+    """A small rendered two-camera session: 12 robot states, 24 images."""
+    return small_session(n_frames=12, seed=5, render=True)
+
+
+def _check_rendered_run(run, truth: dict[str, float], tmp_path: Path, sigmas: float = 4.0) -> None:
+    """Every offset within ``sigmas`` standard errors of the truth (these sessions are
+    small: tools/cameras_accuracy.py measures big ones); every camera calibrated alone
+    too; the exported URDF exact."""
+    se = dict(zip(run.problem.offsets, run.selfcheck.uncertainty.standard_errors, strict=True))
+    for name, value in run.result.offsets.items():
+        assert abs(value - truth[name]) < sigmas * se[name], (name, math.degrees(value - truth[name]))
+    assert len(run.cameras) == 2 and all(c.alone_x is not None for c in run.cameras)
+    check_export(run.bound.robot, run.offsets, tmp_path / "calibrated.urdf")
+
+
+def test_rendered_two_camera_kidsize(tmp_path) -> None:
+    simulation = rendered_session()
+    assert simulation.images is not None and len(simulation.images) == 24
+    counts = {c: int((simulation.dataset.detection_cameras() == c).sum()) for c in ("top", "bottom")}
+    assert min(counts.values()) > 60, counts
+    _check_rendered_run(_run(simulation.dataset), simulation.truth, tmp_path)
+
+
+ROMEO = Path("/work/shared/urdf/romeo/romeo_small.urdf")
+if not ROMEO.is_file():  # the repository's sibling folder (tests/conftest.py)
+    from tests.conftest import SHARED_URDF
+
+    ROMEO = SHARED_URDF / "romeo" / "romeo_small.urdf"
+
+
+@pytest.mark.skipif(not ROMEO.is_file(), reason=f"third-party URDF not found at {ROMEO}")
+def test_rendered_romeo_stereo(tmp_path) -> None:
+    model = RobotModel.load(ROMEO, EXAMPLES / "romeo_stereo.yaml")
+    assert model.camera_names == ("left", "right")
+    truth = {n: math.radians(v) for n, v in zip(model.offsets, TRUTH_DEG.values(), strict=True)}
+    truth["torso_roll"] = math.radians(2.0)
+    simulation = simulate(
+        model, truth, SimulationSettings(n_frames=8, seed=6, render=True),
+        cameras={"left": default_camera(), "right": default_camera()},
+        robot_reference=str(ROMEO), robot_config_reference=str(EXAMPLES / "romeo_stereo.yaml"),
+    )  # fmt: skip
+    _check_rendered_run(_run(simulation.dataset), simulation.truth, tmp_path)
+
+
+def test_detect_per_camera_folder(tmp_path) -> None:
+    """A rendered two-camera dataset keeps each camera's images in images/<camera>/;
+    ipmcal detect finds the same markers in them as the simulator's detector did."""
+    from calibrate.cli import main
+    from calibrate.simulate import write_simulation
+
+    simulation = rendered_session()
+    write_simulation(simulation, tmp_path / "d")
+    assert sorted(p.name for p in (tmp_path / "d" / "images").iterdir()) == ["bottom", "top"]
+    assert (tmp_path / "d" / "images" / "bottom" / "frame_0001.png").is_file()
+    assert "image" not in (tmp_path / "d" / "frames.csv").read_text().splitlines()[0].split(",")
+    (tmp_path / "d" / "detections.csv").unlink()
+    assert main(["detect", str(tmp_path / "d")]) == 0
+    detected = load_dataset(tmp_path / "d").detections
+    np.testing.assert_array_equal(detected.frame_ids, simulation.dataset.detections.frame_ids)
+    np.testing.assert_allclose(detected.pixels, simulation.dataset.detections.pixels, atol=1e-9)
+
+
+def _two_camera_bag(path: Path, simulation) -> Path:
+    """The session as a robot publishes it: two image topics with their CameraInfo, joint
+    states and the IMU orientation at 100 Hz on the cameras' clock."""
+    from rosbags.rosbag2 import Writer
+    from scipy.interpolate import CubicSpline
+    from scipy.spatial.transform import Rotation, Slerp
+
+    from tests.test_from_bag import EPOCH_NS, NS, TS, image_msg, imu_msg, info_msg, joint_msg
+
+    dataset = simulation.dataset
+    frames = dataset.frames
+    states = np.flatnonzero(frames.cameras == "top")
+    stamps = frames.stamps[states]
+    grid = np.round(np.arange(stamps[0] - 0.3, stamps[-1] + 0.3, 0.01), 9)
+    names = list(frames.joints)
+    joints = CubicSpline(stamps, np.column_stack([frames.joints[n][states] for n in names]))(grid)
+    rotations = Rotation.from_quat(frames.imu_quaternions[states])
+    orientation = Slerp(stamps, rotations)(np.clip(grid, stamps[0], stamps[-1])).as_quat()
+    ns = lambda t: int(EPOCH_NS + round(float(t) * NS))  # noqa: E731
+    messages = []
+    for row, image in enumerate(simulation.images):
+        camera, t = str(frames.cameras[row]), ns(frames.stamps[row])
+        model = dataset.camera_models[camera]
+        messages.append((f"/{camera}/image_raw", "sensor_msgs/msg/Image", t, image_msg(image, t)))
+        messages.append(
+            (f"/{camera}/camera_info", "sensor_msgs/msg/CameraInfo", t, info_msg(model, t))
+        )
+    for k, t in enumerate(grid):
+        messages.append(
+            ("/joint_states", "sensor_msgs/msg/JointState", ns(t), joint_msg(names, joints[k], ns(t)))
+        )
+        messages.append(
+            ("/imu/data", "sensor_msgs/msg/Imu", ns(t),
+             imu_msg(ns(t), orientation[k], (0.0, 0.0, 0.0), (0.0, 0.0, 9.81), 1e-4))
+        )  # fmt: skip
+    messages.sort(key=lambda m: m[2])
+    with Writer(path, version=9) as writer:
+        connections = {}
+        for topic, kind, t, message in messages:
+            if topic not in connections:
+                connections[topic] = writer.add_connection(topic, kind, typestore=TS)
+            writer.write(connections[topic], t + 1_000_000, TS.serialize_cdr(message, kind))
+    return path
+
+
+def test_two_camera_bag_through_from_bag_and_calibrate(tmp_path) -> None:
+    from calibrate.cli import main
+
+    simulation = rendered_session()
+    direct = _run(simulation.dataset).result.offsets
+    bag = _two_camera_bag(tmp_path / "bag", simulation)
+    code = main([
+        "from-bag", str(bag), "--out", str(tmp_path / "ds"), "--robot", str(TWO_URDF),
+        "--config", str(TWO_CONFIG), "--camera", "top:/top/image_raw:/top/camera_info",
+        "--camera", "bottom:/bottom/image_raw:/bottom/camera_info", "--no-joint-stream",
+    ])  # fmt: skip
+    assert code == 0
+    dataset = load_dataset(tmp_path / "ds")
+    assert dataset.camera_names == ("top", "bottom")
+    assert dataset.images[1] == "images/bottom/frame_0001.png"
+    np.testing.assert_array_equal(dataset.frame_cameras(), simulation.dataset.frame_cameras())
+    assert len(dataset.detections) == len(simulation.dataset.detections)
+    assert main(["calibrate", str(tmp_path / "ds"), "--out", str(tmp_path / "cal")]) == 0
+    from robot_description.offsets import read_offsets
+
+    found = read_offsets(tmp_path / "cal" / "calibration.yaml")
+    error = {k: math.degrees(found[k] - direct[k]) for k in direct}
+    assert set(found) == set(direct) and max(map(abs, error.values())) < 0.005, error

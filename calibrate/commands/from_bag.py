@@ -43,7 +43,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", default=None, help="robot config YAML (robot-config v1)")
     parser.add_argument("--carpet", default=None, help="carpet.yaml (default: the paper's carpet)")
     parser.add_argument(
-        "--camera", default=None, help="camera_info YAML instead of a CameraInfo topic"
+        "--camera",
+        action="append",
+        default=None,
+        metavar="FILE | NAME:IMAGE_TOPIC:INFO_TOPIC",
+        help="camera_info YAML instead of a CameraInfo topic; or, repeated, one camera of a "
+        "robot with several (its name in the robot config, its image and CameraInfo topics, "
+        "e.g. top:/top/image_raw:/top/camera_info; INFO_TOPIC may be a camera_info file): a "
+        "dataset v2 with images/<camera>/",
     )
     parser.add_argument(
         "--orientation",
@@ -153,7 +160,7 @@ BAG_OUTPUTS = (
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from calibrate.rosbag import BagTopics, _check_out_dir, import_bag
+    from calibrate.rosbag import BagTopics, _check_out_dir, import_bag, parse_bag_camera
     from robot_description.fileio import output_folder
 
     start = time.perf_counter()
@@ -161,6 +168,12 @@ def run(args: argparse.Namespace) -> int:
     # a progress line on a terminal only; -v logs the counts and timings instead
     progress = sys.stderr.isatty()
     _check_out_dir(Path(args.out), args.force)  # a non-empty DATASET_DIR needs --force
+    camera_file, cameras = None, None
+    given = args.camera or []
+    if len(given) == 1 and given[0].count(":") != 2:
+        camera_file = given[0]  # one camera: its intrinsics file
+    elif given:
+        cameras = [parse_bag_camera(text) for text in given]
     # the dataset (and its detections) go to a fresh folder that replaces DATASET_DIR at the
     # end: a failed or interrupted import leaves the previous dataset whole, a rerun leaves
     # no image of the previous one (the folder is a sibling: relative paths stay right)
@@ -177,7 +190,8 @@ def run(args: argparse.Namespace) -> int:
             robot=args.robot,
             config=args.config,
             carpet=args.carpet,
-            camera=args.camera,
+            camera=camera_file,
+            cameras=cameras,
             orientation=args.orientation,
             max_pairing_gap=args.max_pairing_gap,
             placement=placement,

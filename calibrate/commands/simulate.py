@@ -93,6 +93,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="HZ",
         help="rate of joints.csv with --latency (default 200 Hz)",
     )
+    parser.add_argument(
+        "--cameras",
+        default=None,
+        metavar="NAME,NAME",
+        help="the cameras that record, from the robot config's cameras (default: all of a "
+        "robot with several cameras: a version-2 dataset with images/<camera>/ per camera)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--target",
@@ -143,6 +150,27 @@ def check_out(args: argparse.Namespace) -> None:
     inputs = [args.truth, args.robot, args.config, args.plan]
     for name in (*SIMULATION_FILES, *FIELD_SIMULATION_FILES):
         refuse_inputs(out / name, inputs)
+
+
+def _cameras(text: str | None, robot):  # noqa: ANN001, ANN202
+    """``--cameras top,bottom`` -> {name: intrinsics} (None: a one-camera robot's v1 dataset)."""
+    from calibrate.exceptions import CalibrationError
+    from calibrate.simulate import default_camera
+
+    if text is None:
+        if not robot.config.multi_camera:
+            return None
+        names = list(robot.camera_names)
+    else:
+        names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in robot.camera_names]
+    if unknown or not names or len(set(names)) != len(names):
+        raise CalibrationError(
+            f"--cameras {text}: give distinct cameras of the robot config "
+            f"({', '.join(robot.camera_names)})"
+            + (f"; unknown: {', '.join(unknown)}" if unknown else "")
+        )
+    return {name: default_camera() for name in names}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -204,6 +232,7 @@ def run(args: argparse.Namespace) -> int:
         robot_reference=str(args.robot),
         robot_config_reference=args.config,
         trajectory=trajectory,
+        cameras=_cameras(args.cameras, robot),
     )
     log.info(
         "simulated %d frames: %d detections (%d false) (%.1f s)",
@@ -218,7 +247,7 @@ def run(args: argparse.Namespace) -> int:
                 "dataset": str(args.out),
                 "truth_file": str(Path(args.out) / "truth.yaml"),
                 "robot": str(robot.config.urdf),
-                "frames": settings.n_frames,
+                "frames": len(simulation.dataset.frames),
                 "rendered": bool(args.render),
                 "orientation": settings.orientation,
                 "detections": len(simulation.dataset.detections),
@@ -228,11 +257,19 @@ def run(args: argparse.Namespace) -> int:
                 "latency_s": settings.latency,
                 "joint_stream": simulation.dataset.joint_stream is not None,
                 "truth_deg": degrees(simulation.truth),
+                "cameras": list(simulation.dataset.camera_names),
             }
         )
         return 0
     print(
-        f"wrote {args.out}: {settings.n_frames} frames, {len(simulation.dataset.detections)} detections "
+        f"wrote {args.out}: {len(simulation.dataset.frames)} frames"
+        + (
+            f" ({settings.n_frames} robot states x {len(simulation.dataset.camera_names)} cameras"
+            f": {', '.join(simulation.dataset.camera_names)})"
+            if simulation.dataset.cameras
+            else ""
+        )
+        + f", {len(simulation.dataset.detections)} detections "
         f"({simulation.n_false} false, {settings.false_kind}); truth: "
         + ", ".join(f"{k} {math.degrees(v):+.3f} deg" for k, v in simulation.truth.items())
     )
