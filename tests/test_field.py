@@ -299,3 +299,5 @@ def test_cli_simulate_detect_calibrate_a_field_dataset(tmp_path: Path, capsys) -
     # carpet-only options are refused in one line, exit 2
     assert main(["calibrate", str(data), "--out", str(out), "--paper"]) == 2
     assert "apply to carpet datasets only" in capsys.readouterr().err
+    assert main(["report", str(out)]) == 2  # not a traceback: the report is calibrate's
+    assert "a field calibration" in capsys.readouterr().err

@@ -116,6 +116,11 @@ def load_calibration(calibration_dir: str | Path) -> tuple[CalibrationRun, Path]
     if not path.is_file():
         raise CalibrationError(f"{path}: not found; pass the --out directory of ipmcal calibrate")
     mapping = read_yaml(path, CalibrationError)
+    if isinstance(mapping, dict) and mapping.get("target") == "field":
+        raise CalibrationError(
+            f"{path}: a field calibration (target: field): its report.md and figures/ are "
+            "written by ipmcal calibrate; ipmcal report rebuilds carpet calibrations only"
+        )
     offsets = offsets_from_mapping(mapping, path)  # validates format, version, offsets_deg
     names = tuple(offsets)
     dataset_path = Path(_key(mapping, "dataset", path, str))
