@@ -499,38 +499,15 @@ def estimate_time_offset(
     x = np.r_[result.x, start]
     iterations = 0
     current = problem
-    for _ in range(3):
-        extended = time_offset_problem(current)
+    joint = None
+    for _ in range(2):  # joint solve; rebind at the estimate, the rule again; once more if moved
         try:
-            joint = solve(extended, "lm", x0=x, warm_start=True, **options)
-            se = offset_uncertainty(
-                extended, joint.x, loss=joint.loss, scale=joint.f_scale
-            ).standard_errors[-1]
+            joint = solve(time_offset_problem(current), "lm", x0=x, warm_start=True, **options)
         except (CalibrationError, np.linalg.LinAlgError) as error:
-            joint, se = None, math.inf
+            joint = None
             log.info("time offset: the joint solve failed: %s", error)
-        iterations += 0 if joint is None else joint.iterations
-        rise = (0.0, 0.0)
-        if joint is not None and math.isfinite(se) and se <= MAX_TIME_OFFSET_SE:
-            rise = profile_rise(extended, joint.x, MAX_TIME_OFFSET_SE)
-        if min(rise) < MIN_PROFILE_RISE:
-            why = (
-                f"standard error {'inf' if not math.isfinite(se) else f'{1000 * se:.1f} ms'}"
-                if joint is None or not se <= MAX_TIME_OFFSET_SE
-                else f"moving it {1000 * MAX_TIME_OFFSET_SE:g} ms from "
-                f"{1000 * joint.x[-1]:+.1f} ms changes the fit by {min(rise):.1f} noise "
-                f"variances only"
-            )
-            message = (
-                f"latency could not be estimated: this session does not determine the time "
-                f"offset ({why}); the joints hardly move while images are taken (a "
-                f"stop-and-go recording?); record a continuous sweep. The time offset is "
-                f"fixed at {1000 * start:+.1f} ms"
-            )
-            return problem, result, TimeOffset(
-                start, False, message, start=start, offsets_at_start=fixed,
-                iterations=iterations, before=before, after=before,
-            )  # fmt: skip
+            break
+        iterations += joint.iterations
         x = joint.x
         rebound = bind(
             bound.dataset, bound.robot, float(x[-1]), track=bound.track, held=bound.held
@@ -542,14 +519,42 @@ def estimate_time_offset(
             )
             rebuilt.check_observable()
         except (CalibrationError, ObservabilityError):
-            rebuilt = None
-        if rebuilt is None:
             break
         same = np.array_equal(rebuilt.inlier, current.inlier)
         current = rebuilt
         if same:
             break
-    final = solve(current, method, x0=x[:-1], warm_start=True, **options)
+    se, rise, final = math.inf, (0.0, 0.0), None
+    if joint is not None and current is not problem:
+        # the offsets at the estimate (the inliers may have changed), then: is it determined?
+        final = solve(current, method, x0=x[:-1], warm_start=True, **options)
+        extended = time_offset_problem(current)
+        x = np.r_[final.x, current.bound.time_offset]
+        try:
+            se = offset_uncertainty(
+                extended, x, loss=final.loss, scale=final.f_scale
+            ).standard_errors[-1]
+        except (CalibrationError, np.linalg.LinAlgError) as error:
+            log.info("time offset: no standard error: %s", error)
+        if math.isfinite(se) and se <= MAX_TIME_OFFSET_SE:
+            rise = profile_rise(extended, x, MAX_TIME_OFFSET_SE)
+    if final is None or min(rise) < MIN_PROFILE_RISE:
+        why = (
+            f"standard error {'inf' if not math.isfinite(se) else f'{1000 * se:.1f} ms'}"
+            if not se <= MAX_TIME_OFFSET_SE
+            else f"moving it {1000 * MAX_TIME_OFFSET_SE:g} ms from {1000 * x[-1]:+.1f} ms "
+            f"changes the fit by {min(rise):.1f} noise variances only"
+        )
+        message = (
+            f"latency could not be estimated: this session does not determine the time "
+            f"offset ({why}); the joints hardly move while images are taken (a "
+            f"stop-and-go recording?); record a continuous sweep. The time offset is "
+            f"fixed at {1000 * start:+.1f} ms"
+        )
+        return problem, result, TimeOffset(
+            start, False, message, start=start, offsets_at_start=fixed,
+            iterations=iterations, before=before, after=before,
+        )  # fmt: skip
     value = current.bound.time_offset
     message = (
         f"time offset {1000 * value:+.2f} +- {1000 * se:.2f} ms estimated with the offsets "
