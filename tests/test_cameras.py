@@ -524,3 +524,52 @@ def test_two_camera_bag_through_from_bag_and_calibrate(tmp_path) -> None:
     found = read_offsets(tmp_path / "cal" / "calibration.yaml")
     error = {k: math.degrees(found[k] - direct[k]) for k in direct}
     assert set(found) == set(direct) and max(map(abs, error.values())) < 0.005, error
+
+
+def test_camera_only_mode_against_known_torso_offsets(tmp_path) -> None:
+    """A second camera calibrated later: --fix-from the first camera's calibration holds
+    the torso and neck offsets, only the new camera's mount is estimated."""
+    from calibrate.cli import main
+    from calibrate.run import write_results
+    from robot_description.offsets import read_offsets
+
+    model = two_camera_model()
+    truth = {k: math.radians(v) for k, v in TRUTH_DEG.items()}
+
+    def session(camera: str, seed: int):
+        return simulate(
+            model, truth, SimulationSettings(n_frames=60, seed=seed),
+            cameras={camera: cameras()[camera]},
+            robot_reference=str(TWO_URDF), robot_config_reference=str(TWO_CONFIG),
+        ).dataset  # fmt: skip
+
+    first = _run(session("top", 7))  # the default set without the absent camera's mount
+    assert first.problem.offsets == (
+        "torso_roll", "torso_pitch", "top/camera_roll", "neck_pitch", "neck_yaw"
+    )
+    write_results(first, tmp_path / "top")
+    write_dataset(session("bottom", 8), tmp_path / "bottom")
+    args = ["calibrate", str(tmp_path / "bottom"), "--out", str(tmp_path / "cal")]
+    assert main([*args, "--fix-from", str(tmp_path / "top" / "calibration.yaml")]) == 0
+    written = yaml.safe_load((tmp_path / "cal" / "calibration.yaml").read_text())
+    known = read_offsets(tmp_path / "top" / "calibration.yaml")
+    assert set(written["fixed_offsets_deg"]) == set(known)
+    found = read_offsets(tmp_path / "cal" / "calibration.yaml")
+    for name in ("bottom/camera_roll", "bottom/camera_pitch", "bottom/camera_yaw"):
+        assert abs(math.degrees(found[name] - truth[name])) < 0.1, name
+        assert written["standard_errors_deg"][name] > 0
+    for name, value in known.items():  # held, not estimated: exactly the given values
+        assert found[name] == pytest.approx(value, abs=1e-12)
+        assert written["standard_errors_deg"][name] == 0.0
+    check_export(model, found, tmp_path / "again.urdf")
+    assert (tmp_path / "again.urdf").read_text() == (tmp_path / "cal" / "calibrated.urdf").read_text()
+    # --fix NAME=DEG: explicit values; NAME alone: 0 (or the --fix-from file's)
+    from calibrate.commands.calibrate_cmd import fixed_offsets
+
+    assert fixed_offsets("torso_roll=7,torso_pitch", None) == {
+        "torso_roll": math.radians(7.0), "torso_pitch": 0.0
+    }
+    assert fixed_offsets("neck_yaw", str(tmp_path / "top" / "calibration.yaml")) == {
+        "neck_yaw": known["neck_yaw"]
+    }
+    assert main([*args, "--fix", "torso_roll=abc"]) == 2

@@ -38,6 +38,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="comma-separated offset set (default: the robot config's)",
     )
     parser.add_argument(
+        "--fix",
+        default=None,
+        metavar="NAME[=DEG],...",
+        help="camera-only mode: hold these offsets at the given degrees (default: the "
+        "--fix-from file's value, else 0: the URDF already carries them), not estimated",
+    )
+    parser.add_argument(
+        "--fix-from",
+        default=None,
+        metavar="CALIBRATION_YAML",
+        help="hold the offsets of an earlier calibration.yaml (or offsets.yaml) at its values "
+        "(with --fix: only those named), e.g. a new camera against known torso offsets",
+    )
+    parser.add_argument(
         "--residual",
         choices=("ground", "image"),
         default="ground",
@@ -163,6 +177,42 @@ def check_out(out: str | Path, dataset: Dataset, robot: str | None, config: str 
         refuse_inputs(Path(out) / name, files)
 
 
+def fixed_offsets(text: str | None, path: str | None) -> dict[str, float] | None:
+    """``--fix`` / ``--fix-from`` -> offset name -> held value [rad] (None: none held)."""
+    from robot_description.exceptions import OffsetError
+    from robot_description.offsets import check_offset_names, read_offsets
+
+    if text is None and path is None:
+        return None
+    known = read_offsets(path) if path is not None else {}
+    if text is None:
+        return known
+    fixed: dict[str, float] = {}
+    for part in (p.strip() for p in text.split(",") if p.strip()):
+        name, _, value = part.partition("=")
+        name = name.strip()
+        if value.strip():
+            try:
+                degrees = float(value)
+            except ValueError:
+                degrees = math.nan
+            if not math.isfinite(degrees):
+                raise OffsetError(f"--fix {part}: expected NAME=DEGREES, got {value.strip()!r}")
+            fixed[name] = math.radians(degrees)
+        elif path is not None:
+            if name not in known:
+                raise OffsetError(
+                    f"--fix {name}: not in --fix-from {path} (it has {', '.join(known)})"
+                )
+            fixed[name] = known[name]
+        else:
+            fixed[name] = 0.0
+    check_offset_names(fixed, "--fix")
+    if not fixed:
+        raise OffsetError("--fix: no offset named")
+    return fixed
+
+
 def run(args: argparse.Namespace) -> int:
     from calibrate.commands.report import simulation_truth
     from calibrate.dataset import load_dataset
@@ -201,6 +251,7 @@ def run(args: argparse.Namespace) -> int:
         global_stage=args.global_start,
         paper=args.paper,
         time_offset=args.time_offset,
+        fixed=fixed_offsets(args.fix, args.fix_from),
     )
     result = run_.result
     log.info(
