@@ -10,6 +10,10 @@ argument moves it, e.g. onto a field). Use ``height=0`` for field marks and
 Calibration comes either as offsets (``offsets={"torso_roll": 0.12, ...}``
 [rad], or an offsets / calibration.yaml file) on the original URDF, or as the
 calibrated URDF with no offsets: both give the same points.
+
+A robot with several cameras (robot config version 2) has one mapper per
+camera: ``GroundMapper(robot, top_intrinsics, camera="top", config=...,
+offsets="calibration.yaml")``; the joint calibration's file serves them all.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ipm.camera import CameraModel
+from ipm.exceptions import IpmError
 from ipm.ground import pixel_to_ground, pixels_to_ground
 from robot_description.kinematics import camera_pose_chain
 from robot_description.model import RobotModel, quaternions_to_matrices
@@ -31,7 +36,10 @@ class GroundMapper:
 
     Args:
         robot: URDF path or bundled name, or a :class:`RobotModel`.
-        camera: the camera model of the raw image.
+        intrinsics: the camera model of the raw image.
+        camera: which of the robot's cameras (a name of its config's ``cameras``;
+            needed when it has several). A :class:`CameraModel` here is taken
+            as ``intrinsics`` (the older keyword).
         config: robot config file (when ``robot`` is a path or name).
         offsets: calibration offsets [rad] by name, or the path of an offsets
             file; default none (e.g. for a calibrated URDF).
@@ -41,8 +49,9 @@ class GroundMapper:
     def __init__(
         self,
         robot: str | Path | RobotModel,
-        camera: CameraModel,
+        intrinsics: CameraModel | None = None,
         *,
+        camera: str | CameraModel | None = None,
         config: str | Path | None = None,
         offsets: Mapping[str, float] | str | Path | None = None,
         placement: tuple[float, float, float] = (0.0, 0.0, 0.0),
@@ -56,8 +65,26 @@ class GroundMapper:
             )
         else:
             model = RobotModel.load(robot, config, offsets=list(values))
+        if isinstance(camera, CameraModel):
+            if intrinsics is not None:
+                raise IpmError("give the intrinsics once: camera=NAME names the robot's camera")
+            intrinsics, camera = camera, None
+        if not isinstance(intrinsics, CameraModel):
+            raise IpmError(f"intrinsics: expected a CameraModel, got {type(intrinsics).__name__}")
+        names = model.camera_names
+        if camera is None and len(names) > 1:
+            raise IpmError(
+                f"{model.config.source}: the robot has cameras {', '.join(names)}; name one "
+                "with camera=NAME"
+            )
+        if camera is not None and camera not in names and len(names) > 1:
+            raise IpmError(f"camera {camera!r}: not a camera of the robot ({', '.join(names)})")
         self.robot = model
-        self.camera = camera
+        #: the intrinsics of the raw image (the attribute keeps its older name)
+        self.camera = intrinsics
+        #: which robot camera (index into ``robot.camera_names``)
+        self.camera_index = names.index(camera) if camera in names else 0
+        self.camera_name = names[self.camera_index]
         self.placement = tuple(float(v) for v in placement)
         self.offsets = np.array([values.get(name, 0.0) for name in model.offsets])
 
@@ -71,7 +98,7 @@ class GroundMapper:
             imu_quaternion: (4,) measured IMU orientation (x, y, z, w); yaw is ignored.
         """
         q = self.robot.configuration({k: [v] for k, v in joints.items()}, self.offsets)
-        kinematics = self.robot.torso_kinematics(q)
+        kinematics = self.robot.torso_kinematics(q, cameras=[self.camera_index])
         R_world_imu = quaternions_to_matrices(np.asarray(imu_quaternion, float)[None], 1)
         R, t, _ = camera_pose_chain(kinematics, R_world_imu, self.placement)
         return R[0], t[0]

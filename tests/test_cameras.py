@@ -573,3 +573,40 @@ def test_camera_only_mode_against_known_torso_offsets(tmp_path) -> None:
         "neck_yaw": known["neck_yaw"]
     }
     assert main([*args, "--fix", "torso_roll=abc"]) == 2
+
+
+def test_ipm_and_ground_mapper_per_camera(tmp_path) -> None:
+    """ipmcal ipm maps each detection with its camera; GroundMapper(camera="bottom")
+    gives the same point for a frame of that camera, and the true markers."""
+    from calibrate.cli import main
+    from calibrate.run import write_results
+    from ipm.exceptions import IpmError
+    from ipm.runtime import GroundMapper
+
+    simulation = small_session(n_frames=40, seed=9, noise_px=0.0)
+    dataset = simulation.dataset
+    write_dataset(dataset, tmp_path / "d")
+    run = _run(dataset)
+    write_results(run, tmp_path / "cal")
+    calibration = tmp_path / "cal" / "calibration.yaml"
+    assert main(["ipm", str(tmp_path / "d"), "--offsets", str(calibration),
+                 "--out", str(tmp_path / "ipm.csv")]) == 0  # fmt: skip
+    lines = (tmp_path / "ipm.csv").read_text().splitlines()
+    assert lines[0] == "frame,marker_id,u,v,x,y,valid,camera"
+    rows = [line.split(",") for line in lines[1:]]
+    targets = dataset.marker_positions()
+    xy = np.array([[float(r[4]), float(r[5])] for r in rows])
+    assert np.median(np.linalg.norm(xy - targets, axis=1)) < 0.01
+    row = next(i for i, r in enumerate(rows) if r[7] == "bottom")
+    frame = dataset.frames.row_of([int(rows[row][0])])[0]
+    joints = {k: float(v[frame]) for k, v in dataset.frames.joints.items()}
+    mapper = GroundMapper(
+        TWO_URDF, dataset.camera_models["bottom"], camera="bottom", config=TWO_CONFIG,
+        offsets=calibration,
+    )  # fmt: skip
+    point = mapper.ground_point(
+        [float(rows[row][2]), float(rows[row][3])], joints, dataset.frames.imu_quaternions[frame]
+    )
+    np.testing.assert_allclose(point[:2], xy[row], atol=1e-9)
+    with pytest.raises(IpmError, match=r"the robot has cameras top, bottom; name one"):
+        GroundMapper(TWO_URDF, dataset.camera_models["top"], config=TWO_CONFIG)

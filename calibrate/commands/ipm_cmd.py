@@ -10,7 +10,10 @@ from pathlib import Path
 
 from calibrate.commands._common import add_json_argument, degrees, print_json
 
-HELP = "map each detection of a dataset to the ground: frame,marker_id,u,v,x,y,valid"
+HELP = (
+    "map each detection of a dataset to the ground: frame,marker_id,u,v,x,y,valid "
+    "(,camera with several cameras)"
+)
 
 log = logging.getLogger(__name__)
 
@@ -41,14 +44,31 @@ def ground_table(  # noqa: ANN201
     model = robot_for_dataset(dataset, list(offsets), robot, config)
     bound = bind(dataset, model, time_offset if dataset.joint_stream is not None else 0.0)
     poses = bound.poses(np.array([offsets[name] for name in model.offsets]))
-    return pixels_to_ground(
-        dataset.camera,
-        poses.R_world_camera,
-        poses.t_world_camera,
-        dataset.detections.pixels,
-        bound.detection_frames,
-        height,
-    )
+    models = bound.camera_models
+    if len(models) == 1:
+        return pixels_to_ground(
+            dataset.camera,
+            poses.R_world_camera,
+            poses.t_world_camera,
+            dataset.detections.pixels,
+            bound.detection_frames,
+            height,
+        )
+    # several cameras: each detection through its own camera's intrinsics
+    cameras = bound.camera_index[bound.detection_frames]
+    points = np.full((len(cameras), 3), np.nan)
+    valid = np.zeros(len(cameras), dtype=bool)
+    for c in np.unique(cameras):
+        mask = cameras == c
+        points[mask], valid[mask] = pixels_to_ground(
+            models[c],
+            poses.R_world_camera,
+            poses.t_world_camera,
+            dataset.detections.pixels[mask],
+            bound.detection_frames[mask],
+            height,
+        )
+    return points, valid
 
 
 def _time_offset(path: str) -> float:
@@ -99,16 +119,21 @@ def run(args: argparse.Namespace) -> int:
     )
     d = dataset.detections
     buffer = io.StringIO()
-    buffer.write("frame,marker_id,u,v,x,y,valid\n")
-    for frame, marker, (u, v), (x, y), ok in zip(
+    # several cameras: a last column names each detection's camera
+    several = dataset.cameras is not None and len(dataset.cameras) > 1
+    buffer.write("frame,marker_id,u,v,x,y,valid" + (",camera\n" if several else "\n"))
+    names = dataset.detection_cameras().tolist() if several else [None] * len(d)
+    for frame, marker, (u, v), (x, y), ok, name in zip(
         d.frame_ids.tolist(),
         d.marker_ids.tolist(),
         d.pixels.tolist(),
         points[:, :2].tolist(),
         valid.tolist(),
+        names,
         strict=True,
     ):
-        buffer.write(f"{frame},{marker},{u!r},{v!r},{x!r},{y!r},{int(ok)}\n")
+        tail = "" if name is None else f",{name}"
+        buffer.write(f"{frame},{marker},{u!r},{v!r},{x!r},{y!r},{int(ok)}{tail}\n")
     atomic_write_text(args.out, buffer.getvalue())
     log.info("wrote %s (%.1f s)", args.out, time.perf_counter() - start)
     if args.json:
