@@ -541,3 +541,31 @@ def test_interrupted_rerun_never_mixes_calibration_and_report(
     monkeypatch.setattr(report_module, "write_report", real)
     assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == old
     assert sorted(p.name for p in (root / "out").iterdir()) == ["cal"]  # no temporary left
+
+
+def test_from_bag_rerun_replaces_the_dataset_whole(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from tests.test_from_bag import EPOCH_NS, NS, small_recording, write_bag
+
+    def snapshot(folder: Path) -> dict[str, bytes]:
+        return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}  # fmt: skip
+
+    out = tmp_path / "ds"
+    argv = ["--out", str(out), "--robot", "kidsize", "--no-detect"]
+    assert run_cli(["from-bag", str(write_bag(tmp_path / "a", small_recording(n_images=8))), *argv], capsys)[0] == 0
+    assert len(list((out / "images").iterdir())) == 8
+    # a rerun with fewer images (--force): no image of the first import is left
+    bag = write_bag(tmp_path / "b", small_recording(n_images=4))
+    assert run_cli(["from-bag", str(bag), *argv], capsys)[0] == 2  # non-empty: needs --force
+    assert run_cli(["from-bag", str(bag), *argv, "--force"], capsys)[0] == 0
+    assert sorted(p.name for p in (out / "images").iterdir()) == [f"frame_{i:04d}.png" for i in range(4)]
+    before = snapshot(out)
+    # a rerun that fails after writing images: the previous dataset stays whole
+    rec = small_recording(n_images=8)
+    cut = rec.joint_stamps < EPOCH_NS + int(1.38 * NS)
+    rec.joint_stamps, rec.joint_values = rec.joint_stamps[cut], rec.joint_values[cut]
+    code, _, err = run_cli(["from-bag", str(write_bag(tmp_path / "c", rec)), *argv, "--force"], capsys)
+    one_line_error(code, err, r"message 4 at stamp 1700000001\.400000000")
+    assert snapshot(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b", "c", "ds"]  # no temporary
