@@ -232,3 +232,28 @@ def test_stop_and_go_with_a_stream_does_not_determine_the_latency(robot) -> None
     assert run.to_mapping()["time_offset_se_s"] is None
     plain = calibrate_dataset(data)
     np.testing.assert_allclose(run.result.x, plain.result.x, atol=1e-9)
+
+
+def test_without_a_stream_the_report_names_a_latency_it_sees(session) -> None:
+    """The 25 ms session as a version-1 dataset (the joints read at each image's stamp into
+    frames.csv): nothing to estimate, but the residuals follow the sweep direction, and the
+    summary, the report section and the figure say so (velocities from frames.csv)."""
+    from dataclasses import replace
+
+    from calibrate.dataset import FrameTable
+    from calibrate.run import summary_table
+
+    data = session.dataset
+    frames = data.frames
+    joints = data.joint_stream.at(frames.stamps)  # what a v1 logger writes with each image
+    table = FrameTable(frames.frame_ids, frames.stamps, joints, frames.imu_quaternions)
+    run = calibrate_dataset(replace(data, frames=table, joint_stream=None))
+    latency = run.time_offset
+    assert not latency.estimated and latency.after.source == "frames.csv differences"
+    assert latency.direction_after.correlated
+    assert abs(latency.direction_after.slope - LATENCY) < 0.005
+    warning = latency.direction_message()
+    assert "correlate with the sweep direction" in warning and "joints.csv" in warning
+    assert warning in summary_table(run)
+    assert warning in "\n".join(latency_markdown(run))
+    assert latency_figure(run) is not None  # drawn: the check flagged it
