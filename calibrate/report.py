@@ -396,7 +396,8 @@ def report_markdown(
         "least squares"
         if uncertainty.loss == "linear"
         else f"{uncertainty.loss} loss, scale {uncertainty.scale:.4g} {unit} (the fit's IRLS "
-        "weights in the sandwich)"
+        "weights in the sandwich), over every detection with a ground point, outliers "
+        "included (the inliers' trimmed clusters understate the errors)"
     )
     estimator = (
         "frame-clustered sandwich (CR3, leave one frame out), each s.e. widened so that "

@@ -42,7 +42,12 @@ import numpy as np
 
 from calibrate import solvers
 from calibrate.exceptions import CalibrationError
-from calibrate.uncertainty import Uncertainty, default_scale, offset_uncertainty
+from calibrate.uncertainty import (
+    Uncertainty,
+    default_scale,
+    offset_uncertainty,
+    reported_uncertainty,
+)
 from calibrate.validation import (
     HeldOutValidation,
     MisplacedMarkers,
@@ -93,9 +98,9 @@ def _data_scale(residuals: np.ndarray, loss: str, residual_kind: str) -> float:
 
 
 def run_uncertainty(run: CalibrationRun) -> Uncertainty:
-    """:func:`offset_uncertainty` of the run's fit with its loss and scale."""
+    """:func:`reported_uncertainty` of the run's fit with its loss and scale."""
     loss, scale = run_loss(run)
-    return offset_uncertainty(run.problem, run.result.x, loss=loss, scale=scale)
+    return reported_uncertainty(run.problem, run.result.x, loss=loss, scale=scale)
 
 
 def other_fit(run: CalibrationRun) -> tuple[np.ndarray, str]:
@@ -282,7 +287,7 @@ def self_check(
     p, x = run.problem, run.result.x
     loss, scale = run_loss(run)
     if uncertainty is None:
-        uncertainty = offset_uncertainty(p, x, loss=loss, scale=scale)
+        uncertainty = reported_uncertainty(p, x, loss=loss, scale=scale)
     if misplaced is None:
         misplaced = misplaced_markers(p, x)
     if validation is None and holdout is not None:

@@ -35,6 +35,17 @@ estimating equation is ``sum_n w_n J_n^T r_n = 0`` with the IRLS weights
 :meth:`Uncertainty.frames_needed` says how many frames of the same sweep
 would bring every offset's 3 s.e. below 0.02 deg.
 
+Which detections: :func:`reported_uncertainty` (what calibrate reports) takes
+a robust fit's standard errors over every detection with a ground point, not
+only the outlier rule's inliers. The rule cuts each marker's cluster at 2
+radial s.d. of what it keeps, so the kept residuals are tighter than the
+errors that move x*: on 400-frame kidsize sessions the inliers' s.e. were
+1.09-1.16x smaller than the spread of x* over seeds shows, and over every
+detection they are honest (tools/se_honesty.py, docs/report.md). The
+robust loss keeps the far detections from mattering. A least-squares fit
+(``--loss linear``, ``--paper``) has no such protection: its s.e. stay over
+the inliers, and are as small as that makes them.
+
 Whether two offsets can be told apart is a property of the data's geometry,
 not of its noise, so the warnings use the design matrix: the correlation of
 ``(J^T J)^-1`` and the singular values of J with unit-norm columns. See
@@ -523,6 +534,25 @@ def offset_uncertainty(
         scale=scale,
         downweighted=int(np.sum(w < 0.5)),
     )
+
+
+def untrimmed(problem: CalibrationProblem, x: np.ndarray) -> CalibrationProblem:
+    """``problem`` with every detection that has a ground point at ``x`` (no outlier rule)."""
+    from calibrate.outliers import OutlierRule
+
+    return problem.with_outliers_at(x, OutlierRule(passes=0))
+
+
+def reported_uncertainty(
+    problem: CalibrationProblem, x: np.ndarray, *, loss: str, scale: float | None
+) -> Uncertainty:
+    """:func:`offset_uncertainty` as calibrate reports it (see the module docstring):
+    a robust ``loss`` over every detection with a ground point at ``x`` (the
+    trimmed clusters of the outlier rule understate the errors), least squares
+    over ``problem``'s inliers."""
+    if loss != "linear" and problem.n_removed:
+        problem = untrimmed(problem, x)
+    return offset_uncertainty(problem, x, loss=loss, scale=scale)
 
 
 def _joint_range_deg(problem: CalibrationProblem, joint: str) -> tuple[float, float] | None:
