@@ -10,6 +10,7 @@ every number and figure.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -45,6 +46,7 @@ from calibrate.validation import (
     error_by_bearing,
     error_by_distance,
     held_out_validation,
+    misplaced_markers,
     robot_polar,
 )
 from robot_description.fileio import atomic_path, atomic_write_text
@@ -501,13 +503,15 @@ def report_markdown(
         ]
     lines += latency_markdown(run)
     lines += ["## Figures", ""]
-    if "fig6" not in figures:
+    if run.cameras:  # several cameras: one marker's cluster is per camera
+        lines += ["Figs. 6 and 7 (one marker's outlier removal) are drawn per camera: see Cameras.", ""]
+    elif "fig6" not in figures:
         lines += [
             "Fig. 6 is left out: no marker has a removed detection farther than "
             f"{FALSE_DETECTION_SPREADS:g} spreads from its cluster (no false detections).",
             "",
         ]
-    if "fig7" not in figures:
+    if "fig7" not in figures and not run.cameras:
         lines += ["Fig. 7 is left out: every marker has false detections.", ""]
     for fig in figures.values():
         lines += [f"![{fig.name}]({FIGURE_DIR}/{fig.file})", "", fig.caption, ""]
@@ -551,15 +555,22 @@ def write_report(
     before, after = p.ground_errors(zero), p.ground_errors(x)
     by_distance = error_by_distance(p.targets, before, after, placement)
     by_bearing = error_by_bearing(p.targets, before, after, placement)
-    examples = outlier_examples(run)
+    several = bool(run.cameras)
+    # several cameras: the outlier rule groups by camera and marker, so Figs. 6 and 7
+    # (one marker's cluster) are drawn per camera, with every other figure
+    examples = OutlierExamples(None, None) if several else outlier_examples(run)
     figures = build_figures(run, misplaced, examples)
-    for fig in figures.values():
+    per_camera = camera_figures(run) if several else {}
+    for fig in [*figures.values(), *(f for c in per_camera.values() for f in c.values())]:
         with atomic_path(out / FIGURE_DIR / fig.file) as tmp:
             fig.figure.savefig(tmp, dpi=dpi, format="png")
     text = report_markdown(
         run, uncertainty, validation, misplaced, by_distance, by_bearing, figures,
         truth=truth, source=source, selfcheck=check,
     )  # fmt: skip
+    if several:
+        text += "\n" + "\n".join(cameras_markdown(run, per_camera))
+        figures = {**figures, **{f"{c}/{k}": f for c, d in per_camera.items() for k, f in d.items()}}
     markdown = out / REPORT_FILE
     atomic_write_text(markdown, text)
     return Report(
@@ -575,6 +586,83 @@ def write_report(
         examples=examples,
         selfcheck=check,
     )
+
+
+# ----------------------------------------------------------------------------- several cameras
+def camera_view_run(run: CalibrationRun, camera: int) -> CalibrationRun:
+    """``run`` seen through one camera: its frames' problem (same inliers, same x)."""
+    view = run.problem.camera_view(camera)
+    zero = np.zeros(len(view.offsets))
+    return dataclasses.replace(
+        run, bound=view.bound, problem=view, before=view.statistics(zero),
+        after=view.statistics(run.result.x),
+    )  # fmt: skip
+
+
+def camera_figures(run: CalibrationRun) -> dict[str, dict[str, FigureData]]:
+    """Camera name -> the report's figures of that camera's detections (files
+    ``<camera>_<figure>.png``, captions led by the camera's name)."""
+    result: dict[str, dict[str, FigureData]] = {}
+    for index in run.problem.cameras_present():
+        name = run.problem.camera_names[index]
+        view = camera_view_run(run, index)
+        misplaced = misplaced_markers(view.problem, view.result.x)
+        figures = build_figures(view, misplaced, outlier_examples(view))
+        result[name] = {
+            key: dataclasses.replace(
+                fig, name=f"{name} {fig.name}", file=f"{name}_{fig.file}",
+                caption=f"Camera {name}: {fig.caption}",
+            )  # fmt: skip
+            for key, fig in figures.items()
+            if key != "latency"  # one time offset for the robot: drawn once
+        }
+    return result
+
+
+def cameras_markdown(run: CalibrationRun, figures: dict[str, dict[str, FigureData]]) -> list[str]:
+    """report.md's section on several cameras: each camera's numbers at the joint
+    solution, its calibration alone, and its figures."""
+    lines = [
+        "## Cameras",
+        "",
+        "One solve fits every camera: torso and joint offsets are shared, each camera has "
+        "its own mount offsets (`<camera>/camera_roll`, ...). Per camera at the joint "
+        "solution (RMS [cm]), and each camera calibrated alone on its own inliers (the shared "
+        "offsets and its mount offsets; calibrate/per_camera.py):",
+        "",
+    ]
+    lines += _table(
+        ["camera", "frames", "detections used", "RMS before", "RMS after"],
+        [
+            [r.name, str(r.frames), f"{r.detections_used} of {r.detections_total}",
+             _cm(r.before["rms_m"]), _cm(r.after["rms_m"])]
+            for r in run.cameras
+        ],
+    )  # fmt: skip
+    se = run.selfcheck.uncertainty.standard_errors
+    header = ["offset", "joint [deg]", "s.e."]
+    for r in run.cameras:
+        header += [f"{r.name} alone", "s.e."]
+    rows = []
+    for i, offset in enumerate(run.problem.offsets):
+        row = [offset, _deg(run.result.x[i]), _deg(se[i])]
+        for r in run.cameras:
+            if r.alone_x is not None and offset in r.alone_offsets:
+                k = r.alone_offsets.index(offset)
+                row += [_deg(r.alone_x[k]), _deg(r.alone_standard_errors[k])]  # type: ignore[index]
+            else:
+                row += ["-", ""]
+        rows.append(row)
+    lines += ["", *_table(header, rows), ""]
+    for r in run.cameras:
+        lines += [f"{r.name}: {note}" for note in r.notes]
+    for name, figs in figures.items():
+        lines += ["", f"### Camera {name}", ""]
+        if "fig6" not in figs:
+            lines += [f"Fig. 6 is left out for {name}: no false detections found.", ""]
+        for fig in figs.values():
+            lines += [f"![{fig.name}]({FIGURE_DIR}/{fig.file})", "", fig.caption, ""]
+    return lines
 
 
 # ----------------------------------------------------------------------------- camera latency

@@ -518,7 +518,8 @@ def test_two_camera_bag_through_from_bag_and_calibrate(tmp_path) -> None:
     assert dataset.images[1] == "images/bottom/frame_0001.png"
     np.testing.assert_array_equal(dataset.frame_cameras(), simulation.dataset.frame_cameras())
     assert len(dataset.detections) == len(simulation.dataset.detections)
-    assert main(["calibrate", str(tmp_path / "ds"), "--out", str(tmp_path / "cal")]) == 0
+    calibrate = ["calibrate", str(tmp_path / "ds"), "--out", str(tmp_path / "cal"), "--no-report"]
+    assert main(calibrate) == 0
     from robot_description.offsets import read_offsets
 
     found = read_offsets(tmp_path / "cal" / "calibration.yaml")
@@ -549,7 +550,7 @@ def test_camera_only_mode_against_known_torso_offsets(tmp_path) -> None:
     )
     write_results(first, tmp_path / "top")
     write_dataset(session("bottom", 8), tmp_path / "bottom")
-    args = ["calibrate", str(tmp_path / "bottom"), "--out", str(tmp_path / "cal")]
+    args = ["calibrate", str(tmp_path / "bottom"), "--out", str(tmp_path / "cal"), "--no-report"]
     assert main([*args, "--fix-from", str(tmp_path / "top" / "calibration.yaml")]) == 0
     written = yaml.safe_load((tmp_path / "cal" / "calibration.yaml").read_text())
     known = read_offsets(tmp_path / "top" / "calibration.yaml")
@@ -610,3 +611,31 @@ def test_ipm_and_ground_mapper_per_camera(tmp_path) -> None:
     np.testing.assert_allclose(point[:2], xy[row], atol=1e-9)
     with pytest.raises(IpmError, match=r"the robot has cameras top, bottom; name one"):
         GroundMapper(TWO_URDF, dataset.camera_models["top"], config=TWO_CONFIG)
+
+
+def test_report_per_camera() -> None:
+    """report.md of a joint calibration: a Cameras section with each camera's numbers and
+    its calibration alone, and every figure per camera (Figs. 6/7 from its own clusters).
+    (The figures are built, not saved: saving them is the report's own tests' work.)"""
+    import matplotlib.pyplot as plt
+
+    from calibrate.report import camera_figures, cameras_markdown
+
+    simulation = small_session(n_frames=20, seed=10, false_positive_rate=0.05)
+    run = _run(simulation.dataset)
+    figures = camera_figures(run)
+    assert set(figures) == {"top", "bottom"}
+    carpet_ids = set(simulation.dataset.carpet.ids.tolist())
+    for camera, figs in figures.items():
+        assert {"fig5", "fig7", "fig8", "fig9", "coverage"} <= set(figs)
+        assert figs["fig9"].file == f"{camera}_fig9_after_calibration.png"
+        assert figs["fig7"].caption.startswith(f"Camera {camera}:")
+        assert figs["fig7"].layers["marker_id"] in carpet_ids
+        # the camera's own detections only
+        view = run.problem.camera_view(camera)
+        assert int(figs["coverage"].layers["counts"].sum()) == view.n_detections
+    text = "\n".join(cameras_markdown(run, figures))
+    assert "## Cameras" in text and "### Camera top" in text and "bottom alone" in text
+    for figs in figures.values():
+        for fig in figs.values():
+            plt.close(fig.figure)
