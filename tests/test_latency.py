@@ -57,8 +57,13 @@ def session(robot):  # noqa: ANN201
     return simulate(robot, paper_truth(robot.offsets), settings)
 
 
-def test_latency_estimated_with_the_offsets(session) -> None:
-    run = calibrate_dataset(session.dataset)
+@pytest.fixture(scope="module")
+def estimated(session):  # noqa: ANN201
+    return calibrate_dataset(session.dataset)
+
+
+def test_latency_estimated_with_the_offsets(session, estimated) -> None:
+    run = estimated
     latency = run.time_offset
     assert latency.estimated
     assert abs(run.bound.time_offset + LATENCY) < 0.002  # within 2 ms
@@ -257,3 +262,27 @@ def test_without_a_stream_the_report_names_a_latency_it_sees(session) -> None:
     assert warning in summary_table(run)
     assert warning in "\n".join(latency_markdown(run))
     assert latency_figure(run) is not None  # drawn: the check flagged it
+
+
+def test_ipmcal_report_rebuilds_the_time_offset(session, estimated, tmp_path: Path) -> None:
+    """calibration.yaml -> load_calibration (``ipmcal report``): bound at the saved time
+    offset, the same inliers, the same report section and sweep residuals."""
+    from dataclasses import replace
+
+    from calibrate.commands.report import load_calibration
+    from calibrate.run import write_results
+
+    root = tmp_path / "data"
+    write_dataset(session.dataset, root)
+    run = replace(estimated, bound=replace(estimated.bound, dataset=load_dataset(root)))
+    write_results(run, tmp_path / "cal", dataset_path=str(root))
+    rebuilt, _ = load_calibration(tmp_path / "cal")
+    assert rebuilt.bound.time_offset == estimated.bound.time_offset
+    assert rebuilt.problem.n_detections == estimated.problem.n_detections
+    latency, original = rebuilt.time_offset, estimated.time_offset
+    assert latency.estimated and latency.standard_error == original.standard_error
+    assert latency_markdown(rebuilt) == latency_markdown(estimated)
+    np.testing.assert_allclose(latency.after.apparent, original.after.apparent, atol=1e-9)
+    # before: rebuilt with the final inliers (the run had those at the start time offset)
+    before, first = latency.direction_before, original.direction_before
+    assert abs(before.slope - first.slope) < 1e-4 and before.correlated and first.correlated
