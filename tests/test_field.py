@@ -301,3 +301,13 @@ def test_cli_simulate_detect_calibrate_a_field_dataset(tmp_path: Path, capsys) -
     assert "apply to carpet datasets only" in capsys.readouterr().err
     assert main(["report", str(out)]) == 2  # not a traceback: the report is calibrate's
     assert "a field calibration" in capsys.readouterr().err
+    # a bad target or a missing field: one line naming the key
+    text = (data / "dataset.yaml").read_text()
+    (data / "dataset.yaml").write_text(text.replace("target: field", "target: moon"))
+    assert main(["calibrate", str(data), "--out", str(out)]) == 2
+    assert (
+        "dataset.yaml: target: expected one of carpet, field, got 'moon'" in capsys.readouterr().err
+    )
+    (data / "dataset.yaml").write_text(text.replace("field: field.yaml", "field: lab.yaml"))
+    assert main(["calibrate", str(data), "--out", str(out)]) == 2
+    assert "dataset.yaml: field: 'lab.yaml' is not a file beside" in capsys.readouterr().err

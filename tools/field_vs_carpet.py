@@ -19,7 +19,13 @@ Reported: the worst offset error [deg] (and which), the placement errors
 projected carpet session (same robot and truth, another seed, 600 frames) at
 the found offsets over that at the true offsets (1.00: as good as the truth).
 
+``--yaw-sweep``: instead, the default field calibration of projected kidsize
+sessions (no rendering) with a placement error of (2, -2) cm and 0 / 1 / 3 deg
+of yaw: what the placement's yaw error does to each offset when it goes into
+neck_yaw.
+
 Usage: python tools/field_vs_carpet.py [--frames 300] [--seeds 1 2] [--robots kidsize op3 wolfgang]
+       python tools/field_vs_carpet.py --yaw-sweep [--frames 300] [--seeds 8]
 Paste the markdown into docs/field.md.
 """
 
@@ -75,10 +81,42 @@ def held_out_ratio(
 ROBOTS_REF: dict[RobotModel, tuple] = {}
 
 
-def worst(found: dict[str, float], truth: dict[str, float]) -> tuple[float, str]:
-    errors = {n: abs(math.degrees(found[n] - truth[n])) for n in truth}
+def worst(
+    found: dict[str, float], truth: dict[str, float], skip: str | None = None
+) -> tuple[float, str]:
+    """The largest |error| [deg] over the offsets (but ``skip``) and its name."""
+    errors = {n: abs(math.degrees(found[n] - truth[n])) for n in truth if n != skip}
     name = max(errors, key=errors.get)
     return errors[name], name
+
+
+def yaw_sweep(field, frames: int, seeds: list[int]) -> int:  # noqa: ANN001
+    """Offset errors of the default field calibration against the placement's yaw error."""
+    robot = RobotModel.load("kidsize")
+    truth = paper_truth(robot.offsets)
+    print(f"`python tools/field_vs_carpet.py --yaw-sweep --frames {frames} --seeds "
+          f"{' '.join(map(str, seeds))}`\n")  # fmt: skip
+    print(
+        "| seed | placement yaw error [deg] | " + " | ".join(robot.offsets) + " | place x, y [cm] |"
+    )
+    print("|---|---|" + "---|" * (len(robot.offsets) + 1))
+    for seed in seeds:
+        for yaw in (0.0, 1.0, 3.0):
+            sim = simulate_field(
+                robot, truth, field, SimulationSettings(n_frames=frames, seed=seed),
+                placement_error=(0.02, -0.02, math.radians(yaw)),
+            )  # fmt: skip
+            run = calibrate_field(FieldSession(sim.dataset, field, sim.points))
+            errors = " | ".join(
+                f"{math.degrees(run.offsets[n] - truth[n]):+.3f}" for n in robot.offsets
+            )
+            place = (
+                f"{100 * (run.values['place_x'] - 0.02):+.2f}, "
+                f"{100 * (run.values['place_y'] + 0.02):+.2f}"
+            )
+            print(f"| {seed} | {yaw:g} | {errors} | {place} |")
+            sys.stdout.flush()
+    return 0
 
 
 def main() -> int:
@@ -86,17 +124,21 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=300)
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=list(ROBOTS))
+    parser.add_argument("--yaw-sweep", action="store_true")
     args = parser.parse_args()
     field = load_field("kidsize")
+    if args.yaw_sweep:
+        return yaw_sweep(field, args.frames, args.seeds)
     print(f"`python tools/field_vs_carpet.py --frames {args.frames} --seeds "
           f"{' '.join(map(str, args.seeds))} --robots {' '.join(args.robots)}`\n")  # fmt: skip
-    print("| robot | seed | method | worst offset error [deg] | place x, y [cm] | place yaw [deg] "
-          "| held-out RMS / truth's | line points or detections | seconds |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| robot | seed | method | worst offset error [deg] | worst but the yaw offset [deg] "
+          "| place x, y [cm] | place yaw [deg] | held-out RMS / truth's "
+          "| line points or detections | seconds |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for name in args.robots:
         urdf, config = ROBOTS[name]
         if name != "kidsize" and not Path(urdf).is_file():
-            print(f"| {name} | - | skipped: {urdf} not found | | | | | | |")
+            print(f"| {name} | - | skipped: {urdf} not found | | | | | | | |")
             continue
         robot = RobotModel.load(urdf, config)
         ROBOTS_REF[robot] = (urdf, config)
@@ -105,6 +147,7 @@ def main() -> int:
             robot_reference=str(urdf),
             robot_config_reference=None if config is None else str(config),
         )
+        yaw_name = next((n for n in robot.offsets if n.endswith("_yaw")), None)
         for seed in args.seeds:
             begin = time.perf_counter()
             carpet_sim = simulate(
@@ -116,8 +159,10 @@ def main() -> int:
             carpet = calibrate_dataset(carpet_sim.dataset)
             found = carpet.result.offsets
             error, which = worst(found, truth)
+            other, other_name = worst(found, truth, yaw_name)
             ratio = held_out_ratio(robot, truth, found, seed)
-            print(f"| {name} | {seed} | carpet | {error:.3f} ({which}) | - | - | {ratio:.3f} | "
+            print(f"| {name} | {seed} | carpet | {error:.3f} ({which}) | {other:.3f} ({other_name}) "
+                  f"| - | - | {ratio:.3f} | "
                   f"{len(carpet_sim.dataset.detections)} | {time.perf_counter() - begin:.0f} |")  # fmt: skip
             sys.stdout.flush()
             begin = time.perf_counter()
@@ -127,7 +172,6 @@ def main() -> int:
             )  # fmt: skip
             session = FieldSession(sim.dataset, field, sim.points)
             dx, dy, dyaw = sim.placement_error
-            yaw_name = next((n for n in robot.offsets if n.endswith("_yaw")), None)
             variants = [("field (default)", {})]
             if yaw_name is not None:
                 variants.append((f"field + carpet {yaw_name}", {yaw_name: found[yaw_name]}))
@@ -135,6 +179,7 @@ def main() -> int:
                 start = time.perf_counter()
                 run = calibrate_field(session, fixed=fixed)
                 error, which = worst(run.offsets, truth)
+                other, other_name = worst(run.offsets, truth, yaw_name)
                 place = (
                     f"{100 * (run.values.get('place_x', 0) - dx):+.2f}, "
                     f"{100 * (run.values.get('place_y', 0) - dy):+.2f}"
@@ -148,7 +193,8 @@ def main() -> int:
                 seconds = (
                     time.perf_counter() - start + (time.perf_counter() - begin if not fixed else 0)
                 )
-                print(f"| {name} | {seed} | {label} | {error:.3f} ({which}) | {place} | {yaw} | "
+                print(f"| {name} | {seed} | {label} | {error:.3f} ({which}) "
+                      f"| {other:.3f} ({other_name}) | {place} | {yaw} | "
                       f"{ratio:.3f} | {len(session.points)} | {seconds:.0f} |")  # fmt: skip
                 sys.stdout.flush()
     return 0

@@ -152,9 +152,15 @@ def load_field_session(
         raise DatasetError(
             f"{DATASET_FILE}: field: expected a field.yaml file name or a bundled field name"
         )
-    field = load_field(
-        reference if not (dataset.root / reference).is_file() else dataset.root / reference
-    )
+    from calibrate.field.model import BUNDLED_FIELDS
+
+    path = dataset.root / reference
+    if not path.is_file() and reference not in BUNDLED_FIELDS:
+        raise DatasetError(
+            f"{DATASET_FILE}: field: '{reference}' is not a file beside dataset.yaml nor a "
+            f"bundled field ({', '.join(BUNDLED_FIELDS)})"
+        )
+    field = load_field(path if path.is_file() else reference)
     points_path = dataset.root / LINE_POINTS_FILE
     if require_points or points_path.exists():
         points = read_line_points(points_path, dataset)
