@@ -329,6 +329,10 @@ MESSAGES: dict[str, Case] = {
         r"robot.yaml: key 'offsets' must be a list of offset names or 'auto'",
     ),
     "offset-conflict-names-the-config": _offset_conflict,
+    "neck-joints-the-same-names-the-config": _config(
+        "neck_pitch_joint: neck_pitch", "neck_pitch_joint: neck_yaw",
+        r"robot.yaml: keys 'neck_yaw_joint' and 'neck_pitch_joint' name the same joint 'neck_yaw'",
+    ),
     "zero-accel-names-imu.csv": _zero_accel,
 }  # fmt: skip
 
