@@ -478,8 +478,11 @@ _MULTI_DOF = ("floating", "planar")
 #: At the standing posture (joint positions zero) a sole may sit this far above another
 #: link of its leg (cleats, toes: Wolfgang-OP's cleats are 2.1 cm below its sole) [m] ...
 _SOLE_BELOW_TOLERANCE_M = 0.03
-#: ... and the two soles this far apart in height [m].
-_SOLE_TOLERANCE_M = 0.02
+#: ... and the two soles this far apart in height [m], or this share of their depth below
+#: the torso if more: a calibrated URDF with a leg joint's zero offset (``joint:left_knee``)
+#: folded in bends that leg a little at joint positions zero (G1, 0.1 rad: 2.9 cm)
+_SOLE_TOLERANCE_M = 0.03
+_SOLE_TOLERANCE_SHARE = 0.15
 
 
 def _check_path_joint_types(config: RobotConfig, tree: UrdfTree) -> None:
@@ -536,12 +539,13 @@ def _check_soles(config: RobotConfig, tree: UrdfTree) -> None:
                 f"(joint positions zero): link '{lowest}' is {z_sole - height(lowest):.3f} m "
                 f"below it; a sole frame sits under the foot"
             )
-    if abs(z[0] - z[1]) > _SOLE_TOLERANCE_M:
+    level = max(_SOLE_TOLERANCE_M, _SOLE_TOLERANCE_SHARE * abs(z[0] + z[1]) / 2)
+    if abs(z[0] - z[1]) > level:
         high = 0 if z[0] > z[1] else 1
         raise RobotConfigError(
             f"{where}: '{soles[high]}' is {abs(z[0] - z[1]):.3f} m above '{soles[1 - high]}' "
             f"at the standing posture (joint positions zero); the soles stand level "
-            f"(within {_SOLE_TOLERANCE_M:g} m): is '{soles[high]}' a sole frame?"
+            f"(within {level:.3f} m): is '{soles[high]}' a sole frame?"
         )
 
 
