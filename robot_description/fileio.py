@@ -430,16 +430,9 @@ def _loader_class(fast: bool) -> type:
             # ``!!bool maybe``) raise plain ValueError/KeyError in PyYAML's constructors
             try:
                 return super().construct_object(node, deep=deep)
-            except _YAMLValueError as exc:
-                raise exc  # already named (an inner node)
-            except (
-                ValueError,
-                KeyError,
-                TypeError,
-                AttributeError,
-                IndexError,
-                ArithmeticError,
-            ) as exc:
+            except _YAMLNamedError:
+                raise  # already named: an inner node, or a duplicate key
+            except _CONSTRUCTOR_ERRORS as exc:
                 raise _YAMLValueError(self.ipmcal_name, node, exc) from None
 
     def construct_mapping(loader: Any, node: Any, deep: bool = False) -> Any:
@@ -451,11 +444,11 @@ def _loader_class(fast: bool) -> type:
             try:
                 duplicate = key in seen
             except TypeError:
-                raise loader.ipmcal_error(
+                raise _YAMLNamedError(
                     f"{where}: a {type(key).__name__} cannot be a mapping key"
                 ) from None
             if duplicate:
-                raise loader.ipmcal_error(f"{where}: duplicate key {key!r}")
+                raise _YAMLNamedError(f"{where}: duplicate key {key!r}")
             seen.add(key)
         return yaml.constructor.SafeConstructor.construct_mapping(loader, node, deep=deep)
 
@@ -467,7 +460,16 @@ def _loader_class(fast: bool) -> type:
 _LOADERS: dict[type, type] = {}
 
 
-class _YAMLValueError(Exception):
+#: What PyYAML's constructors raise on a typed value they cannot build.
+_CONSTRUCTOR_ERRORS = (ValueError, KeyError, TypeError, AttributeError, IndexError, ArithmeticError)
+
+
+class _YAMLNamedError(Exception):
+    """A problem found while constructing, with its one-line message (internal: parse_yaml
+    raises the caller's error class with it)."""
+
+
+class _YAMLValueError(_YAMLNamedError):
     """A typed YAML value that its tag's constructor cannot build (internal)."""
 
     def __init__(self, name: str, node: Any, exc: Exception) -> None:
@@ -507,7 +509,7 @@ def parse_yaml(
         return loader.get_single_data()
     except yaml.YAMLError as exc:
         raise error(yaml_error_message(exc, name, text)) from None
-    except _YAMLValueError as exc:
+    except _YAMLNamedError as exc:
         raise error(str(exc)) from None
     except RecursionError:
         raise error(f"{name}: YAML nested deeper than {MAX_YAML_DEPTH} levels") from None

@@ -573,3 +573,19 @@ def test_from_bag_rerun_replaces_the_dataset_whole(
     one_line_error(code, err, r"message 4 at stamp 1700000001\.400000000")
     assert snapshot(out) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b", "c", "ds"]  # no temporary
+
+
+@pytest.mark.parametrize("error", [ValueError, RuntimeError])
+def test_shared_yaml_loader_names_typed_values_whatever_the_error_class(error: type) -> None:
+    from robot_description.fileio import parse_yaml
+
+    for text, message in (
+        ("a: 1\na: 2\n", "x.yaml:2: duplicate key 'a'"),
+        ("a: {b: [!!int x]}\n", "x.yaml:1: value 'x' is not a valid !!int (invalid literal"),
+        ("a: !!bool maybe\n", "x.yaml:1: value 'maybe' is not a valid !!bool (not a value of that type)"),
+        ("a: !!timestamp 2001-02-30x\n", "x.yaml:1: value '2001-02-30x' is not a valid !!timestamp"),
+    ):
+        for fast in (False, True):
+            with pytest.raises(error) as caught:
+                parse_yaml(text, error, "x.yaml", fast=fast)
+            assert str(caught.value).startswith(message), caught.value
