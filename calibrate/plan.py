@@ -44,10 +44,12 @@ from calibrate.exceptions import CalibrationError
 from ipm.camera import CameraModel
 from robot_description.model import RobotModel
 
-#: The default plan's length [s]: the demo's sweep (400 frames at 10 Hz).
+#: The longest default plan [s]: the default ``ipmcal demo`` sweep (400 frames at 10 Hz,
+#: calibrate/commands/demo.py ``demo_settings``); the automatic duration never exceeds it.
 DEFAULT_DURATION = 40.0
-#: Frames per second the prediction counts (the simulator's and the demo's rate).
-DEFAULT_FRAME_RATE = 10.0
+#: Frames per second the prediction counts: a typical robot camera's rate (the simulator's
+#: default and the demo's is 10 Hz). What a frame rate assumes: :data:`ASSUMPTIONS`.
+DEFAULT_FRAME_RATE = 30.0
 DEFAULT_ROWS = 4
 #: A row's yaw range ends where the camera sees fewer markers than this.
 MIN_MARKERS = 30
@@ -341,11 +343,33 @@ def frames_of(duration: float, frame_rate: float) -> int:
     return int(math.floor(duration * frame_rate + 1e-9)) + 1
 
 
+def assumptions(frame_rate: float, joint_stream: bool) -> list[str]:
+    """What a prediction assumes about the recording, in words (plan.yaml ``assumes``)."""
+    lines = [
+        f"{frame_rate:g} frames per second whose errors are independent from frame to frame "
+        "(the simulator draws each frame's pixel noise, joint reading and orientation error "
+        "afresh): a robot whose orientation filter's error drifts over seconds, or whose "
+        "joints are read less often than the frames, gets larger errors than predicted; "
+        "give --frame-rate the rate at which they are independent",
+    ]
+    if joint_stream:
+        lines.append(
+            "the joints recorded as a stream (sensor_msgs/JointState at 100 Hz or more in the "
+            "bag, joints.csv of dataset version 2 after ipmcal from-bag): each frame's joints "
+            "interpolated at its stamp, the camera latency estimated with the offsets; "
+            "with one joint reading per frame (dataset version 1) plan with --per-frame-joints"
+        )
+    else:
+        lines.append("one joint reading per frame, in frames.csv (dataset version 1)")
+    return lines
+
+
 def predict(
     robot: RobotModel,
     trajectory: Trajectory,
     *,
     frame_rate: float = DEFAULT_FRAME_RATE,
+    joint_stream: bool = True,
     camera: CameraModel | None = None,
     carpet: Carpet | None = None,
     placement: Placement | None = None,
@@ -353,7 +377,12 @@ def predict(
     robot_reference: str = "kidsize",
     config_reference: str | None = None,
 ) -> Prediction:
-    """Simulate a session along ``trajectory`` per seed, calibrate it, collect the s.e."""
+    """Simulate a session along ``trajectory`` per seed, calibrate it, collect the s.e.
+
+    ``joint_stream``: the sessions record the joints as a 200 Hz stream (dataset
+    version 2; calibrate then also estimates the time offset), else one reading
+    per frame (version 1), whose encoder error is twice a stream sample's.
+    """
     from calibrate.run import calibrate_dataset
     from calibrate.selfcheck import run_uncertainty
     from calibrate.simulate import SimulationSettings, paper_truth, simulate
@@ -366,6 +395,7 @@ def predict(
             frame_interval=1.0 / frame_rate,
             seed=seed,
             placement=placement or Placement(),
+            latency=0.0 if joint_stream else None,
         )
         simulation = simulate(
             robot, paper_truth(robot.offsets), settings,
@@ -416,6 +446,7 @@ class Plan:
     frame_rate: float
     robot: str
     camera: CameraModel | None = None
+    joint_stream: bool = True
 
     def to_mapping(self) -> dict[str, Any]:
         p, t, lay = self.prediction, self.trajectory, self.layout
@@ -429,6 +460,8 @@ class Plan:
             "duration_s": t.duration,
             "frame_rate_hz": self.frame_rate,
             "frames": p.frames,
+            "joint_stream": self.joint_stream,
+            "assumes": assumptions(self.frame_rate, self.joint_stream),
             "rows": [
                 {
                     "depression_deg": float(math.degrees(d)),
@@ -514,12 +547,12 @@ class Plan:
             f"(predicted from {len(p.seeds)} simulated sessions along the plan; s.e. ~ "
             "1/sqrt(duration))"
         )
+        lines.append("assumes: " + "; ".join(assumptions(self.frame_rate, self.joint_stream)))
         return "\n".join(lines)
 
 
-#: Shortest and longest automatic duration [s]: the longest is the demo's --fast sweep
-#: (1600 frames at 10 Hz).
-AUTO_DURATION = (20.0, 160.0)
+#: Shortest and longest automatic duration [s]: the longest is the demo's sweep.
+AUTO_DURATION = (20.0, DEFAULT_DURATION)
 #: The automatic duration aims at this many times the frames predicted to just meet the
 #: target (the prediction averages a few sessions; their s.e. scatter by several %).
 AUTO_MARGIN = 1.1
@@ -530,6 +563,7 @@ def make_plan(
     *,
     duration: float | None = None,
     frame_rate: float = DEFAULT_FRAME_RATE,
+    joint_stream: bool = True,
     rows: int = DEFAULT_ROWS,
     min_markers: int = MIN_MARKERS,
     camera: CameraModel | None = None,
@@ -541,7 +575,8 @@ def make_plan(
 ) -> Plan:
     """Lay out, time and predict a plan. ``duration`` None: the shortest (10 s steps,
     within :data:`AUTO_DURATION`, :data:`AUTO_MARGIN` more frames than just enough)
-    predicted to meet 3 s.e. <= 0.02 deg."""
+    predicted to meet 3 s.e. <= 0.02 deg; at the longest (the demo's sweep) the plan
+    says whether it meets it. ``joint_stream``: see :func:`predict`."""
     from calibrate.carpet import default_carpet
     from calibrate.simulate import default_camera
 
@@ -554,7 +589,7 @@ def make_plan(
     placement = placement or Placement()
     layout = layout_rows(robot, carpet, camera, placement, rows=rows, min_markers=min_markers)
     options = dict(
-        frame_rate=frame_rate, camera=camera, carpet=carpet, placement=placement, seeds=seeds,
+        frame_rate=frame_rate, joint_stream=joint_stream, camera=camera, carpet=carpet, placement=placement, seeds=seeds,
         robot_reference=robot_reference, config_reference=config_reference,
     )  # fmt: skip
     probe = DEFAULT_DURATION if duration is None else duration
@@ -573,7 +608,7 @@ def make_plan(
             trajectory = plan_trajectory(layout, chosen)
             prediction = predict(robot, trajectory, **options)
     check_speeds(robot, trajectory)
-    return Plan(layout, trajectory, prediction, frame_rate, robot.tree.name, camera)
+    return Plan(layout, trajectory, prediction, frame_rate, robot.tree.name, camera, joint_stream)
 
 
 #: What ``ipmcal plan`` writes into its ``--out`` folder (replaced all at once).

@@ -25,7 +25,7 @@ from calibrate.plan import (
     stance,
     waypoints_csv,
 )
-from calibrate.simulate import default_camera, neck_sweep
+from calibrate.simulate import PAPER_TRUTH_DEG, default_camera, neck_sweep
 from robot_description.model import RobotModel
 from tests.conftest import THIRD_PARTY
 
@@ -126,43 +126,71 @@ def test_bad_waypoints_one_line_exit_2(tmp_path, capsys, text, message) -> None:
     assert not (tmp_path / "d").exists()
 
 
-def test_plan_cli_prediction_holds_for_a_session_along_it(tmp_path, capsys) -> None:
-    """A short plan: the files, the prediction, and a session simulated along it whose
-    reported s.e. are within 1.3x of the prediction (the 20-session measurement at the
-    default duration is tools/plan_check.py, docs/plan.md)."""
+def test_default_plan_no_longer_than_demo_sweep_prediction_holds(tmp_path, capsys) -> None:
+    """The default plan (automatic duration, 30 Hz, a joint stream; one predicting
+    session to be fast): at most as long as the default ``ipmcal demo`` sweep (its own
+    settings), every offset predicted within 0.02 deg (3 s.e.), and a session simulated
+    along it, recorded as the plan assumes, whose reported s.e. are within 1.3x of the
+    prediction and whose every offset is within 0.02 deg (20 sessions per robot:
+    tools/plan_check.py, docs/plan.md)."""
+    from calibrate.commands.demo import demo_settings
+
+    demo = demo_settings()
+    demo_sweep = demo.n_frames * demo.frame_interval  # the demo's sweep spans this [s]
     out = tmp_path / "plan"
-    assert main(["plan", "--out", str(out), "--duration", "20", "--sessions", "1", "--json"]) == 0
+    assert main(["plan", "--out", str(out), "--sessions", "1", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     saved = yaml.safe_load((out / "plan.yaml").read_text())
-    assert saved["format"] == "ipm-calibration-plan" and saved["frames"] == 201
+    assert saved["format"] == "ipm-calibration-plan"
+    assert saved["duration_s"] <= demo_sweep + 1e-9, (saved["duration_s"], demo_sweep)
+    assert saved["frame_rate_hz"] == 30.0 and saved["joint_stream"] is True
+    assert saved["frames"] == round(saved["duration_s"] * 30) + 1
+    assert any("independent" in line for line in saved["assumes"])
     assert result["predicted_standard_errors_deg"] == saved["predicted_standard_errors_deg"]
     predicted = saved["predicted_standard_errors_deg"]
     assert set(predicted) == {"torso_roll", "torso_pitch", "neck_roll", "neck_pitch", "neck_yaw"}
-    assert saved["target_met"] is False and saved["duration_for_target_s"] > 20
+    assert saved["target_met"] is True and 3 * max(predicted.values()) <= 0.02
     message = yaml.safe_load((out / "trajectory.yaml").read_text())
     assert message["joint_names"] == ["neck_yaw", "neck_pitch"]
     data = tmp_path / "data"
     waypoints = str(out / "waypoints.csv")
-    assert main(["simulate", "--plan", waypoints, "--out", str(data), "--seed", "5"]) == 0
+    simulate = ["simulate", "--plan", waypoints, "--frame-rate", "30", "--latency", "0"]
+    assert main([*simulate, "--out", str(data), "--seed", "5"]) == 0
     dataset = load_dataset(data)
-    assert len(dataset.frames) == 201
+    assert len(dataset.frames) == saved["frames"] and dataset.joint_stream is not None
     planned = read_waypoints(waypoints)
     stamps = dataset.frames.stamps - dataset.frames.stamps[0]
-    recorded = dataset.frames.joints["neck_pitch"]
+    recorded = dataset.frame_joints()["neck_pitch"]
     # the encoders read the plan minus the offset, plus noise
     expected = planned(stamps)["neck_pitch"] - math.radians(0.9)
     assert np.abs(recorded - expected).max() < 0.01
     calib = tmp_path / "calib"
     assert main(["calibrate", str(data), "--out", str(calib), "--no-report"]) == 0
-    measured = yaml.safe_load((calib / "calibration.yaml").read_text())["standard_errors_deg"]
+    calibration = yaml.safe_load((calib / "calibration.yaml").read_text())
+    measured = calibration["standard_errors_deg"]
     for name, value in predicted.items():
         assert 1 / 1.3 <= measured[name] / value <= 1.3, (name, measured[name], value)
+    for name, value in calibration["offsets_deg"].items():  # the paper-like truth
+        assert abs(value - PAPER_TRUTH_DEG[name]) <= 0.02, (name, value)
     # --frames beyond the plan's length is an error
+    too_many = str(saved["frames"] + 1)
+    assert main([*simulate, "--out", str(tmp_path / "x"), "--frames", too_many]) == 2
+    assert f"lasts {saved['duration_s']:g} s" in capsys.readouterr().err
+
+
+def test_short_plan_per_frame_joints_says_target_missed(tmp_path, capsys) -> None:
+    """A 10 s plan at the demo's 10 Hz with one joint reading per frame misses the
+    target and says how long would do."""
+    out = tmp_path / "plan"
+    args = ["plan", "--out", str(out), "--duration", "10", "--frame-rate", "10"]
+    assert main([*args, "--per-frame-joints", "--sessions", "1"]) == 0
+    printed = capsys.readouterr().out
     assert (
-        main(["simulate", "--plan", waypoints, "--out", str(tmp_path / "x"), "--frames", "500"])
-        == 2
+        "NOT every offset within 0.02 deg" in printed and "one joint reading per frame" in printed
     )
-    assert "lasts 20 s" in capsys.readouterr().err
+    saved = yaml.safe_load((out / "plan.yaml").read_text())
+    assert saved["frames"] == 101 and saved["joint_stream"] is False
+    assert saved["target_met"] is False and saved["duration_for_target_s"] > 10
 
 
 def test_plan_errors(tmp_path, capsys) -> None:

@@ -49,11 +49,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+#: Frames the demo simulates by default, and with --fast.
+DEMO_FRAMES, FAST_FRAMES = 400, 1600
+
+
+def demo_settings(frames: int | None = None, fast: bool = False, seed: int = 7):  # noqa: ANN201
+    """The demo's SimulationSettings (its sweep lasts ``n_frames * frame_interval`` seconds)."""
+    from calibrate.simulate import SimulationSettings
+
+    return SimulationSettings(
+        n_frames=frames or (FAST_FRAMES if fast else DEMO_FRAMES),
+        render=not fast,
+        orientation="imu",
+        seed=seed,
+        false_positive_rate=0.02,
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     from calibrate.dataset import load_dataset
     from calibrate.report import write_report
     from calibrate.run import calibrate_dataset, summary_table, write_results
-    from calibrate.simulate import SimulationSettings, paper_truth, simulate, write_simulation
+    from calibrate.simulate import paper_truth, simulate, write_simulation
     from robot_description.fileio import output_folder
     from robot_description.model import RobotModel
 
@@ -67,14 +84,8 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     robot = RobotModel.load("kidsize")
     truth = paper_truth(robot.offsets)
-    frames = args.frames or (1600 if args.fast else 400)
-    settings = SimulationSettings(
-        n_frames=frames,
-        render=not args.fast,
-        orientation="imu",
-        seed=args.seed,
-        false_positive_rate=0.02,
-    )
+    settings = demo_settings(args.frames, args.fast, args.seed)
+    frames = settings.n_frames
     if args.fast:
         say(
             f"[1/3] simulating {frames} frames of the kidsize robot on the carpet "

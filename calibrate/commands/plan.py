@@ -38,7 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="SECONDS",
         help="length of the recording; longer is more accurate (s.e. ~ 1/sqrt(duration)); "
-        "default: the shortest predicted to bring every offset to 0.02 deg (3 s.e.), 20..160 s",
+        "default: the shortest predicted to bring every offset to 0.02 deg (3 s.e.), 20..40 s "
+        "(40 s: the demo's sweep)",
     )
     parser.add_argument(
         "--frame-rate",
@@ -46,7 +47,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=DEFAULT_FRAME_RATE,
         metavar="HZ",
         help=f"images per second the recording keeps (default {DEFAULT_FRAME_RATE:g}); "
-        "the prediction counts these frames",
+        "the prediction counts these frames and assumes their errors independent",
+    )
+    parser.add_argument(
+        "--per-frame-joints",
+        action="store_true",
+        help="predict for one joint reading per frame (dataset version 1) instead of a joint "
+        "stream (JointState in the bag, dataset version 2 joints.csv)",
     )
     parser.add_argument(
         "--rows", type=int, default=DEFAULT_ROWS, help=f"rows of the sweep (default {DEFAULT_ROWS})"
@@ -85,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
         robot,
         duration=args.duration,
         frame_rate=args.frame_rate,
+        joint_stream=not args.per_frame_joints,
         rows=args.rows,
         min_markers=args.min_markers,
         carpet=carpet,

@@ -39,7 +39,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--frames",
         type=int,
         default=None,
-        help="number of images (default 600; with --plan: the plan's length at 10 Hz)",
+        help="number of images (default 600; with --plan: the plan's length at --frame-rate)",
+    )
+    parser.add_argument(
+        "--frame-rate",
+        type=float,
+        default=None,
+        metavar="HZ",
+        help="images per second (default 10; ipmcal plan predicts for 30)",
     )
     parser.add_argument(
         "--plan",
@@ -176,6 +183,7 @@ def _cameras(text: str | None, robot):  # noqa: ANN001, ANN202
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from calibrate.exceptions import CalibrationError
     from calibrate.simulate import (
         SimulationSettings,
         paper_truth,
@@ -197,12 +205,16 @@ def run(args: argparse.Namespace) -> int:
         truth = random_truth(robot.offsets, args.random_truth, np.random.default_rng(args.seed + 1))
     else:
         truth = paper_truth(robot.offsets)
+    interval = SimulationSettings.frame_interval
+    if args.frame_rate is not None:
+        if not (math.isfinite(args.frame_rate) and args.frame_rate > 0):
+            raise CalibrationError(f"simulate: --frame-rate must be > 0 Hz, got {args.frame_rate}")
+        interval = 1.0 / args.frame_rate
     trajectory, frames = None, 600 if args.frames is None else args.frames
     if args.plan is not None:
         from calibrate.plan import PlanError, frames_of, read_waypoints
 
         trajectory = read_waypoints(args.plan, robot)
-        interval = SimulationSettings.frame_interval
         most = frames_of(trajectory.duration, 1.0 / interval)
         frames = most if args.frames is None else args.frames
         if frames > most:
@@ -212,6 +224,7 @@ def run(args: argparse.Namespace) -> int:
             )
     settings = SimulationSettings(
         n_frames=frames,
+        frame_interval=interval,
         render=args.render,
         noise_px=args.noise_px,
         false_positive_rate=args.false_frac,
