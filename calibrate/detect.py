@@ -37,6 +37,7 @@ import numpy as np
 
 from calibrate.carpet import Carpet, aruco_dictionary
 from calibrate.dataset import (
+    CAMERA_IMAGE_PATTERN,
     DETECTIONS_FILE,
     IMAGE_PATTERN,
     Detections,
@@ -350,9 +351,12 @@ def detect_dataset(
     start = time.perf_counter()
     dataset = load_dataset(dataset_dir, require_detections=False, check_images=False)
     if dataset.images is None:
+        pattern = IMAGE_PATTERN
+        if dataset.cameras is not None and len(dataset.cameras) > 1:
+            pattern = CAMERA_IMAGE_PATTERN.replace("{frame:04d}", "%04d")  # several cameras
         raise DetectionError(
             f"{dataset.root}: no images: expected an '{IMAGE_PATTERN.split('/')[0]}/' directory "
-            f"({IMAGE_PATTERN} per frame id) or an 'image' column in frames.csv"
+            f"({pattern} per frame id) or an 'image' column in frames.csv"
         )
     report = DetectionReport(frames=len(dataset.frames))
     frame_ids = [int(i) for i in dataset.frames.frame_ids.tolist() if int(i) in dataset.images]

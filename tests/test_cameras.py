@@ -639,3 +639,25 @@ def test_report_per_camera() -> None:
     for figs in figures.values():
         for fig in figs.values():
             plt.close(fig.figure)
+
+
+def test_report_command_rebuilds_joint_and_camera_only_runs(tmp_path) -> None:
+    """ipmcal report rebuilds a joint calibration and a camera-only one from their
+    calibration.yaml: the same offsets and statistics."""
+    from calibrate.commands.report import load_calibration
+    from calibrate.run import write_results
+
+    simulation = small_session(n_frames=20, seed=11)
+    write_dataset(simulation.dataset, tmp_path / "d")
+    dataset = load_dataset(tmp_path / "d")
+    held = {"torso_roll": math.radians(7.0), "torso_pitch": math.radians(-1.2)}
+    for name, fixed in (("joint", None), ("held", held)):
+        from calibrate.run import calibrate_dataset
+
+        run = calibrate_dataset(dataset, fixed=fixed)
+        write_results(run, tmp_path / name, dataset_path=str(tmp_path / "d"))
+        again, _ = load_calibration(tmp_path / name)
+        assert again.problem.offsets == run.problem.offsets
+        np.testing.assert_allclose(again.result.x, run.result.x, atol=1e-12)
+        assert again.after["rms_m"] == pytest.approx(run.after["rms_m"], rel=1e-9)
+        assert again.offsets == pytest.approx(run.offsets, abs=1e-12)

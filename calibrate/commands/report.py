@@ -133,6 +133,14 @@ def load_calibration(calibration_dir: str | Path) -> tuple[CalibrationRun, Path]
         _key(mapping, "robot_config", path, dict), f"{path}: key 'robot_config'", path.parent
     )
     robot = RobotModel(config, offsets=names)
+    # camera-only mode: the held offsets (in offsets_deg too) were not estimated
+    held_deg = mapping.get("fixed_offsets_deg") or {}
+    if not isinstance(held_deg, dict) or not set(held_deg) <= set(names):
+        raise CalibrationError(
+            f"{path}: key 'fixed_offsets_deg' must map offsets of 'offsets_deg' to degrees"
+        )
+    held = {k: offsets[k] for k in held_deg}
+    names = tuple(n for n in names if n not in held)
     rule_map = _key(mapping, "outlier_rule", path, dict)
     passes = rule_map.get("passes")
     if passes == "until stable":
@@ -167,7 +175,7 @@ def load_calibration(calibration_dir: str | Path) -> tuple[CalibrationRun, Path]
             f"{path}: time_offset_s {time_offset} needs the dataset's joints.csv, which "
             f"{dataset_path} does not have: the dataset changed since; rerun ipmcal calibrate"
         )
-    bound = bind(dataset, robot, float(time_offset))
+    bound = bind(dataset, robot, float(time_offset), held=held)
     problem = CalibrationProblem.build(bound, rule=rule, residual=residual, outlier_x=outlier_x)
     used = mapping.get("detections_used")
     if used != problem.n_detections:
@@ -180,7 +188,7 @@ def load_calibration(calibration_dir: str | Path) -> tuple[CalibrationRun, Path]
     result = SolverResult(
         method=str(mapping.get("method", "?")),
         x=x,
-        offsets=dict(offsets),
+        offsets={n: offsets[n] for n in names},
         J_before=problem.cost(zero),
         J_after=problem.cost(x),
         objective_before=robust_sum(problem.residuals(zero), loss, f_scale),
@@ -228,7 +236,9 @@ def _time_offset(mapping, path, problem, x, rule, outlier_x):  # noqa: ANN001, A
     offsets_at_start = None
     if estimated and isinstance(at_start, dict) and list(at_start) == list(problem.offsets):
         offsets_at_start = {k: math.radians(float(v)) for k, v in at_start.items()}
-        bound = bind(problem.bound.dataset, problem.bound.robot, float(start))
+        bound = bind(
+            problem.bound.dataset, problem.bound.robot, float(start), held=problem.bound.held
+        )
         first = CalibrationProblem.build(
             bound, rule=rule, residual=problem.residual_kind, outlier_x=outlier_x
         )

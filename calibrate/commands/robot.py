@@ -50,7 +50,13 @@ def run(args: argparse.Namespace) -> int:
             "IMU frame",
             config.imu + (" (the torso: no IMU link)" if config.imu == config.torso_frame else ""),
         ),
-        ("camera frame", f"{config.camera_frame} ({config.camera_convention})"),
+        *(
+            [("camera frame", f"{config.camera_frame} ({config.camera_convention})")]
+            if not config.cameras
+            else [
+                (f"camera {c.name}", f"{c.frame} ({c.convention})") for c in config.camera_specs
+            ]
+        ),
         (
             "sole frames",
             ", ".join(config.sole_frames)
