@@ -24,8 +24,12 @@ sessions (no rendering) with a placement error of (2, -2) cm and 0 / 1 / 3 deg
 of yaw: what the placement's yaw error does to each offset when it goes into
 neck_yaw.
 
+``--fields``: the kidsize robot on each bundled field and placement (projected
+sessions, neck_yaw held at the truth, place_yaw estimated).
+
 Usage: python tools/field_vs_carpet.py [--frames 300] [--seeds 1 2] [--robots kidsize op3 wolfgang]
        python tools/field_vs_carpet.py --yaw-sweep [--frames 300] [--seeds 8]
+       python tools/field_vs_carpet.py --fields [--frames 200] [--seeds 4]
 Paste the markdown into docs/field.md.
 """
 
@@ -119,16 +123,56 @@ def yaw_sweep(field, frames: int, seeds: list[int]) -> int:  # noqa: ANN001
     return 0
 
 
+def fields(frames: int, seeds: list[int]) -> int:
+    """The kidsize robot on every bundled field and placement (projected sessions)."""
+    from calibrate.field.model import BUNDLED_FIELDS
+    from calibrate.field.placement import PLACEMENTS
+
+    robot = RobotModel.load("kidsize")
+    truth = paper_truth(robot.offsets)
+    print(f"`python tools/field_vs_carpet.py --fields --frames {frames} --seeds "
+          f"{' '.join(map(str, seeds))}`\n")  # fmt: skip
+    print(
+        "| field | placement | seed | worst offset error [deg] | place x, y [cm] | place yaw [deg] |"
+    )
+    print("|---|---|---|---|---|---|")
+    for name in BUNDLED_FIELDS:
+        field = load_field(name)
+        for placement in PLACEMENTS:
+            for seed in seeds:
+                sim = simulate_field(
+                    robot, truth, field, SimulationSettings(n_frames=frames, seed=seed),
+                    placement=placement,
+                )  # fmt: skip
+                run = calibrate_field(
+                    FieldSession(sim.dataset, field, sim.points),
+                    fixed={"neck_yaw": truth["neck_yaw"]},
+                )
+                error, which = worst(run.offsets, truth)
+                dx, dy, dyaw = sim.placement_error
+                print(
+                    f"| {name} | {placement} | {seed} | {error:.3f} ({which}) | "
+                    f"{100 * (run.values['place_x'] - dx):+.2f}, "
+                    f"{100 * (run.values['place_y'] - dy):+.2f} | "
+                    f"{math.degrees(run.values['place_yaw'] - dyaw):+.3f} |"
+                )
+                sys.stdout.flush()
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--frames", type=int, default=300)
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=list(ROBOTS))
     parser.add_argument("--yaw-sweep", action="store_true")
+    parser.add_argument("--fields", action="store_true")
     args = parser.parse_args()
     field = load_field("kidsize")
     if args.yaw_sweep:
         return yaw_sweep(field, args.frames, args.seeds)
+    if args.fields:
+        return fields(args.frames, args.seeds)
     print(f"`python tools/field_vs_carpet.py --frames {args.frames} --seeds "
           f"{' '.join(map(str, args.seeds))} --robots {' '.join(args.robots)}`\n")  # fmt: skip
     print("| robot | seed | method | worst offset error [deg] | worst but the yaw offset [deg] "
