@@ -306,7 +306,7 @@ class Dataset:
         """Joint name -> (F,) joint positions of every frame [rad or m].
 
         Joints of the stream (joints.csv) are its trajectory (smoothed over
-        20 ms, :mod:`calibrate.joint_stream`) interpolated at ``stamp +
+        50 ms, :mod:`calibrate.joint_stream`) interpolated at ``stamp +
         time_offset`` [s]; joints only in frames.csv are taken as recorded
         there (frames.csv columns of joints the stream has are not used).
         """

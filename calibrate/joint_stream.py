@@ -3,7 +3,7 @@
 The stream is what a robot's joint-state topic publishes (100 Hz or more),
 independent of the camera. A frame's joints are the stream's trajectory
 (:attr:`JointStream.trajectory`) at the frame's ``stamp + time_offset``: the
-samples smoothed by a centred moving average over ``SMOOTHING_S`` (20 ms),
+samples smoothed by a centred moving average over ``SMOOTHING_S`` (50 ms),
 then interpolated linearly. The time derivative of that interpolant (the
 slope of the segment the time falls in) is the joint velocity the calibration
 uses for the derivative w.r.t. ``time_offset``, so the derivative is exact for
@@ -13,9 +13,12 @@ Why smooth: encoder readings carry noise at every sample (their resolution).
 Interpolated raw, the slope between two samples is mostly that noise (0.5 mrad
 at 200 Hz is 8 deg/s), the cost as a function of the time offset is jagged at
 the sample spacing, and the solver stops in a jag near its start: on the
-simulated 25 ms session the estimate fell 1.5 to 3 ms short. A centred average
-does not delay the trajectory (it only rounds a sweep's reversal, by ``v W / 4``
-at the turning point).
+simulated 25 ms session the estimate fell 1.5 to 3 ms short. Averaged over
+20 ms, a slow sweep (a planned 140 s session at 6 deg/s) still left two minima
+3 ms apart (-21.6 and -24.7 ms, the wrong one 0.02 % lower); over 50 ms both
+sessions come within 0.4 ms. A centred average does not delay the trajectory
+(it only rounds a sweep's reversal, by ``v W / 4`` at the turning point, a few
+frames per reversal).
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ import numpy as np
 from calibrate.exceptions import DatasetError
 
 #: Width of the centred moving average of :attr:`JointStream.trajectory` [s].
-SMOOTHING_S = 0.02
+SMOOTHING_S = 0.05
 
 
 @dataclass(frozen=True, eq=False)

@@ -41,12 +41,12 @@ def test_round_trip_and_interpolation(tmp_path: Path) -> None:
     np.testing.assert_array_equal(loaded.joint_stream.stamps, original.joint_stream.stamps)
     for name, values in original.joint_stream.joints.items():
         np.testing.assert_array_equal(loaded.joint_stream.joints[name], values)
-    # frames' joints at stamp + time_offset: the 20 ms average (3 samples here: sin
-    # within 3.4e-5), linear between samples (within h^2/8)
+    # frames' joints at stamp + time_offset: the 50 ms average (5 samples here: sin
+    # within 1e-4), linear between samples (within h^2/8)
     stamps = loaded.frames.stamps
     for offset in (0.0, -0.025):
         joints = loaded.frame_joints(offset)
-        np.testing.assert_allclose(joints["neck_yaw"], np.sin(stamps + offset), atol=5e-5)
+        np.testing.assert_allclose(joints["neck_yaw"], np.sin(stamps + offset), atol=1.2e-4)
         np.testing.assert_allclose(joints["neck_pitch"], 0.2 * (stamps + offset), atol=1e-12)
         raw = loaded.joint_stream.at(stamps + offset)["neck_yaw"]
         np.testing.assert_allclose(raw, np.sin(stamps + offset), atol=1.3e-5)
@@ -78,7 +78,7 @@ def test_round_trip_and_interpolation(tmp_path: Path) -> None:
 def test_stream_shadows_frame_columns(tmp_path: Path) -> None:
     dataset = with_stream(np.random.default_rng(2), keep_frame_joints=True)
     joints = dataset.frame_joints()
-    np.testing.assert_allclose(joints["neck_yaw"], np.sin(dataset.frames.stamps), atol=5e-5)
+    np.testing.assert_allclose(joints["neck_yaw"], np.sin(dataset.frames.stamps), atol=1.2e-4)
     dataset.require_joints(["neck_yaw", "neck_pitch", "head_tilt"], {})
     with pytest.raises(DatasetError, match=r"^joints.csv \(and frames.csv\): missing joint .*knee"):
         dataset.require_joints(["neck_yaw", "knee"], {})
