@@ -9,8 +9,9 @@ camera's own mount offsets). Per camera this module gives:
   before (x = 0) and after;
 - the same calibration from that camera alone ("alone"): the shared offsets
   and its own mount offsets, on its own inliers, with the joint fit's loss
-  and a scale from its own residuals, and their standard errors
-  (frame-clustered, as for the joint fit). Its mount offsets that its data
+  and a scale from its own residuals, and their standard errors (computed
+  as the joint fit's are reported: calibrate/uncertainty.py,
+  ``reported_uncertainty``). Its mount offsets that its data
   alone cannot tell apart from the neck offsets (the observability rule of
   :mod:`calibrate.offset_selection`: for a second camera on the same head,
   its mount pitch and yaw) are held at 0, as a one-camera calibration leaves
@@ -99,7 +100,7 @@ def _camera_result(run: CalibrationRun, problem: CalibrationProblem, index: int)
     from calibrate.offset_selection import select_offsets
     from calibrate.run import STEP_TOLERANCE
     from calibrate.solvers import solve
-    from calibrate.uncertainty import offset_uncertainty
+    from calibrate.uncertainty import reported_uncertainty
 
     name = problem.camera_names[index]
     x = run.result.x
@@ -131,7 +132,8 @@ def _camera_result(run: CalibrationRun, problem: CalibrationProblem, index: int)
             alone, "lm", x0=start, loss=run.loss, xtol=STEP_TOLERANCE, warm_start=True
         )
         scale = fit.f_scale if fit.loss != "linear" else None
-        se = offset_uncertainty(alone, fit.x, loss=fit.loss, scale=scale).standard_errors
+        # as the joint fit's are reported (selfcheck.run_uncertainty): comparable
+        se = reported_uncertainty(alone, fit.x, loss=fit.loss, scale=scale).standard_errors
     except CalibrationError as error:  # too few detections of this camera alone
         return CameraResult(**base, notes=(*notes, f"no calibration of {name} alone: {error}"))
     return CameraResult(

@@ -661,3 +661,20 @@ def test_report_command_rebuilds_joint_and_camera_only_runs(tmp_path) -> None:
         np.testing.assert_allclose(again.result.x, run.result.x, atol=1e-12)
         assert again.after["rms_m"] == pytest.approx(run.after["rms_m"], rel=1e-9)
         assert again.offsets == pytest.approx(run.offsets, abs=1e-12)
+
+
+def test_several_cameras_with_a_joint_stream_and_held_offsets() -> None:
+    """Composes with the latency: a two-camera session with joints.csv and late image
+    stamps gives the time offset, with and without held offsets."""
+    model = two_camera_model()
+    truth = {k: math.radians(v) for k, v in TRUTH_DEG.items()}
+    dataset = simulate(
+        model, truth, SimulationSettings(n_frames=50, seed=4, latency=0.025), cameras=cameras(),
+        robot_reference=str(TWO_URDF), robot_config_reference=str(TWO_CONFIG),
+    ).dataset  # fmt: skip
+    assert dataset.joint_stream is not None and dataset.version == 2
+    for fixed in (None, {"torso_roll": truth["torso_roll"]}):
+        run = _run(dataset, fixed=fixed)
+        assert run.bound.time_offset == pytest.approx(-0.025, abs=0.002)
+        assert ("torso_roll" in run.problem.offsets) == (fixed is None)
+        assert run.offsets["torso_roll"] == pytest.approx(truth["torso_roll"], abs=math.radians(0.1))
