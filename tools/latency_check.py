@@ -10,6 +10,10 @@ each, and the worst offset error per offset without estimation, as ranges
 over the seeds. Paste into docs/calibration.md (the command is printed with it).
 
     python tools/latency_check.py --seeds 5
+    ipmcal plan --robot kidsize --out P && python tools/latency_check.py --plan P/waypoints.csv
+
+``--plan``: one more row, a session along a planned trajectory (``ipmcal
+plan``'s waypoints.csv at 10 fps) instead of the built-in sweep.
 """
 
 from __future__ import annotations
@@ -44,12 +48,24 @@ def main() -> int:
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--latency", type=float, default=0.025, help="[s] image stamps late")
     parser.add_argument("--orientation", choices=("frames", "imu"), default="frames")
+    parser.add_argument("--plan", type=Path, default=None, help="also a session along this plan")
     args = parser.parse_args()
     robot = RobotModel.load("kidsize")
+    sessions = [(name, frames, interval, None) for name, frames, interval in SESSIONS]
+    if args.plan is not None:
+        from calibrate.plan import frames_of, read_waypoints
+
+        plan = read_waypoints(args.plan, robot)
+        peak = math.degrees(float(plan.peak_speeds().max()))
+        frames = frames_of(plan.duration, 10.0)
+        sessions = [
+            (f"the plan, {plan.duration:g} s at 10 fps ({peak:.0f} deg/s)", frames, 0.1, plan)
+        ]
     truth = paper_truth(robot.offsets)
     print(
         f"`python tools/latency_check.py --seeds {args.seeds} --latency {args.latency:g} "
-        f"--orientation {args.orientation}` (kidsize, paper truth, image stamps "
+        f"--orientation {args.orientation}{' --plan ' + str(args.plan) if args.plan else ''}` "
+        f"(kidsize, paper truth, image stamps "
         f"{1000 * args.latency:g} ms late, joints.csv at 200 Hz; ranges over seeds "
         f"0..{args.seeds - 1})\n"
     )
@@ -58,7 +74,7 @@ def main() -> int:
         "[deg] | worst offset error, time offset 0 [deg] | per offset, time offset 0 [deg] |"
     )
     print("| --- | --- | --- | --- | --- | --- |")
-    for name, frames, interval in SESSIONS:
+    for name, frames, interval, trajectory in sessions:
         tau_err, tau_se, worst_est, worst_fixed = [], [], [], []
         per_offset: dict[str, list[float]] = {k: [] for k in robot.offsets}
         start = time.perf_counter()
@@ -70,7 +86,7 @@ def main() -> int:
                 orientation=args.orientation,
                 seed=seed,
             )
-            data = simulate(robot, truth, settings).dataset
+            data = simulate(robot, truth, settings, trajectory=trajectory).dataset
             estimated = calibrate_dataset(data)
             fixed = calibrate_dataset(data, time_offset=0.0)
             tau_err.append(1000 * (estimated.bound.time_offset + args.latency))
