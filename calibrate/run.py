@@ -497,7 +497,7 @@ def estimate_time_offset(
     MIN_PROFILE_RISE noise variances when it moves that much either way) the
     problem and result are returned unchanged and the message says so.
     """
-    from calibrate.uncertainty import offset_uncertainty
+    from calibrate.uncertainty import reported_uncertainty
 
     bound = problem.bound
     start = bound.time_offset
@@ -538,7 +538,7 @@ def estimate_time_offset(
         extended = time_offset_problem(current)
         x = np.r_[final.x, current.bound.time_offset]
         try:
-            se = offset_uncertainty(
+            se = reported_uncertainty(
                 extended, x, loss=final.loss, scale=final.f_scale
             ).standard_errors[-1]
         except (CalibrationError, np.linalg.LinAlgError) as error:

@@ -32,6 +32,7 @@ A failed check does not change the exit code of ``ipmcal calibrate`` unless
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import logging
 import math
@@ -98,9 +99,37 @@ def _data_scale(residuals: np.ndarray, loss: str, residual_kind: str) -> float:
 
 
 def run_uncertainty(run: CalibrationRun) -> Uncertainty:
-    """:func:`reported_uncertainty` of the run's fit with its loss and scale."""
+    """:func:`reported_uncertainty` of the run's fit with its loss and scale.
+
+    When the run estimated the camera's time offset with the offsets, their
+    covariance is the offsets' block of the joint fit's (the time offset is
+    uncertain too, and correlates with the neck offsets on a one-way sweep).
+    """
     loss, scale = run_loss(run)
-    return reported_uncertainty(run.problem, run.result.x, loss=loss, scale=scale)
+    x = run.result.x
+    base = reported_uncertainty(run.problem, x, loss=loss, scale=scale)
+    latency = getattr(run, "time_offset", None)
+    if latency is None or not latency.estimated:
+        return base
+    from calibrate.latency import time_offset_problem
+
+    extended = time_offset_problem(run.problem)
+    joint = reported_uncertainty(
+        extended, np.r_[x, run.problem.bound.time_offset], loss=loss, scale=scale
+    )
+    k = len(x)
+    block = np.s_[:k, :k]
+    return dataclasses.replace(
+        base,
+        covariance=joint.covariance[block],
+        naive_covariance=joint.naive_covariance[block],
+        sandwich_covariance=None
+        if joint.sandwich_covariance is None
+        else joint.sandwich_covariance[block],
+        degrees_of_freedom=None
+        if joint.degrees_of_freedom is None
+        else joint.degrees_of_freedom[:k],
+    )
 
 
 def other_fit(run: CalibrationRun) -> tuple[np.ndarray, str]:
