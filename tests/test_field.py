@@ -292,6 +292,9 @@ def test_cli_simulate_detect_calibrate_a_field_dataset(tmp_path: Path, capsys) -
     assert "place_x" in text and "line points used" in text
     result = yaml.safe_load((out / "calibration.yaml").read_text())
     assert result["target"] == "field" and result["estimated"][-2:] == ["place_x", "place_y"]
+    # what ipmcal compare reads, as in a carpet calibration.yaml
+    assert set(result["standard_errors_deg"]) == set(result["offsets_deg"])
+    assert result["robot"] == "kidsize" and "calibrated_at" in result
     # (beyond +-pi cm: the solvers wrap parameters at +-pi units as angles)
     assert result["placement_error"]["place_x"] == pytest.approx(0.05, abs=0.01)
     assert result["placement_error"]["place_y"] == pytest.approx(-0.06, abs=0.01)

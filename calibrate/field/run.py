@@ -48,7 +48,7 @@ from calibrate.binding import BoundDataset, bind
 from calibrate.field.problem import PLACE_NAMES, PLACE_UNITS, FieldProblem
 from calibrate.field.session import FieldSession
 from calibrate.offset_selection import model_for_dataset
-from calibrate.run import DEFAULT_PLAUSIBILITY_DEG, STEP_TOLERANCE
+from calibrate.run import DEFAULT_PLAUSIBILITY_DEG, STEP_TOLERANCE, utc_now
 from calibrate.solvers import GLOBAL_FRAMES, resolve_loss, solve
 from calibrate.uncertainty import (
     PAIR_CORRELATION_LIMIT,
@@ -102,6 +102,8 @@ class FieldRun:
     seconds: float
     notes: tuple[str, ...] = field(default_factory=tuple)
     plausibility_limit_deg: float = DEFAULT_PLAUSIBILITY_DEG
+    #: when the calibration ran (UTC, ISO 8601; ``ipmcal compare`` orders by it)
+    calibrated_at: str = field(default_factory=utc_now)
 
     @property
     def standard_errors(self) -> dict[str, float]:
@@ -125,6 +127,14 @@ class FieldRun:
         se = self.standard_errors
         nominal = self.session.dataset.placement
         extra: dict[str, Any] = {
+            # what `ipmcal compare` needs, as the carpet's calibration.yaml has it (a held
+            # offset was not estimated: no uncertainty from this data)
+            "standard_errors_deg": {
+                n: (math.degrees(se[n]) if math.isfinite(se[n]) else "inf") if n in se else 0.0
+                for n in self.offsets
+            },
+            "robot": self.bound.robot.tree.name,
+            "calibrated_at": self.calibrated_at,
             "target": "field",
             "field": self.session.field.name,
             "estimated": list(self.problem.offsets),
