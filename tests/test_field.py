@@ -300,6 +300,11 @@ def test_cli_simulate_detect_calibrate_a_field_dataset(tmp_path: Path, capsys) -
     assert result["placement_error"]["place_y"] == pytest.approx(-0.06, abs=0.01)
     assert (out / "calibrated.urdf").is_file() and (out / "figures" / "field_points.png").is_file()
     # carpet-only options are refused in one line, exit 2
+    assert (
+        main(["simulate", "--target", "field", "--false-frac", "0.1", "--out", str(tmp_path / "x")])
+        == 2
+    )
+    assert "--false-frac: false marker detections are a carpet session's" in capsys.readouterr().err
     assert main(["calibrate", str(data), "--out", str(out), "--paper"]) == 2
     assert "apply to carpet datasets only" in capsys.readouterr().err
     assert main(["report", str(out)]) == 2  # not a traceback: the report is calibrate's

@@ -43,6 +43,11 @@ def simulate(
     from calibrate.field.model import load_field
     from calibrate.field.simulate import simulate_field, write_field_simulation
 
+    if settings.false_positive_rate > 0:
+        raise CalibrationError(
+            "--false-frac: false marker detections are a carpet session's; a rendered field "
+            "session has its own distractors (--target field --render)"
+        )
     start = time.perf_counter()
     field = load_field(args.field)
     simulation = simulate_field(
