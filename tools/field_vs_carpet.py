@@ -29,7 +29,7 @@ sessions, neck_yaw held at the truth, place_yaw estimated).
 
 Usage: python tools/field_vs_carpet.py [--frames 300] [--seeds 1 2] [--robots kidsize op3 wolfgang]
        python tools/field_vs_carpet.py --yaw-sweep [--frames 300] [--seeds 8]
-       python tools/field_vs_carpet.py --fields [--frames 200] [--seeds 4]
+       python tools/field_vs_carpet.py --fields [--frames 200] [--seeds 4] [--max-range 5]
 Paste the markdown into docs/field.md.
 """
 
@@ -167,7 +167,18 @@ def main() -> int:
     parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=list(ROBOTS))
     parser.add_argument("--yaw-sweep", action="store_true")
     parser.add_argument("--fields", action="store_true")
+    parser.add_argument(
+        "--max-range",
+        type=float,
+        default=None,
+        metavar="M",
+        help="projected sessions: line points up to M metres from the camera (default 5)",
+    )
     args = parser.parse_args()
+    if args.max_range is not None:
+        import calibrate.field.simulate as field_simulate
+
+        field_simulate.MAX_RANGE_M = args.max_range
     field = load_field("kidsize")
     if args.yaw_sweep:
         return yaw_sweep(field, args.frames, args.seeds)
