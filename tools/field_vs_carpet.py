@@ -123,15 +123,16 @@ def yaw_sweep(field, frames: int, seeds: list[int]) -> int:  # noqa: ANN001
     return 0
 
 
-def fields(frames: int, seeds: list[int]) -> int:
+def fields(frames: int, seeds: list[int], max_range: float | None = None) -> int:
     """The kidsize robot on every bundled field and placement (projected sessions)."""
     from calibrate.field.model import BUNDLED_FIELDS
     from calibrate.field.placement import PLACEMENTS
 
     robot = RobotModel.load("kidsize")
     truth = paper_truth(robot.offsets)
+    extra = "" if max_range is None else f" --max-range {max_range:g}"
     print(f"`python tools/field_vs_carpet.py --fields --frames {frames} --seeds "
-          f"{' '.join(map(str, seeds))}`\n")  # fmt: skip
+          f"{' '.join(map(str, seeds))}{extra}`\n")  # fmt: skip
     print(
         "| field | placement | seed | worst offset error [deg] | place x, y [cm] | place yaw [deg] |"
     )
@@ -183,7 +184,7 @@ def main() -> int:
     if args.yaw_sweep:
         return yaw_sweep(field, args.frames, args.seeds)
     if args.fields:
-        return fields(args.frames, args.seeds)
+        return fields(args.frames, args.seeds, args.max_range)
     print(f"`python tools/field_vs_carpet.py --frames {args.frames} --seeds "
           f"{' '.join(map(str, args.seeds))} --robots {' '.join(args.robots)}`\n")  # fmt: skip
     print("| robot | seed | method | worst offset error [deg] | worst but the yaw offset [deg] "
