@@ -339,6 +339,18 @@ def calibrate_field(
     nominal = session.dataset.placement
     # place_yaw turns about the nominal feet centre; the shift adds
     estimated_placement = (nominal.x + place[0], nominal.y + place[1], nominal.yaw + place[2])
+    after = problem.statistics(x)
+    if after["median_error_m"] > session.field.line_width / 4:
+        # points on a line lie within half its width of the centre line; a fit on the wrong
+        # lines (a field seen too little, a wrong placement) leaves many beyond
+        notes.append(
+            f"WARNING: the points do not sit on the lines: median distance {100 * after['median_error_m']:.1f} "
+            f"cm after the fit (more than a quarter of the {100 * session.field.line_width:g} cm line "
+            "width); the fit may have landed on the wrong lines: check the placement and the "
+            "field, record more of the field (penalty areas, touchlines), or start from a carpet "
+            "calibration"
+        )
+        log.warning("%s", notes[-1])
     uncertainty = offset_uncertainty(problem, x, loss=loss, scale=result.f_scale)
     for warning in uncertainty.warnings:
         log.warning("%s", warning.message)
@@ -353,7 +365,7 @@ def calibrate_field(
         fixed=fixed,
         placement=estimated_placement,
         before=problem.statistics(zero),
-        after=problem.statistics(x),
+        after=after,
         uncertainty=uncertainty,
         loss=loss,
         f_scale=result.f_scale,
@@ -395,7 +407,7 @@ def summary_table(
         lines.append(f"{name:<14}{math.degrees(value):>12.4f}  (held, not estimated)")
     px, py, pyaw = run.placement
     lines.append(f"placement: x {px:.3f} m, y {py:.3f} m, yaw {math.degrees(pyaw):.2f} deg")
-    lines += [f"NOTE: {n}" for n in run.notes]
+    lines += [n if n.startswith("WARNING: ") else f"NOTE: {n}" for n in run.notes]
     lines += [f"WARNING: {w.message}; {advice(w)}" for w in run.uncertainty.warnings]
     if run.implausible:
         lines.append(
