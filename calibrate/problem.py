@@ -95,6 +95,13 @@ class CalibrationProblem:
         self.targets_all = dataset.marker_positions()
         self.marker_ids_all = dataset.detections.marker_ids
         self.pixels_all = dataset.detections.pixels
+        #: (N,) the robot state (one stamp) of each detection, with several cameras:
+        #: their images of one state share its encoder and IMU errors (None: one camera,
+        #: every frame its own state)
+        self.state_all: np.ndarray | None = None
+        if len(self.camera_models) > 1:
+            _, state_of_row = np.unique(dataset.frames.stamps, return_inverse=True)
+            self.state_all = state_of_row[self.pose_index_all]
         self._select(np.zeros(len(self.offsets)) if outlier_x is None else outlier_x)
 
     def _select(self, outlier_x: np.ndarray | Sequence[float]) -> None:
@@ -123,6 +130,7 @@ class CalibrationProblem:
         self.targets = self.targets_all[self.inlier_index]
         self.pixels = self.pixels_all[self.inlier_index]
         self.camera_index = self.camera_index_all[self.inlier_index]
+        self.state = None if self.state_all is None else self.state_all[self.inlier_index]
         self._segment_starts = np.flatnonzero(np.r_[True, np.diff(self.pose_index) != 0])
         self._segment_frames = self.pose_index[self._segment_starts]
 
@@ -238,6 +246,7 @@ class CalibrationProblem:
         subset.marker_ids_all = self.marker_ids_all[keep]
         subset.pixels_all = self.pixels_all[keep]
         subset.camera_index_all = self.camera_index_all[keep]
+        subset.state_all = None if self.state_all is None else self.state_all[keep]
         if rule is not None:
             subset.rule = rule
         subset._select(self.outlier_x if outlier_x is None else outlier_x)

@@ -26,7 +26,8 @@ estimating equation is ``sum_n w_n J_n^T r_n = 0`` with the IRLS weights
     under the t distribution with nu_k degrees of freedom.
 
   Encoder and IMU errors are per frame, so all detections of a frame err
-  together; the naive formula counts them as independent and underestimates
+  together (with several cameras, the clusters are robot states: the frames
+  that share a stamp); the naive formula counts them as independent and underestimates
   the spread of x* over noise seeds several times (tests/test_uncertainty.py).
   With 40 frames the plain clustered sandwich covers the truth (every offset
   within 3 s.e.) in 84-90 % of seeds; with CR3 and the t factor in 96-98 %
@@ -439,7 +440,9 @@ def offset_uncertainty(
         )
     jac = problem.jacobian(x).reshape(-1, 2, k)[used]  # (n, 2, K)
     res = problem.residuals(x).reshape(-1, 2)[used]  # (n, 2)
-    frames = problem.pose_index[used]
+    # clusters: frames, or robot states when several cameras image one state
+    state = getattr(problem, "state", None)
+    frames = (problem.pose_index if state is None else state)[used]
     n_res = 2 * len(res)
     z = np.sum(res**2, axis=1) / scale**2
     w, w2 = loss_derivatives(z, loss)

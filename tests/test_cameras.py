@@ -343,24 +343,37 @@ def test_joint_calibration(tmp_path) -> None:
 
 def test_joint_standard_errors_smaller_than_either_camera_alone() -> None:
     """Shared offsets: the joint fit's standard errors are below those of each camera
-    alone (both cameras with the paper's five, so both alone fits estimate the same)."""
+    alone (both cameras with the paper's five, so both alone fits estimate the same).
+
+    Averaged over three seeds: both cameras' images of one robot state share its
+    encoder and IMU errors (the standard errors cluster by state), so a second
+    camera cannot average those out, and in a single session the joint s.e. of
+    a torso offset can come out just above the better camera's (seed 3:
+    torso_roll 0.0234 against 0.0211 deg)."""
     offsets = (
         "torso_roll", "torso_pitch", "neck_pitch", "neck_yaw", "top/camera_roll",
         "bottom/camera_roll",
     )  # fmt: skip
     model = two_camera_model(offsets)
     truth = {n: math.radians(TRUTH_DEG[n]) for n in offsets}
-    simulation = simulate(
-        model, truth, SimulationSettings(n_frames=80, seed=3), cameras=cameras(),
-        robot_reference=str(TWO_URDF), robot_config_reference=str(TWO_CONFIG),
-    )  # fmt: skip
-    run = _run(simulation.dataset, offsets=offsets)
-    joint = dict(zip(run.problem.offsets, run.selfcheck.uncertainty.standard_errors, strict=True))
-    for camera in run.cameras:
-        alone = dict(zip(camera.alone_offsets, camera.alone_standard_errors, strict=True))
-        assert set(alone) == {*offsets[:4], f"{camera.name}/camera_roll"}
+    joint: dict[str, list[float]] = {n: [] for n in offsets[:4]}
+    alone: dict[tuple[str, str], list[float]] = {}
+    for seed in (3, 4, 5):
+        simulation = simulate(
+            model, truth, SimulationSettings(n_frames=80, seed=seed), cameras=cameras(),
+            robot_reference=str(TWO_URDF), robot_config_reference=str(TWO_CONFIG),
+        )  # fmt: skip
+        run = _run(simulation.dataset, offsets=offsets)
+        se = dict(zip(run.problem.offsets, run.selfcheck.uncertainty.standard_errors, strict=True))
         for name in offsets[:4]:
-            assert joint[name] < alone[name], (camera.name, name, joint[name], alone[name])
+            joint[name].append(se[name])
+        for camera in run.cameras:
+            own = dict(zip(camera.alone_offsets, camera.alone_standard_errors, strict=True))
+            assert set(own) == {*offsets[:4], f"{camera.name}/camera_roll"}
+            for name in offsets[:4]:
+                alone.setdefault((camera.name, name), []).append(own[name])
+    for (camera, name), values in alone.items():
+        assert np.mean(joint[name]) < np.mean(values), (camera, name, joint[name], values)
 
 
 def test_version_1_and_one_camera_version_2_agree(tmp_path) -> None:
