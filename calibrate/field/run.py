@@ -42,13 +42,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from calibrate.binding import BoundDataset, bind
 from calibrate.field.problem import PLACE_NAMES, PLACE_UNITS, FieldProblem
 from calibrate.field.session import FieldSession
 from calibrate.offset_selection import model_for_dataset
-from calibrate.run import DEFAULT_PLAUSIBILITY_DEG, STEP_TOLERANCE, utc_now
+from calibrate.run import DEFAULT_PLAUSIBILITY_DEG, STEP_TOLERANCE, utc_now, write_results
 from calibrate.solvers import GLOBAL_FRAMES, resolve_loss, solve
 from calibrate.uncertainty import (
     PAIR_CORRELATION_LIMIT,
@@ -56,8 +55,6 @@ from calibrate.uncertainty import (
     Uncertainty,
     offset_uncertainty,
 )
-from robot_description.export import export_calibrated_urdf
-from robot_description.fileio import atomic_write_text, output_error
 from robot_description.offsets import offsets_mapping
 
 log = logging.getLogger(__name__)
@@ -423,27 +420,12 @@ def write_field_results(
     dataset_path: str | None = None,
     accept_implausible: bool = False,
 ) -> dict[str, Path]:
-    """calibration.yaml (offsets file + field results) and calibrated.urdf (when plausible)."""
-    from calibrate.exceptions import ImplausibleResultError
-
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise output_error(out, exc) from None
-    paths = {"calibration": out / "calibration.yaml"}
-    implausible = bool(run.implausible) and not accept_implausible
-    if implausible:
-        (out / "calibrated.urdf").unlink(missing_ok=True)
-    atomic_write_text(
-        paths["calibration"], yaml.safe_dump(run.to_mapping(dataset_path), sort_keys=False)
+    """calibration.yaml (offsets file + field results) and calibrated.urdf (when plausible):
+    :func:`calibrate.run.write_results`, whose rules (the stale URDF removed first, the
+    implausible refusal after calibration.yaml) a field run follows as a carpet run."""
+    return write_results(
+        run,  # type: ignore[arg-type]  # a FieldRun has what write_results reads
+        out_dir,
+        accept_implausible=accept_implausible,
+        dataset_path=dataset_path,
     )
-    if implausible:
-        bad = ", ".join(f"{k} {v:+.2f} deg" for k, v in run.implausible.items())
-        raise ImplausibleResultError(
-            f"implausible offsets ({bad}; limit {run.plausibility_limit_deg:g} deg): no calibrated "
-            f"URDF written (see {paths['calibration']}); check the data or pass --accept-implausible"
-        )
-    paths["urdf"] = out / "calibrated.urdf"
-    export_calibrated_urdf(run.bound.robot, run.offsets, paths["urdf"])
-    return paths
