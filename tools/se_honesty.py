@@ -7,6 +7,9 @@ ways: over the outlier rule's inliers only, and as calibrate reports them
 detection with a ground point). Over the seeds, the standard deviation of
 ``(calibrated - true) / s.e.`` per offset is 1.0 when the standard errors are
 honest; above 1 they are too small. Prints a markdown table.
+``--without-rule``: also calibrate each session without the outlier rule
+(the robust fit over every detection) and print both fits' scatter around
+the truth [deg].
 
     python tools/se_honesty.py --robot kidsize --seeds 30 --frames 400
 """
@@ -21,6 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from calibrate.outliers import OutlierRule  # noqa: E402
 from calibrate.run import calibrate_dataset  # noqa: E402
 from calibrate.selfcheck import run_loss, run_uncertainty  # noqa: E402
 from calibrate.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
@@ -43,12 +47,14 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=400)
     parser.add_argument("--false-frac", type=float, default=0.0)
     parser.add_argument("--false-kind", default="mix")
+    parser.add_argument("--without-rule", action="store_true")
     args = parser.parse_args()
     urdf, config = ROBOTS[args.robot]
     robot = RobotModel.load(urdf, config)
     truth = paper_truth(robot.offsets)
     true_x = np.array([truth[k] for k in robot.offsets])
     z_inliers, z_reported = [], []
+    errors: dict[str, list[np.ndarray]] = {"with the rule (default)": [], "without the rule": []}
     for s in range(args.seeds):
         settings = SimulationSettings(
             n_frames=args.frames,
@@ -64,6 +70,12 @@ def main() -> int:
         inliers = offset_uncertainty(run.problem, x, loss=loss, scale=scale).standard_errors
         z_inliers.append((x - true_x) / inliers)
         z_reported.append((x - true_x) / run_uncertainty(run).standard_errors)
+        if args.without_rule:
+            errors["with the rule (default)"].append(np.degrees(x - true_x))
+            plain = calibrate_dataset(
+                sim.dataset, robot=urdf, config=config, rule=OutlierRule(passes=0)
+            )
+            errors["without the rule"].append(np.degrees(plain.result.x - true_x))
     print(
         f"`python tools/se_honesty.py --robot {args.robot} --seeds {args.seeds} "
         f"--frames {args.frames} --false-frac {args.false_frac:g} --false-kind {args.false_kind}`\n"
@@ -72,6 +84,11 @@ def main() -> int:
     print("| --- |" + " ---: |" * len(robot.offsets))
     for name, z in (("inliers only", z_inliers), ("every detection (reported)", z_reported)):
         print(f"| {name} | " + " | ".join(f"{v:.2f}" for v in np.std(z, axis=0)) + " |")
+    if args.without_rule:
+        print("\n| fit: std of calibrated - true [deg] | " + " | ".join(robot.offsets) + " |")
+        print("| --- |" + " ---: |" * len(robot.offsets))
+        for name, e in errors.items():
+            print(f"| {name} | " + " | ".join(f"{v:.4f}" for v in np.std(e, axis=0)) + " |")
     return 0
 
 
