@@ -439,12 +439,16 @@ def test_sigterm_in_a_real_process_removes_the_temporary_figures(
             break
         time.sleep(0.005)
     _, err = process.communicate(timeout=60)
-    if process.returncode == 0:  # finished before the signal: the complete new result
-        assert set(snapshot(out)) >= CALIBRATION_FILES
-    else:
-        assert process.returncode == 143, err
+    now = snapshot(out)
+    # the previous result or the complete new one, whenever the signal landed
+    assert now == old or set(now) >= CALIBRATION_FILES, sorted(now)
+    if process.returncode == 143:  # our handler: one line
         assert err.strip() == "ipmcal: interrupted"
-        assert snapshot(out) == old
+    else:
+        # 0: finished before the signal; -15: the signal came after main() returned
+        # (its handler restored), with the new result complete
+        assert process.returncode in (0, -signal.SIGTERM), (process.returncode, err)
+        assert set(now) >= CALIBRATION_FILES and now != old
     assert leftovers(tmp_path) == []
 
 
