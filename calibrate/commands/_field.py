@@ -185,7 +185,11 @@ def calibrate(args: argparse.Namespace) -> int:
     with output_folder(out, FIELD_OUTPUTS) as folder:
         try:
             written = write_field_results(
-                run_, folder, dataset_path=dataset_path, accept_implausible=args.accept_implausible
+                run_,
+                folder,
+                dataset_path=dataset_path,
+                accept_implausible=args.accept_implausible,
+                shown_dir=out,
             )
         except ImplausibleResultError as error:
             implausible, written = error, {}
@@ -256,7 +260,7 @@ def demo(args: argparse.Namespace) -> int:
     source = str(Path(dataset_dir).resolve())
     calibration = out / "calibration"
     with output_folder(calibration, FIELD_OUTPUTS) as folder:
-        written = write_field_results(run_, folder, dataset_path=source)
+        written = write_field_results(run_, folder, dataset_path=source, shown_dir=calibration)
         written["report"] = write_field_report(
             run_, folder, truth=truth, placement_truth=simulation.placement_error, source=source
         )

@@ -419,13 +419,16 @@ def write_field_results(
     *,
     dataset_path: str | None = None,
     accept_implausible: bool = False,
+    shown_dir: str | Path | None = None,
 ) -> dict[str, Path]:
     """calibration.yaml (offsets file + field results) and calibrated.urdf (when plausible):
     :func:`calibrate.run.write_results`, whose rules (the stale URDF removed first, the
-    implausible refusal after calibration.yaml) a field run follows as a carpet run."""
+    implausible refusal after calibration.yaml, ``shown_dir`` named in it) a field run
+    follows as a carpet run."""
     return write_results(
         run,  # type: ignore[arg-type]  # a FieldRun has what write_results reads
         out_dir,
         accept_implausible=accept_implausible,
         dataset_path=dataset_path,
+        shown_dir=shown_dir,
     )
