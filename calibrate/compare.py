@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from calibrate.exceptions import CalibrationError
+from robot_description.fileio import yaml_number
 
 #: A change above this many combined standard errors is flagged.
 LIMIT_SE = 3.0
@@ -68,7 +69,7 @@ class Calibration:
             if self.calibrated_at is None
             else self.calibrated_at.strftime("%Y-%m-%dT%H:%M:%S.%fZ"),
             "offsets_deg": dict(self.offsets_deg),
-            "standard_errors_deg": {k: _finite(v) for k, v in self.standard_errors_deg.items()},
+            "standard_errors_deg": {k: yaml_number(v) for k, v in self.standard_errors_deg.items()},
         }
 
 
@@ -102,10 +103,6 @@ def _number(value: Any, where: str, allow_inf: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise CompareError(f"{where} must be a finite number, got {value!r}")
     return float(value)
-
-
-def _finite(value: float) -> float | str:
-    return float(value) if math.isfinite(value) else "inf"
 
 
 def _time(value: Any, where: str) -> datetime.datetime | None:
@@ -184,8 +181,8 @@ class OffsetChange:
             "old_deg": self.old_deg,
             "new_deg": self.new_deg,
             "change_deg": self.change_deg,
-            "combined_se_deg": _finite(self.combined_se_deg),
-            "change_se": _finite(self.change_se),
+            "combined_se_deg": yaml_number(self.combined_se_deg),
+            "change_se": yaml_number(self.change_se),
             "flagged": self.flagged,
         }
 

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from calibrate.exceptions import CalibrationError
+from robot_description.fileio import yaml_number
 from robot_description.offsets import is_mount, split_camera
 
 if TYPE_CHECKING:
@@ -67,7 +68,7 @@ class CameraResult:
                     for n, v in zip(self.alone_offsets, self.alone_x, strict=True)
                 },
                 "standard_errors_deg": {
-                    n: float(math.degrees(v)) if math.isfinite(v) else "inf"
+                    n: yaml_number(math.degrees(v))
                     for n, v in zip(self.alone_offsets, self.alone_standard_errors, strict=True)
                 },
             }

@@ -36,7 +36,7 @@ from calibrate.outliers import OutlierRule
 from calibrate.problem import CalibrationProblem
 from calibrate.solvers import SolverResult, global_start, resolve_loss, solve
 from robot_description.export import export_calibrated_urdf
-from robot_description.fileio import atomic_write_text, output_error
+from robot_description.fileio import atomic_write_text, output_error, yaml_number
 from robot_description.model import RobotModel
 from robot_description.offsets import offsets_mapping, split_camera
 
@@ -207,7 +207,7 @@ class CalibrationRun:
             # what `ipmcal compare` needs: the s.e. of each offset, the robot, the time
             # (a held offset was not estimated: no uncertainty from this data)
             "standard_errors_deg": {
-                name: float(se.get(name, 0.0)) if math.isfinite(se.get(name, 0.0)) else "inf"
+                name: yaml_number(se.get(name, 0.0))
                 for name in self.offsets
             },
             "robot": self.bound.robot.tree.name,

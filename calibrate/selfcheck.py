@@ -55,6 +55,7 @@ from calibrate.validation import (
     held_out_validation,
     misplaced_markers,
 )
+from robot_description.fileio import yaml_number
 
 if TYPE_CHECKING:
     from calibrate.run import CalibrationRun
@@ -282,9 +283,7 @@ def _misplaced_text(misplaced: MisplacedMarkers) -> str:
 
 
 def _map(names: tuple[str, ...], values: np.ndarray) -> dict[str, float | str]:
-    return {
-        n: (float(v) if math.isfinite(v) else "inf") for n, v in zip(names, values, strict=True)
-    }
+    return {n: yaml_number(v) for n, v in zip(names, values, strict=True)}
 
 
 def _deg_map(names: tuple[str, ...], values: np.ndarray) -> dict[str, float]:

@@ -65,6 +65,7 @@ from scipy import stats
 from calibrate import solvers
 from calibrate.exceptions import CalibrationError
 from calibrate.problem import IMAGE_MISS_PENALTY_PX, CalibrationProblem
+from robot_description.fileio import yaml_number
 
 ESTIMATORS = ("frames", "naive")
 #: |design correlation| at or above which two offsets "cannot be told apart".
@@ -179,7 +180,7 @@ class FramesNeeded:
     def to_mapping(self) -> dict[str, Any]:
         return {
             "largest_offset": self.offset,
-            "largest_standard_error_deg": _finite(math.degrees(self.standard_error)),
+            "largest_standard_error_deg": yaml_number(math.degrees(self.standard_error)),
             "target_deg": math.degrees(self.target),
             "target_sigmas": self.sigmas,
             "frames_now": self.n_frames,
@@ -315,22 +316,22 @@ class Uncertainty:
         out: dict[str, Any] = {
             "estimator": self.estimator,
             "loss": self.loss,
-            "standard_errors_deg": {n: _finite(v) for n, v in zip(self.offsets, se, strict=True)},
+            "standard_errors_deg": {n: yaml_number(v) for n, v in zip(self.offsets, se, strict=True)},
             "naive_standard_errors_deg": {
-                n: _finite(v)
+                n: yaml_number(v)
                 for n, v in zip(self.offsets, np.degrees(self.naive_standard_errors), strict=True)
             },
         }
         if self.degrees_of_freedom is not None:
             out["degrees_of_freedom"] = {
-                n: _finite(v) for n, v in zip(self.offsets, self.degrees_of_freedom, strict=True)
+                n: yaml_number(v) for n, v in zip(self.offsets, self.degrees_of_freedom, strict=True)
             }
         out.update(
             {
                 "correlation": _rows(self.correlation),
                 "design_correlation": _rows(self.design_correlation),
                 "singular_values": [float(v) for v in self.singular_values],
-                "condition": _finite(self.condition),
+                "condition": yaml_number(self.condition),
                 "frames_needed": self.frames_needed().to_mapping(),
                 "warnings": [
                     {
@@ -354,10 +355,6 @@ def _t_factor(dof: float) -> float:
         return 1.0
     q = stats.norm.cdf(COVERAGE_SIGMAS)
     return float(stats.t.ppf(q, dof) / COVERAGE_SIGMAS)
-
-
-def _finite(value: float) -> float | str:
-    return float(value) if math.isfinite(value) else "inf"
 
 
 def _rows(matrix: np.ndarray) -> list[list[float]]:

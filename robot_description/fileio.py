@@ -535,6 +535,12 @@ def read_yaml(
     return parse_yaml(text, error, name, fast=fast)
 
 
+def yaml_number(value: float) -> float | str:
+    """``value`` for a YAML output file: a float, or the string ``"inf"`` when it is not
+    finite (an undetermined standard error), as calibration.yaml writes it."""
+    return float(value) if math.isfinite(value) else "inf"
+
+
 def finite_number(value: Any, limit: float = math.inf) -> float | None:
     """``value`` as a float when it is a real number (not a bool) with ``|value| <= limit``
     (finite), else None. Integers too big for a float (401 digits) are None, not an

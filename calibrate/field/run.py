@@ -55,6 +55,7 @@ from calibrate.uncertainty import (
     Uncertainty,
     offset_uncertainty,
 )
+from robot_description.fileio import yaml_number
 from robot_description.offsets import offsets_mapping
 
 log = logging.getLogger(__name__)
@@ -127,7 +128,7 @@ class FieldRun:
             # what `ipmcal compare` needs, as the carpet's calibration.yaml has it (a held
             # offset was not estimated: no uncertainty from this data)
             "standard_errors_deg": {
-                n: (math.degrees(se[n]) if math.isfinite(se[n]) else "inf") if n in se else 0.0
+                n: yaml_number(math.degrees(se[n])) if n in se else 0.0
                 for n in self.offsets
             },
             "robot": self.bound.robot.tree.name,
