@@ -36,6 +36,7 @@ from robot_description.model import CameraPoses, OffsetPoseFunction, quaternions
 
 if TYPE_CHECKING:
     from calibrate.problem import CalibrationProblem
+    from calibrate.uncertainty import Uncertainty
 
 #: The name of the time offset in a problem's parameter vector.
 TIME_OFFSET = "time_offset"
@@ -356,7 +357,9 @@ class TimeOffset:
     ``value`` [s] is what the calibration used (``stamp + value`` is the
     exposure); ``standard_error`` [s] when estimated. ``start`` [s]: the value
     the offsets were first fitted at, ``offsets_at_start`` [rad] that fit (the
-    offsets a calibration without latency estimation gives).
+    offsets a calibration without latency estimation gives). ``joint``: the
+    uncertainty of the joint fit over ``(offsets, time_offset)`` when estimated
+    (its offsets' block is the offsets' reported covariance; not in calibration.yaml).
     """
 
     value: float
@@ -368,6 +371,7 @@ class TimeOffset:
     iterations: int = 0
     before: SweepResiduals | None = None
     after: SweepResiduals | None = None
+    joint: Uncertainty | None = dataclasses.field(default=None, repr=False, compare=False)
 
     @property
     def direction_before(self) -> DirectionCheck | None:

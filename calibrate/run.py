@@ -531,16 +531,17 @@ def estimate_time_offset(
         current = rebuilt
         if same:
             break
-    se, rise, final = math.inf, (0.0, 0.0), None
+    se, rise, final, joint_uncertainty = math.inf, (0.0, 0.0), None, None
     if joint is not None and current is not problem:
         # the offsets at the estimate (the inliers may have changed), then: is it determined?
         final = solve(current, method, x0=x[:-1], warm_start=True, **options)
         extended = time_offset_problem(current)
         x = np.r_[final.x, current.bound.time_offset]
         try:
-            se = reported_uncertainty(
+            joint_uncertainty = reported_uncertainty(
                 extended, x, loss=final.loss, scale=final.f_scale
-            ).standard_errors[-1]
+            )
+            se = joint_uncertainty.standard_errors[-1]
         except (CalibrationError, np.linalg.LinAlgError) as error:
             log.info("time offset: no standard error: %s", error)
         if math.isfinite(se) and se <= MAX_TIME_OFFSET_SE:
@@ -571,6 +572,7 @@ def estimate_time_offset(
     latency = TimeOffset(
         value, True, message, standard_error=float(se), start=start, offsets_at_start=fixed,
         iterations=iterations, before=before, after=sweep_residuals(current, final.x),
+        joint=joint_uncertainty,
     )  # fmt: skip
     total = dataclasses.replace(
         final,

@@ -112,12 +112,16 @@ def run_uncertainty(run: CalibrationRun) -> Uncertainty:
     latency = getattr(run, "time_offset", None)
     if latency is None or not latency.estimated:
         return base
-    from calibrate.latency import time_offset_problem
+    joint = latency.joint  # computed by the estimate; not kept in calibration.yaml
+    if joint is None:  # a run rebuilt by ipmcal report
+        from calibrate.latency import time_offset_problem
 
-    extended = time_offset_problem(run.problem)
-    joint = reported_uncertainty(
-        extended, np.r_[x, run.problem.bound.time_offset], loss=loss, scale=scale
-    )
+        joint = reported_uncertainty(
+            time_offset_problem(run.problem),
+            np.r_[x, run.problem.bound.time_offset],
+            loss=loss,
+            scale=scale,
+        )
     k = len(x)
     block = np.s_[:k, :k]
     return dataclasses.replace(
