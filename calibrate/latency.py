@@ -330,21 +330,37 @@ MAX_TIME_OFFSET_SE = 0.005
 MIN_PROFILE_RISE = 25.0
 
 
-def profile_rise(problem: CalibrationProblem, x: np.ndarray, delta: float) -> tuple[float, float]:
-    """How much the sum of squared residuals of ``problem`` (a :func:`time_offset_problem`)
-    rises when the time offset in ``x`` moves by ``-delta`` and ``+delta`` [s], the
-    offsets held, in units of the residuals' robust noise variance at ``x``."""
-    from calibrate.solvers import noise_sigma
+def profile_rise(
+    problem: CalibrationProblem,
+    x: np.ndarray,
+    delta: float,
+    *,
+    loss: str = "linear",
+    f_scale: float | None = None,
+) -> tuple[float, float]:
+    """How much the fit's objective on ``problem`` (a :func:`time_offset_problem`) rises
+    when the time offset in ``x`` moves by ``-delta`` and ``+delta`` [s], the offsets
+    held, in units of the residuals' robust noise variance at ``x``.
+
+    The objective is the one the fit minimised: ``loss`` at scale ``f_scale`` (least
+    squares for ``'linear'``). Plain squares would let false detections metres off
+    decide it: their large residuals change more with a shifted time than the
+    inliers' do, and the rise could come out hugely negative at a true minimum."""
+    from calibrate.solvers import noise_sigma, robust_sum
+
+    def objective(r: np.ndarray) -> float:
+        if loss == "linear" or f_scale is None:
+            return float(r @ r)
+        return robust_sum(r, loss, f_scale)
 
     residuals = problem.residuals(x)
     sigma2 = noise_sigma(residuals.reshape(-1, 2)) ** 2
-    base = float(residuals @ residuals)
+    base = objective(residuals)
     rises = []
     for sign in (-1.0, 1.0):
         shifted = np.array(x, dtype=float)
         shifted[-1] += sign * delta
-        r = problem.residuals(shifted)
-        rises.append((float(r @ r) - base) / sigma2)
+        rises.append((objective(problem.residuals(shifted)) - base) / sigma2)
     # back at x: the pose function caches the last time offset
     problem.residuals(x)
     return rises[0], rises[1]

@@ -545,7 +545,9 @@ def estimate_time_offset(
         except (CalibrationError, np.linalg.LinAlgError) as error:
             log.info("time offset: no standard error: %s", error)
         if math.isfinite(se) and se <= MAX_TIME_OFFSET_SE:
-            rise = profile_rise(extended, x, MAX_TIME_OFFSET_SE)
+            rise = profile_rise(
+                extended, x, MAX_TIME_OFFSET_SE, loss=final.loss, f_scale=final.f_scale
+            )
     if final is None or min(rise) < MIN_PROFILE_RISE:
         why = (
             f"standard error {'inf' if not math.isfinite(se) else f'{1000 * se:.1f} ms'}"

@@ -286,3 +286,21 @@ def test_ipmcal_report_rebuilds_the_time_offset(session, estimated, tmp_path: Pa
     # before: rebuilt with the final inliers (the run had those at the start time offset)
     before, first = latency.direction_before, original.direction_before
     assert abs(before.slope - first.slope) < 1e-4 and before.correlated and first.correlated
+
+
+def test_latency_estimated_with_wrong_ids(robot) -> None:
+    """15 % wrong-id detections (metres off): the check that the fit determines the time
+    offset uses the fit's robust objective. With plain squares their residuals decided
+    it, the estimate (-25.0 ms) was refused and the offsets absorbed the latency
+    (0.78 deg off on this session)."""
+    truth = paper_truth(robot.offsets)
+    settings = SimulationSettings(
+        n_frames=150, frame_interval=1 / 30, latency=LATENCY, seed=2,
+        false_positive_rate=0.15, false_kind="wrong-id",
+    )  # fmt: skip
+    sim = simulate(robot, truth, settings, robot_reference="kidsize")
+    run = calibrate_dataset(sim.dataset, robot="kidsize")
+    assert run.time_offset.estimated, run.time_offset.message
+    assert abs(run.bound.time_offset + LATENCY) < 0.002
+    for name, value in zip(robot.offsets, run.result.x, strict=True):
+        assert abs(math.degrees(value - truth[name])) < 0.05, name
