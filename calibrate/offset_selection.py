@@ -19,11 +19,15 @@ joints) is therefore pruned on the data:
    apart from, or the weak combination).
 
 Only the geometry of the data matters here (the Jacobian), not its noise.
+The problem may be the carpet's or the field's (:mod:`calibrate.field.problem`,
+whose placement parameters are kept as the torso offsets are: they are not
+candidates, and only the robot's offsets are returned).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import logging
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -34,7 +38,9 @@ from calibrate.dataset import Dataset
 from calibrate.problem import CalibrationProblem
 from calibrate.uncertainty import PAIR_CORRELATION_LIMIT, WEAK_SINGULAR_VALUE
 from robot_description.model import RobotModel
-from robot_description.offsets import ALIASES, CAMERA_MOUNT_OFFSETS
+from robot_description.offsets import ALIASES, CAMERA_MOUNT_OFFSETS, split_camera
+
+log = logging.getLogger(__name__)
 
 #: Mount offsets in the order they are tried (most distinct from the torso's first).
 _TRY_ORDER = ("camera_yaw", "camera_roll", "camera_pitch")
@@ -65,7 +71,11 @@ def _geometry(jacobian: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
 
 
 def select_offsets(problem: CalibrationProblem) -> OffsetSelection:
-    """Prune ``problem``'s offset set (the candidates) as the module docstring says."""
+    """Prune ``problem``'s offset set (the candidates) as the module docstring says.
+
+    ``problem``: anything with ``offsets`` (K names) and ``jacobian(x)`` (M, K) at
+    x = 0 (a carpet or a field problem); every name that is not a camera-mount
+    offset is kept."""
     names = problem.offsets
     jacobian = problem.jacobian(np.zeros(len(names)))
     column = {name: jacobian[:, i] for i, name in enumerate(names)}
@@ -120,8 +130,18 @@ def model_for_dataset(
 
 
 def choose_on(dataset: Dataset, model: RobotModel) -> tuple[RobotModel, OffsetSelection]:
-    """``model`` with its candidate offsets pruned on ``dataset``."""
-    selection = select_offsets(CalibrationProblem.build(bind(dataset, model)))
+    """``model`` with its candidate offsets pruned on ``dataset``'s carpet detections."""
+    return choose_with(CalibrationProblem.build(bind(dataset, model)), model)
+
+
+def choose_with(problem: object, model: RobotModel) -> tuple[RobotModel, OffsetSelection]:
+    """``model`` with its candidate offsets pruned on ``problem`` (built on ``model``:
+    a carpet or a field problem, :func:`select_offsets`); the selection's offsets
+    are the robot's only (a field problem's placement parameters dropped)."""
+    selection = select_offsets(problem)  # type: ignore[arg-type]
+    selection = dataclasses.replace(
+        selection, offsets=tuple(n for n in selection.offsets if n in model.offsets)
+    )
     config = dataclasses.replace(
         model.config,
         offsets=selection.offsets,
@@ -129,3 +149,16 @@ def choose_on(dataset: Dataset, model: RobotModel) -> tuple[RobotModel, OffsetSe
         notes=(*model.config.notes, *(f"offsets: {note}" for note in selection.notes)),
     )
     return RobotModel(config), selection
+
+
+def without_absent_cameras(model: RobotModel, dataset: Dataset) -> RobotModel:
+    """``model`` without the mount offsets of cameras ``dataset`` has no frames of
+    (the default set of a robot with several cameras: a session of some of them)."""
+    if not model.config.multi_camera:
+        return model
+    present = {None, *dataset.camera_names}
+    absent = [n for n in model.offsets if split_camera(n)[0] not in present]
+    if not absent:
+        return model
+    log.info("offsets %s left out: the dataset has no frames of their camera", absent)
+    return RobotModel(model.config, tuple(n for n in model.offsets if n not in absent))

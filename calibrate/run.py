@@ -31,14 +31,14 @@ from calibrate.latency import (
     sweep_residuals,
     time_offset_problem,
 )
-from calibrate.offset_selection import model_for_dataset
+from calibrate.offset_selection import model_for_dataset, without_absent_cameras
 from calibrate.outliers import OutlierRule
 from calibrate.problem import CalibrationProblem
 from calibrate.solvers import SolverResult, global_start, resolve_loss, solve
 from robot_description.export import export_calibrated_urdf
 from robot_description.fileio import atomic_write_text, output_error, yaml_number
 from robot_description.model import RobotModel
-from robot_description.offsets import offsets_mapping, split_camera
+from robot_description.offsets import offsets_mapping
 
 if TYPE_CHECKING:
     from calibrate.per_camera import CameraResult
@@ -375,13 +375,8 @@ def calibrate_dataset(
     else:
         estimator = "robust" if f_scale is None else "fixed-scale"
     model, _ = model_for_dataset(dataset, offsets, robot, config)
-    if offsets is None and model.config.multi_camera:
-        # the default set: no mount offsets of a camera this dataset has no frames of
-        present = {None, *dataset.camera_names}
-        absent = [n for n in model.offsets if split_camera(n)[0] not in present]
-        if absent:
-            log.info("offsets %s left out: the dataset has no frames of their camera", absent)
-            model = RobotModel(model.config, tuple(n for n in model.offsets if n not in absent))
+    if offsets is None:  # the default set: no mount offsets of a camera without frames
+        model = without_absent_cameras(model, dataset)
     if fixed:
         # held offsets act on the poses (and go into the URDF) but are not estimated
         extra = tuple(name for name in fixed if name not in model.offsets)

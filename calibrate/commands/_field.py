@@ -37,9 +37,11 @@ def placement_error(text: str | None) -> tuple[float, float, float] | None:
 
 
 def simulate(
-    args: argparse.Namespace, robot, truth: dict[str, float], settings, trajectory=None
+    args: argparse.Namespace, robot, truth: dict[str, float], settings, trajectory=None,
+    cameras=None,
 ) -> int:  # noqa: ANN001
-    """``ipmcal simulate --target field``: write a field dataset and its truth."""
+    """``ipmcal simulate --target field``: write a field dataset and its truth (``cameras``:
+    name -> intrinsics of the cameras that record, a version-2 dataset; None: one camera)."""
     from calibrate.field.model import load_field
     from calibrate.field.simulate import simulate_field, write_field_simulation
 
@@ -60,6 +62,7 @@ def simulate(
         robot_reference=str(args.robot),
         robot_config_reference=args.config,
         trajectory=trajectory,
+        cameras=cameras,
     )
     write_field_simulation(simulation, args.out)
     log.info("wrote %s (%.1f s)", args.out, time.perf_counter() - start)

@@ -237,7 +237,9 @@ def run(args: argparse.Namespace) -> int:
     if args.target == "field":
         from calibrate.commands import _field
 
-        return _field.simulate(args, robot, truth, settings, trajectory)
+        return _field.simulate(
+            args, robot, truth, settings, trajectory, _cameras(args.cameras, robot)
+        )
     simulation = simulate(
         robot,
         truth,

@@ -80,8 +80,8 @@ def field_masks(image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         areas = stats[1:, cv2.CC_STAT_AREA]
         big = np.flatnonzero(areas >= 0.005 * height * width) + 1
         points = np.column_stack(np.nonzero(np.isin(labels, big)))[:, ::-1].astype(np.int32)
-        hull = cv2.convexHull(points)
-        cv2.fillConvexPoly(field, hull, 1)
+        if len(points) >= 3:  # no sizeable region (green in specks only): no field
+            cv2.fillConvexPoly(field, cv2.convexHull(points), 1)
     field = field.astype(bool)
     kt = max(5, int(round(width * 2.5 * MAX_WIDTH_FRACTION)) | 1)
     tophat = cv2.morphologyEx(
@@ -224,7 +224,9 @@ def detect_field_dataset(
     report = LineDetectionReport(frames=len(dataset.frames))
     rng = np.random.default_rng(0)
     frames, pixels, kinds = [], [], []
-    for frame_id in dataset.frames.frame_ids.tolist():
+    # several cameras (dataset v2): each frame's image through its camera's intrinsics
+    models = [dataset.camera_models[name] for name in dataset.frame_cameras()]
+    for frame_id, camera in zip(dataset.frames.frame_ids.tolist(), models, strict=True):
         if int(frame_id) not in dataset.images:
             continue
         path = Path(dataset.resolve(dataset.images[int(frame_id)]))
@@ -234,7 +236,7 @@ def detect_field_dataset(
         if image is None:
             raise DetectionError(f"{path}: cannot read the image (not an image file, or corrupt)")
         report.images += 1
-        found, kind = detect_frame(image, dataset.camera, rng)
+        found, kind = detect_frame(image, camera, rng)
         if len(found):
             report.frames_with_points += 1
         frames.append(np.full(len(found), frame_id, dtype=np.int64))

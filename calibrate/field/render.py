@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 
 import cv2
 import numpy as np
@@ -217,14 +218,18 @@ def render_field_frame(
 
 def render_session(
     field: FieldModel,
-    camera: CameraModel,
+    camera: CameraModel | Sequence[CameraModel],
     poses: CameraPoses,
     rng: np.random.Generator,
     *,
     near: tuple[float, float] | None = None,
 ) -> list[np.ndarray]:
     """One image per pose: the field with a ball, a robot and the goal posts, and an
-    exposure (brightness 0.7..1.25, contrast 0.8..1.15, colour cast +-8 %) per frame."""
+    exposure (brightness 0.7..1.25, contrast 0.8..1.15, colour cast +-8 %) per frame.
+
+    ``camera``: the intrinsics of every pose, or one per pose (several cameras
+    seeing the same field and distractors)."""
+    cameras = [camera] * len(poses.t_world_camera) if isinstance(camera, CameraModel) else camera
     if near is None:
         near = (float(poses.t_world_camera[0, 0]), float(poses.t_world_camera[0, 1]))
     objects = distractors(field, rng, near)
@@ -233,7 +238,7 @@ def render_session(
         images.append(
             render_field_frame(
                 field,
-                camera,
+                cameras[f],
                 poses.R_world_camera[f],
                 poses.t_world_camera[f],
                 rng,

@@ -43,10 +43,10 @@ from typing import Any
 
 import numpy as np
 
-from calibrate.binding import BoundDataset, bind
+from calibrate.binding import BoundDataset, bind, robot_for_dataset
 from calibrate.field.problem import PLACE_NAMES, PLACE_UNITS, FieldProblem
 from calibrate.field.session import FieldSession
-from calibrate.offset_selection import model_for_dataset
+from calibrate.offset_selection import OffsetSelection, choose_with, without_absent_cameras
 from calibrate.run import DEFAULT_PLAUSIBILITY_DEG, STEP_TOLERANCE, utc_now, write_results
 from calibrate.solvers import GLOBAL_FRAMES, resolve_loss, solve
 from calibrate.uncertainty import (
@@ -56,6 +56,7 @@ from calibrate.uncertainty import (
     offset_uncertainty,
 )
 from robot_description.fileio import yaml_number
+from robot_description.model import RobotModel
 from robot_description.offsets import offsets_mapping
 
 log = logging.getLogger(__name__)
@@ -224,6 +225,49 @@ def _placement_names(choice: str) -> tuple[str, ...]:
     return {"auto": PLACE_NAMES, "xyz": PLACE_NAMES, "xy": PLACE_NAMES[:2], "none": ()}[choice]
 
 
+def model_for_session(
+    session: FieldSession,
+    offsets: tuple[str, ...] | None = None,
+    robot: str | Path | None = None,
+    config: str | Path | None = None,
+    placement: str = "auto",
+) -> tuple[RobotModel, OffsetSelection | None]:
+    """The robot model of a field session with its offset set decided.
+
+    An explicit ``offsets`` or a config with a fixed set is used as it is; the
+    default set of a robot with several cameras loses the mount offsets of
+    cameras without frames; a candidate set (``offsets: auto``) is chosen on the
+    session by :func:`choose_on_session`.
+    """
+    model = robot_for_dataset(session.dataset, offsets, robot, config)
+    if offsets is not None:
+        return model, None
+    model = without_absent_cameras(model, session.dataset)
+    if not model.config.offsets_auto:
+        return model, None
+    return choose_on_session(session, model, placement)
+
+
+def choose_on_session(
+    session: FieldSession, model: RobotModel, placement: str = "auto"
+) -> tuple[RobotModel, OffsetSelection]:
+    """``model`` with its candidate offsets (``offsets: auto``, a robot without a neck)
+    pruned on this field session: the carpet's rule
+    (:func:`calibrate.offset_selection.select_offsets`) on the field problem's
+    Jacobian at x = 0 (points within ``WIDE_GATE_M`` of a line), with the placement
+    parameters the solve estimates for sure beside the candidates: place_x,
+    place_y, and place_yaw only with ``placement='xyz'`` (in ``auto`` the solve
+    decides place_yaw later, against the chosen offsets)."""
+    names = PLACE_NAMES if placement == "xyz" else _placement_names(placement)[:2]
+    candidates = FieldProblem(
+        bind(session.dataset, model), session, placement=names, gate=WIDE_GATE_M
+    )
+    model, selection = choose_with(candidates, model)
+    for note in selection.notes:
+        log.info("offsets: %s", note)
+    return model, selection
+
+
 def calibrate_field(
     session: FieldSession,
     *,
@@ -248,7 +292,7 @@ def calibrate_field(
         )
     begin = time.perf_counter()
     loss = resolve_loss("auto" if loss is None else loss)
-    model, _ = model_for_dataset(session.dataset, offsets, robot, config)
+    model, _ = model_for_session(session, offsets, robot, config, placement)
     bound = bind(session.dataset, model)
     fixed = dict(fixed or {})
     unknown = sorted(set(fixed) - set(model.offsets))
@@ -405,6 +449,7 @@ def summary_table(
         lines.append(f"{name:<14}{math.degrees(value):>12.4f}  (held, not estimated)")
     px, py, pyaw = run.placement
     lines.append(f"placement: x {px:.3f} m, y {py:.3f} m, yaw {math.degrees(pyaw):.2f} deg")
+    lines += [n for n in run.bound.robot.config.notes if n.startswith("offsets: ")]
     lines += [n if n.startswith("WARNING: ") else f"NOTE: {n}" for n in run.notes]
     lines += [f"WARNING: {w.message}; {advice(w)}" for w in run.uncertainty.warnings]
     if run.implausible:

@@ -71,9 +71,15 @@ def read_line_points(path: str | os.PathLike[str], dataset: Dataset | None = Non
     if header is None or [h.strip() for h in header] != list(LINE_POINT_COLUMNS):
         raise DatasetError(f"{name}:1: header must be {','.join(LINE_POINT_COLUMNS)}, got {header}")
     frames, pixels, kinds = [], [], []
-    width = dataset.camera.width if dataset is not None else None
-    height = dataset.camera.height if dataset is not None else None
-    known = None if dataset is None else set(dataset.frames.frame_ids.tolist())
+    # each frame's image size (several cameras, dataset v2: its camera's)
+    size = {}
+    if dataset is not None:
+        models = [dataset.camera_models[name] for name in dataset.frame_cameras()]
+        size = {
+            int(f): (m.width, m.height)
+            for f, m in zip(dataset.frames.frame_ids.tolist(), models, strict=True)
+        }
+    known = None if dataset is None else set(size)
     for line, row in enumerate(reader, start=2):
         if not row:
             continue
@@ -91,10 +97,6 @@ def read_line_points(path: str | os.PathLike[str], dataset: Dataset | None = Non
             raise DatasetError(f"{name}:{line}: u, v: expected numbers, got {row[1:3]}") from None
         if not (np.isfinite(u) and np.isfinite(v)):
             raise DatasetError(f"{name}:{line}: u, v must be finite, got {u}, {v}")
-        if width is not None and not (-0.5 <= u <= width - 0.5 and -0.5 <= v <= height - 0.5):
-            raise DatasetError(
-                f"{name}:{line}: pixel ({u:g}, {v:g}) outside the {width}x{height} image"
-            )
         kind = row[3].strip()
         if kind not in KINDS:
             raise DatasetError(
@@ -102,6 +104,11 @@ def read_line_points(path: str | os.PathLike[str], dataset: Dataset | None = Non
             )
         if known is not None and frame not in known:
             raise DatasetError(f"{name}:{line}: frame {frame} is not in {FRAMES_FILE}")
+        width, height = size.get(frame, (None, None))
+        if width is not None and not (-0.5 <= u <= width - 0.5 and -0.5 <= v <= height - 0.5):
+            raise DatasetError(
+                f"{name}:{line}: pixel ({u:g}, {v:g}) outside the {width}x{height} image"
+            )
         frames.append(frame)
         pixels.append((u, v))
         kinds.append(kind)

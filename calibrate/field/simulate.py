@@ -124,6 +124,17 @@ def project_field(
     )
 
 
+def _merged(parts: list[LinePoints]) -> LinePoints:
+    """The cameras' line points in one table, ordered by frame id (stable within a frame)."""
+    frame_ids = np.concatenate([p.frame_ids for p in parts])
+    order = np.argsort(frame_ids, kind="stable")
+    return LinePoints(
+        frame_ids[order],
+        np.concatenate([p.pixels for p in parts])[order],
+        np.concatenate([p.kinds for p in parts])[order],
+    )
+
+
 def simulate_field(
     robot: RobotModel,
     truth: Mapping[str, float],
@@ -138,6 +149,7 @@ def simulate_field(
     robot_config_reference: str | None = None,
     features: bool = True,
     trajectory: object | None = None,
+    cameras: Mapping[str, CameraModel] | None = None,
 ) -> FieldSimulation:
     """Simulate a field session of ``robot`` with true offsets ``truth`` [rad].
 
@@ -146,9 +158,34 @@ def simulate_field(
     drawn within :data:`PLACEMENT_ERROR` from the settings' seed). ``settings.render``
     renders images and detects the line points in them. ``features``: keep the
     crossings and marks of the projected (unrendered) points; ``trajectory``: the
-    neck's (``ipmcal plan``), as for :func:`calibrate.simulate.simulate`.
+    neck's (``ipmcal plan``), and ``cameras`` (several cameras: name -> intrinsics, a
+    version-2 dataset, one image per camera and robot state), as for
+    :func:`calibrate.simulate.simulate`.
+
+    A robot whose offset set is chosen on the data (``offsets: auto``) gets it
+    chosen on this field session, as its calibration will
+    (:func:`calibrate.field.run.model_for_session`): a first, unrendered session
+    of every candidate decides the set, then the session is simulated with the
+    truth of that set.
     """
     settings = settings or SimulationSettings()
+    common = {
+        "placement": placement, "placement_error": placement_error,
+        "field_reference": field_reference, "camera": camera,
+        "robot_reference": robot_reference, "robot_config_reference": robot_config_reference,
+        "features": features, "trajectory": trajectory, "cameras": cameras,
+    }  # fmt: skip
+    if robot.config.offsets_auto:
+        from calibrate.field.run import choose_on_session
+        from calibrate.field.session import FieldSession
+
+        every = RobotModel(dataclasses.replace(robot.config, offsets_auto=False), robot.offsets)
+        probe = simulate_field(
+            every, truth, field, dataclasses.replace(settings, render=False), **common
+        )
+        probe_session = FieldSession(probe.dataset, field, probe.points)
+        robot = choose_on_session(probe_session, robot)[0]
+        truth = {k: v for k, v in truth.items() if k in robot.offsets}
     nominal = named_placement(field, placement)
     rng = np.random.default_rng(settings.seed + 7919)
     if placement_error is None:
@@ -170,23 +207,41 @@ def simulate_field(
         camera=camera,
         robot_reference=robot_reference,
         robot_config_reference=robot_config_reference,
+        cameras=cameras,
         **({} if trajectory is None else {"trajectory": trajectory}),
     )
     base = carpet_session.dataset
     poses = carpet_session.true_poses
+    # each camera sees the field through its own intrinsics (frame rows: state-major)
+    frame_cameras = base.frame_cameras()
+    views = [
+        (model, np.flatnonzero(frame_cameras == name))
+        for name, model in base.camera_models.items()
+    ]
     images = None
     if settings.render:
         from calibrate.field.detect import detect_line_points
         from calibrate.field.render import render_session
 
-        images = render_session(field, base.camera, poses, rng)
-        points = detect_line_points(images, base.frames.frame_ids, base.camera)
+        models = [base.camera_models[name] for name in frame_cameras]
+        images = render_session(field, models, poses, rng)
+        points = _merged(
+            [
+                detect_line_points([images[r] for r in rows], base.frames.frame_ids[rows], model)
+                for model, rows in views
+            ]
+        )
     else:
-        points = project_field(field, base.camera, poses, rng, settings.noise_px)
+        parts = []
+        for model, rows in views:
+            view = CameraPoses(poses.R_world_camera[rows], poses.t_world_camera[rows])
+            seen = project_field(field, model, view, rng, settings.noise_px)
+            ids = base.frames.frame_ids[rows][seen.frame_ids]
+            parts.append(dataclasses.replace(seen, frame_ids=ids))
+        points = _merged(parts)
         if not features:
             keep = points.kinds == "line"
             points = LinePoints(points.frame_ids[keep], points.pixels[keep], points.kinds[keep])
-        points = dataclasses.replace(points, frame_ids=base.frames.frame_ids[points.frame_ids])
     metadata = {
         "target": "field",
         "field": field_reference,
