@@ -7,14 +7,11 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import numpy as np
 import pytest
-import yaml
 
-from calibrate.cli import main
 from calibrate.field.model import load_field
 from calibrate.field.run import calibrate_field
-from calibrate.field.session import FieldSession, load_field_session
+from calibrate.field.session import FieldSession
 from calibrate.field.simulate import simulate_field
 from calibrate.simulate import SimulationSettings, default_camera, paper_truth
 from robot_description.model import RobotModel
