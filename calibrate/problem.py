@@ -113,7 +113,11 @@ class CalibrationProblem:
         self.outliers: OutlierResult = remove_outliers(
             np.nan_to_num(points0[:, :2]), self.outlier_groups(), ~self.no_ground, self.rule
         )
-        self.inlier = self.outliers.keep
+        self._use_inliers(self.outliers.keep)
+
+    def _use_inliers(self, inlier: np.ndarray) -> None:
+        """The inlier arrays of the (N,) mask ``inlier``, grouped by frame."""
+        self.inlier = inlier
         if self.inlier.sum() < max(3, len(self.offsets)):
             raise CalibrationError(
                 f"only {int(self.inlier.sum())} usable detections of {len(self.inlier)} "
@@ -196,6 +200,16 @@ class CalibrationProblem:
         if rule is not None:
             problem.rule = rule
         problem._select(outlier_x)
+        return problem
+
+    def excluding(self, rows: np.ndarray | Sequence[int]) -> CalibrationProblem:
+        """The same problem without the inlier detections ``rows`` (positions in this
+        problem's inlier arrays, the order of :meth:`residuals`' pairs); the outlier
+        rule's result is kept as it is."""
+        inlier = self.inlier.copy()
+        inlier[self.inlier_index[np.asarray(rows, dtype=int)]] = False
+        problem = copy.copy(self)
+        problem._use_inliers(inlier)
         return problem
 
     def frame_subset(

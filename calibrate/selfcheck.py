@@ -5,11 +5,15 @@ standard errors of the robust fit (:mod:`calibrate.uncertainty`; of the run's
 own fit for the held-out comparison):
 
 - the run's fit x (robust by default);
-- the other loss on the same inliers, started from x: the linear fit
-  (``run.linear_result``, or refitted) for a robust run, a robust refit for a
-  linear one. On clean data the two agree to a small fraction of a s.e.;
-  detections the robust loss ignores but least squares does not pull them
-  apart;
+- the other loss on the same inliers, started from x: for a robust run the
+  linear fit without the detections the robust fit ignores (more than
+  ``FAR_SIGMAS`` noise sigmas off: a wrong id, a ghost metres away; the fit is
+  ``run.linear_result`` when there are none), for a linear one a robust refit.
+  On clean data the two agree to a small fraction of a s.e. Gross false
+  detections do not fail the check: the robust fit is right despite them, and
+  the passing line counts them. What pulls the least-squares fit within
+  ``FAR_SIGMAS`` -- a misplaced marker, near ghosts, a model that does not fit --
+  fails it;
 - the fit without the held-out markers (:func:`calibrate.validation.held_out_validation`).
   Fitted on 80 % of the markers it differs from x by about 0.5 s.e. on
   clean data.
@@ -20,8 +24,9 @@ check fails, and one line names the offsets and the likely cause:
 - **a misplaced marker**: the misplaced-marker test flags one (named);
 - **false detections**: the robust fit and the linear one disagree and the
   robust fit ignores detections (more than ``FAR_SIGMAS`` noise sigmas off)
-  that are not all on the misplaced markers, or markers hold other markers'
-  detections under their id;
+  that are not all on the misplaced markers (the linear fit then keeps them:
+  more than ``MAX_IGNORED_SHARE`` of the detections, or a linear run), or
+  markers hold other markers' detections under their id;
 - **too little data**: only the held-out fit disagrees, or nothing above
   explains the disagreement (few frames: the fit hangs on single frames and
   the standard errors are themselves uncertain).
@@ -67,6 +72,10 @@ LIMIT_SE = 3.0
 #: A detection this many noise sigmas off at the robust fit is ignored by it (Cauchy
 #: weight < 0.03 at the solver's scale) and pulls least squares.
 FAR_SIGMAS = 15.0
+#: Above this share of the inliers ignored by the robust fit, the linear fit keeps
+#: them: so many detections far off is no longer a few false ones (a wrong minimum
+#: would otherwise check itself on the detections it happens to fit).
+MAX_IGNORED_SHARE = 0.25
 #: The held-out split of the check (``ipmcal calibrate``'s report uses the same).
 HOLDOUT, HOLDOUT_FRACTION = "markers", 0.2
 #: The robust loss used to cross-check a linear run.
@@ -137,11 +146,13 @@ def run_uncertainty(run: CalibrationRun) -> Uncertainty:
     )
 
 
-def other_fit(run: CalibrationRun) -> tuple[np.ndarray, str]:
+def other_fit(run: CalibrationRun, leave_out: np.ndarray | None = None) -> tuple[np.ndarray, str]:
     """(x [rad], loss) of the other loss on the same inliers, started from the run's fit.
 
-    A robust run's ``linear_result`` when it has one; else LM with the run's
-    step tolerance (so a run rebuilt from calibration.yaml gets the same fit).
+    For a robust run the linear fit without the inliers ``leave_out`` ((N,) bool in
+    the problem's residual order: the detections the robust fit ignores); without
+    any, its ``linear_result`` when it has one. Else LM with the run's step
+    tolerance (so a run rebuilt from calibration.yaml gets the same fit).
     """
     from calibrate import run as run_module
 
@@ -150,6 +161,10 @@ def other_fit(run: CalibrationRun) -> tuple[np.ndarray, str]:
         options["xtol"] = getattr(run_module, "STEP_TOLERANCE", 1e-11)
     loss, _ = run_loss(run)
     if loss != "linear":
+        if leave_out is not None and leave_out.any():
+            kept = run.problem.excluding(np.flatnonzero(leave_out))
+            fit = solvers.solve(kept, "lm", x0=run.result.x, loss="linear", **options)
+            return fit.x, "linear"
         linear = getattr(run, "linear_result", None)
         if linear is not None:
             return np.asarray(linear.x, float), "linear"
@@ -165,14 +180,16 @@ class SelfCheck:
 
     Attributes:
         offsets: (K,) names; x: (K,) the run's fit [rad] and ``loss`` its loss.
-        x_other: (K,) the other loss's fit (``other_loss``) on the same inliers.
+        x_other: (K,) the other loss's fit (``other_loss``) on the same inliers
+            (but the ``left_out`` ones).
         x_held_out: (K,) the fit without the held-out share (None: no held-out fit).
         standard_errors: (K,) of the run's fit [rad].
         z_other / z_held_out: (K,) differences from x in standard errors.
         causes: the likely causes when the check fails (empty when it passes).
         misplaced_ids: flagged misplaced markers; ignored: detections the
-            robust fit ignores (more than ``FAR_SIGMAS`` noise sigmas off); n_frames: frames with
-            detections.
+            robust fit ignores (more than ``FAR_SIGMAS`` noise sigmas off); left_out: those
+            of them the linear fit was made without (``left_out_misplaced`` of them on
+            flagged misplaced markers); n_frames: frames with detections.
         uncertainty, validation, misplaced: what the check used (the report
             shows the same objects).
     """
@@ -191,6 +208,8 @@ class SelfCheck:
     misplaced_ids: tuple[int, ...]
     ignored: int
     n_frames: int
+    left_out: int
+    left_out_misplaced: int
     uncertainty: Uncertainty
     validation: HeldOutValidation | None
     misplaced: MisplacedMarkers
@@ -231,8 +250,12 @@ class SelfCheck:
             largest = np.max(np.vstack(z), axis=0)
             k = int(np.nanargmax(np.where(np.isfinite(largest), largest, -1.0)))
             compared = f"the {other} fit" + (
-                " and the held-out fit" if self.z_held_out is not None else ""
+                f" (without the {self.left_out} detections > {FAR_SIGMAS:g} sigma off that the "
+                f"{mine} fit ignores: {self._left_out_kinds()})"
+                if self.left_out
+                else ""
             )
+            compared += " and the held-out fit" if self.z_held_out is not None else ""
             line = (
                 f"self-check passed: {compared} agree with the {mine} fit within "
                 f"{self.limit:g} s.e. (largest: {self.offsets[k]} {largest[k]:.1f} s.e.)"
@@ -258,6 +281,13 @@ class SelfCheck:
             f"{' or '.join(self.causes)}"
         )
 
+    def _left_out_kinds(self) -> str:
+        misplaced, false = self.left_out_misplaced, self.left_out - self.left_out_misplaced
+        if not misplaced:
+            return "false detections"
+        on = f"on the misplaced marker{'s' if len(self.misplaced_ids) > 1 else ''}"
+        return on if not false else f"{misplaced} {on}, {false} false detections"
+
     def to_mapping(self) -> dict[str, Any]:
         """calibration.yaml's ``self_check``: passed, the message, the differences [s.e.]."""
         out: dict[str, Any] = {
@@ -267,6 +297,7 @@ class SelfCheck:
             "offsets": list(self.failed_offsets),
             "causes": list(self.causes),
             "ignored_detections": self.ignored,
+            "left_out_of_the_other_fit": self.left_out,
             "misplaced_markers": list(self.misplaced_ids),
             f"{self.other_loss}_fit_deg": _deg_map(self.offsets, self.x_other),
             f"{self.other_loss}_minus_fit_se": _map(self.offsets, self.z_other),
@@ -329,7 +360,10 @@ def self_check(
             )
         except CalibrationError as error:  # e.g. too few markers to hold some out
             log.warning("self-check without the held-out fit: %s", error)
-    x_other, other_loss = other_fit(run)
+    # detections the robust fit ignores: the linear fit is made without a few of them
+    far = _ignored(run, x) if loss != "linear" else None
+    leave_out = far if far is not None and far.mean() <= MAX_IGNORED_SHARE else None
+    x_other, other_loss = other_fit(run, leave_out)
     se = uncertainty.standard_errors
     se_other = se
     if loss == "linear":  # the yardstick is the robust fit's s.e., the smaller on bad data
@@ -341,8 +375,8 @@ def self_check(
     x_held = None if validation is None else validation.x_train
     z_held = None if x_held is None else _z(x_held - x, se)
 
-    # detections the robust fit ignores, and whether they are on flagged markers
-    ignored_mask = _ignored(run, x_other if loss == "linear" else x)
+    # ... and whether they are on flagged markers
+    ignored_mask = _ignored(run, x_other) if far is None else far
     ids = p.marker_ids_all[p.inlier_index]
     flagged = tuple(m.marker_id for m in misplaced.flagged)
     ignored_elsewhere = int(np.sum(ignored_mask & ~np.isin(ids, flagged)))
@@ -354,7 +388,13 @@ def self_check(
     causes: list[str] = []
     if other_bad.any() or held_bad.any():
         evidence = []
-        if ignored_elsewhere:
+        if ignored_elsewhere and leave_out is not None:
+            # those far off are not what pulls the linear fit: nearer ones of the same kind are
+            evidence.append(
+                f"{ignored_elsewhere} detections > {FAR_SIGMAS:g} sigma off, left out of the "
+                "linear fit; nearer ones pull it"
+            )
+        elif ignored_elsewhere:
             evidence.append(
                 f"{ignored_elsewhere} detections > {FAR_SIGMAS:g} sigma off that the robust fit ignores"
             )
@@ -397,6 +437,10 @@ def self_check(
         misplaced_ids=flagged,
         ignored=ignored,
         n_frames=uncertainty.n_frames,
+        left_out=0 if leave_out is None else int(leave_out.sum()),
+        left_out_misplaced=0
+        if leave_out is None
+        else int(np.sum(leave_out & np.isin(ids, flagged))),
         uncertainty=uncertainty,
         validation=validation,
         misplaced=misplaced,

@@ -18,6 +18,7 @@ from calibrate.simulate import SimulationSettings, paper_truth, simulate
 from robot_description.model import RobotModel
 
 simulate_module = importlib.import_module("calibrate.simulate")
+selfcheck_module = importlib.import_module("calibrate.selfcheck")
 HAS_KINDS = "false_kind" in SimulationSettings.__dataclass_fields__
 #: 20 % false detections: wrong ids where the simulator has them (else its random ones)
 FALSE = {"false_positive_rate": 0.2, **({"false_kind": "wrong-id"} if HAS_KINDS else {})}
@@ -70,37 +71,67 @@ def test_a_clean_session_passes(n_frames) -> None:
     assert saved["passed"] is True and saved["message"] == check.message
 
 
-def test_wrong_id_false_detections_pull_the_linear_fit_and_are_named() -> None:
-    """40 frames, 20 % false detections: least squares is pulled away, the robust fit is not."""
+def test_wrong_id_false_detections_are_left_out_of_the_linear_fit_and_counted() -> None:
+    """40 frames, 20 % false detections: least squares over them is pulled away, the robust
+    fit is not; the check compares the linear fit without the detections the robust fit
+    ignores, so it passes, and its line counts them."""
     r = run(40, 2, false=True)
     check = r.selfcheck
-    assert not check.passed
     se = check.standard_errors
-    # the disagreement is real: the linear fit is off the truth, the robust one within 3 s.e.
+    # the full least-squares fit is off the truth, the robust one within 3 s.e.
     assert np.all(np.abs(r.result.x - truth_x()) <= LIMIT_SE * se)
-    assert np.any(np.abs(check.x_other - truth_x()) > LIMIT_SE * se)
+    assert np.any(np.abs(r.linear_result.x - truth_x()) > LIMIT_SE * se)
+    assert check.passed, check.message
+    assert check.left_out == check.ignored > 100 and check.left_out_misplaced == 0
+    assert np.all(np.abs(check.x_other - truth_x()) <= LIMIT_SE * se)
     line = check.message
     assert "\n" not in line
+    assert line.startswith(
+        f"self-check passed: the linear fit (without the {check.left_out} detections > 15 sigma "
+        "off that the robust fit ignores: false detections) and the held-out fit agree"
+    ), line
+    assert "misplaced" not in line  # wrong ids land on other markers: not read as misplaced
+    assert line in summary_table(r).splitlines()
+    saved = r.to_mapping()["self_check"]
+    assert saved["passed"] is True and saved["left_out_of_the_other_fit"] == check.left_out
+
+
+def test_without_leaving_out_the_same_detections_fail_the_check_and_are_named(
+    monkeypatch,
+) -> None:
+    """With nothing left out (the share limit at 0) the linear fit keeps the false
+    detections, is pulled away, and the line names them as the likely cause."""
+    monkeypatch.setattr(selfcheck_module, "MAX_IGNORED_SHARE", 0.0)
+    r = run(40, 2, false=True)
+    check = self_check(r, holdout=None)
+    assert not check.passed and check.left_out == 0
+    line = check.message
     assert line.startswith("self-check FAILED: the linear fit (")
     assert "differs from the robust fit by more than 3 s.e.; likely cause: false detections" in line
-    for name in check.failed_offsets:
-        assert f"{name} " in line
     assert check.failed_offsets == tuple(
         n for n, z in zip(check.offsets, check.z_other, strict=True) if abs(z) > LIMIT_SE
     )
     assert f"({check.ignored} detections > 15 sigma off that the robust fit ignores)" in line
-    assert "misplaced" not in line  # wrong ids land on other markers: not read as misplaced
-    assert line in summary_table(r).splitlines()
-    saved = r.to_mapping()["self_check"]
-    assert saved["passed"] is False and saved["offsets"] == list(check.failed_offsets)
-    assert saved["causes"][0].startswith("false detections")
 
 
-def test_a_misplaced_marker_that_pulls_the_linear_fit_is_named() -> None:
-    """Marker 2, near the feet (seen in many frames), 8 cm off in the layout."""
+def test_a_misplaced_marker_far_off_is_left_out_and_named() -> None:
+    """Marker 2, near the feet (seen in many frames), 8 cm off in the layout: the robust
+    fit ignores its detections, the linear fit is made without them, the line names it."""
     r = run(300, 0, moved=(2, 0.0, 0.08))
     check = r.selfcheck
     assert [m.marker_id for m in check.misplaced.flagged] == [2]
+    assert check.passed, check.message
+    assert check.left_out_misplaced == check.left_out > 0
+    assert "that the robust fit ignores: on the misplaced marker)" in check.message
+    assert check.message.endswith(
+        "; but a misplaced marker (2 off by 8.0 cm) (see Misplaced markers)"
+    )
+
+
+def test_a_misplaced_marker_that_pulls_the_linear_fit_is_named(monkeypatch) -> None:
+    """The same marker with the linear fit over every inlier: it fails naming the marker."""
+    monkeypatch.setattr(selfcheck_module, "MAX_IGNORED_SHARE", 0.0)
+    check = self_check(run(300, 0, moved=(2, 0.0, 0.08)), holdout=None)
     assert not check.passed, check.message
     assert check.message.endswith("likely cause: a misplaced marker (2 off by 8.0 cm)"), (
         check.message
@@ -150,8 +181,8 @@ def _simulate(path, *extra: str) -> None:  # noqa: ANN001
 
 def test_strict_exits_2_with_one_line_and_default_exits_0(tmp_path, capsys) -> None:
     data = tmp_path / "data"
-    kind = ["--false-kind", "wrong-id", "--false-frac"] if HAS_KINDS else ["--false-positives"]
-    _simulate(data, *kind, "0.2")
+    # near ghosts (duplicates a few cm off the marker) pull least squares within 15 sigma
+    _simulate(data, "--false-kind", "duplicate", "--false-frac", "0.2")
     capsys.readouterr()
     # default: exit 0, the line in the summary, report.md and calibration.yaml
     assert main(["calibrate", str(data), "--out", str(tmp_path / "a")]) == 0
