@@ -82,6 +82,14 @@ class CameraResult:
             "rms_m": self.after["rms_m"],
             "mean_error_before_m": self.before["mean_error_m"],
             "mean_error_m": self.after["mean_error_m"],
+            **(  # a field run's: the median distance to the lines
+                {
+                    "median_error_before_m": self.before["median_error_m"],
+                    "median_error_m": self.after["median_error_m"],
+                }
+                if "median_error_m" in self.after
+                else {}
+            ),
             "mount_offsets": list(self.mount_offsets),
             "alone": alone,
             "notes": list(self.notes),
@@ -150,23 +158,40 @@ def camera_table(results: list[CameraResult], run: CalibrationRun) -> list[str]:
     """Plain-text lines: per camera its numbers, and the joint vs alone offsets."""
     if not results:
         return []
-    joint = dict(zip(run.problem.offsets, run.result.x.tolist(), strict=True))
-    joint_se = dict(
-        zip(run.problem.offsets, run.selfcheck.uncertainty.standard_errors.tolist(), strict=True)
+    return joint_and_alone_lines(
+        results, run.problem.offsets, run.result.x, run.selfcheck.uncertainty.standard_errors
     )
+
+
+def joint_and_alone_lines(
+    results: list[CameraResult],
+    offsets: tuple[str, ...],
+    x: np.ndarray,
+    se: np.ndarray,
+    statistic: tuple[str, str] = ("rms_m", "RMS"),
+) -> list[str]:
+    """:func:`camera_table`'s lines for the joint solution ``x`` (K,) [rad] of ``offsets``
+    with standard errors ``se`` (K,) [rad] (a field run: calibrate/field/cameras.py);
+    ``statistic``: the before/after key of the results shown, and its heading."""
+    if not results:
+        return []
+    joint = dict(zip(offsets, np.asarray(x).tolist(), strict=True))
+    joint_se = dict(zip(offsets, np.asarray(se).tolist(), strict=True))
+    key, label = statistic
     lines = ["", "per camera (at the joint solution; 'alone': that camera's data only)"]
+    before, after = f"{label} before [cm]", f"{label} after [cm]"
     lines.append(
-        f"{'camera':<10}{'frames':>8}{'used':>8}{'RMS before [cm]':>17}{'RMS after [cm]':>16}"
+        f"{'camera':<10}{'frames':>8}{'used':>8}{before:>{len(before) + 2}}{after:>{len(after) + 2}}"
     )
     for r in results:
         lines.append(
             f"{r.name:<10}{r.frames:>8}{r.detections_used:>8}"
-            f"{100 * r.before['rms_m']:>17.2f}{100 * r.after['rms_m']:>16.2f}"
+            f"{100 * r.before[key]:>{len(before) + 2}.2f}{100 * r.after[key]:>{len(after) + 2}.2f}"
         )
     lines += ["", f"{'offset':<22}{'joint [deg]':>12}{'s.e.':>8}" + "".join(
         f"{r.name + ' alone':>16}{'s.e.':>8}" for r in results
     )]
-    for name in run.problem.offsets:
+    for name in offsets:
         row = f"{name:<22}{math.degrees(joint[name]):>12.4f}{math.degrees(joint_se[name]):>8.4f}"
         for r in results:
             if r.alone_x is not None and name in r.alone_offsets:

@@ -8,10 +8,12 @@ import math
 from pathlib import Path
 
 import pytest
+import yaml
 
+from calibrate.cli import main
 from calibrate.field.model import load_field
 from calibrate.field.run import calibrate_field
-from calibrate.field.session import FieldSession
+from calibrate.field.session import FieldSession, load_field_session
 from calibrate.field.simulate import simulate_field
 from calibrate.simulate import SimulationSettings, default_camera, paper_truth
 from robot_description.model import RobotModel
@@ -80,3 +82,63 @@ def test_two_cameras_on_the_field_calibrate_jointly(tmp_path: Path) -> None:
     for name, error in errors.items():
         assert abs(error) < max(4 * math.degrees(se[name]), 0.01), (name, error)
         assert abs(error) < 0.08, (name, error)
+
+
+def test_cli_two_camera_field_session_and_refusals(tmp_path: Path, capsys) -> None:
+    data, out = tmp_path / "field", tmp_path / "calibration"
+    robot = ["--robot", str(TWO_URDF), "--config", str(TWO_CONFIG)]
+    assert main(["simulate", "--target", "field", *robot, "--cameras", "top,bottom",
+                 "--frames", "30", "--seed", "3", "--placement-error", "0.01,0.01,0",
+                 "--out", str(data)]) == 0  # fmt: skip
+    session = load_field_session(data)
+    assert session.dataset.camera_names == ("top", "bottom")
+    assert main(["calibrate", str(data), "--out", str(out), "--no-report"]) == 0
+    text = capsys.readouterr().out
+    assert "per camera" in text and "bottom alone" in text
+    result = yaml.safe_load((out / "calibration.yaml").read_text())
+    assert set(result["cameras"]) == {"top", "bottom"}
+    for name, camera in result["cameras"].items():
+        assert camera["detections_used"] > 100 and camera["median_error_m"] < 0.01
+        alone = camera["alone"]["offsets_deg"]
+        assert f"{name}/camera_roll" in alone and "torso_roll" in alone
+        other = "bottom" if name == "top" else "top"
+        assert not any(n.startswith(other + "/") for n in alone)
+    # camera-only mode: the bottom camera against the shared offsets found above
+    bottom, later = tmp_path / "bottom", tmp_path / "later"
+    assert main(["simulate", "--target", "field", *robot, "--cameras", "bottom",
+                 "--frames", "30", "--seed", "4", "--out", str(bottom)]) == 0  # fmt: skip
+    assert main(["calibrate", str(bottom), "--out", str(later), "--no-report", "--fix-from",
+                 str(out / "calibration.yaml"), "--fix", "torso_roll,torso_pitch,neck_pitch,neck_yaw"
+                 ]) == 0  # fmt: skip
+    held = yaml.safe_load((later / "calibration.yaml").read_text())
+    assert held["estimated"][:3] == ["bottom/camera_roll", "bottom/camera_pitch", "bottom/camera_yaw"]
+    assert held["fixed_offsets_deg"]["torso_roll"] == pytest.approx(
+        result["offsets_deg"]["torso_roll"]
+    )
+    capsys.readouterr()
+    # bad input: one line, exit 2
+    for argv, message in (
+        (["simulate", "--target", "field", *robot, "--cameras", "top,side", "--out",
+          str(tmp_path / "x")], "--cameras top,side: give distinct cameras of the robot config"),
+        (["calibrate", str(data), "--out", str(tmp_path / "y"), "--time-offset", "0.02"],
+         "--time-offset apply to carpet datasets only"),
+        (["calibrate", str(data), "--out", str(tmp_path / "y"), "--fix", "neck_tilt"],
+         "--fix: unknown offset 'neck_tilt'"),
+    ):  # fmt: skip
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert message in err and len(err.splitlines()) == 1, err
+
+
+def test_detect_reads_each_camera_images_folder(tmp_path: Path) -> None:
+    from calibrate.field.detect import detect_field_dataset
+
+    data = tmp_path / "field"
+    assert main(["simulate", "--target", "field", "--robot", str(TWO_URDF), "--config",
+                 str(TWO_CONFIG), "--frames", "2", "--render", "--out", str(data)]) == 0  # fmt: skip
+    assert sorted(p.name for p in (data / "images").iterdir()) == ["bottom", "top"]
+    points, report = detect_field_dataset(data)
+    assert report.images == 4
+    session = load_field_session(data)
+    cameras = session.dataset.frame_cameras()[session.point_frame_index()]
+    assert set(cameras) == {"top", "bottom"} and len(points) == len(session.points)

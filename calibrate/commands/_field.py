@@ -139,7 +139,7 @@ def truth_of(
 
 def calibrate(args: argparse.Namespace) -> int:
     """``ipmcal calibrate`` on a field dataset."""
-    from calibrate.commands.calibrate_cmd import check_out
+    from calibrate.commands.calibrate_cmd import check_out, fixed_offsets
     from calibrate.field.report import write_field_report
     from calibrate.field.run import calibrate_field, summary_table, write_field_results
     from calibrate.field.session import load_field_session
@@ -157,6 +157,8 @@ def calibrate(args: argparse.Namespace) -> int:
             ("--outlier-sigmas", args.outlier_sigmas is not None),
             ("--global-start/--no-global-start", args.global_start is not None),
             ("--refine/--no-refine", args.refine is not None),
+            ("--time-offset", getattr(args, "time_offset", None) is not None),
+            ("--strict (the carpet's self-check)", getattr(args, "strict", False)),
         )
         if bad
     ]
@@ -171,6 +173,9 @@ def calibrate(args: argparse.Namespace) -> int:
     fixed = read_offsets(args.fix_offsets) if args.fix_offsets else None
     if fixed is not None:  # only the offsets the robot has (a calibration.yaml has them all)
         fixed = {k: v for k, v in fixed.items() if not args.fix_only or k in args.fix_only}
+    held = fixed_offsets(args.fix, args.fix_from)  # camera-only mode, as for the carpet
+    if held:
+        fixed = {**(fixed or {}), **held}
     run_ = calibrate_field(
         session,
         offsets=args.offsets,

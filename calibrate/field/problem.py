@@ -192,6 +192,9 @@ class FieldProblem:
         self.is_line = self.kinds == "line"
         self.pose_index = base.pose_index[keep]
         self.pose_index_all = base.pose_index_all
+        # several cameras: the standard errors cluster by robot state (the images of
+        # one stamp share its encoder and IMU errors), as the carpet's
+        self.state = None if base.state is None else base.state[keep]
         self.pixels = base.pixels[keep]
         n = int(keep.sum())
         self.inlier_index = np.arange(n)

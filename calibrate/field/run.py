@@ -34,6 +34,7 @@ which the summary says. Hold the yaw offset at a carpet calibration's value
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import time
@@ -47,6 +48,7 @@ from calibrate.binding import BoundDataset, bind, robot_for_dataset
 from calibrate.field.problem import PLACE_NAMES, PLACE_UNITS, FieldProblem
 from calibrate.field.session import FieldSession
 from calibrate.offset_selection import OffsetSelection, choose_with, without_absent_cameras
+from calibrate.per_camera import CameraResult, joint_and_alone_lines
 from calibrate.run import DEFAULT_PLAUSIBILITY_DEG, STEP_TOLERANCE, utc_now, write_results
 from calibrate.solvers import GLOBAL_FRAMES, resolve_loss, solve
 from calibrate.uncertainty import (
@@ -113,6 +115,14 @@ class FieldRun:
             for n, s in zip(self.problem.offsets, se, strict=True)
         }
 
+    @functools.cached_property
+    def cameras(self) -> list[CameraResult]:
+        """Per camera: its numbers at the joint solution and its fit alone
+        (:mod:`calibrate.field.cameras`); empty for one camera. Computed once."""
+        from calibrate.field.cameras import field_camera_results
+
+        return field_camera_results(self)
+
     @property
     def implausible(self) -> dict[str, float]:
         return {
@@ -172,6 +182,8 @@ class FieldRun:
             "plausible": not self.implausible,
             "robot_config": self.bound.robot.config.to_mapping(),
         }
+        if self.cameras:  # several cameras: each camera's numbers and its fit alone
+            extra["cameras"] = {r.name: r.to_mapping() for r in self.cameras}
         if dataset_path is not None:
             extra["dataset"] = dataset_path
         return _plain(offsets_mapping(self.offsets, **extra))
@@ -293,13 +305,18 @@ def calibrate_field(
     begin = time.perf_counter()
     loss = resolve_loss("auto" if loss is None else loss)
     model, _ = model_for_session(session, offsets, robot, config, placement)
-    bound = bind(session.dataset, model)
     fixed = dict(fixed or {})
-    unknown = sorted(set(fixed) - set(model.offsets))
-    if unknown:
+    extra = tuple(n for n in fixed if n not in model.offsets)
+    if extra:
+        # held offsets act on the poses (and go into the URDF) but are not estimated, as
+        # the carpet's: e.g. camera_pitch of a carpet calibration that this session's
+        # choice left out (the robot model checks the names: one line naming a bad one)
+        model = RobotModel(model.config, (*model.offsets, *extra))
+    if all(n in fixed for n in model.offsets):
         raise CalibrationError(
-            f"fixed offset(s) {unknown} are not in the robot's offsets {list(model.offsets)}"
+            f"every offset ({', '.join(model.offsets)}) is held: nothing to calibrate"
         )
+    bound = bind(session.dataset, model)
     estimated = [n for n in model.offsets if n not in fixed]
     values: dict[str, float] = {}
     stages: list[dict[str, Any]] = []
@@ -424,6 +441,7 @@ def summary_table(
     """The field run's numbers as plain text (``truth`` [rad]; ``placement_truth``
     (dx, dy [m], dyaw [rad]) of the placement error, for simulations)."""
     p, se = run.problem, run.standard_errors
+    w = max(14, 2 + max(len(n) for n in (*p.offsets, *run.fixed)))  # bottom/camera_pitch
     lines = [
         f"field {run.session.field.name}: {p.n_detections} line points used of "
         f"{len(run.session.points)} ({run.seconds:.1f} s, {len(run.stages)} stages)",
@@ -431,7 +449,7 @@ def summary_table(
         f"before, {100 * run.after['median_error_m']:.2f} cm after (RMS "
         f"{100 * run.after['rms_m']:.2f} cm)",
         "",
-        f"{'parameter':<14}{'found':>12}{'s.e.':>10}"
+        f"{'parameter':<{w}}{'found':>12}{'s.e.':>10}"
         + (f"{'true':>12}{'error':>10}" if truth else ""),
     ]
     true_values = dict(truth or {})
@@ -441,15 +459,20 @@ def summary_table(
         value, s = run.values[name], se[name]
         metric = name in ("place_x", "place_y")
         shown = (lambda v: f"{100 * v:.2f} cm") if metric else (lambda v: f"{math.degrees(v):.4f}")
-        row = f"{name:<14}{shown(value):>12}{shown(s):>10}"
+        row = f"{name:<{w}}{shown(value):>12}{shown(s):>10}"
         if truth is not None and name in true_values:
             row += f"{shown(true_values[name]):>12}{shown(value - true_values[name]):>10}"
         lines.append(row)
     for name, value in run.fixed.items():
-        lines.append(f"{name:<14}{math.degrees(value):>12.4f}  (held, not estimated)")
+        lines.append(f"{name:<{w}}{math.degrees(value):>12.4f}  (held, not estimated)")
     px, py, pyaw = run.placement
     lines.append(f"placement: x {px:.3f} m, y {py:.3f} m, yaw {math.degrees(pyaw):.2f} deg")
     lines += [n for n in run.bound.robot.config.notes if n.startswith("offsets: ")]
+    k = len(p.robot_offsets)  # several cameras: each camera's share and its fit alone
+    lines += joint_and_alone_lines(
+        run.cameras, p.robot_offsets, run.x[:k], run.uncertainty.standard_errors[:k],
+        ("median_error_m", "median distance"),
+    )  # fmt: skip
     lines += [n if n.startswith("WARNING: ") else f"NOTE: {n}" for n in run.notes]
     lines += [f"WARNING: {w.message}; {advice(w)}" for w in run.uncertainty.warnings]
     if run.implausible:
