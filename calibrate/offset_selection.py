@@ -48,10 +48,12 @@ _TRY_ORDER = ("camera_yaw", "camera_roll", "camera_pitch")
 
 @dataclasses.dataclass(frozen=True)
 class OffsetSelection:
-    """The chosen offsets, and one note per candidate left out (or kept) with why."""
+    """The chosen offsets, and one note per candidate left out (or kept) with why;
+    ``left_out``: {candidate left out: the reason}."""
 
     offsets: tuple[str, ...]
     notes: tuple[str, ...]
+    left_out: dict[str, str] = dataclasses.field(default_factory=dict)
 
 
 def _geometry(jacobian: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
@@ -87,7 +89,7 @@ def select_offsets(problem: CalibrationProblem) -> OffsetSelection:
     mounts = sorted(
         (n for n in names if is_mount(n)), key=lambda n: _TRY_ORDER.index(ALIASES.get(n, n))
     )
-    notes = []
+    notes, left_out = [], {}
     for name in mounts:
         trial = [*kept, name]
         smallest, direction, correlation = _geometry(np.column_stack([column[n] for n in trial]))
@@ -107,8 +109,10 @@ def select_offsets(problem: CalibrationProblem) -> OffsetSelection:
         else:
             kept.append(name)
             notes.append(f"{name} kept (smallest singular value {smallest:.3f})")
+            continue
+        left_out[name] = notes[-1].split(": ", 1)[1]
     chosen = tuple(n for n in names if n in kept)  # the config's order
-    return OffsetSelection(chosen, tuple(notes))
+    return OffsetSelection(chosen, tuple(notes), left_out)
 
 
 def model_for_dataset(

@@ -47,6 +47,9 @@ def test_g1_offsets_auto_chosen_on_the_field_session_and_recovered() -> None:
     assert tuple(run.offsets) == chosen
     notes = [n for n in run.bound.robot.config.notes if n.startswith("offsets: ")]
     assert any("left out" in n for n in notes) and any("kept" in n for n in notes)
+    # ... and that its true value would go into the mapping, and how to hold it instead
+    for name in set(robot.offsets) - set(chosen):
+        assert any(n.startswith(f"{name} not estimated") and "--fix" in n for n in run.notes)
     errors, se = _errors_deg(run, simulation.truth), run.standard_errors
     for name, error in errors.items():
         assert abs(error) < max(4 * math.degrees(se[name]), 0.01), (name, error)
@@ -111,7 +114,11 @@ def test_cli_two_camera_field_session_and_refusals(tmp_path: Path, capsys) -> No
                  str(out / "calibration.yaml"), "--fix", "torso_roll,torso_pitch,neck_pitch,neck_yaw"
                  ]) == 0  # fmt: skip
     held = yaml.safe_load((later / "calibration.yaml").read_text())
-    assert held["estimated"][:3] == ["bottom/camera_roll", "bottom/camera_pitch", "bottom/camera_yaw"]
+    assert held["estimated"][:3] == [
+        "bottom/camera_roll",
+        "bottom/camera_pitch",
+        "bottom/camera_yaw",
+    ]
     assert held["fixed_offsets_deg"]["torso_roll"] == pytest.approx(
         result["offsets_deg"]["torso_roll"]
     )
@@ -142,3 +149,31 @@ def test_detect_reads_each_camera_images_folder(tmp_path: Path) -> None:
     session = load_field_session(data)
     cameras = session.dataset.frame_cameras()[session.point_frame_index()]
     assert set(cameras) == {"top", "bottom"} and len(points) == len(session.points)
+
+
+@needs_g1
+def test_g1_with_every_offset_true_needs_the_left_out_one_held() -> None:
+    import dataclasses
+
+    loaded = RobotModel.load(G1_URDF, G1_CONFIG)
+    # a real G1 has all five offsets, camera_pitch too: the field cannot tell it from
+    # torso_pitch, so the default leaves it out and torso_pitch carries it
+    robot = RobotModel(dataclasses.replace(loaded.config, offsets_auto=False), loaded.offsets)
+    field = load_field("kidsize")
+    simulation = simulate_field(
+        robot, paper_truth(robot.offsets), field, SimulationSettings(n_frames=60, seed=2)
+    )
+    session = FieldSession(simulation.dataset, field, simulation.points)
+    default = calibrate_field(session, robot=G1_URDF, config=G1_CONFIG)
+    assert "camera_pitch" not in default.offsets
+    assert abs(_errors_deg(default, simulation.truth)["torso_pitch"]) > 0.5
+    assert any(n.startswith("camera_pitch not estimated") for n in default.notes)
+    # held at its value (a carpet calibration's; here the truth), the rest come out right
+    truth = simulation.truth
+    held = calibrate_field(
+        session, robot=G1_URDF, config=G1_CONFIG, fixed={"camera_pitch": truth["camera_pitch"]}
+    )
+    assert held.offsets["camera_pitch"] == truth["camera_pitch"]
+    assert not any(n.startswith("camera_pitch not estimated") for n in held.notes)
+    errors = _errors_deg(held, truth)
+    assert max(abs(e) for e in errors.values()) < 0.06, errors

@@ -280,6 +280,23 @@ def choose_on_session(
     return model, selection
 
 
+def _left_out_notes(selection: OffsetSelection | None, fixed: dict[str, float]) -> list[str]:
+    """A note per candidate offset this session's choice left out (and not held): its
+    true value goes into the offsets it cannot be told apart from, and so into the
+    robot's ground mapping (a torso pitch carrying a camera pitch also moves the
+    camera by its height times the angle, which place_x takes on the field)."""
+    if selection is None:
+        return []
+    return [
+        f"{name} not estimated ({reason}): a true {name} goes into the offsets kept and "
+        "the placement, and the robot-frame ground mapping is then off (docs/field.md, 'Any "
+        f"humanoid'); hold {name} at a carpet calibration's value (--fix-from FILE --fix "
+        f"{name}) to calibrate the rest on the field"
+        for name, reason in selection.left_out.items()
+        if name not in fixed
+    ]
+
+
 def calibrate_field(
     session: FieldSession,
     *,
@@ -304,8 +321,9 @@ def calibrate_field(
         )
     begin = time.perf_counter()
     loss = resolve_loss("auto" if loss is None else loss)
-    model, _ = model_for_session(session, offsets, robot, config, placement)
+    model, selection = model_for_session(session, offsets, robot, config, placement)
     fixed = dict(fixed or {})
+    left_out = _left_out_notes(selection, fixed)
     extra = tuple(n for n in fixed if n not in model.offsets)
     if extra:
         # held offsets act on the poses (and go into the URDF) but are not estimated, as
@@ -342,7 +360,7 @@ def calibrate_field(
             {"parameters": list(names), "frames": len(rows), "iterations": result.iterations}
         )
     names = _placement_names(placement)
-    notes: list[str] = []
+    notes: list[str] = [*left_out]
     problem = FieldProblem(bound, session, placement=names, fixed=fixed, gate=GATE_M)
     x = problem.parameters(values, (0.0, 0.0, 0.0))
     if placement == "auto":
