@@ -114,6 +114,12 @@ def default_camera() -> CameraModel:
     )
 
 
+#: Periods of the lean protocol's forward bow and side lean [s]: slow against the
+#: neck's rows, and not in step with each other.
+LEAN_PERIODS_S = (17.0, 11.0)
+#: The largest bow or side lean the simulator accepts [deg].
+LEAN_LIMIT_DEG = 60.0
+
 #: The kinds of false detection the simulator makes (see the module docstring).
 FALSE_KINDS = ("wrong-id", "random", "duplicate", "mix")
 
@@ -133,6 +139,12 @@ class SimulationSettings:
     imu_rate: float = 200.0
     sway_deg: float = 0.4
     lean_deg: tuple[float, float] = (0.3, 1.5)  # mean torso roll, pitch
+    #: The lean protocol (None: stand still): (forward bow, side lean) amplitudes [deg].
+    #: During the sweep the torso bows forward 0..bow (a 17 s cosine) and leans
+    #: +-side sideways (an 11 s sine), moved by the hip (or waist) joints with the
+    #: feet flat: :func:`lean_joints`. It makes a yaw offset about the torso's z
+    #: separable from the placement's yaw (docs/field.md).
+    lean_sweep_deg: tuple[float, float] | None = None
     joint_noise: float = 0.003  # true legs/arms around the stance
     encoder_noise: float = 0.0015  # recorded vs true
     orientation_noise_deg: float = 0.05  # 'frames': per-frame error of the robot's filter
@@ -169,6 +181,13 @@ class SimulationSettings:
             )
         if self.noise_px < 0:
             raise CalibrationError(f"simulate: --noise-px must be >= 0, got {self.noise_px}")
+        if self.lean_sweep_deg is not None:
+            bow, side = self.lean_sweep_deg
+            if not (0.0 <= bow <= LEAN_LIMIT_DEG and 0.0 <= side <= LEAN_LIMIT_DEG):
+                raise CalibrationError(
+                    f"simulate: --lean BOW,SIDE must be within 0..{LEAN_LIMIT_DEG:g} deg each, "
+                    f"got {bow:g},{side:g}"
+                )
 
 
 @dataclass(frozen=True)
@@ -250,6 +269,159 @@ def waist_joints(robot: RobotModel) -> list[str]:
     return [j.name for j in up + down if j.type in ("revolute", "continuous", "prismatic")]
 
 
+def joint_limits(robot: RobotModel, name: str) -> tuple[float, float]:
+    """(lower, upper) position limits of joint ``name`` [rad]; +-inf for a continuous
+    joint (Pinocchio's limits there bound cos/sin, not the angle)."""
+    model = robot.plain_model
+    joint = model.joints[model.getJointId(name)]
+    if joint.nq == 2:
+        return -np.inf, np.inf
+    return model.lowerPositionLimit[joint.idx_q], model.upperPositionLimit[joint.idx_q]
+
+
+def lean_joints(
+    robot: RobotModel, stance: Mapping[str, float] | None = None
+) -> dict[str, tuple[float, float]]:
+    """The joints that lean the torso, feet flat: joint -> (angle per radian of forward
+    bow, angle per radian of side lean toward +y).
+
+    A robot with a waist below the torso (:func:`waist_joints`) leans with the
+    waist joints about the torso's y (bow) and x (side), the legs unmoved. Any
+    other robot leans at the hips: on each leg the first joint from the torso
+    about its y (hip pitch) and about its x (hip roll); the leg below the hip,
+    and so the foot, keeps its attitude in the world while the torso turns
+    above it. Both hips rolling alike turn the torso about two parallel axes a
+    hip width apart, so the side lean leaves one sole above the other (by hip
+    width x sin(lean)); the simulator stands the robot on its feet centre, as
+    calibration does, so both agree. The gains (about +-1) and their signs are
+    measured on the model at ``stance`` (default the robot's standing pose):
+    the torso's z axis in the sole frame moves toward +x per bow, +y per side.
+    """
+    tree, config = robot.tree, robot.config
+    stance = dict(STANCES.get(robot.tree.name, {}) if stance is None else stance)
+
+    def aligned(joint_name: str, axis: int) -> float:
+        joint = tree.joints[joint_name]
+        rotation, _ = tree.placement_between(config.torso_frame, joint.child)
+        return abs((rotation @ joint.axis)[axis])
+
+    waist = [n for n in waist_joints(robot) if tree.joints[n].type in ("revolute", "continuous")]
+    chosen: list[tuple[str, int, int]] = []  # (joint, sole, axis)
+    if waist:
+        for axis in (1, 0):
+            names = [n for n in waist if aligned(n, axis) > 0.9]
+            if names:
+                chosen.append((names[-1], 0, axis))
+    else:
+        for s, sole in enumerate(config.sole_frames):
+            _, down = tree.joints_between(config.torso_frame, sole)
+            moving = [j.name for j in down if j.type in ("revolute", "continuous")]
+            for axis in (1, 0):
+                names = [n for n in moving if aligned(n, axis) > 0.9]
+                if names:
+                    chosen.append((names[0], s, axis))
+    axes = {axis for _, _, axis in chosen}
+    if axes != {0, 1}:
+        raise CalibrationError(
+            f"simulate: --lean: no {'hip' if not waist else 'waist'} joints about the torso's "
+            f"{' and '.join('xy'[a] for a in (0, 1) if a not in axes)} axis to lean with "
+            f"(looked at {waist or 'the joints from the torso to the soles'})"
+        )
+    base = {n: stance.get(n, 0.0) for n in robot.joint_names if n not in config.fixed_joints}
+    step = 1e-3
+    columns = {n: np.full(1 + len(chosen), v) for n, v in base.items()}
+    for k, (name, _, _) in enumerate(chosen):
+        columns[name][1 + k] += step
+    soles = robot.torso_kinematics(robot.configuration(columns)).sole_rotations  # R_torso_sole
+    gains: dict[str, tuple[float, float]] = {}
+    for k, (name, s, axis) in enumerate(chosen):
+        z0, z1 = soles[s, 0, 2, :], soles[s, 1 + k, 2, :]  # the torso's z in the sole frame
+        moved = 0 if axis == 1 else 1  # a turn about y moves it along x (bow), about x along y
+        rate = (z1[moved] - z0[moved]) / step
+        if abs(rate) < 0.5:
+            raise CalibrationError(
+                f"simulate: --lean: joint '{name}' hardly leans the torso ({rate:.2f} per rad)"
+            )
+        bow, side = gains.get(name, (0.0, 0.0))
+        gains[name] = (1.0 / rate, side) if axis == 1 else (bow, 1.0 / rate)
+    return {name: (float(b), float(d)) for name, (b, d) in gains.items()}
+
+
+def lean_angles(
+    settings: SimulationSettings, since_first: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(forward bow, side lean) [rad] of the lean protocol at ``since_first`` (T,) seconds
+    after the first frame: 0 before it (the robot settles upright), then the bow
+    ``B (1 - cos(2 pi t / 17 s)) / 2`` (0..B, forward only, as a robot bows) and the
+    side lean ``S sin(2 pi t / 11 s)`` (+-S)."""
+    t = np.clip(np.asarray(since_first, dtype=float), 0.0, None)
+    if settings.lean_sweep_deg is None:
+        return np.zeros_like(t), np.zeros_like(t)
+    bow, side = (math.radians(v) for v in settings.lean_sweep_deg)
+    bow_period, side_period = LEAN_PERIODS_S
+    return (
+        bow * 0.5 * (1.0 - np.cos(2.0 * np.pi * t / bow_period)),
+        side * np.sin(2.0 * np.pi * t / side_period),
+    )
+
+
+def _add_lean(
+    robot: RobotModel,
+    settings: SimulationSettings,
+    joints: dict[str, np.ndarray],
+    since_first: np.ndarray,
+) -> None:
+    """Move ``joints`` ((T,) true angles at ``since_first``) by the lean protocol, in place
+    (within the joints' limits: the torso then leans less, as the FK says)."""
+    if settings.lean_sweep_deg is None:
+        return
+    bow, side = lean_angles(settings, since_first)
+    gains = lean_joints(robot)
+    for name, (per_bow, per_side) in gains.items():
+        joints[name] = np.clip(
+            joints[name] + per_bow * bow + per_side * side, *joint_limits(robot, name)
+        )
+    # the head takes the bow back (as much of it as lies along the head's yaw): the camera
+    # keeps about the standing sweep's view of the ground (a 30 deg bow on a 60 deg look
+    # down would see the robot's own feet)
+    yaw_name, pitch_name, _ = sweep_joints(robot)
+    if pitch_name not in gains and pitch_name in joints:
+        tree = robot.tree
+        joint = tree.joints[pitch_name]
+        rotation, _ = tree.placement_between(robot.config.torso_frame, joint.child)
+        about_y = float((rotation @ joint.axis)[1])
+        along = np.cos(joints[yaw_name]) if yaw_name in joints and yaw_name not in gains else 1.0
+        joints[pitch_name] = np.clip(
+            joints[pitch_name] - along * bow / about_y, *joint_limits(robot, pitch_name)
+        )
+
+
+def _lean_torso_track(
+    robot: RobotModel,
+    settings: SimulationSettings,
+    stance_values: Mapping[str, float],
+    first: float,
+    duration: float,
+) -> Callable[[np.ndarray], Rotation]:
+    """``t -> R_stance_torso(t)``: the torso's turn by the lean at the hips (stamps t
+    [s]), from the FK of the noise-free stance with the lean's joints, relative to
+    the stance itself (so a robot standing still keeps its attitude). The legs'
+    attitude in the world stays: ``R_world_torso = R_world_torso0 R_stance_torso``."""
+    from scipy.spatial.transform import Slerp
+
+    grid = np.arange(0.0, duration + 0.05, 0.05)
+    joints = {
+        n: np.full(len(grid), stance_values.get(n, 0.0))
+        for n in robot.joint_names
+        if n not in robot.config.fixed_joints
+    }
+    _add_lean(robot, settings, joints, grid - first)
+    soles = robot.torso_kinematics(robot.configuration(joints)).sole_rotations[0]
+    R_sole_torso = Rotation.from_matrix(np.swapaxes(soles, -1, -2))
+    track = Slerp(grid, R_sole_torso[0].inv() * R_sole_torso)
+    return lambda t: track(np.clip(t, grid[0], grid[-1]))
+
+
 def _feet_level_quaternions(robot: RobotModel, joints: dict[str, np.ndarray]) -> np.ndarray:
     """(F, 4) IMU orientations of a robot standing with its left sole level."""
     kinematics = robot.torso_kinematics(robot.configuration(joints))
@@ -309,14 +481,10 @@ def neck_sweep(
     turn (up to 6 rows per camera): a camera mounted lower looks at the carpet
     in the rows where the first one looks far.
     """
-    model = robot.plain_model
     yaw_name, pitch_name, others = sweep_joints(robot)
 
     def limits(name: str) -> tuple[float, float]:
-        joint = model.joints[model.getJointId(name)]
-        if joint.nq == 2:  # continuous: Pinocchio's limits there bound cos/sin, not the angle
-            return -np.inf, np.inf
-        return model.lowerPositionLimit[joint.idx_q], model.upperPositionLimit[joint.idx_q]
+        return joint_limits(robot, name)
 
     yaw_lo, yaw_hi = limits(yaw_name)
     yaw_limit = min(1.25, -yaw_lo if yaw_lo < 0 else 1.25, yaw_hi if yaw_hi > 0 else 1.25)
@@ -414,6 +582,7 @@ def _continuous_joints(
     else:  # a plan: its joints at these times (held at its ends)
         moved = trajectory(np.clip(times - stamps[0], 0.0, None))
         stance.update({k: np.asarray(v, dtype=float) for k, v in moved.items()})
+    _add_lean(robot, settings, stance, times - stamps[0])
     n = len(stamps)
     frames = {k: v[:n] for k, v in stance.items()}
     stream = {k: v[n:] for k, v in stance.items()}
@@ -750,6 +919,7 @@ def simulate(
             true_joints.update(
                 {k: np.asarray(v, dtype=float) for k, v in trajectory(stamps - stamps[0]).items()}
             )
+        _add_lean(robot, settings, true_joints, stamps - stamps[0])
     else:
         true_joints, stream = _continuous_joints(
             robot, settings, stamps, stance_values, rng, trajectory, sweep_cameras
@@ -782,9 +952,15 @@ def simulate(
 
     feet_to_torso = feet_to_torso_track(robot, clean, x_true, stamps)
 
+    lean_track = None
+    if feet_to_torso is None and settings.lean_sweep_deg is not None:
+        lean_track = _lean_torso_track(robot, settings, stance_values, stamps[0], duration)
+
     def torso(t: np.ndarray) -> Rotation:
         # the feet sway on the ground; joints between them and the torso turn the torso
-        return sway(t) * lean if feet_to_torso is None else sway(t) * lean * feet_to_torso(t)
+        if feet_to_torso is not None:
+            return sway(t) * lean * feet_to_torso(t)
+        return sway(t) * lean if lean_track is None else sway(t) * lean * lean_track(t)
 
     q_mount = robot.configuration({k: v[:1] for k, v in clean.items()}, x_true)
     kin = robot.torso_kinematics(q_mount)
@@ -872,6 +1048,11 @@ def simulate(
                 "false_detections": n_false,
                 "false_kind": settings.false_kind,
                 **({} if settings.latency is None else {"latency_s": settings.latency}),
+                **(
+                    {}
+                    if settings.lean_sweep_deg is None
+                    else {"lean_deg": [float(v) for v in settings.lean_sweep_deg]}
+                ),
             }
         },
         joint_stream=joint_stream,

@@ -5,14 +5,18 @@ examples/robots/*.yaml) and seed, with the paper's truth and default settings:
 
 - **carpet**: a rendered carpet session (``--frames``), ArUco detection, the
   default estimator (:func:`calibrate.run.calibrate_dataset`);
-- **field**: a rendered field session of the same robot and truth on the
-  kidsize field's penalty mark, a random placement error (+-4 cm, +-4 cm,
-  +-3 deg), line detection, the default field calibration
-  (:func:`calibrate.field.run.calibrate_field`: neck_yaw absorbs the
-  placement's yaw error, which it cannot be told apart from);
-- **field + carpet neck_yaw**: the same field session with neck_yaw held at
-  the carpet's value (the lab's carpet calibration, then recalibration on the
-  field): place_yaw estimated too.
+- **field (default)**: a rendered field session of the same robot and truth,
+  as ``ipmcal simulate --target field --render`` makes it by default: the lean
+  protocol (the torso bows 0..45 deg and leans +-10 deg at the hips while the
+  neck sweeps, :data:`calibrate.field.simulate.FIELD_LEAN_DEG`), 600 frames
+  (``--field-frames``), on the kidsize field's penalty mark with a random
+  placement error (+-4 cm, +-4 cm, +-3 deg); line detection; the default field
+  calibration (:func:`calibrate.field.run.calibrate_field`, ``placement='auto'``:
+  place_yaw estimated where the data tells it from the yaw offset);
+- **field, standing (no lean)**: the same robot, truth and placement error
+  standing still (``--lean 0``), projected line points (``--still-frames``;
+  no rendering, to keep the run affordable): the degeneracy the lean removes
+  (place_yaw not estimated, its error in neck_yaw, the NOTE).
 
 Reported: the worst offset error [deg] (and which), the placement errors
 [cm, deg] and the held-out RMS ratio: the RMS ground error of a separate
@@ -27,7 +31,8 @@ neck_yaw.
 ``--fields``: the kidsize robot on each bundled field and placement (projected
 sessions, neck_yaw held at the truth, place_yaw estimated).
 
-Usage: python tools/field_vs_carpet.py [--frames 300] [--seeds 1 2] [--robots kidsize op3 wolfgang]
+Usage: python tools/field_vs_carpet.py [--frames 300] [--field-frames 600] [--still-frames 300]
+           [--seeds 1 2] [--robots kidsize op3 wolfgang]
        python tools/field_vs_carpet.py --yaw-sweep [--frames 300] [--seeds 8]
        python tools/field_vs_carpet.py --fields [--frames 200] [--seeds 4] [--max-range 5]
 Paste the markdown into docs/field.md.
@@ -50,7 +55,7 @@ from calibrate.binding import bind  # noqa: E402
 from calibrate.field.model import load_field  # noqa: E402
 from calibrate.field.run import calibrate_field  # noqa: E402
 from calibrate.field.session import FieldSession  # noqa: E402
-from calibrate.field.simulate import simulate_field  # noqa: E402
+from calibrate.field.simulate import FIELD_FRAMES, FIELD_LEAN_DEG, simulate_field  # noqa: E402
 from calibrate.outliers import OutlierRule  # noqa: E402
 from calibrate.problem import CalibrationProblem  # noqa: E402
 from calibrate.run import calibrate_dataset  # noqa: E402
@@ -163,7 +168,9 @@ def fields(frames: int, seeds: list[int], max_range: float | None = None) -> int
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--frames", type=int, default=300)
+    parser.add_argument("--frames", type=int, default=300, help="carpet session frames")
+    parser.add_argument("--field-frames", type=int, default=FIELD_FRAMES)
+    parser.add_argument("--still-frames", type=int, default=300)
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=list(ROBOTS))
     parser.add_argument("--yaw-sweep", action="store_true")
@@ -185,16 +192,17 @@ def main() -> int:
         return yaw_sweep(field, args.frames, args.seeds)
     if args.fields:
         return fields(args.frames, args.seeds, args.max_range)
-    print(f"`python tools/field_vs_carpet.py --frames {args.frames} --seeds "
+    print(f"`python tools/field_vs_carpet.py --frames {args.frames} --field-frames "
+          f"{args.field_frames} --still-frames {args.still_frames} --seeds "
           f"{' '.join(map(str, args.seeds))} --robots {' '.join(args.robots)}`\n")  # fmt: skip
     print("| robot | seed | method | worst offset error [deg] | worst but the yaw offset [deg] "
           "| place x, y [cm] | place yaw [deg] | held-out RMS / truth's "
-          "| line points or detections | seconds |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "| line points or detections | seconds | warnings, notes |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for name in args.robots:
         urdf, config = ROBOTS[name]
         if name != "kidsize" and not Path(urdf).is_file():
-            print(f"| {name} | - | skipped: {urdf} not found | | | | | | | |")
+            print(f"| {name} | - | skipped: {urdf} not found | | | | | | | | |")
             continue
         robot = RobotModel.load(urdf, config)
         ROBOTS_REF[robot] = (urdf, config)
@@ -219,21 +227,23 @@ def main() -> int:
             ratio = held_out_ratio(robot, truth, found, seed)
             print(f"| {name} | {seed} | carpet | {error:.3f} ({which}) | {other:.3f} ({other_name}) "
                   f"| - | - | {ratio:.3f} | "
-                  f"{len(carpet_sim.dataset.detections)} | {time.perf_counter() - begin:.0f} |")  # fmt: skip
+                  f"{len(carpet_sim.dataset.detections)} | {time.perf_counter() - begin:.0f} | - |")  # fmt: skip
             sys.stdout.flush()
-            begin = time.perf_counter()
-            sim = simulate_field(
-                robot, truth, field,
-                SimulationSettings(n_frames=args.frames, render=True, seed=seed), **ref,
-            )  # fmt: skip
-            session = FieldSession(sim.dataset, field, sim.points)
-            dx, dy, dyaw = sim.placement_error
-            variants = [("field (default)", {})]
-            if yaw_name is not None:
-                variants.append((f"field + carpet {yaw_name}", {yaw_name: found[yaw_name]}))
-            for label, fixed in variants:
-                start = time.perf_counter()
-                run = calibrate_field(session, fixed=fixed)
+            sessions = [
+                ("field (default)", SimulationSettings(
+                    n_frames=args.field_frames, render=True, seed=seed,
+                    lean_sweep_deg=FIELD_LEAN_DEG,
+                )),
+                ("field, standing (no lean), projected", SimulationSettings(
+                    n_frames=args.still_frames, seed=seed,
+                )),
+            ]  # fmt: skip
+            for label, settings in sessions:
+                begin = time.perf_counter()
+                sim = simulate_field(robot, truth, field, settings, **ref)
+                session = FieldSession(sim.dataset, field, sim.points)
+                dx, dy, dyaw = sim.placement_error
+                run = calibrate_field(session)
                 error, which = worst(run.offsets, truth)
                 other, other_name = worst(run.offsets, truth, yaw_name)
                 place = (
@@ -245,13 +255,14 @@ def main() -> int:
                     if "place_yaw" in run.values
                     else f"not estimated (true error {math.degrees(dyaw):+.2f})"
                 )
+                flags = [w.message.split(":")[0] for w in run.uncertainty.warnings]
+                flags += ["off the lines" for n in run.notes if n.startswith("WARNING")]
+                flags += ["NOTE place_yaw" for n in run.notes if n.startswith("place_yaw not")]
                 ratio = held_out_ratio(robot, truth, run.offsets, seed)
-                seconds = (
-                    time.perf_counter() - start + (time.perf_counter() - begin if not fixed else 0)
-                )
                 print(f"| {name} | {seed} | {label} | {error:.3f} ({which}) "
                       f"| {other:.3f} ({other_name}) | {place} | {yaw} | "
-                      f"{ratio:.3f} | {len(session.points)} | {seconds:.0f} |")  # fmt: skip
+                      f"{ratio:.3f} | {len(session.points)} | "
+                      f"{time.perf_counter() - begin:.0f} | {'; '.join(flags) or '-'} |")  # fmt: skip
                 sys.stdout.flush()
     return 0
 

@@ -224,7 +224,12 @@ def demo(args: argparse.Namespace) -> int:
     from calibrate.field.report import write_field_report
     from calibrate.field.run import calibrate_field, summary_table, write_field_results
     from calibrate.field.session import load_field_session
-    from calibrate.field.simulate import simulate_field, write_field_simulation
+    from calibrate.field.simulate import (
+        FIELD_FRAMES,
+        FIELD_LEAN_DEG,
+        simulate_field,
+        write_field_simulation,
+    )
     from calibrate.simulate import SimulationSettings, paper_truth
     from robot_description.fileio import output_folder
     from robot_description.model import RobotModel
@@ -235,11 +240,15 @@ def demo(args: argparse.Namespace) -> int:
     robot = RobotModel.load("kidsize")
     truth = paper_truth(robot.offsets)
     field = load_field("kidsize")
-    frames = args.frames or (1200 if args.fast else 300)
-    settings = SimulationSettings(n_frames=frames, render=False, seed=args.seed)
+    frames = args.frames or (1200 if args.fast else FIELD_FRAMES)
+    # the lean protocol: the torso bows and leans while the neck sweeps (docs/field.md)
+    settings = SimulationSettings(
+        n_frames=frames, render=False, seed=args.seed, lean_sweep_deg=FIELD_LEAN_DEG
+    )
     say(
         f"[1/4] simulating {frames} frames of the kidsize robot on the penalty mark of the "
-        f"kidsize field{'' if args.fast else ', rendering each image'}"
+        f"kidsize field, bowing 0..{FIELD_LEAN_DEG[0]:g} deg and leaning +-{FIELD_LEAN_DEG[1]:g} "
+        f"deg while the neck sweeps{'' if args.fast else ', rendering each image'}"
     )
     simulation = simulate_field(robot, truth, field, settings)
     if not args.fast:  # render here, detect below from the written images (the real path)

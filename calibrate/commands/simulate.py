@@ -19,8 +19,11 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from calibrate.field.simulate import FIELD_FRAMES, FIELD_LEAN_DEG
     from calibrate.simulate import FALSE_KINDS
     from robot_description.offsets import parse_offset_list
+
+    field_lean = ",".join(f"{v:g}" for v in FIELD_LEAN_DEG)
 
     add_robot_arguments(parser, required=False)
     parser.add_argument("--out", required=True, help="dataset directory to write")
@@ -39,7 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--frames",
         type=int,
         default=None,
-        help="number of images (default 600; with --plan: the plan's length at --frame-rate)",
+        help="number of images (default 600, --target field: "
+        f"{FIELD_FRAMES}; with --plan: the plan's length at --frame-rate)",
     )
     parser.add_argument(
         "--frame-rate",
@@ -107,6 +111,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the cameras that record, from the robot config's cameras (default: all of a "
         "robot with several cameras: a version-2 dataset with images/<camera>/ per camera)",
     )
+    parser.add_argument(
+        "--lean",
+        default=None,
+        metavar="BOW_DEG,SIDE_DEG",
+        help="the lean protocol: the torso bows forward 0..BOW and leans +-SIDE sideways at "
+        "the hips (or waist), feet flat, while the neck sweeps; 0 for none (default: none on "
+        f"the carpet, {field_lean} on the field, where it tells neck_yaw from the "
+        "placement's yaw)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--target",
@@ -140,6 +153,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="replace the dataset already in --out (its files and images; others are kept)",
     )
     add_json_argument(parser, "the dataset written, its counts and the truth [deg]")
+
+
+def lean_setting(text: str | None, target: str) -> tuple[float, float] | None:
+    """``--lean BOW,SIDE`` [deg] (or ``0``: none) -> SimulationSettings.lean_sweep_deg;
+    None: the target's default (none on the carpet, FIELD_LEAN on the field)."""
+    from calibrate.exceptions import CalibrationError
+    from calibrate.field.simulate import FIELD_LEAN_DEG
+
+    if text is None:
+        return FIELD_LEAN_DEG if target == "field" else None
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        values = []
+    if values == [0.0]:
+        return None
+    if len(values) != 2 or not all(math.isfinite(v) for v in values):
+        raise CalibrationError(
+            f"--lean: expected BOW_DEG,SIDE_DEG [deg] (e.g. 30,10) or 0, got {text!r}"
+        )
+    return values[0], values[1]
 
 
 def check_out(args: argparse.Namespace) -> None:
@@ -210,7 +245,10 @@ def run(args: argparse.Namespace) -> int:
         if not (math.isfinite(args.frame_rate) and args.frame_rate > 0):
             raise CalibrationError(f"simulate: --frame-rate must be > 0 Hz, got {args.frame_rate}")
         interval = 1.0 / args.frame_rate
-    trajectory, frames = None, 600 if args.frames is None else args.frames
+    from calibrate.field.simulate import FIELD_FRAMES
+
+    default_frames = FIELD_FRAMES if args.target == "field" else 600
+    trajectory, frames = None, default_frames if args.frames is None else args.frames
     if args.plan is not None:
         from calibrate.plan import PlanError, frames_of, read_waypoints
 
@@ -233,6 +271,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         latency=args.latency,
         joint_rate=args.joint_rate,
+        lean_sweep_deg=lean_setting(args.lean, args.target),
     )
     if args.target == "field":
         from calibrate.commands import _field

@@ -67,6 +67,9 @@ log = logging.getLogger(__name__)
 WIDE_GATE_M = 1.0
 #: ... and within this at the solution of stage 4 and after [m].
 GATE_M = 0.25
+#: The first stage's start grid (:func:`grid_start`): +-this [deg], in these steps [deg],
+#: on every this-th frame of the stage's.
+GRID_DEG, GRID_STEP_DEG, GRID_FRAME_STEP = 12.0, 3.0, 4
 #: At most this many outer (re-selection) iterations.
 MAX_OUTER = 5
 PLACEMENT_CHOICES = ("auto", "xy", "xyz", "none")
@@ -222,6 +225,25 @@ def _yaw_degenerate(problem: FieldProblem, x: np.ndarray) -> list[str]:
     ]
 
 
+def grid_start(problem: FieldProblem) -> np.ndarray:
+    """The first stage's start: the best point of a grid over its (one or two) parameters.
+
+    The torso's roll and pitch offsets tilt every ray, and the lines repeat:
+    from zero, a few degrees from the truth, the first stage can settle on a
+    plateau where the points sit on the wrong lines (a torso that leans during
+    the session, docs/field.md, made it do so on some seeds). The grid
+    (+-:data:`GRID_DEG` in steps of :data:`GRID_STEP_DEG`; ``problem``: the stage's
+    on every :data:`GRID_FRAME_STEP`-th of its frames) is scored by the median
+    distance of the points to their nearest line, which is small only near the
+    right lines; LM then starts from its best point. (K,) x [rad].
+    """
+    grid = np.radians(np.arange(-GRID_DEG, GRID_DEG + 1e-9, GRID_STEP_DEG))
+    axes = [grid] * len(problem.offsets)
+    candidates = np.array(np.meshgrid(*axes, indexing="ij")).reshape(len(axes), -1).T
+    scores = [float(np.median(problem.distances(x))) for x in candidates]
+    return candidates[int(np.argmin(scores))]
+
+
 def advice(warning: OffsetWarning) -> str:
     """The advice of an observability warning, for a pair with a placement parameter
     the field's (the carpet's advice is about neck poses)."""
@@ -353,7 +375,10 @@ def calibrate_field(
         held = {n: values.get(n, fixed.get(n, 0.0)) for n in model.offsets if n not in names}
         problem = FieldProblem(bound, session, placement=(), fixed=held, gate=WIDE_GATE_M)
         x0 = problem.parameters(values, (0.0, 0.0, 0.0))
-        problem = problem.with_outliers_at(x0).frame_subset(rows)
+        problem = problem.with_outliers_at(x0)
+        if not done[:-1] and len(names) <= 2:
+            x0 = grid_start(problem.frame_subset(rows[::GRID_FRAME_STEP]))
+        problem = problem.frame_subset(rows)
         result = solve(problem, "lm", x0=x0, loss=loss, xtol=1e-4, max_evaluations=400)
         values.update(problem.values(result.x))
         stages.append(

@@ -38,6 +38,13 @@ log = logging.getLogger(__name__)
 
 #: The placement error a real robot makes, drawn per session: +-this in x, y [m] and yaw [deg].
 PLACEMENT_ERROR = (0.04, 0.04, 3.0)
+#: The lean protocol a field session follows by default: the torso bows forward 0..45 deg
+#: and leans +-10 deg sideways at the hips while the neck sweeps (SimulationSettings.
+#: lean_sweep_deg): a yaw offset about the torso's z is then told from the placement's yaw.
+FIELD_LEAN_DEG = (45.0, 10.0)
+#: Frames of a field session by default (``ipmcal simulate --target field``): 60 s at
+#: 10 Hz, three and a half bows (docs/field.md has what more frames give).
+FIELD_FRAMES = 600
 #: Line points farther than this from the camera (along the ground) are not seen [m].
 MAX_RANGE_M = 5.0
 #: Sample spacing along the lines for the projected (unrendered) points [m].
@@ -155,7 +162,9 @@ def simulate_field(
 
     ``placement``: a named placement (:mod:`calibrate.field.placement`);
     ``placement_error``: (dx, dy [m], dyaw [rad]) of the truth from it (default:
-    drawn within :data:`PLACEMENT_ERROR` from the settings' seed). ``settings.render``
+    drawn within :data:`PLACEMENT_ERROR` from the settings' seed). ``settings`` default:
+    :data:`FIELD_FRAMES` frames with the lean protocol (:data:`FIELD_LEAN_DEG`), which
+    makes a yaw offset separable from the placement's yaw. ``settings.render``
     renders images and detects the line points in them. ``features``: keep the
     crossings and marks of the projected (unrendered) points; ``trajectory``: the
     neck's (``ipmcal plan``), and ``cameras`` (several cameras: name -> intrinsics, a
@@ -168,7 +177,7 @@ def simulate_field(
     of every candidate decides the set, then the session is simulated with the
     truth of that set.
     """
-    settings = settings or SimulationSettings()
+    settings = settings or SimulationSettings(n_frames=FIELD_FRAMES, lean_sweep_deg=FIELD_LEAN_DEG)
     common = {
         "placement": placement, "placement_error": placement_error,
         "field_reference": field_reference, "camera": camera,
@@ -249,6 +258,11 @@ def simulate_field(
             "seed": settings.seed,
             "render": settings.render,
             "placement": placement,
+            **(
+                {}
+                if settings.lean_sweep_deg is None
+                else {"lean_deg": [float(v) for v in settings.lean_sweep_deg]}
+            ),
         },
     }
     dataset = dataclasses.replace(
