@@ -130,8 +130,12 @@ def _camera_result(run: CalibrationRun, problem: CalibrationProblem, index: int)
     # alone: the shared offsets and this camera's mounts (others do not act on it)
     others = {n: values[n] for n in view.offsets if is_mount(n) and split_camera(n)[0] != name}
     notes: list[str] = []
+    # the fit alone on the detections the joint fit used (every one with a ground point
+    # for the robust default), its statistics above on the outlier rule's inliers
+    fitted = getattr(run, "fitted", problem)
+    fit_view = view if fitted is problem else fitted.camera_view(index)
     try:
-        candidates = view.holding(others)
+        candidates = fit_view.holding(others)
         selection = select_offsets(candidates)
         left_out = {n: 0.0 for n in candidates.offsets if n not in selection.offsets}
         notes += [n for n in selection.notes if "left out" in n]

@@ -321,11 +321,9 @@ def report_markdown(
             else []
         ),
     )
-    removed = int((p.outliers.removed_in_pass > 0).sum())
     lines += [
         "",
-        f"Detections: {p.n_detections} used of {len(p.inlier)} ({int(p.no_ground.sum())} miss the "
-        f"ground, {removed} removed as outliers). Method {r.method}, {r.iterations} iterations, "
+        f"Detections: {run.detections_text}. Method {r.method}, {r.iterations} iterations, "
         f"residual {p.residual_kind}.",
         *(["", "Input notes:", ""] + [f"- {note}" for note in p.bound.notes] if p.bound.notes else []),
         "",
@@ -398,12 +396,17 @@ def report_markdown(
         "least squares"
         if uncertainty.loss == "linear"
         else f"{uncertainty.loss} loss, scale {uncertainty.scale:.4g} {unit} (the fit's IRLS "
-        "weights in the sandwich), over every detection with a ground point, outliers "
-        "included (the inliers' trimmed clusters understate the errors)"
+        "weights in the sandwich), over every detection with a ground point, as the fit"
+    )
+    clusters = (
+        f"time blocks of {uncertainty.block_seconds:g} s (the EKF's orientation errors are "
+        "correlated over seconds)"
+        if uncertainty.block_seconds > 0
+        else "robot states (frames)"
     )
     estimator = (
-        "frame-clustered sandwich (CR3, leave one frame out), each s.e. widened so that "
-        "+-3 s.e. is the 99.73 % interval of a t distribution with the dof shown"
+        f"sandwich clustered by {clusters} (CR3, leave one cluster out), each s.e. widened "
+        "so that +-3 s.e. is the 99.73 % interval of a t distribution with the dof shown"
         if uncertainty.estimator == "frames"
         else "naive"
     )
@@ -545,7 +548,12 @@ def write_report(
             None
             if holdout is None
             else held_out_validation(
-                p, split=holdout, fraction=fraction, method="lm", loss=run.loss
+                p,
+                split=holdout,
+                fraction=fraction,
+                method="lm",
+                loss=run.loss,
+                fit_rule=run.fitted.rule,
             )
         )
         check = self_check(run, validation=held, holdout=None)

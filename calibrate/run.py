@@ -26,6 +26,7 @@ from calibrate.exceptions import CalibrationError, ImplausibleResultError, Obser
 from calibrate.latency import (
     MAX_TIME_OFFSET_SE,
     MIN_PROFILE_RISE,
+    SweepResiduals,
     TimeOffset,
     profile_rise,
     sweep_residuals,
@@ -163,6 +164,36 @@ class CalibrationRun:
     calibrated_at: str = field(default_factory=lambda: utc_now())
     #: the camera's time offset (estimated with a joint stream; :mod:`calibrate.latency`)
     time_offset: TimeOffset | None = None
+    #: the detections the fit used when they are not ``problem``'s (the outlier rule's
+    #: inliers): a robust fit over every detection with a ground point (the default)
+    fit_problem: CalibrationProblem | None = None
+
+    @property
+    def fitted(self) -> CalibrationProblem:
+        """The problem the offsets were fitted on: ``fit_problem``, else ``problem``."""
+        return self.problem if self.fit_problem is None else self.fit_problem
+
+    @property
+    def detections_text(self) -> str:
+        """Which detections the fit and the statistics used, in words (summary and report)."""
+        p, fitted = self.problem, self.fitted
+        removed = int((p.outliers.removed_in_pass > 0).sum())
+        rule = f"{removed} outliers removed by the {p.rule.sigmas:g}-sigma rule"
+        if fitted is p:
+            return (
+                f"{p.n_detections} used of {len(p.inlier)} ({int(p.no_ground.sum())} miss the "
+                f"ground, {rule})"
+            )
+        return (
+            f"{fitted.n_detections} fitted of {len(p.inlier)} (every one with a ground point, "
+            f"{int(fitted.no_ground.sum())} miss it; the robust loss weighs the far ones "
+            f"down); statistics over the rule's {p.n_detections} inliers ({rule})"
+        )
+
+    @property
+    def rule_in_fit(self) -> bool:
+        """Whether the fit used only the outlier rule's inliers."""
+        return self.fit_problem is None and self.problem.rule.passes != 0
 
     @property
     def implausible(self) -> dict[str, float]:
@@ -210,6 +241,8 @@ class CalibrationRun:
                 name: yaml_number(se.get(name, 0.0))
                 for name in self.offsets
             },
+            # their sandwich's clusters: time blocks [s] (orientation: imu), 0: robot states
+            "standard_errors_cluster_block_s": self.selfcheck.uncertainty.block_seconds,
             "robot": self.bound.robot.tree.name,
             "calibrated_at": self.calibrated_at,
             "J_before": self.before["J"],
@@ -231,7 +264,10 @@ class CalibrationRun:
                 if problem.rule.passes is not None
                 else "until stable",
                 "passes_run": problem.outliers.passes,
+                # False: the fit used every detection with a ground point (robust default)
+                "in_fit": self.rule_in_fit,
             },
+            "detections_fitted": self.fitted.n_detections,
             "outliers_at_solution": bool(np.any(problem.outlier_x != 0)),
             "residual": problem.residual_kind,
             "estimator": self.estimator,
@@ -300,6 +336,7 @@ def calibrate_dataset(
     paper: bool = False,
     time_offset: float | None = None,
     fixed: Mapping[str, float] | None = None,
+    rule_in_fit: bool | None = None,
 ) -> CalibrationRun:
     """Build the problem for ``dataset`` and solve it.
 
@@ -319,6 +356,20 @@ def calibrate_dataset(
     mode: a new camera against torso offsets known from an earlier
     calibration); offsets not in the model's set are added to it. They enter
     the camera poses, calibration.yaml and the calibrated URDF.
+
+    Which detections (docs/calibration.md, "Which detections"): a robust fit
+    (the default) uses every detection with a ground point; the robust loss
+    keeps false detections from mattering, and its standard errors
+    (:func:`calibrate.uncertainty.reported_uncertainty`) belong to exactly that
+    estimator. ``rule`` (default :class:`OutlierRule`, the paper's 2-sigma
+    rule until stable) is applied at the solution for what the paper reports
+    (``problem``: its inliers; the statistics, Figs. 6-8) and for the
+    least-squares cross-check ``linear_result``. A least-squares fit (``loss
+    linear``, ``paper``) is fitted on the rule's inliers. ``rule_in_fit``:
+    True fits a robust loss on the rule's inliers too (before 2026-12 the
+    default; its fit scatters 5-10 % more and its reported standard errors
+    are those of the fit over every detection); None: False for a robust
+    loss, True for least squares.
 
     ``paper``: exactly the paper's procedure instead (:data:`PAPER_METHOD`,
     :data:`PAPER_RULE`, :data:`PAPER_LOSS`, no refinement, no global stage,
@@ -353,6 +404,7 @@ def calibrate_dataset(
                 ),
                 (f"residual {residual}", residual != "ground"),
                 ("a start other than x = 0", x0 is not None and bool(np.any(np.asarray(x0)))),
+                ("a fit over every detection (rule_in_fit False)", rule_in_fit is False),
             )
             if bad
         ]
@@ -389,11 +441,15 @@ def calibrate_dataset(
     start_offset = 0.0 if time_offset is None else float(time_offset)
     bound = bind(dataset, model, start_offset, held=fixed)
     rule = OutlierRule() if rule is None else rule
+    if rule_in_fit is None:
+        rule_in_fit = loss == "linear"
+    # the fit's own rule: the outlier rule, or none (every detection with a ground point)
+    fit_rule = rule if rule_in_fit else OutlierRule(passes=0)
     # with the global stage and the refinement the rule runs at the stage's solution
     # only (at x = 0 it would be undone there): build without it
     late_rule = global_stage and refine
     problem = CalibrationProblem.build(
-        bound, rule=OutlierRule(passes=0) if late_rule else rule, residual=residual
+        bound, rule=OutlierRule(passes=0) if late_rule else fit_rule, residual=residual
     )
     if not late_rule:
         problem.check_observable()
@@ -405,7 +461,7 @@ def calibrate_dataset(
         stage = global_start(problem, start, loss=loss)
         local_start = stage.x
         if refine:  # the rule where the clusters are tight, not smeared by the offsets
-            problem = problem.with_outliers_at(stage.x, rule)
+            problem = problem.with_outliers_at(stage.x, fit_rule)
             problem.check_observable()
     results = [solve(problem, method, x0=local_start, warm_start=stage is not None, **options)]
     if refine and stage is None:
@@ -422,17 +478,26 @@ def calibrate_dataset(
     latency = None
     if time_offset is None and dataset.joint_stream is not None and not paper:
         problem, result, latency = estimate_time_offset(
-            problem, result, rule=rule, refine=refine, method=method, options=options
+            problem, result, rule=fit_rule, refine=refine, method=method, options=options
         )
         bound = problem.bound
     else:
         latency = _fixed_time_offset(problem, result, start_offset, paper)
+    fit_problem = problem
+    if not rule_in_fit:
+        # what the paper reports: the rule's inliers, at the solution (refine) or where it was
+        problem = fit_problem.with_outliers_at(
+            result.x if refine else fit_problem.outlier_x, rule
+        )
+        if latency is not None:  # a least-squares projection: on the rule's inliers
+            before, after = shown_sweeps(problem, result.x, latency)
+            latency = dataclasses.replace(latency, before=before, after=after)
     linear = None
     if result.loss != "linear":
         linear = solve(problem, "lm", x0=result.x, loss="linear", xtol=STEP_TOLERANCE)
     check = None
     if problem.residual_kind == "image":
-        check = residual_check(problem, result)
+        check = residual_check(fit_problem, result)
         if not check.agree:
             log.warning("%s", check.message)
     check_usable(problem, len(dataset.detections))  # before anything is written
@@ -449,7 +514,28 @@ def calibrate_dataset(
         estimator=estimator,
         residual_check=check,
         time_offset=latency,
+        fit_problem=None if fit_problem is problem else fit_problem,
     )
+
+
+def shown_sweeps(
+    problem: CalibrationProblem, x: np.ndarray, latency: TimeOffset
+) -> tuple[SweepResiduals | None, SweepResiduals | None]:
+    """The residuals against the sweep velocity (before, after) on ``problem``'s
+    inliers: at ``x``, and for an estimated time offset at its start with the
+    offsets fitted there (``ipmcal report`` rebuilds the same)."""
+    after = sweep_residuals(problem, x)
+    at_start = latency.offsets_at_start
+    if not latency.estimated or not at_start or list(at_start) != list(problem.offsets):
+        return after, after
+    bound = problem.bound
+    first = CalibrationProblem.build(
+        bind(bound.dataset, bound.robot, float(latency.start), track=bound.track, held=bound.held),
+        rule=problem.rule,
+        residual=problem.residual_kind,
+        outlier_x=problem.outlier_x,
+    )
+    return sweep_residuals(first, np.array(list(at_start.values()))), after
 
 
 def _fixed_time_offset(
@@ -671,8 +757,7 @@ def summary_table(run: CalibrationRun, truth: dict[str, float] | None = None) ->
         f"method {r.method}: {r.iterations} iterations, {r.evaluations} evaluations, {r.seconds:.2f} s",
         f"estimator {run.estimator}: {_loss_text(r, p.residual_kind)}",
         *([run.residual_check.message] if run.residual_check is not None else []),
-        f"detections: {p.n_detections} used of {len(p.inlier)} "
-        f"({int(p.no_ground.sum())} miss the ground, {int((p.outliers.removed_in_pass > 0).sum())} outliers removed)",
+        f"detections: {run.detections_text}",
         *run.bound.notes,  # counted skips of the input (imu.csv samples, joint readings)
         "",
         f"{'':<22}{'before':>12}{'after':>12}",

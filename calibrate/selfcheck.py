@@ -97,7 +97,8 @@ def run_loss(run: CalibrationRun) -> tuple[str, float | None]:
         return loss, None
     scale = getattr(run.result, "f_scale", None)
     if scale is None:
-        scale = _data_scale(run.problem.residuals(run.result.x), loss, run.problem.residual_kind)
+        fitted = getattr(run, "fitted", run.problem)  # the detections the fit used
+        scale = _data_scale(fitted.residuals(run.result.x), loss, fitted.residual_kind)
     return loss, float(scale)
 
 
@@ -117,7 +118,8 @@ def run_uncertainty(run: CalibrationRun) -> Uncertainty:
     """
     loss, scale = run_loss(run)
     x = run.result.x
-    base = reported_uncertainty(run.problem, x, loss=loss, scale=scale)
+    fitted = getattr(run, "fitted", run.problem)  # the detections the fit used
+    base = reported_uncertainty(fitted, x, loss=loss, scale=scale)
     latency = getattr(run, "time_offset", None)
     if latency is None or not latency.estimated:
         return base
@@ -126,7 +128,7 @@ def run_uncertainty(run: CalibrationRun) -> Uncertainty:
         from calibrate.latency import time_offset_problem
 
         joint = reported_uncertainty(
-            time_offset_problem(run.problem),
+            time_offset_problem(fitted),
             np.r_[x, run.problem.bound.time_offset],
             loss=loss,
             scale=scale,
@@ -349,14 +351,19 @@ def self_check(
     """
     p, x = run.problem, run.result.x
     loss, scale = run_loss(run)
-    if uncertainty is None:
-        uncertainty = reported_uncertainty(p, x, loss=loss, scale=scale)
+    if uncertainty is None:  # as calibrate reports them (with the time offset's share)
+        uncertainty = run_uncertainty(run)
     if misplaced is None:
         misplaced = misplaced_markers(p, x)
     if validation is None and holdout is not None:
         try:
             validation = held_out_validation(
-                p, split=holdout, fraction=fraction, method="lm", loss=run.loss
+                p,
+                split=holdout,
+                fraction=fraction,
+                method="lm",
+                loss=run.loss,
+                fit_rule=getattr(run, "fitted", p).rule,
             )
         except CalibrationError as error:  # e.g. too few markers to hold some out
             log.warning("self-check without the held-out fit: %s", error)

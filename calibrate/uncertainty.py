@@ -29,6 +29,12 @@ estimating equation is ``sum_n w_n J_n^T r_n = 0`` with the IRLS weights
   together (with several cameras, the clusters are robot states: the frames
   that share a stamp); the naive formula counts them as independent and underestimates
   the spread of x* over noise seeds several times (tests/test_uncertainty.py).
+  When the orientation comes from imu.csv through the EKF (``orientation:
+  imu``) its roll/pitch error is correlated over about a second
+  (autocorrelation 0.4 at 1 s, below 0.1 at 2 s), so the clusters are time
+  blocks of :data:`EKF_BLOCK_SECONDS` of consecutive robot states
+  (:func:`cluster_labels`); robot-state clusters gave spread / s.e. up to
+  1.35 there, 2-s blocks 1.00-1.10 (tools/se_honesty.py, docs/report.md).
   With 40 frames the plain clustered sandwich covers the truth (every offset
   within 3 s.e.) in 84-90 % of seeds; with CR3 and the t factor in 96-98 %
   (tests/test_short_sessions.py, docs/report.md).
@@ -37,15 +43,16 @@ estimating equation is ``sum_n w_n J_n^T r_n = 0`` with the IRLS weights
 would bring every offset's 3 s.e. below 0.02 deg.
 
 Which detections: :func:`reported_uncertainty` (what calibrate reports) takes
-a robust fit's standard errors over every detection with a ground point, not
-only the outlier rule's inliers. The rule cuts each marker's cluster at 2
-radial s.d. of what it keeps, so the kept residuals are tighter than the
-errors that move x*: on 400-frame kidsize sessions the inliers' s.e. were
-1.09-1.16x smaller than the spread of x* over seeds shows, and over every
-detection they are honest (tools/se_honesty.py, docs/report.md). The
-robust loss keeps the far detections from mattering. A least-squares fit
-(``--loss linear``, ``--paper``) has no such protection: its s.e. stay over
-the inliers, and are as small as that makes them.
+a robust fit's standard errors over every detection with a ground point,
+the detections calibrate's default robust fit uses (calibrate/run.py), so
+the estimate and its s.e. belong together. Over the outlier rule's inliers
+they would be too small: the rule cuts each marker's cluster at 2 radial
+s.d. of what it keeps, so the kept residuals are tighter than the errors
+that move x* (1.1-1.4x, tools/se_honesty.py, docs/report.md). A robust fit
+on the rule's inliers (``rule_in_fit``) gets the same s.e. over every
+detection, though it scatters 5-10 % more than they say. A least-squares
+fit (``--loss linear``, ``--paper``) has no protection against far
+detections: its s.e. stay over the inliers, and are as small as that makes them.
 
 Whether two offsets can be told apart is a property of the data's geometry,
 not of its noise, so the warnings use the design matrix: the correlation of
@@ -77,6 +84,9 @@ WEAK_SINGULAR_VALUE = 0.1
 INVOLVED_SHARE = 0.3
 #: The reported s.e. makes +-COVERAGE_SIGMAS s.e. a Phi(COVERAGE_SIGMAS) interval.
 COVERAGE_SIGMAS = 3.0
+#: Time block [s] of the clusters when the orientation comes from the EKF (see
+#: :func:`resolve_block_seconds`; docs/report.md has the measurement).
+EKF_BLOCK_SECONDS = 2.0
 #: Accuracy aimed at by :meth:`Uncertainty.frames_needed`: TARGET_SIGMAS s.e. <= TARGET_DEG.
 TARGET_DEG = 0.02
 TARGET_SIGMAS = 3.0
@@ -220,6 +230,7 @@ class Uncertainty:
             with detections; n_frames_recorded: frames in the dataset.
         loss, scale: the objective's loss and scale s ([m] or [px]).
         downweighted: detections with IRLS weight < 0.5.
+        block_seconds: the clusters' time block [s] (0: robot states).
         warnings: what cannot be told apart, with advice.
     """
 
@@ -242,6 +253,7 @@ class Uncertainty:
     loss: str = "linear"
     scale: float = 0.0
     downweighted: int = 0
+    block_seconds: float = 0.0
 
     @property
     def standard_errors(self) -> np.ndarray:
@@ -315,6 +327,7 @@ class Uncertainty:
         se = np.degrees(self.standard_errors)
         out: dict[str, Any] = {
             "estimator": self.estimator,
+            "cluster_block_s": self.block_seconds,
             "loss": self.loss,
             "standard_errors_deg": {n: yaml_number(v) for n, v in zip(self.offsets, se, strict=True)},
             "naive_standard_errors_deg": {
@@ -403,6 +416,34 @@ def _positive_definite(matrix: np.ndarray) -> bool:
     return bool(eigenvalues[0] > 1e-10 * eigenvalues[-1])
 
 
+def resolve_block_seconds(problem: CalibrationProblem, block_seconds: float | None) -> float:
+    """The clusters' time block [s]: ``block_seconds``, or by default
+    :data:`EKF_BLOCK_SECONDS` when the orientation comes from imu.csv through
+    the EKF (its errors are correlated over seconds) and 0 (one robot state
+    per cluster) otherwise."""
+    if block_seconds is None:
+        orientation = getattr(problem.bound.dataset, "orientation", "frames")
+        return EKF_BLOCK_SECONDS if orientation == "imu" else 0.0
+    if not (math.isfinite(block_seconds) and block_seconds >= 0):
+        raise CalibrationError(f"block_seconds must be >= 0 and finite, got {block_seconds}")
+    return float(block_seconds)
+
+
+def cluster_labels(problem: CalibrationProblem, block_seconds: float) -> np.ndarray:
+    """(N,) the cluster of each inlier detection of ``problem``.
+
+    ``block_seconds`` 0: its robot state (the frame; with several cameras, the
+    frames that share a stamp). Otherwise the time block of that length its
+    frame's stamp falls in (blocks counted from the first stamp): every state
+    of a block errs together.
+    """
+    state = getattr(problem, "state", None)
+    if block_seconds <= 0:
+        return problem.pose_index if state is None else state
+    stamps = np.asarray(problem.bound.dataset.frames.stamps, dtype=float)[problem.pose_index]
+    return np.floor((stamps - stamps.min()) / block_seconds).astype(int)
+
+
 def offset_uncertainty(
     problem: CalibrationProblem,
     x: np.ndarray,
@@ -412,6 +453,7 @@ def offset_uncertainty(
     scale: float | None = None,
     pair_limit: float = PAIR_CORRELATION_LIMIT,
     weak_singular_value: float = WEAK_SINGULAR_VALUE,
+    block_seconds: float | None = None,
 ) -> Uncertainty:
     """Standard errors, correlations and observability warnings at the solution ``x`` (K,) [rad].
 
@@ -437,9 +479,8 @@ def offset_uncertainty(
         )
     jac = problem.jacobian(x).reshape(-1, 2, k)[used]  # (n, 2, K)
     res = problem.residuals(x).reshape(-1, 2)[used]  # (n, 2)
-    # clusters: frames, or robot states when several cameras image one state
-    state = getattr(problem, "state", None)
-    frames = (problem.pose_index if state is None else state)[used]
+    block = resolve_block_seconds(problem, block_seconds)
+    frames = cluster_labels(problem, block)[used]
     n_res = 2 * len(res)
     z = np.sum(res**2, axis=1) / scale**2
     w, w2 = loss_derivatives(z, loss)
@@ -533,6 +574,7 @@ def offset_uncertainty(
         loss=loss,
         scale=scale,
         downweighted=int(np.sum(w < 0.5)),
+        block_seconds=block,
     )
 
 
@@ -544,7 +586,12 @@ def untrimmed(problem: CalibrationProblem, x: np.ndarray) -> CalibrationProblem:
 
 
 def reported_uncertainty(
-    problem: CalibrationProblem, x: np.ndarray, *, loss: str, scale: float | None
+    problem: CalibrationProblem,
+    x: np.ndarray,
+    *,
+    loss: str,
+    scale: float | None,
+    block_seconds: float | None = None,
 ) -> Uncertainty:
     """:func:`offset_uncertainty` as calibrate reports it (see the module docstring):
     a robust ``loss`` over every detection with a ground point at ``x`` (the
@@ -552,7 +599,7 @@ def reported_uncertainty(
     over ``problem``'s inliers."""
     if loss != "linear" and problem.n_removed:
         problem = untrimmed(problem, x)
-    return offset_uncertainty(problem, x, loss=loss, scale=scale)
+    return offset_uncertainty(problem, x, loss=loss, scale=scale, block_seconds=block_seconds)
 
 
 def _joint_range_deg(problem: CalibrationProblem, joint: str) -> tuple[float, float] | None:

@@ -28,7 +28,7 @@ from scipy.spatial import cKDTree
 from calibrate.binding import BoundDataset
 from calibrate.dataset import Detections, Placement
 from calibrate.exceptions import CalibrationError
-from calibrate.outliers import remove_outliers
+from calibrate.outliers import OutlierRule, remove_outliers
 from calibrate.problem import CalibrationProblem
 from calibrate.solvers import solve
 
@@ -252,8 +252,13 @@ def held_out_validation(
     method: str = "lm",
     loss: str = "linear",
     refine: bool | None = None,
+    fit_rule: OutlierRule | None = None,
 ) -> HeldOutValidation:
     """Refit ``problem``'s dataset without a held-out share and measure that share.
+
+    ``fit_rule``: the outlier rule of the training fit (default ``problem``'s;
+    ``OutlierRule(passes=0)`` for a robust fit over every detection, as
+    calibrate's default); the held-out detections always get ``problem``'s.
 
     The fit repeats the calibration's procedure (outlier removal at x = 0,
     solve; with ``refine`` (default: as ``problem`` was built) removal again at
@@ -266,7 +271,8 @@ def held_out_validation(
         raise CalibrationError(f"held-out split '{split}' leaves no test or no training data")
     refine = bool(np.any(problem.outlier_x != 0)) if refine is None else refine
     train_bound = subset_bound(problem.bound, ~held)
-    options: dict[str, Any] = {"rule": problem.rule, "residual": problem.residual_kind}
+    train_rule = problem.rule if fit_rule is None else fit_rule
+    options: dict[str, Any] = {"rule": train_rule, "residual": problem.residual_kind}
     train = CalibrationProblem.build(train_bound, **options)
     result = solve(train, method, loss=loss)
     if refine:

@@ -35,12 +35,27 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from calibrate.exceptions import CalibrationError  # noqa: E402
-from calibrate.outliers import remove_outliers  # noqa: E402
+from calibrate.outliers import OutlierRule, remove_outliers  # noqa: E402
 from calibrate.run import CalibrationRun, calibrate_dataset  # noqa: E402
 from calibrate.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
 from calibrate.validation import held_out_mask  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
+REPO = Path(__file__).resolve().parents[1]
+# ../shared beside the repository (/work/main), or two levels up (a worktree /work/wt/NAME)
+SHARED = next(
+    (p / "shared" / "urdf" for p in (REPO.parent, REPO.parent.parent) if (p / "shared").is_dir()),
+    REPO.parent / "shared" / "urdf",
+)
+EXAMPLES = REPO / "examples" / "robots"
+#: robot key -> (URDF, robot config); third-party URDFs from /work/shared/urdf
+ROBOTS = {
+    "kidsize": ("kidsize", None),
+    "op3": (str(SHARED / "robotis_op3/robotis_op3.urdf"), str(EXAMPLES / "robotis_op3.yaml")),
+    "wolfgang": (str(SHARED / "wolfgang_op/wolfgang.urdf"), str(EXAMPLES / "wolfgang.yaml")),
+    "g1": (str(SHARED / "unitree_g1/g1_29dof_rev_1_0.urdf"), str(EXAMPLES / "unitree_g1.yaml")),
+    "two cameras": (str(EXAMPLES / "kidsize_two_cameras.urdf"), str(EXAMPLES / "kidsize_two_cameras.yaml")),
+}  # fmt: skip
 KINDS = ("wrong-id", "random", "duplicate", "mix")
 RATES = (0.05, 0.2, 0.4)
 LOSSES = ("linear", "soft_l1", "huber", "cauchy", "tukey")
@@ -55,6 +70,9 @@ class Scenario:
     truth_deg: tuple[float, ...] | None = None  # None: the paper-like truth
     residual: str = "ground"
     seed: int = 1
+    robot: str = "kidsize"  # a key of ROBOTS
+    latency: float | None = None  # [s]: a joint stream and image stamps this late
+    orientation: str = "frames"
 
 
 def large_truth(rng: np.random.Generator, k: int, lo: float, hi: float) -> tuple[float, ...]:
@@ -88,6 +106,17 @@ def scenarios(frames: int) -> list[Scenario]:
         ),
         Scenario("--residual image, wrong-id 20 %", frames, "wrong-id", 0.2, residual="image"),
     ]
+    # latency, the EKF, other robots: a waist (G1), several cameras, OP3, Wolfgang
+    out += [
+        Scenario("latency 25 ms, joint stream, mix 20 %", frames, "mix", 0.2, latency=0.025, seed=7),
+        Scenario("orientation: imu (EKF), wrong-id 20 %", frames, "wrong-id", 0.2,
+                 orientation="imu", seed=8),
+        Scenario("G1 (waist, no neck), mix 20 %", frames, "mix", 0.2, robot="g1", seed=9),
+        Scenario("two cameras, wrong-id 20 %", frames, "wrong-id", 0.2, robot="two cameras",
+                 seed=10),
+        Scenario("OP3, mix 20 %", frames, "mix", 0.2, robot="op3", seed=11),
+        Scenario("Wolfgang, wrong-id 40 %", frames, "wrong-id", 0.4, robot="wolfgang", seed=12),
+    ]  # fmt: skip
     return out
 
 
@@ -97,6 +126,8 @@ def estimators(residual: str) -> list[tuple[str, dict]]:
     fixed = 0.05 if residual == "ground" else 2.0
     unit = "m" if residual == "ground" else "px"
     rows = [("default", dict(extra)), ("--paper", {"paper": True})]
+    # the default until 2026-12-15: the robust fit on the outlier rule's inliers
+    rows += [("outlier rule in the fit (before)", {"rule_in_fit": True, **extra})]
     rows += [(f"--loss {loss}", {"loss": loss, **extra}) for loss in LOSSES]
     rows += [
         (
@@ -121,7 +152,11 @@ def subset(dataset, keep: np.ndarray):  # noqa: ANN001, ANN201
 
 
 def held_out_ratios(
-    run: CalibrationRun, x_true: np.ndarray, real: np.ndarray, options: dict
+    run: CalibrationRun,
+    x_true: np.ndarray,
+    real: np.ndarray,
+    options: dict,
+    robot_options: dict | None = None,
 ) -> tuple[float, float]:
     """(held-out RMS / RMS at the truth, the same over the real held-out detections only).
 
@@ -130,12 +165,15 @@ def held_out_ratios(
     training fit is the estimator itself (``options``) on the other markers.
     """
     p = run.problem
+    robot_options = robot_options or {}
     held, _ = held_out_mask(p, "markers", 0.2)
     x_train = calibrate_dataset(
-        subset(p.bound.dataset, ~held), plausibility_limit_deg=90.0, **options
+        subset(p.bound.dataset, ~held), plausibility_limit_deg=90.0, **robot_options, **options
     ).result.x
     points, valid = p.ground_points(x_train, inliers_only=False)
-    kept = remove_outliers(np.nan_to_num(points[:, :2]), p.marker_ids_all, valid, p.rule).keep
+    # held-out detections chosen by the rule (the default one for an estimator without it)
+    rule = OutlierRule() if p.rule.passes == 0 else p.rule
+    kept = remove_outliers(np.nan_to_num(points[:, :2]), p.marker_ids_all, valid, rule).keep
     valid_before = p.ground_points(np.zeros_like(x_true), inliers_only=False)[1]
     used = kept & held & valid_before
     truth_points = p.ground_points(x_true, inliers_only=False)[0]
@@ -150,7 +188,12 @@ def held_out_ratios(
     )
 
 
-def run_scenario(scenario: Scenario, robot: RobotModel, log: Callable[[str], None]) -> list[str]:
+def run_scenario(
+    scenario: Scenario, log: Callable[[str], None], only: str | None = None
+) -> list[str]:
+    urdf, config = ROBOTS[scenario.robot]
+    robot = RobotModel.load(urdf, config)
+    robot_options = {"robot": urdf, "config": config}
     if scenario.truth_deg is None:
         truth = paper_truth(robot.offsets)
     else:
@@ -160,8 +203,17 @@ def run_scenario(scenario: Scenario, robot: RobotModel, log: Callable[[str], Non
         seed=scenario.seed,
         false_kind=scenario.kind,
         false_positive_rate=scenario.rate,
+        latency=scenario.latency,
+        orientation=scenario.orientation,
     )
-    sim = simulate(robot, truth, settings)
+    cameras = None
+    if len(robot.camera_names) > 1:  # every camera sees the carpet: the default model each
+        from calibrate.simulate import default_camera
+
+        cameras = {name: default_camera() for name in robot.camera_names}
+    sim = simulate(
+        robot, truth, settings, cameras=cameras, robot_reference=urdf, robot_config_reference=config
+    )
     x_true = np.array([truth[n] for n in robot.offsets])
     real = ~sim.false_mask
     lines = [
@@ -175,6 +227,7 @@ def run_scenario(scenario: Scenario, robot: RobotModel, log: Callable[[str], Non
     reference = calibrate_dataset(
         subset(sim.dataset, real),
         plausibility_limit_deg=90.0,
+        **robot_options,
         **estimators(scenario.residual)[0][1],
     )
     lines.append(
@@ -182,16 +235,20 @@ def run_scenario(scenario: Scenario, robot: RobotModel, log: Callable[[str], Non
         f"{float(np.max(np.abs(np.degrees(reference.result.x - x_true)))):.4f} | | | |"
     )
     for label, options in estimators(scenario.residual):
+        if only is not None and label not in only.split(","):
+            continue
         start = time.perf_counter()
         try:
-            run = calibrate_dataset(sim.dataset, plausibility_limit_deg=90.0, **options)
+            run = calibrate_dataset(
+                sim.dataset, plausibility_limit_deg=90.0, **robot_options, **options
+            )
         except CalibrationError as error:
             lines.append(f"| {label} | error: {error} | | | |")
             continue
         seconds = time.perf_counter() - start
         worst = float(np.max(np.abs(np.degrees(run.result.x - x_true))))
         try:
-            ratio, true_only = held_out_ratios(run, x_true, real, options)
+            ratio, true_only = held_out_ratios(run, x_true, real, options, robot_options)
             ratios = f"{ratio:.3f} | {true_only:.3f}"
         except CalibrationError as error:
             ratios = f"- ({error}) | -"
@@ -204,15 +261,21 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=1600, help="frames (default 1600: ~60k)")
     parser.add_argument("--only", default=None, help="run the scenarios whose name has this")
+    parser.add_argument(
+        "--estimators", default=None, help="comma-separated labels of the estimators to run"
+    )
     args = parser.parse_args(argv)
-    robot = RobotModel.load("kidsize")
     chosen = [s for s in scenarios(args.frames) if args.only is None or args.only in s.name]
     command = "python tools/scenarios.py" + (
         f" --frames {args.frames}" if args.frames != 1600 else ""
     )
-    out = [f"Measured with `{command}` (kidsize, 0.5 px; every estimator from x = 0):", ""]
+    command += f' --only "{args.only}"' if args.only else ""
+    command += f' --estimators "{args.estimators}"' if args.estimators else ""
+    out = [f"Measured with `{command}` (kidsize unless named, 0.5 px; every estimator from x = 0):", ""]
     for scenario in chosen:
-        out += run_scenario(scenario, robot, lambda text: print(text, file=sys.stderr))
+        out += run_scenario(
+            scenario, lambda text: print(text, file=sys.stderr), args.estimators
+        )
         out.append("")
     print("\n".join(out))
     return 0

@@ -10,6 +10,7 @@ directory). Nothing is re-solved except the held-out fit.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import math
 import time
@@ -107,6 +108,7 @@ def load_calibration(calibration_dir: str | Path) -> tuple[CalibrationRun, Path]
     from calibrate.problem import CalibrationProblem
     from calibrate.run import DEFAULT_PLAUSIBILITY_DEG, CalibrationRun
     from calibrate.solvers import LOSSES, SolverResult, robust_sum
+    from calibrate.uncertainty import untrimmed
     from robot_description.config import config_from_mapping
     from robot_description.fileio import read_yaml
     from robot_description.model import RobotModel
@@ -198,6 +200,8 @@ def load_calibration(calibration_dir: str | Path) -> tuple[CalibrationRun, Path]
         seconds=float(mapping.get("seconds", 0.0)),
         success=bool(mapping.get("converged", True)),
         message=f"loaded from {path}",
+        # the fit's robust scale as it ended (the uncertainty's weights use it)
+        f_scale=_scale(mapping.get("loss_scale")) if loss != "linear" else None,
     )
     run = CalibrationRun(
         bound=bound,
@@ -209,42 +213,39 @@ def load_calibration(calibration_dir: str | Path) -> tuple[CalibrationRun, Path]
             mapping.get("plausibility_limit_deg", DEFAULT_PLAUSIBILITY_DEG)
         ),
         loss=loss,
-        time_offset=_time_offset(mapping, path, problem, x, rule, outlier_x),
+        time_offset=_time_offset(mapping, path, problem, x),
+        # a robust fit over every detection (older files: on the rule's inliers)
+        fit_problem=None if rule_map.get("in_fit", True) else untrimmed(problem, x),
     )
     return run, dataset_path
 
 
-def _time_offset(mapping, path, problem, x, rule, outlier_x):  # noqa: ANN001, ANN202
+def _scale(value: Any) -> float | None:
+    """calibration.yaml's ``loss_scale``: a positive number, else None (from the residuals)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    return float(value) if math.isfinite(value) and value > 0 else None
+
+
+def _time_offset(mapping, path, problem, x):  # noqa: ANN001, ANN202
     """The run's :class:`~calibrate.latency.TimeOffset` from calibration.yaml's ``latency``,
     with the residuals against the sweep velocity before and after rebuilt."""
-    import numpy as np
-
-    from calibrate.binding import bind
-    from calibrate.latency import TimeOffset, sweep_residuals
-    from calibrate.problem import CalibrationProblem
+    from calibrate.latency import TimeOffset
+    from calibrate.run import shown_sweeps
 
     block = mapping.get("latency")
     if block is None:
         return None
     if not isinstance(block, dict):
         raise CalibrationError(f"{path}: key 'latency' must be a mapping")
-    after = sweep_residuals(problem, x)
-    before = after
     start = block.get("start_s", 0.0)
     at_start = block.get("offsets_at_start_deg")
     estimated = bool(block.get("estimated", False))
     offsets_at_start = None
     if estimated and isinstance(at_start, dict) and list(at_start) == list(problem.offsets):
         offsets_at_start = {k: math.radians(float(v)) for k, v in at_start.items()}
-        bound = bind(
-            problem.bound.dataset, problem.bound.robot, float(start), held=problem.bound.held
-        )
-        first = CalibrationProblem.build(
-            bound, rule=rule, residual=problem.residual_kind, outlier_x=outlier_x
-        )
-        before = sweep_residuals(first, np.array(list(offsets_at_start.values())))
     se = mapping.get("time_offset_se_s")
-    return TimeOffset(
+    latency = TimeOffset(
         problem.bound.time_offset,
         estimated,
         str(block.get("message", "")),
@@ -252,9 +253,9 @@ def _time_offset(mapping, path, problem, x, rule, outlier_x):  # noqa: ANN001, A
         start=float(start),
         offsets_at_start=offsets_at_start,
         iterations=int(block.get("iterations", 0)),
-        before=before,
-        after=after,
     )
+    before, after = shown_sweeps(problem, x, latency)
+    return dataclasses.replace(latency, before=before, after=after)
 
 
 def report_for(run: CalibrationRun, out: str | Path, args: argparse.Namespace, source: str) -> Path:
