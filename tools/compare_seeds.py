@@ -25,6 +25,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from se_honesty import normal_scale  # noqa: E402
+
 from calibrate.compare import calibration_from_mapping, offset_changes  # noqa: E402
 from calibrate.outliers import OutlierRule  # noqa: E402
 from calibrate.run import calibrate_dataset  # noqa: E402
@@ -44,11 +46,16 @@ ROBOTS = {
 }  # fmt: skip
 
 
+DOF: dict[str, np.ndarray] = {}  # seed label -> (K,) degrees of freedom of its s.e.
+
+
 def calibrated(robot: RobotModel, urdf: str, config: str | None, truth: dict, settings, rule=None):  # noqa: ANN001, ANN201
     """A simulated session calibrated as ``ipmcal calibrate`` does -> compare.Calibration."""
     sim = simulate(robot, truth, settings, robot_reference=urdf, robot_config_reference=config)
     run = calibrate_dataset(sim.dataset, robot=urdf, config=config, rule=rule)
-    return calibration_from_mapping(run.to_mapping(), f"seed {settings.seed}")
+    label = f"seed {settings.seed}"
+    DOF[label] = run.selfcheck.uncertainty.degrees_of_freedom
+    return calibration_from_mapping(run.to_mapping(), label)
 
 
 def main() -> int:
@@ -85,6 +92,7 @@ def main() -> int:
         start = time.perf_counter()
         false_flags, largest, knocks, collateral, smallest = 0, 0.0, 0, 0, math.inf
         z_true = []  # (calibrated - true) / s.e. of every unchanged session
+        u_true = []  # the same on the normal scale (through each s.e.'s t distribution)
         for s in range(args.seeds):
 
             def settings(seed: int) -> SimulationSettings:
@@ -95,12 +103,14 @@ def main() -> int:
             a = calibrated(robot, urdf, config, truth, settings(10_000 + 2 * s), rule)
             b = calibrated(robot, urdf, config, truth, settings(10_000 + 2 * s + 1), rule)
             for c in (a, b):
-                z_true.append(
+                z = np.array(
                     [
                         (c.offsets_deg[k] - math.degrees(truth[k])) / c.standard_errors_deg[k]
                         for k in robot.offsets
                     ]
                 )
+                z_true.append(z)
+                u_true.append(normal_scale(z, DOF.get(c.source)))
             changes = offset_changes(a, b)
             false_flags += any(c.flagged for c in changes)
             largest = max(largest, max(abs(c.change_se) for c in changes))
@@ -122,12 +132,21 @@ def main() -> int:
             f"| {name} | {args.seeds} | {false_flags} | {largest:.2f} | {knocks} of {args.seeds} "
             f"| {collateral} | {smallest:.1f} | {seconds:.0f} |"
         )
-        spreads[name] = (robot.offsets, np.std(np.array(z_true), axis=0), len(z_true))
-    print("\n| robot: std of (calibrated - true) / s.e. | sessions | per offset |")
-    print("| --- | ---: | --- |")
-    for name, (offsets, spread, n) in spreads.items():
+        spreads[name] = (
+            robot.offsets,
+            np.std(np.array(z_true), axis=0),
+            np.std(np.array(u_true), axis=0),
+            len(z_true),
+        )
+    print(
+        "\n| robot: std of (calibrated - true) / s.e. | sessions | per offset: std z | "
+        "std u (normal scale, tools/se_honesty.py) |"
+    )
+    print("| --- | ---: | --- | --- |")
+    for name, (offsets, spread, spread_u, n) in spreads.items():
         cells = ", ".join(f"{k} {v:.2f}" for k, v in zip(offsets, spread, strict=True))
-        print(f"| {name} | {n} | {cells} |")
+        cells_u = ", ".join(f"{v:.2f}" for v in spread_u)
+        print(f"| {name} | {n} | {cells} | {cells_u} |")
     return 0
 
 

@@ -95,6 +95,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--outlier-sigmas", type=float, default=None, help="k of the k-sigma rule (default 2)"
     )
     parser.add_argument(
+        "--rule-in-fit",
+        action="store_true",
+        default=None,
+        help="fit the robust loss on the outlier rule's inliers only (the default before "
+        "2026-12-15; default: every detection with a ground point, the rule for the paper's "
+        "numbers and figures; least squares and --paper always use the rule)",
+    )
+    parser.add_argument(
         "--refine",
         action=argparse.BooleanOptionalAction,
         default=None,
@@ -252,11 +260,13 @@ def run(args: argparse.Namespace) -> int:
         paper=args.paper,
         time_offset=args.time_offset,
         fixed=fixed_offsets(args.fix, args.fix_from),
+        rule_in_fit=args.rule_in_fit,
     )
     result = run_.result
     log.info(
-        "outliers: %d of %d detections removed, %d used",
+        "outliers: %d of %d detections removed, %d used; %d fitted",
         run_.problem.n_removed, len(dataset.detections), run_.problem.n_detections,
+        run_.fitted.n_detections,
     )  # fmt: skip
     log.info(
         "solve: %s, loss %s, %d iterations, %d evaluations, %.2f s, %s",
