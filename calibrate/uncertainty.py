@@ -34,7 +34,8 @@ estimating equation is ``sum_n w_n J_n^T r_n = 0`` with the IRLS weights
   (autocorrelation 0.4 at 1 s, below 0.1 at 2 s), so the clusters are time
   blocks of :data:`EKF_BLOCK_SECONDS` of consecutive robot states
   (:func:`cluster_labels`); robot-state clusters gave spread / s.e. up to
-  1.35 there, 2-s blocks 1.00-1.10 (tools/se_honesty.py, docs/report.md).
+  1.35 there, 2-s blocks 0.93-1.16 (kidsize, OP3; tools/se_honesty.py,
+  docs/report.md).
   With 40 frames the plain clustered sandwich covers the truth (every offset
   within 3 s.e.) in 84-90 % of seeds; with CR3 and the t factor in 96-98 %
   (tests/test_short_sessions.py, docs/report.md).
