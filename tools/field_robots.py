@@ -3,6 +3,8 @@ several cameras (the two-camera kidsize variant, Romeo's stereo pair).
 
 For each robot and seed: a simulated field session on the kidsize penalty mark
 with the paper's truth and a random placement error (+-4 cm, +-4 cm, +-3 deg),
+the field's default protocol (600 frames, the torso bowing 0..45 deg and
+leaning +-10 deg while the neck or waist sweeps; ``--no-lean``: standing),
 projected (``--render`` off) or rendered with line detection, and the default
 field calibration (``calibrate_field``, as ``ipmcal calibrate``). Printed as a
 markdown table: the offset set chosen, the worst offset error (and the worst
@@ -12,14 +14,15 @@ placement errors, the largest standard error, seconds.
 ``--hold neck_yaw``: that offset held at the truth (the recalibration case: neck_yaw
 from a carpet calibration), so that place_yaw is estimated.
 
-``--all-true`` (G1 only): the robot's five candidate offsets all true (camera_pitch
-0.9 deg too), the default calibration, which leaves camera_pitch out on the
-field: torso_pitch then carries it. Its effect on the robot's ground mapping: the
-held-out RMS, a separate projected carpet session (600 frames) of the same robot
+``--all-true``: a G1's five candidate offsets all true (camera_pitch 0.9 deg
+too; the other robots have all theirs anyway), the default calibration, which
+leaves camera_pitch out on the field: torso_pitch then carries it. The effect
+on the robot's ground mapping (every robot): the held-out RMS, a separate projected carpet session (600 frames) of the same robot
 and truth, its RMS ground error at the found offsets over that at the truth.
 
-Usage: python tools/field_robots.py [--robots g1 kidsize2 romeo] [--frames 300]
+Usage: python tools/field_robots.py [--robots g1 kidsize2 romeo] [--frames 600]
                                     [--seeds 1 2] [--render] [--all-true] [--hold NAME]
+                                    [--no-lean | --lean BOW SIDE]
 Paste the markdown into docs/field.md ("Any humanoid").
 """
 
@@ -41,7 +44,7 @@ from calibrate.binding import bind  # noqa: E402
 from calibrate.field.model import load_field  # noqa: E402
 from calibrate.field.run import calibrate_field  # noqa: E402
 from calibrate.field.session import FieldSession  # noqa: E402
-from calibrate.field.simulate import simulate_field  # noqa: E402
+from calibrate.field.simulate import FIELD_FRAMES, FIELD_LEAN_DEG, simulate_field  # noqa: E402
 from calibrate.outliers import OutlierRule  # noqa: E402
 from calibrate.problem import CalibrationProblem  # noqa: E402
 from calibrate.simulate import (  # noqa: E402
@@ -63,11 +66,13 @@ ROBOTS = {
 }
 
 
-def held_out_ratio(robot: RobotModel, urdf: Path, config: Path, truth, found, seed: int) -> float:
+def held_out_ratio(
+    robot: RobotModel, urdf: Path, config: Path, truth, found, seed: int, cameras=None
+) -> float:
     """RMS ground error of a projected carpet session at ``found`` over that at ``truth``."""
     sim = simulate(
         robot, truth, SimulationSettings(n_frames=600, seed=1000 + seed),
-        robot_reference=str(urdf), robot_config_reference=str(config),
+        robot_reference=str(urdf), robot_config_reference=str(config), cameras=cameras,
     )  # fmt: skip
     problem = CalibrationProblem(bind(sim.dataset, robot), rule=OutlierRule(passes=0))
     x_true = np.array([truth.get(n, 0.0) for n in problem.offsets])
@@ -76,7 +81,13 @@ def held_out_ratio(robot: RobotModel, urdf: Path, config: Path, truth, found, se
 
 
 def one(
-    name: str, frames: int, seed: int, render: bool, all_true: bool, hold: tuple[str, ...] = ()
+    name: str,
+    frames: int,
+    seed: int,
+    render: bool,
+    all_true: bool,
+    hold: tuple[str, ...] = (),
+    lean: tuple[float, float] | None = FIELD_LEAN_DEG,
 ) -> str:
     urdf, config = ROBOTS[name]
     robot = RobotModel.load(urdf, config)
@@ -89,7 +100,7 @@ def one(
     start = time.perf_counter()
     simulation = simulate_field(
         robot, paper_truth(robot.offsets), field,
-        SimulationSettings(n_frames=frames, seed=seed, render=render),
+        SimulationSettings(n_frames=frames, seed=seed, render=render, lean_sweep_deg=lean),
         robot_reference=str(urdf), robot_config_reference=str(config), cameras=cameras,
     )  # fmt: skip
     simulated = time.perf_counter() - start
@@ -116,10 +127,12 @@ def one(
     )
     ratio = ""
     if all_true:
-        ratio = f" | {held_out_ratio(robot, urdf, config, truth, run.offsets, seed):.3f}"
+        found = held_out_ratio(robot, urdf, config, truth, run.offsets, seed, cameras)
+        ratio = f" | {found:.3f}"
     left_out = [n for n in robot.offsets if n not in run.offsets]
     return (
-        f"| {name} | {'rendered' if render else 'projected'} | {seed} | "
+        f"| {name} | {'rendered' if render else 'projected'}"
+        f"{'' if lean is None else ', lean'} | {seed} | "
         f"{', '.join(left_out) or '-'} | {abs(errors[worst]):.3f} ({worst}) | "
         f"{abs(rest[worst_rest]):.3f} ({worst_rest}) | "
         f"{100 * (place['place_x'] - dx):+.2f}, {100 * (place['place_y'] - dy):+.2f} | "
@@ -131,7 +144,16 @@ def one(
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=list(ROBOTS))
-    parser.add_argument("--frames", type=int, default=300)
+    parser.add_argument("--frames", type=int, default=FIELD_FRAMES)
+    parser.add_argument(
+        "--lean",
+        type=float,
+        nargs=2,
+        default=FIELD_LEAN_DEG,
+        metavar=("BOW", "SIDE"),
+        help="the lean protocol [deg] (default the field's); --no-lean: standing",
+    )
+    parser.add_argument("--no-lean", action="store_true")
     parser.add_argument("--seeds", nargs="+", type=int, default=[1, 2])
     parser.add_argument("--render", action="store_true")
     parser.add_argument("--all-true", action="store_true", help="G1: all five offsets true")
@@ -157,7 +179,15 @@ def main() -> int:
     for name in robots:
         for seed in args.seeds:
             print(
-                one(name, args.frames, seed, args.render, args.all_true, tuple(args.hold)),
+                one(
+                    name,
+                    args.frames,
+                    seed,
+                    args.render,
+                    args.all_true,
+                    tuple(args.hold),
+                    None if args.no_lean else tuple(args.lean),
+                ),  # fmt: skip
                 flush=True,
             )
     return 0

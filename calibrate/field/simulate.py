@@ -173,7 +173,7 @@ def simulate_field(
 
     A robot whose offset set is chosen on the data (``offsets: auto``) gets it
     chosen on this field session, as its calibration will
-    (:func:`calibrate.field.run.model_for_session`): a first, unrendered session
+    (:func:`calibrate.field.run.choose_on_session`): a first, unrendered session
     of every candidate decides the set, then the session is simulated with the
     truth of that set.
     """
