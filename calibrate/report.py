@@ -412,7 +412,8 @@ def report_markdown(
     )
     lines += [
         "",
-        f"Standard errors: {estimator}; {fit}; over {uncertainty.n_frames} frames, "
+        f"Standard errors: {estimator}; {fit}; over {uncertainty.n_frames} "
+        f"{'time blocks' if uncertainty.block_seconds > 0 else 'frames'}, "
         f"{uncertainty.n_residuals} residuals "
         f"(residual s.d. {math.sqrt(uncertainty.residual_variance):.4g} {unit}).",
         "",
