@@ -24,17 +24,23 @@ projected carpet session (same robot and truth, another seed, 600 frames) at
 the found offsets over that at the true offsets (1.00: as good as the truth).
 
 ``--yaw-sweep``: instead, the default field calibration of projected kidsize
-sessions (no rendering) with a placement error of (2, -2) cm and 0 / 1 / 3 deg
-of yaw: what the placement's yaw error does to each offset when it goes into
-neck_yaw.
+sessions of a robot *standing still* (no lean) with a placement error of
+(2, -2) cm and 0 / 1 / 3 deg of yaw: what the placement's yaw error does to
+each offset when it goes into neck_yaw (the degeneracy the lean removes).
 
 ``--fields``: the kidsize robot on each bundled field and placement (projected
-sessions, neck_yaw held at the truth, place_yaw estimated).
+sessions with the lean protocol, the default field calibration).
+
+``--leans 0 30,10 45,10``: the kidsize robot's projected sessions with each
+lean (bow, side [deg]; 0: standing still), ``--estimate-placement xyz``:
+the standard errors of neck_yaw and place_yaw, the worst offset error and
+the warnings: what the lean buys.
 
 Usage: python tools/field_vs_carpet.py [--frames 300] [--field-frames 600] [--still-frames 300]
            [--seeds 1 2] [--robots kidsize op3 wolfgang]
        python tools/field_vs_carpet.py --yaw-sweep [--frames 300] [--seeds 8]
        python tools/field_vs_carpet.py --fields [--frames 200] [--seeds 4] [--max-range 5]
+       python tools/field_vs_carpet.py --leans 0 30,10 45,10 [--frames 600] [--seeds 4 6]
 Paste the markdown into docs/field.md.
 """
 
@@ -139,30 +145,60 @@ def fields(frames: int, seeds: list[int], max_range: float | None = None) -> int
     print(f"`python tools/field_vs_carpet.py --fields --frames {frames} --seeds "
           f"{' '.join(map(str, seeds))}{extra}`\n")  # fmt: skip
     print(
-        "| field | placement | seed | worst offset error [deg] | place x, y [cm] | place yaw [deg] |"
+        "| field | placement | seed | worst offset error [deg] | place x, y [cm] | place yaw [deg] "
+        "| notes |"
     )
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|")
     for name in BUNDLED_FIELDS:
         field = load_field(name)
         for placement in PLACEMENTS:
             for seed in seeds:
-                sim = simulate_field(
-                    robot, truth, field, SimulationSettings(n_frames=frames, seed=seed),
-                    placement=placement,
-                )  # fmt: skip
-                run = calibrate_field(
-                    FieldSession(sim.dataset, field, sim.points),
-                    fixed={"neck_yaw": truth["neck_yaw"]},
+                settings = SimulationSettings(
+                    n_frames=frames, seed=seed, lean_sweep_deg=FIELD_LEAN_DEG
                 )
+                sim = simulate_field(robot, truth, field, settings, placement=placement)
+                run = calibrate_field(FieldSession(sim.dataset, field, sim.points))
                 error, which = worst(run.offsets, truth)
                 dx, dy, dyaw = sim.placement_error
                 print(
                     f"| {name} | {placement} | {seed} | {error:.3f} ({which}) | "
                     f"{100 * (run.values['place_x'] - dx):+.2f}, "
                     f"{100 * (run.values['place_y'] - dy):+.2f} | "
-                    f"{math.degrees(run.values['place_yaw'] - dyaw):+.3f} |"
+                    + (
+                        f"{math.degrees(run.values['place_yaw'] - dyaw):+.3f} |"
+                        if "place_yaw" in run.values
+                        else "not estimated |"
+                    )
+                    + f" {'; '.join(n[:40] for n in run.notes) or '-'} |"
                 )
                 sys.stdout.flush()
+    return 0
+
+
+def leans(field, frames: int, seeds: list[int], settings_text: list[str]) -> int:  # noqa: ANN001
+    """Standard errors of neck_yaw and place_yaw (both estimated) against the lean."""
+    robot = RobotModel.load("kidsize")
+    truth = paper_truth(robot.offsets)
+    print(f"`python tools/field_vs_carpet.py --leans {' '.join(settings_text)} --frames {frames} "
+          f"--seeds {' '.join(map(str, seeds))}`\n")  # fmt: skip
+    print("| lean (bow, side) [deg] | seed | s.e. neck_yaw [deg] | s.e. place_yaw [deg] "
+          "| neck_yaw error [deg] | place_yaw error [deg] | worst offset error [deg] | warnings |")
+    print("|---|---|---|---|---|---|---|---|")
+    for text in settings_text:
+        lean = None if text == "0" else tuple(float(v) for v in text.split(","))
+        for seed in seeds:
+            settings = SimulationSettings(n_frames=frames, seed=seed, lean_sweep_deg=lean)
+            sim = simulate_field(robot, truth, field, settings)
+            run = calibrate_field(FieldSession(sim.dataset, field, sim.points), placement="xyz")
+            se = run.standard_errors
+            error, which = worst(run.offsets, truth)
+            yaw_error = math.degrees(run.values["place_yaw"] - sim.placement_error[2])
+            warnings = "; ".join(w.message[:70] for w in run.uncertainty.warnings) or "-"
+            print(f"| {text} | {seed} | {math.degrees(se['neck_yaw']):.3f} "
+                  f"| {math.degrees(se['place_yaw']):.3f} "
+                  f"| {math.degrees(run.offsets['neck_yaw'] - truth['neck_yaw']):+.3f} "
+                  f"| {yaw_error:+.3f} | {error:.3f} ({which}) | {warnings} |")  # fmt: skip
+            sys.stdout.flush()
     return 0
 
 
@@ -175,6 +211,7 @@ def main() -> int:
     parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=list(ROBOTS))
     parser.add_argument("--yaw-sweep", action="store_true")
     parser.add_argument("--fields", action="store_true")
+    parser.add_argument("--leans", nargs="+", default=None, metavar="BOW,SIDE")
     parser.add_argument(
         "--max-range",
         type=float,
@@ -192,6 +229,8 @@ def main() -> int:
         return yaw_sweep(field, args.frames, args.seeds)
     if args.fields:
         return fields(args.frames, args.seeds, args.max_range)
+    if args.leans:
+        return leans(field, args.frames, args.seeds, args.leans)
     print(f"`python tools/field_vs_carpet.py --frames {args.frames} --field-frames "
           f"{args.field_frames} --still-frames {args.still_frames} --seeds "
           f"{' '.join(map(str, args.seeds))} --robots {' '.join(args.robots)}`\n")  # fmt: skip

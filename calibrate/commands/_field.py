@@ -77,6 +77,9 @@ def simulate(
                 "rendered": bool(settings.render),
                 "line_points": len(simulation.points),
                 "placement": args.placement,
+                "lean_deg": None
+                if settings.lean_sweep_deg is None
+                else list(settings.lean_sweep_deg),
                 "placement_error": {
                     "place_x": dx,
                     "place_y": dy,
@@ -88,7 +91,14 @@ def simulate(
         return 0
     print(
         f"wrote {args.out}: field {field.name}, {settings.n_frames} frames, "
-        f"{len(simulation.points)} line points; robot at {args.placement} off by "
+        f"{len(simulation.points)} line points; "
+        + (
+            "standing still (no lean: the yaw offset and place_yaw cannot be told apart); "
+            if settings.lean_sweep_deg is None
+            else f"bowing 0..{settings.lean_sweep_deg[0]:g} deg and leaning "
+            f"+-{settings.lean_sweep_deg[1]:g} deg; "
+        )
+        + f"robot at {args.placement} off by "
         f"{100 * dx:+.1f} cm, {100 * dy:+.1f} cm, {math.degrees(dyaw):+.2f} deg; truth: "
         + ", ".join(f"{k} {math.degrees(v):+.3f} deg" for k, v in simulation.truth.items())
     )

@@ -172,7 +172,7 @@ def lean_setting(text: str | None, target: str) -> tuple[float, float] | None:
         return None
     if len(values) != 2 or not all(math.isfinite(v) for v in values):
         raise CalibrationError(
-            f"--lean: expected BOW_DEG,SIDE_DEG [deg] (e.g. 30,10) or 0, got {text!r}"
+            f"--lean: expected BOW_DEG,SIDE_DEG [deg] (e.g. 45,10) or 0, got {text!r}"
         )
     return values[0], values[1]
 

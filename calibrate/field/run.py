@@ -22,14 +22,21 @@ loss (``auto``: Cauchy, scale from the residuals) throughout, as for the carpet.
 
 **Placement yaw and the robot's yaw offset.** ``place_yaw`` turns the whole
 robot about the vertical through its feet; ``neck_yaw`` (``camera_yaw`` on a
-robot without a neck) turns the camera about the neck's axis, nearly the
-same vertical: the field's lines see only their sum (correlation -0.999,
-docs/field.md). ``placement='auto'`` therefore estimates ``place_yaw`` only
-when no estimated offset is that degenerate with it (the design correlation
-at the start, :data:`calibrate.uncertainty.PAIR_CORRELATION_LIMIT`); else the
-placement's yaw is taken as given and its error goes into the yaw offset,
-which the summary says. Hold the yaw offset at a carpet calibration's value
-(``fixed``) to estimate ``place_yaw`` instead.
+robot without a neck) turns the camera about the neck's axis, the torso's z.
+While the torso stands upright the two differ only by a shift (absorbed by
+place_x, place_y): the lines see only their sum (correlation -0.999). A torso
+that bows and leans during the session (the lean protocol, docs/field.md)
+tilts the neck's axis away from the vertical and tells them apart.
+``placement='auto'`` estimates ``place_yaw`` when no estimated offset is
+degenerate with it (the design correlation at the start of the last stage,
+:data:`calibrate.uncertainty.PAIR_CORRELATION_LIMIT`): on a leaning session;
+on a standing one the placement's yaw is taken as given, its error goes into
+the yaw offset, and the summary says so. Holding the yaw offset at a carpet
+calibration's value (``fixed``) also lets ``place_yaw`` be estimated.
+
+The first stage starts from the best point of a coarse grid over its (torso)
+offsets (:func:`grid_start`): from zero a leaning session's first stage could
+settle where the points sit on the wrong lines.
 """
 
 from __future__ import annotations
@@ -396,8 +403,11 @@ def calibrate_field(
                 f"place_yaw not estimated: on the field it cannot be told apart from "
                 f"{', '.join(degenerate)} (only their sum is seen); the placement's yaw is taken "
                 f"as given and its error goes into {', '.join(degenerate)} (1 deg of placement "
-                f"yaw = 1 deg of {degenerate[0]}). Hold {degenerate[0]} at a carpet calibration's "
-                "value (--fix-offsets FILE) to estimate place_yaw instead"
+                f"yaw = 1 deg of {degenerate[0]}). The robot stood still: record with the lean "
+                "protocol (the torso bows and leans at the hips while the neck sweeps, "
+                "docs/field.md), or hold "
+                f"{degenerate[0]} at a carpet calibration's value (--fix-offsets FILE) to estimate "
+                "place_yaw instead"
             )
             problem = FieldProblem(bound, session, placement=names, fixed=fixed, gate=GATE_M)
             x = problem.parameters(values, (0.0, 0.0, 0.0))
