@@ -207,6 +207,13 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=300, help="carpet session frames")
     parser.add_argument("--field-frames", type=int, default=FIELD_FRAMES)
     parser.add_argument("--still-frames", type=int, default=300)
+    parser.add_argument(
+        "--methods",
+        nargs="+",
+        default=["carpet", "default", "standing"],
+        choices=["carpet", "default", "standing"],
+        help="the rows to measure (default all three)",
+    )
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=list(ROBOTS))
     parser.add_argument("--yaw-sweep", action="store_true")
@@ -231,8 +238,9 @@ def main() -> int:
         return fields(args.frames, args.seeds, args.max_range)
     if args.leans:
         return leans(field, args.frames, args.seeds, args.leans)
+    methods = "" if len(args.methods) == 3 else f" --methods {' '.join(args.methods)}"
     print(f"`python tools/field_vs_carpet.py --frames {args.frames} --field-frames "
-          f"{args.field_frames} --still-frames {args.still_frames} --seeds "
+          f"{args.field_frames} --still-frames {args.still_frames}{methods} --seeds "
           f"{' '.join(map(str, args.seeds))} --robots {' '.join(args.robots)}`\n")  # fmt: skip
     print("| robot | seed | method | worst offset error [deg] | worst but the yaw offset [deg] "
           "| place x, y [cm] | place yaw [deg] | held-out RMS / truth's "
@@ -253,21 +261,22 @@ def main() -> int:
         yaw_name = next((n for n in robot.offsets if n.endswith("_yaw")), None)
         for seed in args.seeds:
             begin = time.perf_counter()
-            carpet_sim = simulate(
-                robot,
-                truth,
-                SimulationSettings(n_frames=args.frames, render=True, seed=seed),
-                **ref,
-            )
-            carpet = calibrate_dataset(carpet_sim.dataset)
-            found = carpet.result.offsets
-            error, which = worst(found, truth)
-            other, other_name = worst(found, truth, yaw_name)
-            ratio = held_out_ratio(robot, truth, found, seed)
-            print(f"| {name} | {seed} | carpet | {error:.3f} ({which}) | {other:.3f} ({other_name}) "
-                  f"| - | - | {ratio:.3f} | "
-                  f"{len(carpet_sim.dataset.detections)} | {time.perf_counter() - begin:.0f} | - |")  # fmt: skip
-            sys.stdout.flush()
+            if "carpet" in args.methods:
+                carpet_sim = simulate(
+                    robot,
+                    truth,
+                    SimulationSettings(n_frames=args.frames, render=True, seed=seed),
+                    **ref,
+                )
+                carpet = calibrate_dataset(carpet_sim.dataset)
+                found = carpet.result.offsets
+                error, which = worst(found, truth)
+                other, other_name = worst(found, truth, yaw_name)
+                ratio = held_out_ratio(robot, truth, found, seed)
+                print(f"| {name} | {seed} | carpet | {error:.3f} ({which}) | {other:.3f} ({other_name}) "
+                      f"| - | - | {ratio:.3f} | "
+                      f"{len(carpet_sim.dataset.detections)} | {time.perf_counter() - begin:.0f} | - |")  # fmt: skip
+                sys.stdout.flush()
             sessions = [
                 ("field (default)", SimulationSettings(
                     n_frames=args.field_frames, render=True, seed=seed,
@@ -277,6 +286,8 @@ def main() -> int:
                     n_frames=args.still_frames, seed=seed,
                 )),
             ]  # fmt: skip
+            wanted = [m in args.methods for m in ("default", "standing")]
+            sessions = [row for row, keep in zip(sessions, wanted, strict=True) if keep]
             for label, settings in sessions:
                 begin = time.perf_counter()
                 sim = simulate_field(robot, truth, field, settings, **ref)

@@ -42,9 +42,9 @@ PLACEMENT_ERROR = (0.04, 0.04, 3.0)
 #: and leans +-10 deg sideways at the hips while the neck sweeps (SimulationSettings.
 #: lean_sweep_deg): a yaw offset about the torso's z is then told from the placement's yaw.
 FIELD_LEAN_DEG = (45.0, 10.0)
-#: Frames of a field session by default (``ipmcal simulate --target field``): 60 s at
-#: 10 Hz, three and a half bows (docs/field.md has what more frames give).
-FIELD_FRAMES = 600
+#: Frames of a field session by default (``ipmcal simulate --target field``): 90 s at
+#: 10 Hz, five bows (docs/field.md: 600 frames left neck_yaw 0.052 deg off on one session).
+FIELD_FRAMES = 900
 #: Line points farther than this from the camera (along the ground) are not seen [m].
 MAX_RANGE_M = 5.0
 #: Sample spacing along the lines for the projected (unrendered) points [m].
