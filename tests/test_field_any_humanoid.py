@@ -81,6 +81,13 @@ def test_two_cameras_on_the_field_calibrate_jointly(tmp_path: Path) -> None:
     assert {"top", "bottom"} == set(seen)
     run = calibrate_field(FieldSession(dataset, field, simulation.points))
     assert set(run.offsets) == set(robot.offsets)  # both cameras' mounts, one joint solve
+    assert [r.name for r in run.cameras] == ["top", "bottom"]
+    from calibrate.field.report import field_figure
+
+    legends = [ax.get_legend() for ax in field_figure(run).axes]
+    assert all(
+        {t.get_text() for t in legend.get_texts()} == {"top", "bottom"} for legend in legends
+    )
     errors, se = _errors_deg(run, simulation.truth), run.standard_errors
     for name, error in errors.items():
         assert abs(error) < max(4 * math.degrees(se[name]), 0.01), (name, error)

@@ -38,7 +38,8 @@ def draw_field(ax, field: FieldModel, view: tuple[float, float, float, float]) -
 
 
 def field_figure(run: FieldRun, seed: int = 0):  # noqa: ANN201 - a matplotlib Figure
-    """Two panels: every used line point's ground point at x = 0 and at the solution."""
+    """Two panels: every used line point's ground point at x = 0 and at the solution
+    (with several cameras, each camera's points in its own colour)."""
     p = run.problem
     zero = p.parameters({}, (0.0, 0.0, 0.0))
     before, valid_before = p.ground_points(zero)
@@ -57,17 +58,26 @@ def field_figure(run: FieldRun, seed: int = 0):  # noqa: ANN201 - a matplotlib F
     fig = Figure(figsize=(11.0, min(9.0, max(3.5, 5.0 * aspect + 1.2))))
     fig.subplots_adjust(left=0.07, right=0.98, bottom=0.1, top=0.86, wspace=0.25)
     stats = (run.before, run.after)
+    # each used point's camera (several cameras: drawn in its own colour)
+    camera = np.array(p.bound.robot.camera_names, dtype=object)[p.bound.camera_index[p.pose_index]]
+    names = [n for n in p.bound.robot.camera_names if n in set(camera.tolist())]
+    colours = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown")
     for i, (points, valid, title) in enumerate(
         ((before, valid_before, "before (x = 0)"), (after, valid_after, "after (the solution)"))
     ):
         ax = fig.add_subplot(1, 2, i + 1)
         draw_field(ax, run.session.field, view)
         rows = shown[valid[shown]]
-        ax.scatter(
-            points[rows, 1], points[rows, 0], s=1.5, color="tab:red", alpha=0.5, lw=0, zorder=2
-        )
+        for name, colour in zip(names, colours, strict=False):  # several cameras: one colour each
+            mine = rows[camera[rows] == name] if len(names) > 1 else rows
+            ax.scatter(
+                points[mine, 1], points[mine, 0], s=1.5, color=colour, alpha=0.5, lw=0,
+                zorder=2, label=name,
+            )  # fmt: skip
+        if len(names) > 1:
+            ax.legend(loc="upper right", fontsize=8, markerscale=6, title="camera")
         px, py, _ = run.placement
-        ax.plot([py], [px], marker="+", color="tab:blue", ms=10, zorder=3)
+        ax.plot([py], [px], marker="+", color="black", ms=10, zorder=3)
         ax.set_title(
             f"{title}: median distance {100 * stats[i]['median_error_m']:.1f} cm", fontsize=10
         )
