@@ -3,7 +3,7 @@ several cameras (the two-camera kidsize variant, Romeo's stereo pair).
 
 For each robot and seed: a simulated field session on the kidsize penalty mark
 with the paper's truth and a random placement error (+-4 cm, +-4 cm, +-3 deg),
-the field's default protocol (600 frames, the torso bowing 0..45 deg and
+the field's default protocol (its FIELD_FRAMES frames, the torso bowing 0..45 deg and
 leaning +-10 deg while the neck or waist sweeps; ``--no-lean``: standing),
 projected (``--render`` off) or rendered with line detection, and the default
 field calibration (``calibrate_field``, as ``ipmcal calibrate``). Printed as a
@@ -20,7 +20,7 @@ leaves camera_pitch out on the field: torso_pitch then carries it. The effect
 on the robot's ground mapping (every robot): the held-out RMS, a separate projected carpet session (600 frames) of the same robot
 and truth, its RMS ground error at the found offsets over that at the truth.
 
-Usage: python tools/field_robots.py [--robots g1 kidsize2 romeo] [--frames 600]
+Usage: python tools/field_robots.py [--robots g1 kidsize2 romeo] [--frames N]
                                     [--seeds 1 2] [--render] [--all-true] [--hold NAME]
                                     [--no-lean | --lean BOW SIDE]
 Paste the markdown into docs/field.md ("Any humanoid").
