@@ -8,10 +8,24 @@ errors ``s_a``, ``s_b`` (each calibration's reported s.e., calibration.yaml
 
     z_k = (b_k - a_k) / sqrt(s_a^2 + s_b^2)
 
-and a change with ``|z_k| > LIMIT_SE`` (3) is flagged ("camera knocked?").
-The reported s.e. makes +-3 s.e. a 99.73 % interval (calibrate/uncertainty.py),
-so between two sessions of an unchanged robot a flag is rare; a flag that
-comes often on an unchanged robot means the standard errors are too small.
+Whether the calibration changed is one joint test over the K offsets, with
+their correlations (calibration.yaml ``covariance_deg2``): the change d (K,)
+against the combined covariance C = C_a + C_b,
+
+    D^2 = d^T C^-1 d   (chi-square with K degrees of freedom if nothing moved)
+
+is flagged ("camera knocked?") above the chi-square quantile at the two-sided
+normal tail of ``LIMIT_SE`` (3: p = 0.27 %, D^2 > 18.2 for five offsets), and
+the flag names the offsets with ``|z_k| > LIMIT_SE`` (or the largest |z_k| when
+the change is spread over correlated offsets). So two calibrations of an
+unchanged robot are flagged in 0.27 % of comparisons, whatever K. Testing
+each offset at 3 s.e. would flag 1.3 % of them with five offsets and 2.1 % with
+eight (the two-camera robots). A single offset beyond 3 s.e. whose joint D^2 stays below the
+quantile is shown with its z, "within noise jointly". Files without
+``covariance_deg2`` (an older ipmcal) are tested without correlations, and
+the output says so. The reported s.e. make these rates hold
+(calibrate/uncertainty.py); flags that come often on an unchanged robot mean
+the standard errors are too small.
 
 A history of many calibrations is put in time order (``calibrated_at``, UTC,
 written by ``ipmcal calibrate``); each calibration is compared with the one
@@ -27,6 +41,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from calibrate.exceptions import CalibrationError
 from robot_description.fileio import yaml_number
@@ -54,6 +70,8 @@ class Calibration:
     calibrated_at: datetime.datetime | None
     offsets_deg: dict[str, float]
     standard_errors_deg: dict[str, float]
+    #: {offset: {offset: [deg^2]}} of the estimated offsets (None: the file has none)
+    covariance_deg2: dict[str, dict[str, float]] | None = None
 
     @property
     def time_text(self) -> str:
@@ -161,7 +179,32 @@ def calibration_from_mapping(mapping: Any, source: str) -> Calibration:
     if not isinstance(robot, str) or not robot:
         raise CompareError(f"{source}: key 'robot' must name the robot")
     moment = _time(mapping.get("calibrated_at"), f"{source}: key 'calibrated_at'")
-    return Calibration(source, robot, moment, values, se)
+    covariance = _covariance(mapping.get("covariance_deg2"), se, source)
+    return Calibration(source, robot, moment, values, se, covariance)
+
+
+def _covariance(
+    value: Any, se: dict[str, float], source: str
+) -> dict[str, dict[str, float]] | None:
+    """``covariance_deg2`` checked: for every pair of offsets with a finite, non-zero
+    s.e. a finite number (held offsets, s.e. 0, and undetermined ones may be absent)."""
+    if value is None:
+        return None
+    key = f"{source}: key 'covariance_deg2"
+    if not isinstance(value, dict):
+        raise CompareError(f"{key}' must map offset names to {{offset: deg^2}}")
+    known = [k for k, v in se.items() if 0 < v < math.inf]
+    out: dict[str, dict[str, float]] = {}
+    for a in known:
+        row = value.get(a)
+        if not isinstance(row, dict):
+            raise CompareError(f"{key}' has no row for '{a}'")
+        out[a] = {}
+        for b in known:
+            if b not in row:
+                raise CompareError(f"{key}.{a}' has no value for '{b}'")
+            out[a][b] = _number(row[b], f"{key}.{a}.{b}'")
+    return out
 
 
 @dataclass(frozen=True)
@@ -175,6 +218,8 @@ class OffsetChange:
     combined_se_deg: float
     change_se: float
     flagged: bool
+    #: |change_se| above the limit on its own (flagged only when the joint test is too)
+    exceeds: bool = False
 
     def to_mapping(self) -> dict[str, Any]:
         return {
@@ -183,8 +228,52 @@ class OffsetChange:
             "change_deg": self.change_deg,
             "combined_se_deg": yaml_number(self.combined_se_deg),
             "change_se": yaml_number(self.change_se),
+            "exceeds_limit": self.exceeds,
             "flagged": self.flagged,
         }
+
+
+@dataclass(frozen=True)
+class JointChange:
+    """The joint test of one step: D^2 = d^T C^-1 d over the ``dof`` offsets with a finite,
+    non-zero combined s.e., against ``threshold`` (the chi-square quantile at ``p_limit``).
+
+    ``correlations``: whether both files had ``covariance_deg2`` (else C is diagonal);
+    ``exact_change``: an offset changed with a combined s.e. of 0 (noise-free data).
+    """
+
+    distance2: float
+    dof: int
+    p_value: float
+    p_limit: float
+    threshold: float
+    correlations: bool
+    exact_change: bool = False
+
+    @property
+    def changed(self) -> bool:
+        return self.exact_change or self.distance2 > self.threshold
+
+    def to_mapping(self) -> dict[str, Any]:
+        return {
+            "distance2": yaml_number(self.distance2),
+            "dof": self.dof,
+            "p_value": self.p_value,
+            "p_limit": self.p_limit,
+            "threshold": yaml_number(self.threshold),
+            "correlations": self.correlations,
+            "changed": self.changed,
+        }
+
+    @property
+    def text(self) -> str:
+        if self.dof == 0:
+            return "no offset determined by both calibrations"
+        return (
+            f"joint test over {self.dof} offsets: D^2 {self.distance2:.1f}, p = {self.p_value:.2g} "
+            f"({'below' if self.changed else 'not below'} {self.p_limit:.2g})"
+            + ("" if self.correlations else "; without correlations (no covariance_deg2 in a file)")
+        )
 
 
 @dataclass(frozen=True)
@@ -194,6 +283,7 @@ class Step:
     old: int
     new: int
     changes: tuple[OffsetChange, ...]
+    joint: JointChange | None = None
 
     @property
     def flagged(self) -> tuple[OffsetChange, ...]:
@@ -204,8 +294,60 @@ class Step:
             "old": self.old,
             "new": self.new,
             "changes": {c.offset: c.to_mapping() for c in self.changes},
+            "joint": None if self.joint is None else self.joint.to_mapping(),
             "flagged": [c.offset for c in self.flagged],
         }
+
+
+def _normal_tail(z: float) -> float:
+    """P(Z > z) for a standard normal Z."""
+    return 0.5 * math.erfc(z / math.sqrt(2.0))
+
+
+def joint_change(old: Calibration, new: Calibration, limit: float = LIMIT_SE) -> JointChange:
+    """The joint test of the change from ``old`` to ``new`` (see the module doc)."""
+    from scipy import stats
+
+    names = [
+        n
+        for n in old.offsets_deg
+        if 0 < math.hypot(old.standard_errors_deg[n], new.standard_errors_deg[n]) < math.inf
+    ]
+    exact = any(
+        math.hypot(old.standard_errors_deg[n], new.standard_errors_deg[n]) == 0
+        and new.offsets_deg[n] != old.offsets_deg[n]
+        for n in old.offsets_deg
+    )
+    p_limit = 2.0 * _normal_tail(limit)
+    correlations = old.covariance_deg2 is not None and new.covariance_deg2 is not None
+    if not names:
+        return JointChange(0.0, 0, 1.0, p_limit, math.inf, correlations, exact)
+    d = np.array([new.offsets_deg[n] - old.offsets_deg[n] for n in names])
+
+    def covariance(c: Calibration) -> np.ndarray:
+        se = np.array([c.standard_errors_deg[n] for n in names])
+        if not correlations:
+            return np.diag(se**2)
+        rows = c.covariance_deg2
+        # a held offset (s.e. 0) in one file has no row there: it adds nothing
+        return np.array([[rows.get(a, {}).get(b, 0.0) for b in names] for a in names], dtype=float)
+
+    combined = covariance(old) + covariance(new)
+    try:
+        distance2 = float(d @ np.linalg.solve(combined, d))
+    except np.linalg.LinAlgError:  # singular: fall back to the diagonal
+        distance2 = float(np.sum(d**2 / np.diag(combined)))
+    distance2 = max(distance2, 0.0)
+    k = len(names)
+    return JointChange(
+        distance2,
+        k,
+        float(stats.chi2.sf(distance2, k)),
+        p_limit,
+        float(stats.chi2.isf(p_limit, k)),
+        correlations,
+        exact,
+    )
 
 
 def offset_changes(
@@ -213,10 +355,12 @@ def offset_changes(
 ) -> tuple[OffsetChange, ...]:
     """Every offset's change from ``old`` to ``new`` (same offsets, in ``old``'s order).
 
-    An offset undetermined in either (infinite s.e.) has an infinite combined
-    s.e. and is never flagged.
+    ``flagged``: the joint test (:func:`joint_change`) says changed and the offset
+    is beyond ``limit`` s.e. on its own (or, when none is, has the largest |z|). An
+    offset undetermined in either (infinite s.e.) has an infinite combined s.e.
+    and is never flagged.
     """
-    changes = []
+    rows = []
     for name, before in old.offsets_deg.items():
         after = new.offsets_deg[name]
         combined = math.hypot(old.standard_errors_deg[name], new.standard_errors_deg[name])
@@ -225,8 +369,18 @@ def offset_changes(
             z = change / combined
         else:  # both exact (noise-free data): any change is real
             z = 0.0 if change == 0 else math.copysign(math.inf, change)
-        changes.append(OffsetChange(name, before, after, change, combined, z, bool(abs(z) > limit)))
-    return tuple(changes)
+        rows.append((name, before, after, change, combined, z))
+    changed = joint_change(old, new, limit).changed
+    exceeds = [abs(r[5]) > limit for r in rows]
+    largest = max(range(len(rows)), key=lambda i: abs(rows[i][5]))
+    return tuple(
+        OffsetChange(
+            *r,
+            flagged=bool(changed and (exceeds[i] or (not any(exceeds) and i == largest))),
+            exceeds=bool(exceeds[i]),
+        )
+        for i, r in enumerate(rows)
+    )
 
 
 @dataclass(frozen=True)
@@ -250,19 +404,31 @@ class History:
     @property
     def verdict(self) -> str:
         """One line: nothing changed beyond noise, or which offsets did (camera knocked?)."""
+        level = f"{2.0 * _normal_tail(self.limit):.2g}"
         if not self.changed:
+            alone = [
+                f"{c.offset} {abs(c.change_se):.1f} s.e. from [{s.old + 1}] to [{s.new + 1}]"
+                for s in self.steps
+                for c in s.changes
+                if c.exceeds
+            ]
             return (
-                f"no offset changed by more than {self.limit:g} combined standard errors "
-                f"({len(self.calibrations)} calibrations of {self.robot})"
-            )
+                f"no change beyond noise: every step's joint test is above p = {level} (the "
+                f"level of {self.limit:g} combined standard errors; {len(self.calibrations)} "
+                f"calibrations of {self.robot})"
+                + (f"; alone beyond {self.limit:g} s.e., within noise jointly: {'; '.join(alone)}"
+                   if alone else "")
+            )  # fmt: skip
         parts = [
             f"{c.offset} {c.change_deg:+.3f} deg ({abs(c.change_se):.1f} s.e.) from "
             f"[{s.old + 1}] to [{s.new + 1}]"
+            + (f" (joint p = {s.joint.p_value:.2g})" if s.joint is not None else "")
             for s, c in self.flagged
         ]
         return (
-            f"CHANGED beyond {self.limit:g} combined standard errors: {'; '.join(parts)}: "
-            "camera knocked? (or the robot or its IMU was remounted)"
+            f"CHANGED beyond noise (joint test below p = {level}, the level of {self.limit:g} "
+            f"combined standard errors): {'; '.join(parts)}: camera knocked? (or the robot or "
+            "its IMU was remounted)"
         )
 
     def to_mapping(self) -> dict[str, Any]:
@@ -310,7 +476,10 @@ def compare_calibrations(
         ordered.sort(key=lambda c: c.calibrated_at)  # stable: equal times keep the order given
     steps = tuple(
         Step(
-            0 if baseline else i - 1, i, offset_changes(ordered[0 if baseline else i - 1], c, limit)
+            0 if baseline else i - 1,
+            i,
+            offset_changes(ordered[0 if baseline else i - 1], c, limit),
+            joint_change(ordered[0 if baseline else i - 1], c, limit),
         )
         for i, c in enumerate(ordered)
         if i > 0
@@ -335,8 +504,16 @@ def history_table(history: History) -> str:
             lines.append(
                 f"{c.offset:<22}{c.old_deg:>11.4f}{c.new_deg:>11.4f}{c.change_deg:>+14.4f}"
                 f"{c.combined_se_deg:>12.4f}{z}"
-                + ("  CHANGED: camera knocked?" if c.flagged else "")
+                + (
+                    "  CHANGED: camera knocked?"
+                    if c.flagged
+                    else "  within noise jointly"
+                    if c.exceeds
+                    else ""
+                )
             )
+        if step.joint is not None:
+            lines.append(step.joint.text)
     lines += ["", history.verdict]
     return "\n".join(lines)
 

@@ -231,6 +231,8 @@ class CalibrationRun:
 
     def to_mapping(self, dataset_path: str | None = None) -> dict[str, Any]:
         """calibration.yaml: the offsets file keys, then the results."""
+        from calibrate.uncertainty import covariance_deg2
+
         problem, result = self.problem, self.result
         removed = problem.outliers.removed_in_pass > 0
         se = dict(zip(problem.offsets, np.degrees(self.selfcheck.uncertainty.standard_errors), strict=False))
@@ -241,6 +243,10 @@ class CalibrationRun:
                 name: yaml_number(se.get(name, 0.0))
                 for name in self.offsets
             },
+            # with their correlations, for compare's joint test (held offsets: not here)
+            "covariance_deg2": covariance_deg2(
+                problem.offsets, self.selfcheck.uncertainty.covariance
+            ),
             # their sandwich's clusters: time blocks [s] (orientation: imu), 0: robot states
             "standard_errors_cluster_block_s": self.selfcheck.uncertainty.block_seconds,
             "robot": self.bound.robot.tree.name,

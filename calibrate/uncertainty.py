@@ -371,6 +371,20 @@ def _t_factor(dof: float) -> float:
     return float(stats.t.ppf(q, dof) / COVERAGE_SIGMAS)
 
 
+def covariance_deg2(
+    names: tuple[str, ...], covariance: np.ndarray, keep: set[str] | None = None
+) -> dict[str, dict[str, Any]]:
+    """calibration.yaml's ``covariance_deg2``: {offset: {offset: covariance [deg^2]}} of
+    the parameters ``names`` (covariance (K, K) [rad^2] in that order), those in
+    ``keep`` only (default all); an undetermined one is 'inf' on its diagonal."""
+    scale = (180.0 / math.pi) ** 2
+    chosen = [i for i, n in enumerate(names) if keep is None or n in keep]
+    return {
+        names[i]: {names[j]: yaml_number(float(covariance[i, j]) * scale) for j in chosen}
+        for i in chosen
+    }
+
+
 def _rows(matrix: np.ndarray) -> list[list[float]]:
     return [[float(v) for v in row] for row in np.nan_to_num(matrix, nan=0.0)]
 

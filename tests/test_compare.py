@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 import yaml
 
@@ -13,6 +14,8 @@ from calibrate.compare import (
     CompareError,
     calibration_from_mapping,
     compare_calibrations,
+    history_table,
+    joint_change,
     offset_changes,
 )
 from calibrate.run import calibrate_dataset
@@ -166,6 +169,79 @@ def test_simulated_knock_flagged_fresh_noise_not(seed) -> None:
     assert [c.offset for c in changes if c.flagged] == [knocked]
 
 
+def _with_covariance(values: dict, covariance: np.ndarray, source: str):  # noqa: ANN202
+    names = list(values)
+    content = mapping(values, {n: float(np.sqrt(covariance[i, i])) for i, n in enumerate(names)})
+    content["covariance_deg2"] = {
+        a: {b: float(covariance[i, j]) for j, b in enumerate(names)} for i, a in enumerate(names)
+    }
+    return calibration_from_mapping(content, source)
+
+
+def test_one_offset_a_little_beyond_3_se_is_within_noise_jointly() -> None:
+    """Five offsets, one 3.5 combined s.e. off: D^2 12.25 < 18.2 (p 0.27 %), not flagged,
+    and the table says so; 10 s.e. is flagged naming that offset alone."""
+    names = [f"o{k}" for k in range(5)]
+    zero = dict.fromkeys(names, 0.0)
+    se = dict.fromkeys(names, 0.01 / math.sqrt(2))  # combined s.e. 0.01
+    old = calibration_from_mapping(mapping(zero, se), "old")
+    new = calibration_from_mapping(mapping({**zero, "o2": 0.035}, se), "new")
+    joint = joint_change(old, new)
+    assert joint.dof == 5 and joint.distance2 == pytest.approx(12.25)
+    assert joint.threshold == pytest.approx(18.2, abs=0.05) and not joint.changed
+    assert not joint.correlations  # no covariance_deg2: the diagonal, and it says so
+    changes = offset_changes(old, new)
+    assert changes[2].exceeds and not any(c.flagged for c in changes)
+    history = compare_calibrations([old, new])
+    text = history_table(history)
+    assert "within noise jointly" in text and "without correlations" in text
+    assert not history.changed
+    knocked = calibration_from_mapping(mapping({**zero, "o2": 0.1}, se), "knocked")
+    assert [c.offset for c in offset_changes(old, knocked) if c.flagged] == ["o2"]
+
+
+def test_correlations_decide_the_joint_test() -> None:
+    """Two offsets correlated 0.95: both 3 s.e. up (as their errors go) is noise; one up
+    and one down by 3 s.e. is not, and none beyond 3 s.e. alone names the largest."""
+    cov = 0.5e-4 * np.array([[1.0, 0.95], [0.95, 1.0]])  # each file; combined s.e. 0.01
+    old = _with_covariance({"a": 0.0, "b": 0.0}, cov, "old")
+    along = _with_covariance({"a": 0.03, "b": 0.03}, cov, "along")
+    across = _with_covariance({"a": 0.0299, "b": -0.03}, cov, "across")
+    assert joint_change(old, along).correlations and not joint_change(old, along).changed
+    joint = joint_change(old, across)
+    assert joint.changed and joint.distance2 > 300
+    assert [c.offset for c in offset_changes(old, across) if c.flagged] == ["b"]
+
+
+@pytest.mark.parametrize("k", [5, 8])
+def test_false_alarm_rate_is_the_3_sigma_rate_whatever_the_number_of_offsets(k) -> None:
+    """Changes drawn from the combined covariance (a random correlated one): the joint
+    test flags 0.27 % of them; a per-offset 3 s.e. test would flag 1.3 % (5) or 2.1 % (8)."""
+    rng = np.random.default_rng(k)
+    root = rng.normal(size=(k, k)) + 2 * np.eye(k)
+    cov = 1e-4 * root @ root.T  # each file's
+    names = [f"o{i}" for i in range(k)]
+    old = _with_covariance(dict.fromkeys(names, 0.0), cov, "old")
+    draws = rng.multivariate_normal(np.zeros(k), 2 * cov, size=4000)
+    flagged = per_offset = 0
+    for d in draws:
+        new = _with_covariance(dict(zip(names, d, strict=True)), cov, "new")
+        flagged += joint_change(old, new).changed
+        per_offset += any(c.exceeds for c in offset_changes(old, new))
+    assert flagged <= 30  # 0.27 %: 10.8 expected of 4000 (P(> 30) ~ 1e-6)
+    assert per_offset >= 35  # 1.3 % / 2.1 %: 52 / 84 expected
+
+
+def test_bad_covariance_is_one_line(tmp_path, capsys) -> None:
+    first = write(tmp_path / "a", mapping({"a": 1.0, "b": 1.0}, {"a": 0.01, "b": 0.01}))
+    bad = mapping({"a": 1.0, "b": 1.0}, {"a": 0.01, "b": 0.01})
+    bad["covariance_deg2"] = {"a": {"a": 1e-4, "b": 0.0}, "b": {"a": 0.0, "b": "x"}}
+    other = write(tmp_path / "b", bad)
+    assert main(["compare", str(first), str(other)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "key 'covariance_deg2.b.b' must be a finite number" in err
+
+
 def test_calibrate_writes_what_compare_needs(tmp_path, capsys) -> None:
     data = tmp_path / "data"
     assert main(["simulate", "--out", str(data), "--frames", "60", "--seed", "4"]) == 0
@@ -176,10 +252,16 @@ def test_calibrate_writes_what_compare_needs(tmp_path, capsys) -> None:
     assert set(saved["standard_errors_deg"]) == set(saved["offsets_deg"])
     assert all(0 < v < 1 for v in saved["standard_errors_deg"].values())
     assert str(saved["calibrated_at"]).endswith("Z")
+    covariance = saved["covariance_deg2"]  # the joint test's correlations
+    for name, se in saved["standard_errors_deg"].items():
+        assert covariance[name][name] == pytest.approx(se**2, rel=1e-9)
+        assert all(abs(v) <= se * saved["standard_errors_deg"][o] * 1.000001
+                   for o, v in covariance[name].items())  # fmt: skip
     capsys.readouterr()
     assert main(["compare", str(out), str(out), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert result["changed"] is False and result["robot"] == "kidsize"
+    assert result["steps"][0]["joint"]["correlations"] is True
 
 
 def test_compare_error_is_a_calibration_error() -> None:

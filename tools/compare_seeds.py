@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from se_honesty import normal_scale  # noqa: E402
 
-from calibrate.compare import calibration_from_mapping, offset_changes  # noqa: E402
+from calibrate.compare import calibration_from_mapping, joint_change, offset_changes  # noqa: E402
 from calibrate.outliers import OutlierRule  # noqa: E402
 from calibrate.run import calibrate_dataset  # noqa: E402
 from calibrate.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
@@ -80,10 +80,11 @@ def main() -> int:
         + "`\n"
     )
     print(
-        "| robot | seeds | unchanged pairs flagged | largest \\|z\\| unchanged | knocks flagged "
-        "| other offsets flagged with a knock | smallest knock z | time [s] |"
+        "| robot | seeds | unchanged pairs flagged | smallest joint p unchanged "
+        "| unchanged pairs with an offset > 3 s.e. alone | largest \\|z\\| unchanged "
+        "| knocks flagged | other offsets flagged with a knock | smallest knock z | time [s] |"
     )
-    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     spreads = {}
     for name in args.robots.split(","):
         urdf, config = ROBOTS[name]
@@ -91,6 +92,7 @@ def main() -> int:
         truth = paper_truth(robot.offsets)
         start = time.perf_counter()
         false_flags, largest, knocks, collateral, smallest = 0, 0.0, 0, 0, math.inf
+        p_smallest, alone = 1.0, 0
         z_true = []  # (calibrated - true) / s.e. of every unchanged session
         u_true = []  # the same on the normal scale (through each s.e.'s t distribution)
         for s in range(args.seeds):
@@ -113,6 +115,8 @@ def main() -> int:
                 u_true.append(normal_scale(z, DOF.get(c.source)))
             changes = offset_changes(a, b)
             false_flags += any(c.flagged for c in changes)
+            alone += any(c.exceeds for c in changes)
+            p_smallest = min(p_smallest, joint_change(a, b).p_value)
             largest = max(largest, max(abs(c.change_se) for c in changes))
             knocked = robot.offsets[s % len(robot.offsets)]
             moved = dict(truth, **{knocked: truth[knocked] + math.radians(args.knock)})
@@ -129,7 +133,8 @@ def main() -> int:
             )
         seconds = time.perf_counter() - start
         print(
-            f"| {name} | {args.seeds} | {false_flags} | {largest:.2f} | {knocks} of {args.seeds} "
+            f"| {name} | {args.seeds} | {false_flags} | {p_smallest:.2g} | {alone} | {largest:.2f} "
+            f"| {knocks} of {args.seeds} "
             f"| {collateral} | {smallest:.1f} | {seconds:.0f} |"
         )
         spreads[name] = (

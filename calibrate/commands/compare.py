@@ -35,7 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--limit",
         type=float,
         default=LIMIT_SE,
-        help=f"flag a change above this many combined standard errors (default {LIMIT_SE:g})",
+        help="flag a change at this many combined standard errors: the joint test's level is "
+        f"the two-sided normal tail there (default {LIMIT_SE:g}: p = 0.27 %%)",
     )
     parser.add_argument(
         "--baseline",

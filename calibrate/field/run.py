@@ -143,6 +143,8 @@ class FieldRun:
 
     def to_mapping(self, dataset_path: str | None = None) -> dict[str, Any]:
         """calibration.yaml: the offsets file keys, then the field results."""
+        from calibrate.uncertainty import covariance_deg2
+
         se = self.standard_errors
         nominal = self.session.dataset.placement
         extra: dict[str, Any] = {
@@ -152,6 +154,10 @@ class FieldRun:
                 n: yaml_number(math.degrees(se[n])) if n in se else 0.0
                 for n in self.offsets
             },
+            # the offsets' covariance (not the placement's), for compare's joint test
+            "covariance_deg2": covariance_deg2(
+                self.problem.offsets, self.uncertainty.covariance, set(self.offsets)
+            ),
             "robot": self.bound.robot.tree.name,
             "calibrated_at": self.calibrated_at,
             "target": "field",
