@@ -134,8 +134,8 @@ def test_cli_two_camera_field_session_and_refusals(tmp_path: Path, capsys) -> No
     for argv, message in (
         (["simulate", "--target", "field", *robot, "--cameras", "top,side", "--out",
           str(tmp_path / "x")], "--cameras top,side: give distinct cameras of the robot config"),
-        (["calibrate", str(data), "--out", str(tmp_path / "y"), "--time-offset", "0.02"],
-         "--time-offset apply to carpet datasets only"),
+        (["calibrate", str(data), "--out", str(tmp_path / "y"), "--global-start"],
+         "--global-start/--no-global-start apply to carpet datasets only"),
         (["calibrate", str(data), "--out", str(tmp_path / "y"), "--fix", "neck_tilt"],
          "--fix: unknown offset 'neck_tilt'"),
     ):  # fmt: skip

@@ -167,7 +167,6 @@ def calibrate(args: argparse.Namespace) -> int:
             ("--outlier-sigmas", args.outlier_sigmas is not None),
             ("--global-start/--no-global-start", args.global_start is not None),
             ("--refine/--no-refine", args.refine is not None),
-            ("--time-offset", getattr(args, "time_offset", None) is not None),
             ("--strict (the carpet's self-check)", getattr(args, "strict", False)),
         )
         if bad
@@ -195,6 +194,7 @@ def calibrate(args: argparse.Namespace) -> int:
         fixed=fixed,
         loss=args.loss,
         plausibility_limit_deg=args.plausibility_deg,
+        time_offset=0.0 if args.time_offset is None else args.time_offset,
     )
     dataset_path = str(Path(args.dataset).resolve())
     truth, place_truth = truth_of(session.dataset.root)

@@ -113,6 +113,8 @@ class FieldRun:
     seconds: float
     notes: tuple[str, ...] = field(default_factory=tuple)
     plausibility_limit_deg: float = DEFAULT_PLAUSIBILITY_DEG
+    #: the camera's time offset the joints and IMU were taken at [s] (held, not estimated)
+    time_offset_s: float = 0.0
     #: when the calibration ran (UTC, ISO 8601; ``ipmcal compare`` orders by it)
     calibrated_at: str = field(default_factory=utc_now)
 
@@ -195,6 +197,8 @@ class FieldRun:
             "seconds": self.seconds,
             "observability_warnings": [w.message for w in self.uncertainty.warnings],
             "notes": list(self.notes),
+            "time_offset_s": self.time_offset_s,
+            "time_offset_estimated": False,
             "plausible": not self.implausible,
             "robot_config": self.bound.robot.config.to_mapping(),
         }
@@ -278,6 +282,7 @@ def model_for_session(
     robot: str | Path | None = None,
     config: str | Path | None = None,
     placement: str = "auto",
+    time_offset: float = 0.0,
 ) -> tuple[RobotModel, OffsetSelection | None]:
     """The robot model of a field session with its offset set decided.
 
@@ -292,11 +297,11 @@ def model_for_session(
     model = without_absent_cameras(model, session.dataset)
     if not model.config.offsets_auto:
         return model, None
-    return choose_on_session(session, model, placement)
+    return choose_on_session(session, model, placement, time_offset)
 
 
 def choose_on_session(
-    session: FieldSession, model: RobotModel, placement: str = "auto"
+    session: FieldSession, model: RobotModel, placement: str = "auto", time_offset: float = 0.0
 ) -> tuple[RobotModel, OffsetSelection]:
     """``model`` with its candidate offsets (``offsets: auto``, a robot without a neck)
     pruned on this field session: the carpet's rule
@@ -307,7 +312,7 @@ def choose_on_session(
     decides place_yaw later, against the chosen offsets)."""
     names = PLACE_NAMES if placement == "xyz" else _placement_names(placement)[:2]
     candidates = FieldProblem(
-        bind(session.dataset, model), session, placement=names, gate=WIDE_GATE_M
+        bind(session.dataset, model, time_offset), session, placement=names, gate=WIDE_GATE_M
     )
     model, selection = choose_with(candidates, model)
     for note in selection.notes:
@@ -342,11 +347,14 @@ def calibrate_field(
     fixed: dict[str, float] | None = None,
     loss: str | None = None,
     plausibility_limit_deg: float = DEFAULT_PLAUSIBILITY_DEG,
+    time_offset: float = 0.0,
 ) -> FieldRun:
     """Calibrate the offsets (and the placement) on a field session; see the module doc.
 
     ``placement``: ``auto`` (x, y, and yaw where it can be told apart from the
     offsets), ``xyz``, ``xy`` or ``none``; ``fixed``: offsets held at values [rad].
+    ``time_offset`` [s]: the camera's time offset, held (joints and IMU at each image's
+    stamp + it; a carpet calibration's ``time_offset_s``): the field does not estimate it.
     """
     from calibrate.exceptions import CalibrationError
 
@@ -356,7 +364,7 @@ def calibrate_field(
         )
     begin = time.perf_counter()
     loss = resolve_loss("auto" if loss is None else loss)
-    model, selection = model_for_session(session, offsets, robot, config, placement)
+    model, selection = model_for_session(session, offsets, robot, config, placement, time_offset)
     fixed = dict(fixed or {})
     left_out = _left_out_notes(selection, fixed)
     extra = tuple(n for n in fixed if n not in model.offsets)
@@ -369,7 +377,7 @@ def calibrate_field(
         raise CalibrationError(
             f"every offset ({', '.join(model.offsets)}) is held: nothing to calibrate"
         )
-    bound = bind(session.dataset, model)
+    bound = bind(session.dataset, model, time_offset)
     estimated = [n for n in model.offsets if n not in fixed]
     values: dict[str, float] = {}
     stages: list[dict[str, Any]] = []
@@ -399,6 +407,13 @@ def calibrate_field(
         )
     names = _placement_names(placement)
     notes: list[str] = [*left_out]
+    if session.dataset.joint_stream is not None:
+        # the carpet estimates it from the sweep; the field's lines are not yet used for it
+        notes.append(
+            f"the camera's time offset is not estimated on the field: joints and IMU are taken "
+            f"at each image's stamp {time_offset * 1000:+.1f} ms (--time-offset; a carpet "
+            "calibration's time_offset_s). A latency left out goes into the neck offsets"
+        )
     problem = FieldProblem(bound, session, placement=names, fixed=fixed, gate=GATE_M)
     x = problem.parameters(values, (0.0, 0.0, 0.0))
     if placement == "auto":
@@ -491,6 +506,7 @@ def calibrate_field(
         seconds=time.perf_counter() - begin,
         notes=tuple(notes),
         plausibility_limit_deg=plausibility_limit_deg,
+        time_offset_s=float(time_offset),
     )
 
 
