@@ -230,6 +230,12 @@ class CalibrationProblem:
         rows = np.unique(np.asarray(rows, dtype=int))
         bound = self.bound
         frames = bound.dataset.frames
+        if len(bound.quaternions) != len(frames.frame_ids):
+            # rows index the dataset's frames, which a subset no longer has all of
+            raise CalibrationError(
+                "frame_subset of a problem that is already a frame subset: take the "
+                "subset from the whole problem"
+            )
         joints = bound.joints
         if joints is None:
             joints = {k: v for k, v in frames.joints.items() if k in bound.robot.joint_names}

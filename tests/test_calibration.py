@@ -205,3 +205,21 @@ def test_too_few_detections_is_an_error() -> None:
     )
     with pytest.raises(CalibrationError, match="too few to calibrate 5 offsets"):
         calibrate_dataset(dataclasses.replace(sim.dataset, detections=few))
+
+
+def test_a_frame_subset_equals_the_subset_of_the_whole_and_refuses_a_subset_of_it() -> None:
+    """frame_subset rebuilds the poses of the dataset rows it is given: its residuals are
+    those of the whole problem's detections in those frames; a subset of a subset (rows
+    of the dataset, poses of fewer frames) is refused, not silently misindexed."""
+    sim = simulate(kidsize(), paper_truth(kidsize().offsets), SimulationSettings(n_frames=40))
+    whole = CalibrationProblem(bind(sim.dataset, kidsize()), rule=OutlierRule(passes=0))
+    rows = np.arange(0, 40, 3)
+    subset = whole.frame_subset(rows)
+    x = truth_vector(kidsize())
+    in_rows = np.isin(whole.pose_index, rows)
+    expected = whole.ground_errors(x)[in_rows]
+    assert subset.n_detections == int(in_rows.sum())
+    got = subset.ground_errors(x)
+    assert np.allclose(np.sort(got, axis=0), np.sort(expected, axis=0), atol=1e-12)
+    with pytest.raises(CalibrationError, match="already a frame subset"):
+        subset.frame_subset(rows[:3])
