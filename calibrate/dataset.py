@@ -868,7 +868,8 @@ def _validate_frames(table: FrameTable, lines: Any, name: str = FRAMES_FILE) -> 
             )
     if table.imu_quaternions is not None:
         _check_finite(name, "imu_q*", table.imu_quaternions, lines)
-        norms = np.linalg.norm(table.imu_quaternions, axis=1)
+        with np.errstate(over="ignore"):  # 1e300 is refused below as norm inf, quietly
+            norms = np.linalg.norm(table.imu_quaternions, axis=1)
         zero = np.flatnonzero(norms < 1e-12)
         if zero.size:
             raise DatasetError(
