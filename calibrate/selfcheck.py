@@ -246,11 +246,6 @@ class SelfCheck:
         """One line: passed, or which offsets disagree, by how much, and the likely cause."""
         mine, other = self._fits()
         if self.passed:
-            z = [np.abs(self.z_other)]
-            if self.z_held_out is not None:
-                z.append(np.abs(self.z_held_out))
-            largest = np.max(np.vstack(z), axis=0)
-            k = int(np.nanargmax(np.where(np.isfinite(largest), largest, -1.0)))
             compared = f"the {other} fit" + (
                 f" (without the {self.left_out} detections > {FAR_SIGMAS:g} sigma off that the "
                 f"{mine} fit ignores: {self._left_out_kinds()})"
@@ -258,29 +253,17 @@ class SelfCheck:
                 else ""
             )
             compared += " and the held-out fit" if self.z_held_out is not None else ""
-            line = (
-                f"self-check passed: {compared} agree with the {mine} fit within "
-                f"{self.limit:g} s.e. (largest: {self.offsets[k]} {largest[k]:.1f} s.e.)"
-            )
+            zs = (self.z_other, self.z_held_out)
+            line = passed_line(compared, mine, self.offsets, zs, self.limit)
             if self.misplaced_ids:
                 line += f"; but {_misplaced_text(self.misplaced)} (see Misplaced markers)"
             return line
-        parts = []
-        for name, z, bad in (
-            (f"the {other} fit", self.z_other, self.other_disagrees),
-            ("the held-out fit", self.z_held_out, self.held_out_disagrees),
-        ):
-            if z is not None and bad.any():
-                listed = ", ".join(
-                    f"{n} {abs(v):.1f} s.e."
-                    for n, v, b in zip(self.offsets, z, bad, strict=True)
-                    if b
-                )
-                parts.append(f"{name} ({listed})")
-        return (
-            f"self-check FAILED: {' and '.join(parts)} differ{'s' if len(parts) == 1 else ''} "
-            f"from the {mine} fit by more than {self.limit:g} s.e.; likely cause: "
-            f"{' or '.join(self.causes)}"
+        return failed_line(
+            ((f"the {other} fit", self.z_other), ("the held-out fit", self.z_held_out)),
+            self.offsets,
+            mine,
+            self.limit,
+            self.causes,
         )
 
     def _left_out_kinds(self) -> str:
@@ -327,10 +310,53 @@ def _deg_map(names: tuple[str, ...], values: np.ndarray) -> dict[str, float]:
     return {n: float(math.degrees(v)) for n, v in zip(names, values, strict=True)}
 
 
-def _z(difference: np.ndarray, se: np.ndarray) -> np.ndarray:
+def z_scores(difference: np.ndarray, se: np.ndarray) -> np.ndarray:
+    """(K,) differences of two fits in standard errors (an undetermined offset, s.e. inf: 0;
+    s.e. 0: inf unless the fits are equal)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         z = np.where(se > 0, difference / se, np.where(difference == 0, 0.0, np.inf))
     return np.where(np.isinf(se), 0.0, z)  # an undetermined offset: the warnings say so
+
+
+def passed_line(
+    compared: str,
+    mine: str,
+    offsets: tuple[str, ...],
+    zs: tuple[np.ndarray | None, ...],
+    limit: float = LIMIT_SE,
+) -> str:
+    """'self-check passed: {compared} agree with the {mine} fit within 3 s.e. (largest: ...)'
+    (``zs``: the compared fits' (K,) differences in s.e., None: not made)."""
+    largest = np.max(np.vstack([np.abs(z) for z in zs if z is not None]), axis=0)
+    k = int(np.nanargmax(np.where(np.isfinite(largest), largest, -1.0)))
+    return (
+        f"self-check passed: {compared} agree with the {mine} fit within "
+        f"{limit:g} s.e. (largest: {offsets[k]} {largest[k]:.1f} s.e.)"
+    )
+
+
+def failed_line(
+    fits: tuple[tuple[str, np.ndarray | None], ...],
+    offsets: tuple[str, ...],
+    mine: str,
+    limit: float,
+    causes: tuple[str, ...],
+) -> str:
+    """'self-check FAILED: {fit} ({offset} 3.5 s.e.) differs from the {mine} fit by more than
+    3 s.e.; likely cause: ...' over the ``fits`` (name, (K,) differences in s.e. or None)."""
+    parts = []
+    for name, z in fits:
+        bad = np.zeros(len(offsets), bool) if z is None else np.abs(z) > limit
+        if bad.any():
+            listed = ", ".join(
+                f"{n} {abs(v):.1f} s.e." for n, v, b in zip(offsets, z, bad, strict=True) if b
+            )
+            parts.append(f"{name} ({listed})")
+    return (
+        f"self-check FAILED: {' and '.join(parts)} differ{'s' if len(parts) == 1 else ''} "
+        f"from the {mine} fit by more than {limit:g} s.e.; likely cause: "
+        f"{' or '.join(causes)}"
+    )
 
 
 def self_check(
@@ -378,9 +404,9 @@ def self_check(
         se_other = offset_uncertainty(
             p, x_other, loss=other_loss, scale=scale_other
         ).standard_errors
-    z_other = _z(x_other - x, se_other)
+    z_other = z_scores(x_other - x, se_other)
     x_held = None if validation is None else validation.x_train
-    z_held = None if x_held is None else _z(x_held - x, se)
+    z_held = None if x_held is None else z_scores(x_held - x, se)
 
     # ... and whether they are on flagged markers
     ignored_mask = _ignored(run, x_other) if far is None else far
@@ -465,4 +491,10 @@ def _ignored(run: CalibrationRun, x_robust: np.ndarray) -> np.ndarray:
     residuals = run.problem.residuals(x_robust).reshape(-1, 2)
     distance = np.linalg.norm(residuals, axis=1)
     sigma = float(np.median(distance)) / math.sqrt(2.0 * math.log(2.0))
+    return far_off(distance, sigma)
+
+
+def far_off(distance: np.ndarray, sigma: float) -> np.ndarray:
+    """(N,) residual sizes ``distance`` beyond ``FAR_SIGMAS`` noise sigmas ``sigma``
+    (same units): what a robust fit ignores and least squares gives full weight."""
     return distance > FAR_SIGMAS * max(sigma, 1e-300)

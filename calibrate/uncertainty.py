@@ -593,6 +593,70 @@ def offset_uncertainty(
     )
 
 
+def _influence(
+    problem: CalibrationProblem,
+    x: np.ndarray,
+    loss: str,
+    scale: float,
+    used: np.ndarray,
+    cluster: np.ndarray,
+    n_clusters: int,
+) -> np.ndarray:
+    """(F, K) per cluster the shift ``A^-1 g_f`` of the fit at x (``loss``, ``scale``) over
+    the detections ``used`` (the plain clustered sandwich's terms)."""
+    k = len(problem.offsets)
+    jac = problem.jacobian(x).reshape(-1, 2, k)
+    res = problem.residuals(x).reshape(-1, 2)
+    w, w2 = loss_derivatives(np.sum(res**2, axis=1) / scale**2, loss)
+    w, w2 = np.where(used, w, 0.0), np.where(used, w2, 0.0)
+    jr = np.einsum("nik,ni->nk", jac, res)
+    irls = np.einsum("n,nik,nil->kl", w, jac, jac)
+    bread = irls + np.einsum("n,nk,nl->kl", 2.0 * w2 / scale**2, jr, jr)
+    if not _positive_definite(bread):
+        bread = irls  # far outliers can make the exact Hessian indefinite: J^T W J
+    g = np.zeros((n_clusters, k))
+    np.add.at(g, cluster, w[:, None] * jr)
+    return g @ _inverse(bread, np.sqrt(np.abs(np.diag(bread))))
+
+
+def difference_standard_errors(
+    problem: CalibrationProblem,
+    x_a: np.ndarray,
+    x_b: np.ndarray,
+    *,
+    loss_a: str = "linear",
+    loss_b: str = "cauchy",
+    scale_a: float | None = None,
+    scale_b: float | None = None,
+    used_a: np.ndarray | None = None,
+) -> np.ndarray:
+    """(K,) standard errors of ``x_a - x_b``: two fits of the same detections (``x_a`` with
+    ``loss_a`` over ``used_a`` (N,) bool, default all; ``x_b`` with ``loss_b``), as the
+    frame-clustered sandwich of the pair (the Hausman comparison): per cluster the
+    difference of the two fits' shifts ``A_a^-1 g_a,f - A_b^-1 g_b,f``, summed in
+    outer product, times F / (F - 1).
+
+    Why: on heavy-tailed residuals (a field's far line points: pixel noise grows with
+    range squared on the ground) least squares scatters more than the robust fit, and
+    their difference by several of the robust fit's s.e. on clean data; this is the
+    difference's own spread.
+    """
+    n = len(problem.residuals(x_b)) // 2
+    used_a = np.ones(n, bool) if used_a is None else np.asarray(used_a, bool)
+    block = resolve_block_seconds(problem, None)
+    _, cluster = np.unique(cluster_labels(problem, block), return_inverse=True)
+    n_clusters = int(cluster.max()) + 1
+    default = default_scale(problem.residual_kind)
+    shifts = _influence(
+        problem, x_a, loss_a, default if scale_a is None else scale_a, used_a, cluster, n_clusters
+    ) - _influence(
+        problem, x_b, loss_b, default if scale_b is None else scale_b, np.ones(n, bool), cluster,
+        n_clusters,
+    )  # fmt: skip
+    variance = np.sum(shifts**2, axis=0) * n_clusters / max(n_clusters - 1, 1)
+    return np.sqrt(variance)
+
+
 def untrimmed(problem: CalibrationProblem, x: np.ndarray) -> CalibrationProblem:
     """``problem`` with every detection that has a ground point at ``x`` (no outlier rule)."""
     from calibrate.outliers import OutlierRule

@@ -167,7 +167,6 @@ def calibrate(args: argparse.Namespace) -> int:
             ("--outlier-sigmas", args.outlier_sigmas is not None),
             ("--global-start/--no-global-start", args.global_start is not None),
             ("--refine/--no-refine", args.refine is not None),
-            ("--strict (the carpet's self-check)", getattr(args, "strict", False)),
         )
         if bad
     ]
@@ -224,6 +223,9 @@ def calibrate(args: argparse.Namespace) -> int:
         print(f"\nwrote {', '.join(str(p) for p in paths.values())}")
     if implausible is not None:
         raise implausible
+    if getattr(args, "strict", False) and not run_.selfcheck.passed:  # as the carpet's
+        print(f"ipmcal calibrate: error: {run_.selfcheck.message} (--strict)", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -183,11 +183,16 @@ class FieldProblem:
                 f"{self.gate:g} m of a field line with a ground point: too few to calibrate "
                 f"{len(self.offsets)} parameters (check the field, the placement and the data)"
             )
-        self.keep = keep
         self.no_ground = np.zeros(len(self.kinds_all), bool)
         self.no_ground[np.setdiff1d(np.arange(len(self.kinds_all)), base.inlier_index)] = True
         self.far = np.zeros(len(self.kinds_all), bool)
         self.far[base.inlier_index[valid & ~keep]] = True
+        self._use(keep)
+
+    def _use(self, keep: np.ndarray) -> None:
+        """Use the base's inliers ``keep`` (M,) bool: the per-point arrays follow."""
+        base = self.base
+        self.keep = keep
         self.kinds = self.base_kinds[keep]
         self.is_line = self.kinds == "line"
         self.pose_index = base.pose_index[keep]
@@ -216,6 +221,15 @@ class FieldProblem:
         if gate is not None:
             problem.gate = float(gate)
         problem._select(np.asarray(x, dtype=float))
+        return problem
+
+    def excluding(self, rows: np.ndarray | Sequence[int]) -> FieldProblem:
+        """The same problem without the used points ``rows`` (indices into its N points),
+        e.g. those a robust fit ignores (the selection is not redone)."""
+        problem = copy.copy(self)
+        keep = self.keep.copy()
+        keep[np.flatnonzero(self.keep)[np.asarray(rows, dtype=int)]] = False
+        problem._use(keep)
         return problem
 
     def frame_subset(

@@ -124,6 +124,8 @@ def write_field_report(
         "Each used line point's ground point at x = 0 (left) and at the solution (right) "
         "on the field drawing.",
     ]
+    check = run.selfcheck
+    lines += ["", "## Self-check", "", f"- [{'x' if check.passed else ' '}] {check.message}"]
     if u.warnings:
         lines += ["", "## Observability", ""]
         lines += [f"- {w.message}; {advice(w)}" for w in u.warnings]

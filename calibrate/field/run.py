@@ -47,7 +47,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -67,6 +67,9 @@ from calibrate.uncertainty import (
 from robot_description.fileio import yaml_number
 from robot_description.model import RobotModel
 from robot_description.offsets import offsets_mapping
+
+if TYPE_CHECKING:
+    from calibrate.field.selfcheck import FieldSelfCheck
 
 log = logging.getLogger(__name__)
 
@@ -135,6 +138,13 @@ class FieldRun:
 
         return field_camera_results(self)
 
+    @functools.cached_property
+    def selfcheck(self) -> FieldSelfCheck:
+        """Robust vs linear vs held-out fit (:mod:`calibrate.field.selfcheck`), computed once."""
+        from calibrate.field.selfcheck import field_self_check
+
+        return field_self_check(self)
+
     @property
     def implausible(self) -> dict[str, float]:
         return {
@@ -200,6 +210,7 @@ class FieldRun:
             "time_offset_s": self.time_offset_s,
             "time_offset_estimated": False,
             "plausible": not self.implausible,
+            "self_check": self.selfcheck.to_mapping(),
             "robot_config": self.bound.robot.config.to_mapping(),
         }
         if self.cameras:  # several cameras: each camera's numbers and its fit alone
@@ -550,6 +561,7 @@ def summary_table(
     )  # fmt: skip
     lines += [n if n.startswith("WARNING: ") else f"NOTE: {n}" for n in run.notes]
     lines += [f"WARNING: {w.message}; {advice(w)}" for w in run.uncertainty.warnings]
+    lines += ["", run.selfcheck.message]  # does the fit agree with itself
     if run.implausible:
         lines.append(
             f"IMPLAUSIBLE: {', '.join(run.implausible)} beyond {run.plausibility_limit_deg:g} deg"
