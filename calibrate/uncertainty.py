@@ -641,10 +641,10 @@ def difference_standard_errors(
     their difference by several of the robust fit's s.e. on clean data; this is the
     difference's own spread.
     """
-    n = len(problem.residuals(x_b)) // 2
-    used_a = np.ones(n, bool) if used_a is None else np.asarray(used_a, bool)
     block = resolve_block_seconds(problem, None)
     _, cluster = np.unique(cluster_labels(problem, block), return_inverse=True)
+    n = len(cluster)
+    used_a = np.ones(n, bool) if used_a is None else np.asarray(used_a, bool)
     n_clusters = int(cluster.max()) + 1
     default = default_scale(problem.residual_kind)
     shifts = _influence(

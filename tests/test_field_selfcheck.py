@@ -58,8 +58,11 @@ def test_a_clean_leaning_session_passes() -> None:
     r = run(100, 1)
     check = r.selfcheck
     assert check.passed and check.causes == (), check.message
+    # the field's heavy tail (ground noise grows with range squared): a few % beyond 5 sigma
+    assert 0 < check.left_out == check.ignored < 0.08 * r.problem.n_detections
     assert check.message.startswith(
-        "self-check passed: the linear fit and the held-out fit agree with the robust fit within "
+        f"self-check passed: the linear fit (without the {check.left_out} line points > 5 sigma "
+        "off that the robust fit ignores) and the held-out fit agree with the robust fit within "
         "3 s.e. (largest: "
     )
     assert check.offsets == r.problem.offsets and "place_yaw" in check.offsets
@@ -73,7 +76,7 @@ def test_a_clean_leaning_session_passes() -> None:
 
 def test_false_line_points_far_off_are_left_out_of_the_linear_fit_and_counted() -> None:
     """30 % false line points at random pixels: the robust fit stays within 0.05 deg of the
-    truth, the far ones (> 15 sigma) are left out of the linear fit, the nearer ones lie on
+    truth, the far ones (> 5 sigma) are left out of the linear fit, the nearer ones lie on
     both sides of the lines and move it within its spread: the check passes, counting them.
     (On 60-frame sessions 1 seed of 3 fails instead, naming false line points: docs/field.md.)"""
     r = run(100, 1, 0.3)
@@ -82,9 +85,10 @@ def test_false_line_points_far_off_are_left_out_of_the_linear_fit_and_counted() 
     assert max(errors) < 0.05, errors
     check = r.selfcheck
     assert check.passed, check.message
-    assert check.left_out == check.ignored > 100
+    clean = run(100, 1).selfcheck
+    assert check.left_out == check.ignored > clean.left_out + 500
     assert check.message.startswith(
-        f"self-check passed: the linear fit (without the {check.left_out} line points > 15 sigma "
+        f"self-check passed: the linear fit (without the {check.left_out} line points > 5 sigma "
         "off that the robust fit ignores) and the held-out fit agree"
     )
 

@@ -6,7 +6,7 @@ points selected at the solution). Compared with the robust fit x, in the run's
 standard errors (placement parameters in their units: the units cancel):
 
 - the least-squares fit started from x, without the points the robust fit
-  ignores: more than ``FAR_SIGMAS`` noise sigmas from their line, sigma =
+  ignores: more than ``FIELD_FAR_SIGMAS`` (5) noise sigmas from their line, sigma =
   median |r| / 0.6745 (a line point's residual is a 1-D signed distance: the
   median of a 1-D normal's |r|; the carpet's 2-D residual uses the Rayleigh
   median), when they are at most ``MAX_IGNORED_SHARE`` of the points (else it
@@ -33,11 +33,10 @@ import numpy as np
 
 from calibrate.run import STEP_TOLERANCE
 from calibrate.selfcheck import (
-    FAR_SIGMAS,
+    CROSS_CHECK_LOSS,
     LIMIT_SE,
     MAX_IGNORED_SHARE,
     failed_line,
-    far_off,
     passed_line,
     z_scores,
 )
@@ -52,6 +51,14 @@ if TYPE_CHECKING:
 
 #: The median of |r| of a 1-D standard normal (sigma = median |r| / this).
 MEDIAN_ABS_NORMAL = 0.6745
+#: A line point this many noise sigmas off at the robust fit is ignored by it. Fewer than
+#: the carpet's ``FAR_SIGMAS``: the field's residuals are heavy-tailed (a far point's
+#: ground noise grows with its range squared): 4-6 % of a clean session's points lie
+#: beyond 5 sigma (a normal: 6e-7), where the Cauchy fit at its scale (about 1.5 sigma)
+#: gives them weight < 0.1 and least squares full weight. With 15 sigma the linear fit
+#: of a clean 900-frame session was 4.5 s.e. off the truth and the check failed
+#: (docs/field.md, "Self-check").
+FIELD_FAR_SIGMAS = 5.0
 #: The held-out share of the frames (every round(1/this)-th block of consecutive frames).
 HOLDOUT_FRACTION = 0.2
 #: The start of the off-the-lines warning of :func:`calibrate.field.run.calibrate_field`.
@@ -68,13 +75,14 @@ class FieldSelfCheck:
             place_yaw [rad]); x_held_out None: too few frames to hold some out.
         standard_errors: (K,) of x (same units); z_linear, z_held_out: (K,) the
             differences from x in them.
-        ignored: points > ``FAR_SIGMAS`` sigma off at x; left_out: those of them the
+        ignored: points > ``FIELD_FAR_SIGMAS`` sigma off at x; left_out: those of them the
             linear fit was made without; held_out_frames: frames held out;
             off_the_lines: the run warned that the points do not sit on the lines.
     """
 
     offsets: tuple[str, ...]
     x: np.ndarray
+    loss: str
     x_linear: np.ndarray
     x_held_out: np.ndarray | None
     standard_errors: np.ndarray
@@ -103,18 +111,20 @@ class FieldSelfCheck:
     @property
     def message(self) -> str:
         """One line: passed, or which parameters disagree, by how much, and the likely cause."""
+        # a least-squares run (--loss linear) is checked against a robust refit
+        mine, other = ("linear", "robust") if self.loss == "linear" else ("robust", "linear")
         if not self.passed:
-            fits = (("the linear fit", self.z_linear), ("the held-out fit", self.z_held_out))
-            return failed_line(fits, self.offsets, "robust", self.limit, self.causes)
-        compared = "the linear fit" + (
-            f" (without the {self.left_out} line points > {FAR_SIGMAS:g} sigma off that the "
+            fits = ((f"the {other} fit", self.z_linear), ("the held-out fit", self.z_held_out))
+            return failed_line(fits, self.offsets, mine, self.limit, self.causes)
+        compared = f"the {other} fit" + (
+            f" (without the {self.left_out} line points > {FIELD_FAR_SIGMAS:g} sigma off that the "
             "robust fit ignores)"
             if self.left_out
             else ""
         )
         compared += " and the held-out fit" if self.z_held_out is not None else ""
         zs = (self.z_linear, self.z_held_out)
-        return passed_line(compared, "robust", self.offsets, zs, self.limit)
+        return passed_line(compared, mine, self.offsets, zs, self.limit)
 
     def to_mapping(self) -> dict[str, Any]:
         """calibration.yaml's ``self_check`` (the carpet's keys; differences in s.e.)."""
@@ -126,7 +136,7 @@ class FieldSelfCheck:
             "causes": list(self.causes),
             "ignored_line_points": self.ignored,
             "left_out_of_the_other_fit": self.left_out,
-            "linear_minus_fit_se": _se_map(self.offsets, self.z_linear),
+            f"{'cauchy' if self.loss == 'linear' else 'linear'}_minus_fit_se": _se_map(self.offsets, self.z_linear),
         }
         if self.z_held_out is not None:
             out["held_out_frames"] = self.held_out_frames
@@ -139,7 +149,7 @@ def _se_map(names: tuple[str, ...], z: np.ndarray) -> dict[str, float | str]:
 
 
 def far_points(problem: FieldProblem, x: np.ndarray) -> np.ndarray:
-    """(N,) used points more than ``FAR_SIGMAS`` noise sigmas from their line / feature at x.
+    """(N,) used points more than ``FIELD_FAR_SIGMAS`` noise sigmas from their line / feature at x.
 
     sigma from the line points' 1-D distances (median |r| / 0.6745); a crossing's
     2-D residual is measured by its length against the same sigma.
@@ -150,7 +160,7 @@ def far_points(problem: FieldProblem, x: np.ndarray) -> np.ndarray:
         sigma = float(np.median(distance[lines])) / MEDIAN_ABS_NORMAL
     else:  # crossings and marks only: 2-D residuals (the Rayleigh median, as the carpet's)
         sigma = float(np.median(distance)) / math.sqrt(2.0 * math.log(2.0))
-    return far_off(distance, sigma)
+    return distance > FIELD_FAR_SIGMAS * max(sigma, 1e-300)
 
 
 def _refit(problem: FieldProblem, x: np.ndarray, loss: str) -> np.ndarray:
@@ -169,8 +179,14 @@ def field_self_check(
     se = run.uncertainty.standard_errors
     far = far_points(p, x)
     leave_out = far.any() and far.mean() <= MAX_IGNORED_SHARE
-    linear = p.excluding(np.flatnonzero(far)) if leave_out else p
-    x_linear = _refit(linear, x, "linear")
+    if run.loss == "linear":  # the other loss: a robust refit on the same points
+        leave_out = False
+        other = solve(p, "lm", x0=x, loss=CROSS_CHECK_LOSS, xtol=STEP_TOLERANCE, warm_start=True)
+        x_linear, scale = other.x, other.f_scale
+        far = far_points(p, x_linear)
+    else:
+        linear = p.excluding(np.flatnonzero(far)) if leave_out else p
+        x_linear, scale = _refit(linear, x, "linear"), run.f_scale
     held_frames = 0
     if held_out_x is None:
         held, _ = held_out_mask(p, "poses", HOLDOUT_FRACTION)  # type: ignore[arg-type]
@@ -183,7 +199,8 @@ def field_self_check(
     # the yardstick of the linear fit: the spread of the difference itself (far line
     # points scatter least squares several robust s.e. on clean data, docs/field.md)
     se_linear = difference_standard_errors(
-        p, x_linear, x, loss_a="linear", loss_b=run.loss, scale_b=run.f_scale,
+        p, x_linear, x, loss_a="linear" if run.loss != "linear" else CROSS_CHECK_LOSS,
+        loss_b=run.loss, scale_a=scale if run.loss == "linear" else None, scale_b=scale,
         used_a=~far if leave_out else None,
     )  # fmt: skip
     z_linear = z_scores(x_linear - x, se_linear)
@@ -200,7 +217,7 @@ def field_self_check(
             )
         if linear_bad and far.any():
             causes.append(
-                f"false line points ({int(far.sum())} points > {FAR_SIGMAS:g} sigma off"
+                f"false line points ({int(far.sum())} points > {FIELD_FAR_SIGMAS:g} sigma off"
                 + (", left out of the linear fit; nearer ones pull it)" if leave_out else
                    " that the robust fit ignores pull least squares)")
             )  # fmt: skip
@@ -212,6 +229,7 @@ def field_self_check(
     return FieldSelfCheck(
         offsets=p.offsets,
         x=x.copy(),
+        loss=run.loss,
         x_linear=x_linear,
         x_held_out=held_out_x,
         standard_errors=se,
