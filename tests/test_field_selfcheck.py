@@ -3,6 +3,7 @@ one line with the likely cause, in the summary, report.md and calibration.yaml; 
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import math
 from functools import cache
@@ -130,3 +131,28 @@ def test_strict_on_a_field_dataset(tmp_path, capsys, monkeypatch) -> None:
     assert len(failed) == 1 and out.err == f"ipmcal calibrate: error: {failed[0]} (--strict)\n"
     assert (tmp_path / "b" / "calibration.yaml").is_file()
     assert (tmp_path / "b" / "calibrated.urdf").is_file()
+
+
+def test_with_the_off_the_lines_warning_the_likely_cause_is_wrong_lines() -> None:
+    r = run(100, 1)
+    warned = dataclasses.replace(
+        r, notes=(f"{field_selfcheck.OFF_THE_LINES}: median distance 9 cm after the fit",)
+    )
+    k = r.problem.offsets.index("neck_yaw")
+    shifted = r.x + 4 * r.uncertainty.standard_errors * np.eye(len(r.x))[k]
+    check = field_self_check(warned, held_out_x=shifted)
+    assert not check.passed and check.off_the_lines
+    assert check.causes[0].startswith("wrong lines (median distance ")
+    assert "likely cause: wrong lines (" in check.message
+
+
+def test_a_least_squares_run_is_checked_against_a_robust_refit() -> None:
+    sim = simulation(100, 1)
+    r = calibrate_field(FieldSession(sim.dataset, load_field("kidsize"), sim.points), loss="linear")
+    check = r.selfcheck
+    assert r.loss == "linear" and check.loss == "linear"
+    assert check.passed, check.message
+    assert check.message.startswith(
+        "self-check passed: the robust fit and the held-out fit agree with the linear fit"
+    )
+    assert set(check.to_mapping()["cauchy_minus_fit_se"]) == set(r.problem.offsets)
