@@ -8,6 +8,23 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 BENCH_FILE = REPO / "docs" / "benchmarks.md"
+#: the third-party URDFs: ../shared beside the repository (/work/main), or beside the
+#: worktrees' folder (/work/wt/NAME)
+SHARED_URDF = next(
+    (p / "shared" / "urdf" for p in (REPO.parent, REPO.parents[1]) if (p / "shared").is_dir()),
+    REPO.parent / "shared" / "urdf",
+)
+EXAMPLES = REPO / "examples" / "robots"
+#: robot key -> (URDF, robot config) as the scripts pass them (the bundled kidsize: its
+#: name and no config); the third-party files may be absent
+ROBOT_FILES: dict[str, tuple[str, str | None]] = {
+    "kidsize": ("kidsize", None),
+    "op3": (str(SHARED_URDF / "robotis_op3/robotis_op3.urdf"), str(EXAMPLES / "robotis_op3.yaml")),
+    "wolfgang": (str(SHARED_URDF / "wolfgang_op/wolfgang.urdf"), str(EXAMPLES / "wolfgang.yaml")),
+    "g1": (str(SHARED_URDF / "unitree_g1/g1_29dof_rev_1_0.urdf"), str(EXAMPLES / "unitree_g1.yaml")),
+    "romeo": (str(SHARED_URDF / "romeo/romeo_small.urdf"), str(EXAMPLES / "romeo_stereo.yaml")),
+    "two cameras": (str(EXAMPLES / "kidsize_two_cameras.urdf"), str(EXAMPLES / "kidsize_two_cameras.yaml")),
+}  # fmt: skip
 
 
 def single_thread_environment() -> None:

@@ -24,17 +24,14 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from benchlib import EXAMPLES, REPO, ROBOT_FILES
 
-REPO = Path(__file__).resolve().parents[1]
-EXAMPLES = REPO / "examples" / "robots"
 ROBOTS = {
     "kidsize-two-cameras": (
         EXAMPLES / "kidsize_two_cameras.urdf", EXAMPLES / "kidsize_two_cameras.yaml", 7.0
     ),
     "romeo-stereo": (
-        Path("/work/shared/urdf/romeo/romeo_small.urdf")
-        if Path("/work/shared/urdf/romeo/romeo_small.urdf").is_file()
-        else REPO.parent / "shared" / "urdf" / "romeo" / "romeo_small.urdf",
+        Path(ROBOT_FILES["romeo"][0]),
         EXAMPLES / "romeo_stereo.yaml",
         2.0,
     ),

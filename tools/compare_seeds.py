@@ -25,26 +25,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from se_honesty import normal_scale  # noqa: E402
+from se_honesty import ROBOTS, normal_scale  # noqa: E402
 
 from calibrate.compare import calibration_from_mapping, joint_change, offset_changes  # noqa: E402
 from calibrate.outliers import OutlierRule  # noqa: E402
 from calibrate.run import calibrate_dataset  # noqa: E402
 from calibrate.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
-
-REPO = Path(__file__).resolve().parents[1]
-# ../shared beside the repository (/work/main), or two levels up (a worktree /work/wt/NAME)
-SHARED = next(
-    (p / "shared" / "urdf" for p in (REPO.parent, REPO.parent.parent) if (p / "shared").is_dir()),
-    REPO.parent / "shared" / "urdf",
-)
-ROBOTS = {
-    "kidsize": ("kidsize", None),
-    "op3": (str(SHARED / "robotis_op3/robotis_op3.urdf"), str(REPO / "examples/robots/robotis_op3.yaml")),
-    "wolfgang": (str(SHARED / "wolfgang_op/wolfgang.urdf"), str(REPO / "examples/robots/wolfgang.yaml")),
-}  # fmt: skip
-
 
 DOF: dict[str, np.ndarray] = {}  # seed label -> (K,) degrees of freedom of its s.e.
 

@@ -40,6 +40,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from benchlib import ROBOT_FILES  # noqa: E402
+
 from calibrate.binding import bind  # noqa: E402
 from calibrate.field.model import load_field  # noqa: E402
 from calibrate.field.run import calibrate_field  # noqa: E402
@@ -55,19 +57,11 @@ from calibrate.simulate import (  # noqa: E402
 )
 from robot_description.model import RobotModel  # noqa: E402
 
-SHARED = REPO.parent / "shared" / "urdf"
-if not SHARED.is_dir():  # a worktree: ../shared is beside the worktrees' folder
-    SHARED = REPO.parents[1] / "shared" / "urdf"
-EXAMPLES = REPO / "examples" / "robots"
-ROBOTS = {
-    "g1": (SHARED / "unitree_g1" / "g1_29dof_rev_1_0.urdf", EXAMPLES / "unitree_g1.yaml"),
-    "kidsize2": (EXAMPLES / "kidsize_two_cameras.urdf", EXAMPLES / "kidsize_two_cameras.yaml"),
-    "romeo": (SHARED / "romeo" / "romeo_small.urdf", EXAMPLES / "romeo_stereo.yaml"),
-}
+ROBOTS = {"g1": ROBOT_FILES["g1"], "kidsize2": ROBOT_FILES["two cameras"], "romeo": ROBOT_FILES["romeo"]}
 
 
 def held_out_ratio(
-    robot: RobotModel, urdf: Path, config: Path, truth, found, seed: int, cameras=None
+    robot: RobotModel, urdf: str, config: str, truth, found, seed: int, cameras=None
 ) -> float:
     """RMS ground error of a projected carpet session at ``found`` over that at ``truth``."""
     sim = simulate(
@@ -166,9 +160,9 @@ def main() -> int:
     )
     args = parser.parse_args()
     for name in args.robots:
-        if not ROBOTS[name][0].is_file():
+        if not Path(ROBOTS[name][0]).is_file():
             print(f"skipping {name}: {ROBOTS[name][0]} not found", file=sys.stderr)
-    robots = [n for n in args.robots if ROBOTS[n][0].is_file()]
+    robots = [n for n in args.robots if Path(ROBOTS[n][0]).is_file()]
     print(
         "| robot | session | seed | left out | worst offset error [deg] | worst but neck_yaw "
         "[deg] | place x, y error [cm] | place yaw error [deg] | largest s.e. [deg] | "

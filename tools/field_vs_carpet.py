@@ -57,6 +57,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from benchlib import ROBOT_FILES  # noqa: E402
+
 from calibrate.binding import bind  # noqa: E402
 from calibrate.field.model import load_field  # noqa: E402
 from calibrate.field.run import calibrate_field  # noqa: E402
@@ -68,14 +70,7 @@ from calibrate.run import calibrate_dataset  # noqa: E402
 from calibrate.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
-SHARED = REPO.parent / "shared" / "urdf"
-if not SHARED.is_dir():  # a worktree: ../shared is beside the worktrees' folder
-    SHARED = REPO.parents[1] / "shared" / "urdf"
-ROBOTS = {
-    "kidsize": ("kidsize", None),
-    "op3": (SHARED / "robotis_op3" / "robotis_op3.urdf", REPO / "examples/robots/robotis_op3.yaml"),
-    "wolfgang": (SHARED / "wolfgang_op" / "wolfgang.urdf", REPO / "examples/robots/wolfgang.yaml"),
-}
+ROBOTS = {k: ROBOT_FILES[k] for k in ("kidsize", "op3", "wolfgang")}
 
 
 def held_out_ratio(

@@ -34,6 +34,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchlib import ROBOT_FILES  # noqa: E402
+
 from calibrate.exceptions import CalibrationError  # noqa: E402
 from calibrate.outliers import OutlierRule, remove_outliers  # noqa: E402
 from calibrate.run import CalibrationRun, calibrate_dataset  # noqa: E402
@@ -41,21 +43,8 @@ from calibrate.simulate import SimulationSettings, paper_truth, simulate  # noqa
 from calibrate.validation import held_out_mask  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
-# ../shared beside the repository (/work/main), or two levels up (a worktree /work/wt/NAME)
-SHARED = next(
-    (p / "shared" / "urdf" for p in (REPO.parent, REPO.parent.parent) if (p / "shared").is_dir()),
-    REPO.parent / "shared" / "urdf",
-)
-EXAMPLES = REPO / "examples" / "robots"
-#: robot key -> (URDF, robot config); third-party URDFs from /work/shared/urdf
-ROBOTS = {
-    "kidsize": ("kidsize", None),
-    "op3": (str(SHARED / "robotis_op3/robotis_op3.urdf"), str(EXAMPLES / "robotis_op3.yaml")),
-    "wolfgang": (str(SHARED / "wolfgang_op/wolfgang.urdf"), str(EXAMPLES / "wolfgang.yaml")),
-    "g1": (str(SHARED / "unitree_g1/g1_29dof_rev_1_0.urdf"), str(EXAMPLES / "unitree_g1.yaml")),
-    "two cameras": (str(EXAMPLES / "kidsize_two_cameras.urdf"), str(EXAMPLES / "kidsize_two_cameras.yaml")),
-}  # fmt: skip
+#: robot key -> (URDF, robot config); third-party URDFs from ../shared/urdf
+ROBOTS = {k: ROBOT_FILES[k] for k in ("kidsize", "op3", "wolfgang", "g1", "two cameras")}
 KINDS = ("wrong-id", "random", "duplicate", "mix")
 RATES = (0.05, 0.2, 0.4)
 LOSSES = ("linear", "soft_l1", "huber", "cauchy", "tukey")

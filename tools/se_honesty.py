@@ -40,23 +40,15 @@ from scipy import stats
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchlib import ROBOT_FILES  # noqa: E402
+
 from calibrate.run import calibrate_dataset  # noqa: E402
 from calibrate.selfcheck import run_loss, run_uncertainty  # noqa: E402
 from calibrate.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
 from calibrate.uncertainty import COVERAGE_SIGMAS, Uncertainty, reported_uncertainty  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
-# ../shared beside the repository (/work/main), or two levels up (a worktree /work/wt/NAME)
-SHARED = next(
-    (p / "shared" / "urdf" for p in (REPO.parent, REPO.parent.parent) if (p / "shared").is_dir()),
-    REPO.parent / "shared" / "urdf",
-)
-ROBOTS = {
-    "kidsize": ("kidsize", None),
-    "op3": (str(SHARED / "robotis_op3/robotis_op3.urdf"), str(REPO / "examples/robots/robotis_op3.yaml")),
-    "wolfgang": (str(SHARED / "wolfgang_op/wolfgang.urdf"), str(REPO / "examples/robots/wolfgang.yaml")),
-}  # fmt: skip
+ROBOTS = {k: ROBOT_FILES[k] for k in ("kidsize", "op3", "wolfgang")}
 
 
 def normal_scale(z: np.ndarray, dof: np.ndarray | None) -> np.ndarray:
