@@ -285,11 +285,11 @@ class SelfCheck:
             "left_out_of_the_other_fit": self.left_out,
             "misplaced_markers": list(self.misplaced_ids),
             f"{self.other_loss}_fit_deg": _deg_map(self.offsets, self.x_other),
-            f"{self.other_loss}_minus_fit_se": _map(self.offsets, self.z_other),
+            f"{self.other_loss}_minus_fit_se": se_map(self.offsets, self.z_other),
         }
         if self.x_held_out is not None and self.z_held_out is not None:
             out["held_out_fit_deg"] = _deg_map(self.offsets, self.x_held_out)
-            out["held_out_minus_fit_se"] = _map(self.offsets, self.z_held_out)
+            out["held_out_minus_fit_se"] = se_map(self.offsets, self.z_held_out)
         return out
 
 
@@ -302,7 +302,8 @@ def _misplaced_text(misplaced: MisplacedMarkers) -> str:
     return f"{'a misplaced marker' if len(flagged) == 1 else 'misplaced markers'} ({listed})"
 
 
-def _map(names: tuple[str, ...], values: np.ndarray) -> dict[str, float | str]:
+def se_map(names: tuple[str, ...], values: np.ndarray) -> dict[str, float | str]:
+    """{name: difference in s.e.} for calibration.yaml ('inf' where infinite)."""
     return {n: yaml_number(v) for n, v in zip(names, values, strict=True)}
 
 

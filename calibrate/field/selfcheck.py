@@ -38,12 +38,12 @@ from calibrate.selfcheck import (
     MAX_IGNORED_SHARE,
     failed_line,
     passed_line,
+    se_map,
     z_scores,
 )
 from calibrate.solvers import solve
 from calibrate.uncertainty import difference_standard_errors
 from calibrate.validation import held_out_mask
-from robot_description.fileio import yaml_number
 
 if TYPE_CHECKING:
     from calibrate.field.problem import FieldProblem
@@ -136,16 +136,14 @@ class FieldSelfCheck:
             "causes": list(self.causes),
             "ignored_line_points": self.ignored,
             "left_out_of_the_other_fit": self.left_out,
-            f"{'cauchy' if self.loss == 'linear' else 'linear'}_minus_fit_se": _se_map(self.offsets, self.z_linear),
+            f"{CROSS_CHECK_LOSS if self.loss == 'linear' else 'linear'}_minus_fit_se": se_map(
+                self.offsets, self.z_linear
+            ),
         }
         if self.z_held_out is not None:
             out["held_out_frames"] = self.held_out_frames
-            out["held_out_minus_fit_se"] = _se_map(self.offsets, self.z_held_out)
+            out["held_out_minus_fit_se"] = se_map(self.offsets, self.z_held_out)
         return out
-
-
-def _se_map(names: tuple[str, ...], z: np.ndarray) -> dict[str, float | str]:
-    return {n: yaml_number(v) for n, v in zip(names, z, strict=True)}
 
 
 def far_points(problem: FieldProblem, x: np.ndarray) -> np.ndarray:
