@@ -506,20 +506,9 @@ def offset_uncertainty(
 
     _, cluster = np.unique(frames, return_inverse=True)
     n_frames = int(cluster.max()) + 1
-    jr = np.einsum("nik,ni->nk", jac, res)  # J_n^T r_n
-    # per frame: bread A_f (IRLS part and the rho'' part), score g_f, w^2 J^T J
-    irls_f = np.zeros((n_frames, k, k))
-    np.add.at(irls_f, cluster, np.einsum("n,nik,nil->nkl", w, jac, jac))
-    curvature_f = np.zeros((n_frames, k, k))
-    if np.any(w2):
-        np.add.at(curvature_f, cluster, np.einsum("n,nk,nl->nkl", 2.0 * w2 / scale**2, jr, jr))
-    bread_f = irls_f + curvature_f
-    if not _positive_definite(bread_f.sum(axis=0)):
-        bread_f = irls_f  # far outliers can make the exact Hessian indefinite: J^T W J
-    squared_f = np.zeros((n_frames, k, k))
+    bread_f, g = _cluster_terms(jac, res, w, w2, scale, cluster, n_frames)
+    squared_f = np.zeros((n_frames, k, k))  # per frame w^2 J^T J
     np.add.at(squared_f, cluster, np.einsum("n,nik,nil->nkl", w**2, jac, jac))
-    g = np.zeros((n_frames, k))
-    np.add.at(g, cluster, w[:, None] * jr)
     bread_total = bread_f.sum(axis=0)
     bread = _inverse(bread_total, np.sqrt(np.abs(np.diag(bread_total))))
     finite = np.isfinite(np.diag(bread)) & np.isfinite(np.diag(design_bread))
@@ -593,6 +582,33 @@ def offset_uncertainty(
     )
 
 
+def _cluster_terms(
+    jac: np.ndarray,
+    res: np.ndarray,
+    w: np.ndarray,
+    w2: np.ndarray,
+    scale: float,
+    cluster: np.ndarray,
+    n_clusters: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per cluster the bread A_f (F, K, K) (the IRLS part and the rho'' part) and the
+    score g_f (F, K) of the detections' Jacobians ``jac`` (N, 2, K), residuals ``res``
+    (N, 2) and loss weights ``w``, ``w2`` (N,)."""
+    k = jac.shape[-1]
+    jr = np.einsum("nik,ni->nk", jac, res)  # J_n^T r_n
+    irls_f = np.zeros((n_clusters, k, k))
+    np.add.at(irls_f, cluster, np.einsum("n,nik,nil->nkl", w, jac, jac))
+    curvature_f = np.zeros((n_clusters, k, k))
+    if np.any(w2):
+        np.add.at(curvature_f, cluster, np.einsum("n,nk,nl->nkl", 2.0 * w2 / scale**2, jr, jr))
+    bread_f = irls_f + curvature_f
+    if not _positive_definite(bread_f.sum(axis=0)):
+        bread_f = irls_f  # far outliers can make the exact Hessian indefinite: J^T W J
+    g = np.zeros((n_clusters, k))
+    np.add.at(g, cluster, w[:, None] * jr)
+    return bread_f, g
+
+
 def _influence(
     problem: CalibrationProblem,
     x: np.ndarray,
@@ -609,13 +625,8 @@ def _influence(
     res = problem.residuals(x).reshape(-1, 2)
     w, w2 = loss_derivatives(np.sum(res**2, axis=1) / scale**2, loss)
     w, w2 = np.where(used, w, 0.0), np.where(used, w2, 0.0)
-    jr = np.einsum("nik,ni->nk", jac, res)
-    irls = np.einsum("n,nik,nil->kl", w, jac, jac)
-    bread = irls + np.einsum("n,nk,nl->kl", 2.0 * w2 / scale**2, jr, jr)
-    if not _positive_definite(bread):
-        bread = irls  # far outliers can make the exact Hessian indefinite: J^T W J
-    g = np.zeros((n_clusters, k))
-    np.add.at(g, cluster, w[:, None] * jr)
+    bread_f, g = _cluster_terms(jac, res, w, w2, scale, cluster, n_clusters)
+    bread = bread_f.sum(axis=0)
     return g @ _inverse(bread, np.sqrt(np.abs(np.diag(bread))))
 
 
