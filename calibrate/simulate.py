@@ -225,6 +225,13 @@ def paper_truth(offsets: tuple[str, ...]) -> dict[str, float]:
     }
 
 
+def torso_axis(robot: RobotModel, joint_name: str) -> np.ndarray:
+    """(3,) the axis of joint ``joint_name`` in the torso frame (at the zero posture)."""
+    joint = robot.tree.joints[joint_name]
+    rotation, _ = robot.tree.placement_between(robot.config.torso_frame, joint.child)
+    return rotation @ joint.axis
+
+
 def sweep_joints(robot: RobotModel) -> tuple[str, str, tuple[str, ...]]:
     """The joints that point the camera: (yaw, pitch, others).
 
@@ -239,13 +246,8 @@ def sweep_joints(robot: RobotModel) -> tuple[str, str, tuple[str, ...]]:
     _, down = tree.joints_between(ancestor, config.camera_frame)
     moving = [j for j in down if j.type in ("revolute", "continuous")]
 
-    def aligned(joint_name: str, axis: int) -> float:
-        joint = tree.joints[joint_name]
-        rotation, _ = tree.placement_between(config.torso_frame, joint.child)
-        return abs((rotation @ joint.axis)[axis])
-
     def nearest(axis: int) -> str | None:
-        names = [j.name for j in moving if aligned(j.name, axis) > 0.9]
+        names = [j.name for j in moving if abs(torso_axis(robot, j.name)[axis]) > 0.9]
         return names[-1] if names else None
 
     yaw = config.neck_yaw_joint or nearest(2)
@@ -301,9 +303,7 @@ def lean_joints(
     stance = dict(STANCES.get(robot.tree.name, {}) if stance is None else stance)
 
     def aligned(joint_name: str, axis: int) -> float:
-        joint = tree.joints[joint_name]
-        rotation, _ = tree.placement_between(config.torso_frame, joint.child)
-        return abs((rotation @ joint.axis)[axis])
+        return abs(torso_axis(robot, joint_name)[axis])
 
     waist = [n for n in waist_joints(robot) if tree.joints[n].type in ("revolute", "continuous")]
     chosen: list[tuple[str, int, int]] = []  # (joint, sole, axis)
@@ -386,10 +386,7 @@ def _add_lean(
     # down would see the robot's own feet)
     yaw_name, pitch_name, _ = sweep_joints(robot)
     if pitch_name not in gains and pitch_name in joints:
-        tree = robot.tree
-        joint = tree.joints[pitch_name]
-        rotation, _ = tree.placement_between(robot.config.torso_frame, joint.child)
-        about_y = float((rotation @ joint.axis)[1])
+        about_y = float(torso_axis(robot, pitch_name)[1])
         along = np.cos(joints[yaw_name]) if yaw_name in joints and yaw_name not in gains else 1.0
         joints[pitch_name] = np.clip(
             joints[pitch_name] - along * bow / about_y, *joint_limits(robot, pitch_name)
@@ -483,17 +480,14 @@ def neck_sweep(
     """
     yaw_name, pitch_name, others = sweep_joints(robot)
 
-    def limits(name: str) -> tuple[float, float]:
-        return joint_limits(robot, name)
-
-    yaw_lo, yaw_hi = limits(yaw_name)
+    yaw_lo, yaw_hi = joint_limits(robot, yaw_name)
     yaw_limit = min(1.25, -yaw_lo if yaw_lo < 0 else 1.25, yaw_hi if yaw_hi > 0 else 1.25)
     probe = {k: v[:2] for k, v in stance.items()}
     probe[pitch_name] = np.array([0.0, 0.1])
     at_zero, at_probe = _depression(robot, probe, cameras[0])
     slope = (at_probe - at_zero) / 0.1  # depression per pitch angle, about +-1
     rows = max(len(cameras), min(6 * len(cameras), n_frames // 20))
-    lo, hi = limits(pitch_name)
+    lo, hi = joint_limits(robot, pitch_name)
     low, high = 0.3, 1.05
     if len(cameras) > 1:  # in the first camera's depression: every camera's 0.3..1.05 rad
         shifts = [float(_depression(robot, probe, c)[0] - at_zero) for c in cameras]
@@ -527,7 +521,7 @@ def neck_sweep(
     for name in others:  # slow wander: a few sines of random phase, +-0.1 rad
         phases = rng.uniform(0.0, 2.0 * np.pi, 3)
         wander = sum(np.sin(2.0 * np.pi * (k + 1) * t + p) for k, p in enumerate(phases)) / 3.0
-        lo, hi = limits(name)
+        lo, hi = joint_limits(robot, name)
         sweep[name] = np.clip(stance[name] + 0.1 * wander, lo, hi)
     return sweep
 
