@@ -28,13 +28,14 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from calibrate.binding import bind, robot_for_dataset
 from calibrate.dataset import Dataset
+from calibrate.exceptions import CalibrationError
 from calibrate.problem import CalibrationProblem
 from calibrate.uncertainty import PAIR_CORRELATION_LIMIT, WEAK_SINGULAR_VALUE
 from robot_description.model import RobotModel
@@ -153,6 +154,21 @@ def choose_with(problem: object, model: RobotModel) -> tuple[RobotModel, OffsetS
         notes=(*model.config.notes, *(f"offsets: {note}" for note in selection.notes)),
     )
     return RobotModel(config), selection
+
+
+def with_held(model: RobotModel, held: Mapping[str, float]) -> RobotModel:
+    """``model`` with the ``held`` offsets that are not in its set added to it: held offsets
+    act on the poses (and go into the URDF) but are not estimated, e.g. a carpet
+    calibration's camera_pitch that a session's choice left out (the robot model checks
+    the names: one line naming a bad one). Raises when every offset is held."""
+    extra = tuple(name for name in held if name not in model.offsets)
+    if extra:
+        model = RobotModel(model.config, (*model.offsets, *extra))
+    if held and all(name in held for name in model.offsets):
+        raise CalibrationError(
+            f"every offset ({', '.join(model.offsets)}) is held: nothing to calibrate"
+        )
+    return model
 
 
 def without_absent_cameras(model: RobotModel, dataset: Dataset) -> RobotModel:

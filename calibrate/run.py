@@ -32,13 +32,12 @@ from calibrate.latency import (
     sweep_residuals,
     time_offset_problem,
 )
-from calibrate.offset_selection import model_for_dataset, without_absent_cameras
+from calibrate.offset_selection import model_for_dataset, with_held, without_absent_cameras
 from calibrate.outliers import OutlierRule
 from calibrate.problem import CalibrationProblem
 from calibrate.solvers import SolverResult, global_start, resolve_loss, solve
 from robot_description.export import export_calibrated_urdf
 from robot_description.fileio import atomic_write_text, output_error, yaml_number
-from robot_description.model import RobotModel
 from robot_description.offsets import offsets_mapping
 
 if TYPE_CHECKING:
@@ -436,14 +435,7 @@ def calibrate_dataset(
     if offsets is None:  # the default set: no mount offsets of a camera without frames
         model = without_absent_cameras(model, dataset)
     if fixed:
-        # held offsets act on the poses (and go into the URDF) but are not estimated
-        extra = tuple(name for name in fixed if name not in model.offsets)
-        if extra:
-            model = RobotModel(model.config, (*model.offsets, *extra))
-        if all(name in fixed for name in model.offsets):
-            raise CalibrationError(
-                f"every offset ({', '.join(model.offsets)}) is fixed: nothing to calibrate"
-            )
+        model = with_held(model, fixed)
     start_offset = 0.0 if time_offset is None else float(time_offset)
     bound = bind(dataset, model, start_offset, held=fixed)
     rule = OutlierRule() if rule is None else rule

@@ -54,7 +54,12 @@ import numpy as np
 from calibrate.binding import BoundDataset, bind, robot_for_dataset
 from calibrate.field.problem import PLACE_NAMES, PLACE_UNITS, FieldProblem
 from calibrate.field.session import FieldSession
-from calibrate.offset_selection import OffsetSelection, choose_with, without_absent_cameras
+from calibrate.offset_selection import (
+    OffsetSelection,
+    choose_with,
+    with_held,
+    without_absent_cameras,
+)
 from calibrate.per_camera import CameraResult, joint_and_alone_lines
 from calibrate.run import DEFAULT_PLAUSIBILITY_DEG, STEP_TOLERANCE, utc_now, write_results
 from calibrate.solvers import GLOBAL_FRAMES, resolve_loss, solve
@@ -378,16 +383,7 @@ def calibrate_field(
     model, selection = model_for_session(session, offsets, robot, config, placement, time_offset)
     fixed = dict(fixed or {})
     left_out = _left_out_notes(selection, fixed)
-    extra = tuple(n for n in fixed if n not in model.offsets)
-    if extra:
-        # held offsets act on the poses (and go into the URDF) but are not estimated, as
-        # the carpet's: e.g. camera_pitch of a carpet calibration that this session's
-        # choice left out (the robot model checks the names: one line naming a bad one)
-        model = RobotModel(model.config, (*model.offsets, *extra))
-    if all(n in fixed for n in model.offsets):
-        raise CalibrationError(
-            f"every offset ({', '.join(model.offsets)}) is held: nothing to calibrate"
-        )
+    model = with_held(model, fixed)
     bound = bind(session.dataset, model, time_offset)
     estimated = [n for n in model.offsets if n not in fixed]
     values: dict[str, float] = {}
