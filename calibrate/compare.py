@@ -351,12 +351,13 @@ def joint_change(old: Calibration, new: Calibration, limit: float = LIMIT_SE) ->
 
 
 def offset_changes(
-    old: Calibration, new: Calibration, limit: float = LIMIT_SE
+    old: Calibration, new: Calibration, limit: float = LIMIT_SE, joint: JointChange | None = None
 ) -> tuple[OffsetChange, ...]:
     """Every offset's change from ``old`` to ``new`` (same offsets, in ``old``'s order).
 
     ``flagged``: the joint test (:func:`joint_change`) says changed and the offset
-    is beyond ``limit`` s.e. on its own (or, when none is, has the largest |z|). An
+    is beyond ``limit`` s.e. on its own (or, when none is, has the largest |z|);
+    ``joint``: that test when already made. An
     offset undetermined in either (infinite s.e.) has an infinite combined s.e.
     and is never flagged.
     """
@@ -370,7 +371,7 @@ def offset_changes(
         else:  # both exact (noise-free data): any change is real
             z = 0.0 if change == 0 else math.copysign(math.inf, change)
         rows.append((name, before, after, change, combined, z))
-    changed = joint_change(old, new, limit).changed
+    changed = (joint or joint_change(old, new, limit)).changed
     exceeds = [abs(r[5]) > limit for r in rows]
     largest = max(range(len(rows)), key=lambda i: abs(rows[i][5]))
     return tuple(
@@ -474,17 +475,12 @@ def compare_calibrations(
     ordered = list(calibrations)
     if all(c.calibrated_at is not None for c in ordered):
         ordered.sort(key=lambda c: c.calibrated_at)  # stable: equal times keep the order given
-    steps = tuple(
-        Step(
-            0 if baseline else i - 1,
-            i,
-            offset_changes(ordered[0 if baseline else i - 1], c, limit),
-            joint_change(ordered[0 if baseline else i - 1], c, limit),
-        )
-        for i, c in enumerate(ordered)
-        if i > 0
-    )
-    return History(first.robot, tuple(ordered), steps, limit, baseline)
+    steps = []
+    for i, new in enumerate(ordered[1:], start=1):
+        old = 0 if baseline else i - 1
+        joint = joint_change(ordered[old], new, limit)
+        steps.append(Step(old, i, offset_changes(ordered[old], new, limit, joint), joint))
+    return History(first.robot, tuple(ordered), tuple(steps), limit, baseline)
 
 
 def history_table(history: History) -> str:
