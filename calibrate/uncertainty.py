@@ -91,6 +91,9 @@ EKF_BLOCK_SECONDS = 2.0
 #: Accuracy aimed at by :meth:`Uncertainty.frames_needed`: TARGET_SIGMAS s.e. <= TARGET_DEG.
 TARGET_DEG = 0.02
 TARGET_SIGMAS = 3.0
+#: Below this many clusters the sandwich's standard errors are themselves too uncertain to
+#: trust (the t factor of one or two degrees of freedom), and the summary says so.
+MIN_CLUSTERS = 10
 
 
 def default_scale(residual_kind: str) -> float:
@@ -158,6 +161,9 @@ class FramesNeeded:
     sigmas: float
     n_frames: int
     frames: int | None
+    #: the sandwich's clusters and their time block [s] (0: robot states)
+    clusters: int = MIN_CLUSTERS
+    block_seconds: float = 0.0
 
     @property
     def met(self) -> bool:
@@ -182,10 +188,30 @@ class FramesNeeded:
             "is the largest"
         )
         if self.met:
-            return f"{head}; every offset is within {target}"
+            return f"{head}; every offset is within {target}{self._few_clusters}"
         return (
             f"{head}; about {_round_up(self.more)} more frames (same sweep, {self.n_frames} now) "
-            f"would bring every offset below {target}"
+            f"would bring every offset below {target}{self._few_clusters}"
+        )
+
+    @property
+    def _few_clusters(self) -> str:
+        """The caveat of a sandwich over fewer than MIN_CLUSTERS clusters ('' otherwise)."""
+        if self.clusters >= MIN_CLUSTERS:
+            return ""
+        what = (
+            f"time blocks of {self.block_seconds:g} s (the EKF's orientation errors are "
+            "correlated over seconds)"
+            if self.block_seconds > 0
+            else "robot states"
+        )
+        record = (
+            f"{MIN_CLUSTERS * self.block_seconds:g} s" if self.block_seconds > 0
+            else f"{MIN_CLUSTERS} robot states"
+        )  # fmt: skip
+        return (
+            f"; but these standard errors rest on only {self.clusters} {what}, so they are "
+            f"themselves uncertain several times over: record at least {record}"
         )
 
     def to_mapping(self) -> dict[str, Any]:
@@ -298,8 +324,11 @@ class Uncertainty:
         worst = int(np.argmax(np.where(np.isfinite(se), se, np.inf)))
         n = self.n_frames_recorded or self.n_frames
         target = math.radians(target_deg)
+        few = {"clusters": self.n_frames, "block_seconds": self.block_seconds}
         if not np.all(np.isfinite(se)):
-            return FramesNeeded(self.offsets[worst], float(se[worst]), target, sigmas, n, None)
+            return FramesNeeded(
+                self.offsets[worst], float(se[worst]), target, sigmas, n, None, **few
+            )
         base = self.sandwich_standard_errors
         dof = (
             np.full(len(se), math.inf)
@@ -321,7 +350,7 @@ class Uncertainty:
                     break
                 frames = new
             needed = max(needed, int(math.ceil(frames)), n + 1)
-        return FramesNeeded(self.offsets[worst], float(se[worst]), target, sigmas, n, needed)
+        return FramesNeeded(self.offsets[worst], float(se[worst]), target, sigmas, n, needed, **few)
 
     def to_mapping(self) -> dict[str, Any]:
         """Plain data for YAML/JSON, angles in degrees."""
@@ -330,7 +359,9 @@ class Uncertainty:
             "estimator": self.estimator,
             "cluster_block_s": self.block_seconds,
             "loss": self.loss,
-            "standard_errors_deg": {n: yaml_number(v) for n, v in zip(self.offsets, se, strict=True)},
+            "standard_errors_deg": {
+                n: yaml_number(v) for n, v in zip(self.offsets, se, strict=True)
+            },
             "naive_standard_errors_deg": {
                 n: yaml_number(v)
                 for n, v in zip(self.offsets, np.degrees(self.naive_standard_errors), strict=True)
@@ -338,7 +369,8 @@ class Uncertainty:
         }
         if self.degrees_of_freedom is not None:
             out["degrees_of_freedom"] = {
-                n: yaml_number(v) for n, v in zip(self.offsets, self.degrees_of_freedom, strict=True)
+                n: yaml_number(v)
+                for n, v in zip(self.offsets, self.degrees_of_freedom, strict=True)
             }
         out.update(
             {

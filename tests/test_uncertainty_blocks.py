@@ -80,3 +80,22 @@ def test_ekf_sessions_time_blocks_widen_the_se_and_cover_the_truth() -> None:
         worst_frames = max(worst_frames, float(np.max(np.abs(x - truth) / frames.standard_errors)))
     assert float(np.exp(np.mean(np.log(ratios)))) > 1.15
     assert worst_blocks <= 3.0 < worst_frames
+
+
+def test_a_session_of_few_time_blocks_says_its_standard_errors_are_uncertain() -> None:
+    """60 frames at 10 Hz with the EKF: 6 s, three 2-s blocks; the t factor of one or two
+    degrees of freedom makes such s.e. useless as a yardstick, and the line says so. The
+    same frames with per-frame orientation errors are 60 clusters: no caveat."""
+    imu, _ = session("imu", 60, 4)
+    frames, _ = session("frames", 60, 4)
+    few = calibrate_dataset(imu.dataset).selfcheck.uncertainty
+    many = calibrate_dataset(frames.dataset).selfcheck.uncertainty
+    assert few.n_frames == 3 and many.n_frames == 60
+    message = few.frames_needed().message
+    assert message.endswith(
+        "; but these standard errors rest on only 3 time blocks of 2 s (the EKF's orientation "
+        "errors are correlated over seconds), so they are themselves uncertain several times "
+        "over: record at least 20 s"
+    ), message
+    assert "rest on only" not in many.frames_needed().message
+    assert few.frames_needed().to_mapping()["message"] == message
