@@ -164,6 +164,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt as interrupt:
         print("ipmcal: interrupted", file=sys.stderr)
         return 143 if isinstance(interrupt, Terminated) else 130
+    except ImportError as error:
+        # a signal during a C extension's first import (matplotlib's Agg renderer, at the
+        # report's first figure) comes out as ImportError('initialization failed') raised
+        # from the interrupt: the same interrupt, not a broken install
+        interrupt = _interrupt_behind(error)
+        if interrupt is None:
+            raise
+        print("ipmcal: interrupted", file=sys.stderr)
+        return 143 if isinstance(interrupt, Terminated) else 130
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
@@ -182,6 +191,18 @@ def plain_message(error: BaseException) -> str:
 
 class Terminated(KeyboardInterrupt):
     """Raised by SIGTERM while :func:`main` runs (exit code 143)."""
+
+
+def _interrupt_behind(error: BaseException) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt (or Terminated) ``error`` was raised from, if any."""
+    seen: set[int] = set()
+    cause: BaseException | None = error
+    while cause is not None and id(cause) not in seen:
+        if isinstance(cause, KeyboardInterrupt):
+            return cause
+        seen.add(id(cause))
+        cause = cause.__cause__ or cause.__context__
+    return None
 
 
 def _raise_terminated(signum: int, frame: object) -> None:

@@ -21,6 +21,8 @@ from calibrate.dataset import load_dataset
 from robot_description.offsets import read_offsets
 from tests.test_from_bag import small_recording, write_bag
 
+cli_module = importlib.import_module("calibrate.cli")
+
 REPO = Path(__file__).resolve().parents[1]
 HEAVY = ("numpy", "pinocchio", "cv2", "scipy", "matplotlib", "filterpy", "reportlab", "rosbags")
 
@@ -327,3 +329,30 @@ def test_readme_command_table_matches_the_parsers() -> None:
         for option in re.findall(r"(--[a-z][a-z-]*)", " ".join(words)):
             assert option in options, f"README: ipmcal {name} has no {option}"
     assert seen == set(COMMANDS), set(COMMANDS) - seen
+
+
+@pytest.mark.parametrize(
+    ("interrupt", "code"), [(KeyboardInterrupt, 130), (cli_module.Terminated, 143)]
+)
+def test_an_interrupt_inside_an_extension_import_is_one_line(
+    monkeypatch, capsys, interrupt, code
+) -> None:
+    """A signal while a C extension initialises (matplotlib's Agg renderer, imported at the
+    report's first figure; seen once in CI) surfaces as ImportError('initialization
+    failed') raised from the interrupt: the same one line and exit code, no traceback.
+    A plain ImportError is not swallowed."""
+    robot_command = importlib.import_module("calibrate.commands.robot")
+
+    def interrupted(args):  # noqa: ANN001, ANN202
+        raise ImportError("initialization failed") from interrupt()
+
+    monkeypatch.setattr(robot_command, "run", interrupted)
+    assert cli_module.main(["robot"]) == code
+    assert capsys.readouterr().err == "ipmcal: interrupted\n"
+
+    def broken(args):  # noqa: ANN001, ANN202
+        raise ImportError("no module named nothing")
+
+    monkeypatch.setattr(robot_command, "run", broken)
+    with pytest.raises(ImportError, match="nothing"):
+        cli_module.main(["robot"])
