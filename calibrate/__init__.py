@@ -3,21 +3,9 @@
 from __future__ import annotations
 
 import importlib
-import sys
-import types
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from calibrate.binding import BoundDataset, bind, robot_for_dataset
-    from calibrate.carpet import Carpet, Marker, default_carpet, load_carpet, write_carpet
-    from calibrate.dataset import (
-        Dataset,
-        Detections,
-        FrameTable,
-        Placement,
-        load_dataset,
-        write_dataset,
-    )
     from calibrate.exceptions import (
         CalibrationError,
         CarpetError,
@@ -26,11 +14,27 @@ if TYPE_CHECKING:
         ImplausibleResultError,
         ObservabilityError,
     )
-    from calibrate.outliers import OutlierResult, OutlierRule, remove_outliers
-    from calibrate.problem import CalibrationProblem
-    from calibrate.run import CalibrationRun, calibrate_dataset, summary_table, write_results
-    from calibrate.simulate import Simulation, SimulationSettings, paper_truth, simulate
-    from calibrate.solvers import METHODS, SolverResult, solve
+    from calibrate.pipeline import CalibrationRun, calibrate_dataset, summary_table, write_results
+    from calibrate.session.binding import BoundDataset, bind, robot_for_dataset
+    from calibrate.session.dataset import (
+        Dataset,
+        Detections,
+        FrameTable,
+        Placement,
+        load_dataset,
+        write_dataset,
+    )
+    from calibrate.simulation.simulate import Simulation, SimulationSettings, paper_truth, simulate
+    from calibrate.solve.outliers import OutlierResult, OutlierRule, remove_outliers
+    from calibrate.solve.points import CalibrationProblem
+    from calibrate.solve.solvers import METHODS, SolverResult, solve
+    from calibrate.targets.carpet.layout import (
+        Carpet,
+        Marker,
+        default_carpet,
+        load_carpet,
+        write_carpet,
+    )
 
 __all__ = [
     "METHODS",
@@ -74,9 +78,9 @@ __all__ = [
 #: Each re-export's module: imported on first use, so that importing the package (or the
 #: ``ipmcal`` command line) does not pull in Pinocchio, OpenCV, SciPy and matplotlib.
 _EXPORTS: dict[str, tuple[str, ...]] = {
-    "calibrate.binding": ("BoundDataset", "bind", "robot_for_dataset"),
-    "calibrate.carpet": ("Carpet", "Marker", "default_carpet", "load_carpet", "write_carpet"),
-    "calibrate.dataset": (
+    "calibrate.session.binding": ("BoundDataset", "bind", "robot_for_dataset"),
+    "calibrate.targets.carpet.layout": ("Carpet", "Marker", "default_carpet", "load_carpet", "write_carpet"),
+    "calibrate.session.dataset": (
         "Dataset",
         "Detections",
         "FrameTable",
@@ -92,11 +96,11 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "ImplausibleResultError",
         "ObservabilityError",
     ),
-    "calibrate.outliers": ("OutlierResult", "OutlierRule", "remove_outliers"),
-    "calibrate.problem": ("CalibrationProblem",),
-    "calibrate.run": ("CalibrationRun", "calibrate_dataset", "summary_table", "write_results"),
-    "calibrate.simulate": ("Simulation", "SimulationSettings", "paper_truth", "simulate"),
-    "calibrate.solvers": ("METHODS", "SolverResult", "solve"),
+    "calibrate.solve.outliers": ("OutlierResult", "OutlierRule", "remove_outliers"),
+    "calibrate.solve.points": ("CalibrationProblem",),
+    "calibrate.pipeline": ("CalibrationRun", "calibrate_dataset", "summary_table", "write_results"),
+    "calibrate.simulation.simulate": ("Simulation", "SimulationSettings", "paper_truth", "simulate"),
+    "calibrate.solve.solvers": ("METHODS", "SolverResult", "solve"),
 }
 _MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
 
@@ -112,20 +116,3 @@ def __getattr__(name: str) -> Any:
 
 def __dir__() -> list[str]:
     return sorted({*globals(), *_MODULE_OF})
-
-
-class _Package(types.ModuleType):
-    """``calibrate.simulate`` stays the function when the submodule of that name is imported.
-
-    Importing ``calibrate.simulate`` (the module) sets the package attribute ``simulate`` to the
-    module; the eager ``from calibrate.simulate import simulate`` this package had replaced it
-    with the function, and ``from calibrate import simulate`` keeps giving the function.
-    """
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        if name == "simulate" and isinstance(value, types.ModuleType):
-            value = value.simulate
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _Package

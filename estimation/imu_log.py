@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from robot_description.fileio import TextDecodeError, atomic_write_text, decode_text
+from robot_description.plumbing.fileio import TextDecodeError, atomic_write_text, decode_text
 
 from .exceptions import ImuDataError
 

@@ -42,7 +42,7 @@ import numpy as np
 import yaml
 
 from ipm.exceptions import CameraModelError, IpmInputError, UndistortionError
-from robot_description.fileio import TextDecodeError, decode_text, parse_yaml
+from robot_description.plumbing.fileio import TextDecodeError, decode_text, parse_yaml
 
 PLUMB_BOB = "plumb_bob"
 EQUIDISTANT = "equidistant"

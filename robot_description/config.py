@@ -21,7 +21,6 @@ from typing import Any
 import numpy as np
 
 from robot_description.exceptions import OffsetError, RobotConfigError, UnknownNameError
-from robot_description.fileio import finite_number, read_yaml, shown_value
 from robot_description.offsets import (
     ALIASES,
     CAMERA_MOUNT_OFFSETS,
@@ -29,6 +28,7 @@ from robot_description.offsets import (
     check_offset_names,
     split_camera,
 )
+from robot_description.plumbing.fileio import finite_number, read_yaml, shown_value
 from robot_description.urdf import (
     BUNDLED_ROBOTS,
     UrdfJoint,

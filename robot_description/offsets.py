@@ -22,7 +22,12 @@ from typing import Any
 import yaml
 
 from robot_description.exceptions import OffsetError
-from robot_description.fileio import atomic_write_text, finite_number, read_yaml, shown_value
+from robot_description.plumbing.fileio import (
+    atomic_write_text,
+    finite_number,
+    read_yaml,
+    shown_value,
+)
 
 FORMAT = "ipm-calibration-offsets"
 NAMED_OFFSETS = (

@@ -84,7 +84,7 @@ def opencv_undistort(camera, pixels: np.ndarray) -> np.ndarray:  # noqa: ANN001 
 @pytest.fixture(scope="session")
 def simulated(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """Two small simulated datasets of the bundled robot: orientation frames and imu."""
-    from calibrate.cli import main
+    from calibrate.cli.main import main
 
     base = tmp_path_factory.mktemp("hardening")
     out: dict[str, Path] = {}

@@ -33,17 +33,17 @@ import tracemalloc  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from calibrate.binding import bind  # noqa: E402
-from calibrate.cli import main as ipmcal  # noqa: E402
-from calibrate.problem import CalibrationProblem  # noqa: E402
-from calibrate.run import calibrate_dataset  # noqa: E402
-from calibrate.simulate import (  # noqa: E402
+from calibrate.cli.main import main as ipmcal  # noqa: E402
+from calibrate.pipeline import calibrate_dataset  # noqa: E402
+from calibrate.session.binding import bind  # noqa: E402
+from calibrate.simulation.simulate import (  # noqa: E402
     SimulationSettings,
     paper_truth,
     simulate,
     write_simulation,
 )
-from calibrate.solvers import solve  # noqa: E402
+from calibrate.solve.points import CalibrationProblem  # noqa: E402
+from calibrate.solve.solvers import solve  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
 FRAMES_PER_10K = 10_000 / 37.7  # the kidsize sweep sees ~37.7 markers per frame

@@ -27,8 +27,7 @@ sys.path.insert(0, str(REPO))
 
 from benchlib import write_section  # noqa: E402
 
-from calibrate.carpet import default_carpet  # noqa: E402
-from calibrate.dataset import (  # noqa: E402
+from calibrate.session.dataset import (  # noqa: E402
     Dataset,
     Detections,
     FrameTable,
@@ -36,8 +35,9 @@ from calibrate.dataset import (  # noqa: E402
     load_dataset,
     write_dataset,
 )
-from calibrate.detect import detect_markers  # noqa: E402
-from calibrate.render import look_pose, ray_grid, render_frame  # noqa: E402
+from calibrate.targets.carpet.detect import detect_markers  # noqa: E402
+from calibrate.targets.carpet.layout import default_carpet  # noqa: E402
+from calibrate.targets.carpet.render import look_pose, ray_grid, render_frame  # noqa: E402
 from ipm.camera import CameraModel  # noqa: E402
 
 SECTION = "data"

@@ -5,7 +5,7 @@ Romeo's two front cameras (examples/robots/romeo_stereo.yaml, the URDF from
 ../shared/urdf/romeo), each run renders a session (``--states`` robot states,
 every camera an image of each), calibrates jointly with the default offsets and
 estimator, and prints per offset the error against the truth and the standard
-error, jointly and for each camera alone (calibrate/per_camera.py), and the
+error, jointly and for each camera alone (calibrate/assess/cameras.py), and the
 largest difference between the exported URDF (yourdfpy FK) and the model.
 
     python tools/cameras_accuracy.py --states 150 --seeds 1,2,3
@@ -68,8 +68,8 @@ def export_error(model, offsets: dict[str, float]) -> float:  # noqa: ANN001
 
 
 def run_one(name: str, states: int, seed: int) -> None:
-    from calibrate.run import calibrate_dataset
-    from calibrate.simulate import SimulationSettings, default_camera, simulate
+    from calibrate.pipeline import calibrate_dataset
+    from calibrate.simulation.simulate import SimulationSettings, default_camera, simulate
     from robot_description.model import RobotModel
 
     urdf, config, torso_roll = ROBOTS[name]

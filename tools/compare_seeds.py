@@ -27,10 +27,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from se_honesty import ROBOTS, normal_scale  # noqa: E402
 
-from calibrate.compare import calibration_from_mapping, joint_change, offset_changes  # noqa: E402
-from calibrate.outliers import OutlierRule  # noqa: E402
-from calibrate.run import calibrate_dataset  # noqa: E402
-from calibrate.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
+from calibrate.output.compare import calibration_from_mapping, joint_change, offset_changes  # noqa: E402
+from calibrate.pipeline import calibrate_dataset  # noqa: E402
+from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
+from calibrate.solve.outliers import OutlierRule  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
 DOF: dict[str, np.ndarray] = {}  # seed label -> (K,) degrees of freedom of its s.e.

@@ -42,19 +42,19 @@ sys.path.insert(0, str(REPO))
 
 from benchlib import ROBOT_FILES  # noqa: E402
 
-from calibrate.binding import bind  # noqa: E402
-from calibrate.field.model import load_field  # noqa: E402
-from calibrate.field.run import calibrate_field  # noqa: E402
-from calibrate.field.session import FieldSession  # noqa: E402
-from calibrate.field.simulate import FIELD_FRAMES, FIELD_LEAN_DEG, simulate_field  # noqa: E402
-from calibrate.outliers import OutlierRule  # noqa: E402
-from calibrate.problem import CalibrationProblem  # noqa: E402
-from calibrate.simulate import (  # noqa: E402
+from calibrate.session.binding import bind  # noqa: E402
+from calibrate.simulation.simulate import (  # noqa: E402
     SimulationSettings,
     default_camera,
     paper_truth,
     simulate,
 )
+from calibrate.solve.outliers import OutlierRule  # noqa: E402
+from calibrate.solve.points import CalibrationProblem  # noqa: E402
+from calibrate.targets.field.model import load_field  # noqa: E402
+from calibrate.targets.field.run import calibrate_field  # noqa: E402
+from calibrate.targets.field.session import FieldSession  # noqa: E402
+from calibrate.targets.field.simulate import FIELD_FRAMES, FIELD_LEAN_DEG, simulate_field  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
 ROBOTS = {"g1": ROBOT_FILES["g1"], "kidsize2": ROBOT_FILES["two cameras"], "romeo": ROBOT_FILES["romeo"]}

@@ -1,4 +1,4 @@
-"""Measure the field self-check (calibrate/field/selfcheck.py) on projected kidsize sessions.
+"""Measure the field self-check (calibrate/targets/field/selfcheck.py) on projected kidsize sessions.
 
 Leaning sessions (the default lean, a 3 cm / -2 cm / 2.5 deg placement error), clean
 and with false line points at random pixels: per session the check's line, the largest
@@ -23,12 +23,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from calibrate.field.model import load_field  # noqa: E402
-from calibrate.field.run import calibrate_field  # noqa: E402
-from calibrate.field.selfcheck import field_self_check  # noqa: E402
-from calibrate.field.session import FieldSession, LinePoints  # noqa: E402
-from calibrate.field.simulate import FIELD_LEAN_DEG, simulate_field  # noqa: E402
-from calibrate.simulate import SimulationSettings, paper_truth  # noqa: E402
+from calibrate.simulation.simulate import SimulationSettings, paper_truth  # noqa: E402
+from calibrate.targets.field.model import load_field  # noqa: E402
+from calibrate.targets.field.run import calibrate_field  # noqa: E402
+from calibrate.targets.field.selfcheck import field_self_check  # noqa: E402
+from calibrate.targets.field.session import FieldSession, LinePoints  # noqa: E402
+from calibrate.targets.field.simulate import FIELD_LEAN_DEG, simulate_field  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
 

@@ -4,14 +4,14 @@ For each robot (the bundled kidsize, OP3 and Wolfgang from ../shared/urdf with
 examples/robots/*.yaml) and seed, with the paper's truth and default settings:
 
 - **carpet**: a rendered carpet session (``--frames``), ArUco detection, the
-  default estimator (:func:`calibrate.run.calibrate_dataset`);
+  default estimator (:func:`calibrate.pipeline.calibrate_dataset`);
 - **field (default)**: a rendered field session of the same robot and truth,
   as ``ipmcal simulate --target field --render`` makes it by default: the lean
   protocol (the torso bows 0..45 deg and leans +-10 deg at the hips while the
-  neck sweeps, :data:`calibrate.field.simulate.FIELD_LEAN_DEG`), 600 frames
+  neck sweeps, :data:`calibrate.targets.field.simulate.FIELD_LEAN_DEG`), 600 frames
   (``--field-frames``), on the kidsize field's penalty mark with a random
   placement error (+-4 cm, +-4 cm, +-3 deg); line detection; the default field
-  calibration (:func:`calibrate.field.run.calibrate_field`, ``placement='auto'``:
+  calibration (:func:`calibrate.targets.field.run.calibrate_field`, ``placement='auto'``:
   place_yaw estimated where the data tells it from the yaw offset);
 - **field, standing (no lean)**: the same robot, truth and placement error
   standing still (``--lean 0``), projected line points (``--still-frames``;
@@ -59,15 +59,15 @@ sys.path.insert(0, str(REPO))
 
 from benchlib import ROBOT_FILES  # noqa: E402
 
-from calibrate.binding import bind  # noqa: E402
-from calibrate.field.model import load_field  # noqa: E402
-from calibrate.field.run import calibrate_field  # noqa: E402
-from calibrate.field.session import FieldSession  # noqa: E402
-from calibrate.field.simulate import FIELD_FRAMES, FIELD_LEAN_DEG, simulate_field  # noqa: E402
-from calibrate.outliers import OutlierRule  # noqa: E402
-from calibrate.problem import CalibrationProblem  # noqa: E402
-from calibrate.run import calibrate_dataset  # noqa: E402
-from calibrate.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
+from calibrate.pipeline import calibrate_dataset  # noqa: E402
+from calibrate.session.binding import bind  # noqa: E402
+from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
+from calibrate.solve.outliers import OutlierRule  # noqa: E402
+from calibrate.solve.points import CalibrationProblem  # noqa: E402
+from calibrate.targets.field.model import load_field  # noqa: E402
+from calibrate.targets.field.run import calibrate_field  # noqa: E402
+from calibrate.targets.field.session import FieldSession  # noqa: E402
+from calibrate.targets.field.simulate import FIELD_FRAMES, FIELD_LEAN_DEG, simulate_field  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
 ROBOTS = {k: ROBOT_FILES[k] for k in ("kidsize", "op3", "wolfgang")}
@@ -131,8 +131,8 @@ def yaw_sweep(field, frames: int, seeds: list[int]) -> int:  # noqa: ANN001
 
 def fields(frames: int, seeds: list[int], max_range: float | None = None) -> int:
     """The kidsize robot on every bundled field and placement (projected sessions)."""
-    from calibrate.field.model import BUNDLED_FIELDS
-    from calibrate.field.placement import PLACEMENTS
+    from calibrate.targets.field.model import BUNDLED_FIELDS
+    from calibrate.targets.field.placement import PLACEMENTS
 
     robot = RobotModel.load("kidsize")
     truth = paper_truth(robot.offsets)
@@ -223,7 +223,7 @@ def main() -> int:
     )
     args = parser.parse_args()
     if args.max_range is not None:
-        import calibrate.field.simulate as field_simulate
+        import calibrate.targets.field.simulate as field_simulate
 
         field_simulate.MAX_RANGE_M = args.max_range
     field = load_field("kidsize")

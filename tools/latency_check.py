@@ -26,8 +26,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from calibrate.run import calibrate_dataset  # noqa: E402
-from calibrate.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
+from calibrate.pipeline import calibrate_dataset  # noqa: E402
+from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
 #: (name, frames, frame interval [s]): the sweep crosses 6 rows of +-72 deg in the session.
@@ -53,7 +53,7 @@ def main() -> int:
     robot = RobotModel.load("kidsize")
     sessions = [(name, frames, interval, None) for name, frames, interval in SESSIONS]
     if args.plan is not None:
-        from calibrate.plan import frames_of, read_waypoints
+        from calibrate.output.plan import frames_of, read_waypoints
 
         plan = read_waypoints(args.plan, robot)
         peak = math.degrees(float(plan.peak_speeds().max()))

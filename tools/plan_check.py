@@ -27,11 +27,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from calibrate.commands.demo import demo_settings  # noqa: E402
-from calibrate.plan import make_plan  # noqa: E402
-from calibrate.run import calibrate_dataset  # noqa: E402
-from calibrate.selfcheck import run_uncertainty  # noqa: E402
-from calibrate.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
+from calibrate.assess.selfcheck import run_uncertainty  # noqa: E402
+from calibrate.cli.commands.demo import demo_settings  # noqa: E402
+from calibrate.output.plan import make_plan  # noqa: E402
+from calibrate.pipeline import calibrate_dataset  # noqa: E402
+from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 from tools.compare_seeds import ROBOTS  # noqa: E402
 

@@ -7,7 +7,7 @@ over the RMS of the true offsets on the same held-out detections, and the
 wall time of ``calibrate_dataset`` [s]. Paste the output into
 docs/calibration.md (the command is printed with it).
 
-Held-out RMS (the split and the measurement of calibrate/validation.py):
+Held-out RMS (the split and the measurement of calibrate/assess/validation.py):
 every 5th marker by distance is left out, the estimator is run again without
 them, and the RMS ground error of their detections that pass the outlier rule
 at that fit is measured; the ratio divides it by the RMS of the very same
@@ -36,11 +36,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchlib import ROBOT_FILES  # noqa: E402
 
+from calibrate.assess.validation import held_out_mask  # noqa: E402
 from calibrate.exceptions import CalibrationError  # noqa: E402
-from calibrate.outliers import OutlierRule, remove_outliers  # noqa: E402
-from calibrate.run import CalibrationRun, calibrate_dataset  # noqa: E402
-from calibrate.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
-from calibrate.validation import held_out_mask  # noqa: E402
+from calibrate.pipeline import CalibrationRun, calibrate_dataset  # noqa: E402
+from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
+from calibrate.solve.outliers import OutlierRule, remove_outliers  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
 #: robot key -> (URDF, robot config); third-party URDFs from ../shared/urdf
@@ -149,7 +149,7 @@ def held_out_ratios(
 ) -> tuple[float, float]:
     """(held-out RMS / RMS at the truth, the same over the real held-out detections only).
 
-    calibrate/validation.py's split (every 5th marker by distance) and measurement
+    calibrate/assess/validation.py's split (every 5th marker by distance) and measurement
     (the held-out detections that pass the outlier rule at the training fit); the
     training fit is the estimator itself (``options``) on the other markers.
     """
@@ -197,7 +197,7 @@ def run_scenario(
     )
     cameras = None
     if len(robot.camera_names) > 1:  # every camera sees the carpet: the default model each
-        from calibrate.simulate import default_camera
+        from calibrate.simulation.simulate import default_camera
 
         cameras = {name: default_camera() for name in robot.camera_names}
     sim = simulate(

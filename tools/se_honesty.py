@@ -5,7 +5,7 @@ calibrated two ways: the default (a robust fit over every detection with a
 ground point) and with the outlier rule in the fit (``rule_in_fit=True``: the
 robust fit on the paper's 2-sigma rule's inliers, the default before
 2026-12-15). Each fit's standard errors are computed as calibrate reports them
-(:func:`calibrate.selfcheck.run_uncertainty`: time blocks of
+(:func:`calibrate.assess.selfcheck.run_uncertainty`: time blocks of
 ``EKF_BLOCK_SECONDS`` with ``--orientation imu``, robot states otherwise);
 ``--blocks 0,1,2``: also the default fit's with those time blocks [s] (0: one
 robot state per cluster).
@@ -42,10 +42,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchlib import ROBOT_FILES  # noqa: E402
 
-from calibrate.run import calibrate_dataset  # noqa: E402
-from calibrate.selfcheck import run_loss, run_uncertainty  # noqa: E402
-from calibrate.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
-from calibrate.uncertainty import COVERAGE_SIGMAS, Uncertainty, reported_uncertainty  # noqa: E402
+from calibrate.assess.selfcheck import run_loss, run_uncertainty  # noqa: E402
+from calibrate.assess.uncertainty import COVERAGE_SIGMAS, Uncertainty, reported_uncertainty  # noqa: E402
+from calibrate.pipeline import calibrate_dataset  # noqa: E402
+from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
 ROBOTS = {k: ROBOT_FILES[k] for k in ("kidsize", "op3", "wolfgang")}

@@ -1,0 +1,108 @@
+"""``ipmcal apply``: write the calibrated URDF for an offsets file."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+from calibrate.cli.options import add_json_argument, degrees, print_json
+
+HELP = "fold an offsets file (offsets.yaml or calibration.yaml) into a calibrated URDF"
+
+log = logging.getLogger(__name__)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("offsets", help="offsets.yaml or calibration.yaml")
+    parser.add_argument(
+        "--robot",
+        default=None,
+        help="URDF path or bundled robot name (default: the robot of calibration.yaml)",
+    )
+    parser.add_argument(
+        "--config",
+        default=None,
+        help="robot config YAML (robot-config v1; default: the one of calibration.yaml)",
+    )
+    parser.add_argument("--out", required=True, help="calibrated URDF to write")
+    parser.add_argument(
+        "--plausibility-deg",
+        type=float,
+        default=None,
+        help="largest plausible |offset| [deg] (default: as ipmcal calibrate's, "
+        "the DEFAULT_PLAUSIBILITY_DEG of calibrate/pipeline.py)",
+    )
+    parser.add_argument(
+        "--accept-implausible",
+        action="store_true",
+        help="write the URDF even with offsets beyond the plausibility limit",
+    )
+    add_json_argument(parser, "the URDF written and the offsets [deg]")
+
+
+def _model(args: argparse.Namespace, offsets: dict[str, float]):  # noqa: ANN202
+    """The robot of ``--robot``/``--config``, else the ``robot_config`` of a calibration.yaml."""
+    from robot_description.config import config_from_mapping
+    from robot_description.exceptions import OffsetError
+    from robot_description.model import RobotModel
+    from robot_description.plumbing.fileio import read_yaml
+
+    if args.robot is not None or args.config is not None:
+        return RobotModel.load(args.robot, args.config, offsets=list(offsets))
+    path = Path(args.offsets)
+    mapping = read_yaml(path, OffsetError)
+    robot_config = mapping.get("robot_config") if isinstance(mapping, dict) else None
+    if robot_config is None:
+        raise OffsetError(
+            f"{path}: no 'robot_config' (an offsets file, not a calibration.yaml): "
+            "give the robot with --robot URDF|NAME (and --config FILE)"
+        )
+    config = config_from_mapping(robot_config, f"{path}: key 'robot_config'", path.parent)
+    log.info("robot from %s: %s", path, config.urdf)
+    return RobotModel(config, offsets=list(offsets))
+
+
+def check_plausible(offsets: dict[str, float], args: argparse.Namespace) -> None:
+    """The plausibility limit of ``ipmcal calibrate``: refuse beyond it unless
+    ``--accept-implausible`` (a typo of 1e9 deg must not become a URDF)."""
+    from calibrate.exceptions import ImplausibleResultError
+    from calibrate.pipeline import DEFAULT_PLAUSIBILITY_DEG, implausible_offsets
+
+    limit = DEFAULT_PLAUSIBILITY_DEG if args.plausibility_deg is None else args.plausibility_deg
+    bad = implausible_offsets(offsets, limit)
+    if bad and not args.accept_implausible:
+        shown = ", ".join(f"{name} {value:+.2f} deg" for name, value in bad.items())
+        raise ImplausibleResultError(
+            f"{args.offsets}: implausible offsets ({shown}; limit {limit:g} deg): no URDF "
+            "written; check the file or pass --accept-implausible"
+        )
+    if bad:
+        log.warning("implausible offsets written (--accept-implausible): %s", ", ".join(bad))
+
+
+def run(args: argparse.Namespace) -> int:
+    from robot_description.export import export_calibrated_urdf
+    from robot_description.offsets import read_offsets
+    from robot_description.plumbing.fileio import refuse_inputs
+
+    refuse_inputs(args.out, [args.offsets, args.robot, args.config])
+    offsets = read_offsets(args.offsets)
+    log.info("offsets from %s: %s", args.offsets, ", ".join(offsets))
+    check_plausible(offsets, args)
+    model = _model(args, offsets)
+    refuse_inputs(args.out, [model.config.urdf])
+    export_calibrated_urdf(model, offsets, args.out)
+    log.info("wrote %s", args.out)
+    if args.json:
+        print_json(
+            {
+                "urdf": str(args.out),
+                "robot": str(model.config.urdf),
+                "offsets_deg": degrees(offsets),
+            }
+        )
+        return 0
+    shown = ", ".join(f"{name} {value:+.4f} deg" for name, value in degrees(offsets).items())
+    print(f"wrote {args.out} ({shown})")
+    return 0

@@ -1,0 +1,571 @@
+"""Calibrations of one robot compared: did an offset change by more than noise?
+
+Two calibrations of the same robot differ by their statistical errors even
+when nothing moved. For offset k with values ``a_k``, ``b_k`` and standard
+errors ``s_a``, ``s_b`` (each calibration's reported s.e., calibration.yaml
+``standard_errors_deg``; the sessions are independent) the change in
+*combined standard errors* is
+
+    z_k = (b_k - a_k) / sqrt(s_a^2 + s_b^2)
+
+Whether the calibration changed is one joint test over the K offsets, with
+their correlations (calibration.yaml ``covariance_deg2``): the change d (K,)
+against the combined covariance C = C_a + C_b,
+
+    D^2 = d^T C^-1 d   (chi-square with K degrees of freedom if nothing moved)
+
+is flagged ("camera knocked?") above the chi-square quantile at the two-sided
+normal tail of ``LIMIT_SE`` (3: p = 0.27 %, D^2 > 18.2 for five offsets), and
+the flag names the offsets with ``|z_k| > LIMIT_SE`` (or the largest |z_k| when
+the change is spread over correlated offsets). So two calibrations of an
+unchanged robot are flagged in 0.27 % of comparisons, whatever K. Testing
+each offset at 3 s.e. would flag 1.3 % of them with five offsets and 2.1 % with
+eight (the two-camera robots). A single offset beyond 3 s.e. whose joint D^2 stays below the
+quantile is shown with its z, "within noise jointly". Files without
+``covariance_deg2`` (an older ipmcal) are tested without correlations, and
+the output says so. The reported s.e. make these rates hold
+(calibrate/assess/uncertainty.py); flags that come often on an unchanged robot mean
+the standard errors are too small.
+
+A history of many calibrations is put in time order (``calibrated_at``, UTC,
+written by ``ipmcal calibrate``); each calibration is compared with the one
+before it (or, ``baseline=True``, with the first). :func:`drift_figure` draws
+every offset over that history.
+"""
+
+from __future__ import annotations
+
+import datetime
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from calibrate.exceptions import CalibrationError
+from robot_description.plumbing.fileio import yaml_number
+
+#: A change above this many combined standard errors is flagged.
+LIMIT_SE = 3.0
+#: The file ``ipmcal calibrate`` writes into its output directory.
+CALIBRATION_FILE = "calibration.yaml"
+
+
+class CompareError(CalibrationError):
+    """Calibrations that cannot be compared (missing, malformed, other robot or offsets)."""
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """One calibration.yaml: where, which robot, when, offsets and s.e. [deg].
+
+    ``standard_errors_deg`` values are ``math.inf`` for offsets the data did
+    not determine; ``calibrated_at`` is None when the file has no time.
+    """
+
+    source: str
+    robot: str
+    calibrated_at: datetime.datetime | None
+    offsets_deg: dict[str, float]
+    standard_errors_deg: dict[str, float]
+    #: {offset: {offset: [deg^2]}} of the estimated offsets (None: the file has none)
+    covariance_deg2: dict[str, dict[str, float]] | None = None
+
+    @property
+    def time_text(self) -> str:
+        if self.calibrated_at is None:
+            return "(no time)"
+        return self.calibrated_at.strftime("%Y-%m-%d %H:%M:%S UTC")
+
+    def to_mapping(self) -> dict[str, Any]:
+        return {
+            "source": self.source,
+            "robot": self.robot,
+            "calibrated_at": None
+            if self.calibrated_at is None
+            else self.calibrated_at.strftime("%Y-%m-%dT%H:%M:%S.%fZ"),
+            "offsets_deg": dict(self.offsets_deg),
+            "standard_errors_deg": {k: yaml_number(v) for k, v in self.standard_errors_deg.items()},
+        }
+
+
+def calibration_file(path: str | Path) -> Path:
+    """``path`` itself (a file) or ``path/calibration.yaml`` (a directory); must exist."""
+    path = Path(path)
+    if path.is_dir():
+        inner = path / CALIBRATION_FILE
+        if not inner.is_file():
+            raise CompareError(
+                f"{path}: no {CALIBRATION_FILE} in this directory (give a directory written "
+                "by ipmcal calibrate, or a calibration.yaml)"
+            )
+        return inner
+    if not path.exists():
+        raise CompareError(f"{path}: no such file or directory")
+    return path
+
+
+def load_calibration(path: str | Path) -> Calibration:
+    """Read a calibration directory or calibration.yaml (see :func:`calibration_from_mapping`)."""
+    from robot_description.plumbing.fileio import read_yaml
+
+    file = calibration_file(path)
+    return calibration_from_mapping(read_yaml(file, CompareError), str(file))
+
+
+def _number(value: Any, where: str, allow_inf: bool = False) -> float:
+    if allow_inf and value in ("inf", math.inf):
+        return math.inf
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise CompareError(f"{where} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _time(value: Any, where: str) -> datetime.datetime | None:
+    if value is None:
+        return None
+    if isinstance(value, datetime.datetime):  # YAML may parse an unquoted timestamp
+        moment = value
+    else:
+        try:
+            moment = datetime.datetime.fromisoformat(str(value).replace("Z", "+00:00"))
+        except ValueError:
+            raise CompareError(
+                f"{where} must be an ISO 8601 time (2026-12-15T12:00:00Z), got {value!r}"
+            ) from None
+    if moment.tzinfo is None:
+        moment = moment.replace(tzinfo=datetime.UTC)
+    return moment.astimezone(datetime.UTC)
+
+
+def calibration_from_mapping(mapping: Any, source: str) -> Calibration:
+    """A parsed calibration.yaml -> :class:`Calibration`; ``source`` names it in errors.
+
+    Needs ``offsets_deg`` and ``standard_errors_deg`` (ipmcal calibrate writes
+    both); the robot is ``robot`` (or the stem of ``robot_config.urdf`` in
+    files without it), the time ``calibrated_at`` (optional).
+    """
+    if not isinstance(mapping, dict) or mapping.get("format") != "ipm-calibration-offsets":
+        raise CompareError(
+            f"{source}: not a calibration.yaml (key 'format' must be 'ipm-calibration-offsets')"
+        )
+    offsets = mapping.get("offsets_deg")
+    if not isinstance(offsets, dict) or not offsets:
+        raise CompareError(f"{source}: key 'offsets_deg' must map offset names to degrees")
+    errors = mapping.get("standard_errors_deg")
+    if not isinstance(errors, dict):
+        raise CompareError(
+            f"{source}: no key 'standard_errors_deg' (an offsets file, or a calibration.yaml "
+            "of an older ipmcal): calibrate again with ipmcal calibrate to compare it"
+        )
+    missing = sorted(set(offsets) - set(errors))
+    if missing:
+        raise CompareError(f"{source}: key 'standard_errors_deg' has no value for {missing}")
+    values = {str(k): _number(v, f"{source}: key 'offsets_deg.{k}'") for k, v in offsets.items()}
+    se = {
+        str(k): _number(errors[k], f"{source}: key 'standard_errors_deg.{k}'", allow_inf=True)
+        for k in offsets
+    }
+    negative = [k for k, v in se.items() if v < 0]
+    if negative:
+        raise CompareError(f"{source}: key 'standard_errors_deg': negative for {negative}")
+    robot = mapping.get("robot")
+    if robot is None:
+        config = mapping.get("robot_config")
+        urdf = config.get("urdf") if isinstance(config, dict) else None
+        robot = Path(str(urdf)).stem if urdf else None
+    if not isinstance(robot, str) or not robot:
+        raise CompareError(f"{source}: key 'robot' must name the robot")
+    moment = _time(mapping.get("calibrated_at"), f"{source}: key 'calibrated_at'")
+    covariance = _covariance(mapping.get("covariance_deg2"), se, source)
+    return Calibration(source, robot, moment, values, se, covariance)
+
+
+def _covariance(
+    value: Any, se: dict[str, float], source: str
+) -> dict[str, dict[str, float]] | None:
+    """``covariance_deg2`` checked: for every pair of offsets with a finite, non-zero
+    s.e. a finite number (held offsets, s.e. 0, and undetermined ones may be absent)."""
+    if value is None:
+        return None
+    key = f"{source}: key 'covariance_deg2"
+    if not isinstance(value, dict):
+        raise CompareError(f"{key}' must map offset names to {{offset: deg^2}}")
+    known = [k for k, v in se.items() if 0 < v < math.inf]
+    out: dict[str, dict[str, float]] = {}
+    for a in known:
+        row = value.get(a)
+        if not isinstance(row, dict):
+            raise CompareError(f"{key}' has no row for '{a}'")
+        out[a] = {}
+        for b in known:
+            if b not in row:
+                raise CompareError(f"{key}.{a}' has no value for '{b}'")
+            out[a][b] = _number(row[b], f"{key}.{a}.{b}'")
+    return out
+
+
+@dataclass(frozen=True)
+class OffsetChange:
+    """One offset between two calibrations: change [deg], combined s.e. [deg], change [s.e.]."""
+
+    offset: str
+    old_deg: float
+    new_deg: float
+    change_deg: float
+    combined_se_deg: float
+    change_se: float
+    flagged: bool
+    #: |change_se| above the limit on its own (flagged only when the joint test is too)
+    exceeds: bool = False
+
+    def to_mapping(self) -> dict[str, Any]:
+        return {
+            "old_deg": self.old_deg,
+            "new_deg": self.new_deg,
+            "change_deg": self.change_deg,
+            "combined_se_deg": yaml_number(self.combined_se_deg),
+            "change_se": yaml_number(self.change_se),
+            "exceeds_limit": self.exceeds,
+            "flagged": self.flagged,
+        }
+
+
+@dataclass(frozen=True)
+class JointChange:
+    """The joint test of one step: D^2 = d^T C^-1 d over the ``dof`` offsets with a finite,
+    non-zero combined s.e., against ``threshold`` (the chi-square quantile at ``p_limit``).
+
+    ``correlations``: whether both files had ``covariance_deg2`` (else C is diagonal);
+    ``exact_change``: an offset changed with a combined s.e. of 0 (noise-free data).
+    """
+
+    distance2: float
+    dof: int
+    p_value: float
+    p_limit: float
+    threshold: float
+    correlations: bool
+    exact_change: bool = False
+
+    @property
+    def changed(self) -> bool:
+        return self.exact_change or self.distance2 > self.threshold
+
+    def to_mapping(self) -> dict[str, Any]:
+        return {
+            "distance2": yaml_number(self.distance2),
+            "dof": self.dof,
+            "p_value": self.p_value,
+            "p_limit": self.p_limit,
+            "threshold": yaml_number(self.threshold),
+            "correlations": self.correlations,
+            "changed": self.changed,
+        }
+
+    @property
+    def text(self) -> str:
+        if self.dof == 0:
+            return "no offset determined by both calibrations"
+        return (
+            f"joint test over {self.dof} offsets: D^2 {self.distance2:.1f}, p = {self.p_value:.2g} "
+            f"({'below' if self.changed else 'not below'} {self.p_limit:.2g})"
+            + ("" if self.correlations else "; without correlations (no covariance_deg2 in a file)")
+        )
+
+
+@dataclass(frozen=True)
+class Step:
+    """Calibration ``old`` against ``new`` (indices into the time-ordered history)."""
+
+    old: int
+    new: int
+    changes: tuple[OffsetChange, ...]
+    joint: JointChange | None = None
+
+    @property
+    def flagged(self) -> tuple[OffsetChange, ...]:
+        return tuple(c for c in self.changes if c.flagged)
+
+    def to_mapping(self) -> dict[str, Any]:
+        return {
+            "old": self.old,
+            "new": self.new,
+            "changes": {c.offset: c.to_mapping() for c in self.changes},
+            "joint": None if self.joint is None else self.joint.to_mapping(),
+            "flagged": [c.offset for c in self.flagged],
+        }
+
+
+def _normal_tail(z: float) -> float:
+    """P(Z > z) for a standard normal Z."""
+    return 0.5 * math.erfc(z / math.sqrt(2.0))
+
+
+def joint_change(old: Calibration, new: Calibration, limit: float = LIMIT_SE) -> JointChange:
+    """The joint test of the change from ``old`` to ``new`` (see the module doc)."""
+    from scipy import stats
+
+    names = [
+        n
+        for n in old.offsets_deg
+        if 0 < math.hypot(old.standard_errors_deg[n], new.standard_errors_deg[n]) < math.inf
+    ]
+    exact = any(
+        math.hypot(old.standard_errors_deg[n], new.standard_errors_deg[n]) == 0
+        and new.offsets_deg[n] != old.offsets_deg[n]
+        for n in old.offsets_deg
+    )
+    p_limit = 2.0 * _normal_tail(limit)
+    correlations = old.covariance_deg2 is not None and new.covariance_deg2 is not None
+    if not names:
+        return JointChange(0.0, 0, 1.0, p_limit, math.inf, correlations, exact)
+    d = np.array([new.offsets_deg[n] - old.offsets_deg[n] for n in names])
+
+    def covariance(c: Calibration) -> np.ndarray:
+        se = np.array([c.standard_errors_deg[n] for n in names])
+        if not correlations:
+            return np.diag(se**2)
+        rows = c.covariance_deg2
+        # a held offset (s.e. 0) in one file has no row there: it adds nothing
+        return np.array([[rows.get(a, {}).get(b, 0.0) for b in names] for a in names], dtype=float)
+
+    combined = covariance(old) + covariance(new)
+    try:
+        distance2 = float(d @ np.linalg.solve(combined, d))
+    except np.linalg.LinAlgError:  # singular: fall back to the diagonal
+        distance2 = float(np.sum(d**2 / np.diag(combined)))
+    distance2 = max(distance2, 0.0)
+    k = len(names)
+    return JointChange(
+        distance2,
+        k,
+        float(stats.chi2.sf(distance2, k)),
+        p_limit,
+        float(stats.chi2.isf(p_limit, k)),
+        correlations,
+        exact,
+    )
+
+
+def offset_changes(
+    old: Calibration, new: Calibration, limit: float = LIMIT_SE, joint: JointChange | None = None
+) -> tuple[OffsetChange, ...]:
+    """Every offset's change from ``old`` to ``new`` (same offsets, in ``old``'s order).
+
+    ``flagged``: the joint test (:func:`joint_change`) says changed and the offset
+    is beyond ``limit`` s.e. on its own (or, when none is, has the largest |z|);
+    ``joint``: that test when already made. An
+    offset undetermined in either (infinite s.e.) has an infinite combined s.e.
+    and is never flagged.
+    """
+    rows = []
+    for name, before in old.offsets_deg.items():
+        after = new.offsets_deg[name]
+        combined = math.hypot(old.standard_errors_deg[name], new.standard_errors_deg[name])
+        change = after - before
+        if combined > 0:
+            z = change / combined
+        else:  # both exact (noise-free data): any change is real
+            z = 0.0 if change == 0 else math.copysign(math.inf, change)
+        rows.append((name, before, after, change, combined, z))
+    changed = (joint or joint_change(old, new, limit)).changed
+    exceeds = [abs(r[5]) > limit for r in rows]
+    largest = max(range(len(rows)), key=lambda i: abs(rows[i][5]))
+    return tuple(
+        OffsetChange(
+            *r,
+            flagged=bool(changed and (exceeds[i] or (not any(exceeds) and i == largest))),
+            exceeds=bool(exceeds[i]),
+        )
+        for i, r in enumerate(rows)
+    )
+
+
+@dataclass(frozen=True)
+class History:
+    """Calibrations of one robot in time order and the steps between them."""
+
+    robot: str
+    calibrations: tuple[Calibration, ...]
+    steps: tuple[Step, ...]
+    limit: float
+    baseline: bool
+
+    @property
+    def flagged(self) -> tuple[tuple[Step, OffsetChange], ...]:
+        return tuple((s, c) for s in self.steps for c in s.flagged)
+
+    @property
+    def changed(self) -> bool:
+        return bool(self.flagged)
+
+    @property
+    def verdict(self) -> str:
+        """One line: nothing changed beyond noise, or which offsets did (camera knocked?)."""
+        level = f"{2.0 * _normal_tail(self.limit):.2g}"
+        if not self.changed:
+            alone = [
+                f"{c.offset} {abs(c.change_se):.1f} s.e. from [{s.old + 1}] to [{s.new + 1}]"
+                for s in self.steps
+                for c in s.changes
+                if c.exceeds
+            ]
+            return (
+                f"no change beyond noise: every step's joint test is above p = {level} (the "
+                f"level of {self.limit:g} combined standard errors; {len(self.calibrations)} "
+                f"calibrations of {self.robot})"
+                + (f"; alone beyond {self.limit:g} s.e., within noise jointly: {'; '.join(alone)}"
+                   if alone else "")
+            )  # fmt: skip
+        parts = [
+            f"{c.offset} {c.change_deg:+.3f} deg ({abs(c.change_se):.1f} s.e.) from "
+            f"[{s.old + 1}] to [{s.new + 1}]"
+            + (f" (joint p = {s.joint.p_value:.2g})" if s.joint is not None else "")
+            for s, c in self.flagged
+        ]
+        return (
+            f"CHANGED beyond noise (joint test below p = {level}, the level of {self.limit:g} "
+            f"combined standard errors): {'; '.join(parts)}: camera knocked? (or the robot or "
+            "its IMU was remounted)"
+        )
+
+    def to_mapping(self) -> dict[str, Any]:
+        return {
+            "robot": self.robot,
+            "limit_se": self.limit,
+            "against": "first" if self.baseline else "previous",
+            "calibrations": [c.to_mapping() for c in self.calibrations],
+            "steps": [s.to_mapping() for s in self.steps],
+            "changed": self.changed,
+            "verdict": self.verdict,
+        }
+
+
+def compare_calibrations(
+    calibrations: Sequence[Calibration], *, limit: float = LIMIT_SE, baseline: bool = False
+) -> History:
+    """Order ``calibrations`` in time and compare each with the one before (or the first).
+
+    Calibrations without ``calibrated_at`` keep the order given (all of them:
+    a partial order would be a guess). Raises :class:`CompareError` for fewer
+    than two, different robots or different offset sets.
+    """
+    if len(calibrations) < 2:
+        raise CompareError(f"compare: needs two calibrations or more, got {len(calibrations)}")
+    if not limit > 0:
+        raise CompareError(f"compare: --limit must be > 0 standard errors, got {limit}")
+    first = calibrations[0]
+    for other in calibrations[1:]:
+        if other.robot != first.robot:
+            raise CompareError(
+                f"{other.source}: robot '{other.robot}', but {first.source} is of robot "
+                f"'{first.robot}'; compare calibrations of one robot"
+            )
+        if set(other.offsets_deg) != set(first.offsets_deg):
+            only_first = sorted(set(first.offsets_deg) - set(other.offsets_deg))
+            only_other = sorted(set(other.offsets_deg) - set(first.offsets_deg))
+            raise CompareError(
+                f"{other.source}: offsets {sorted(other.offsets_deg)} differ from "
+                f"{first.source}'s (only there: {only_first}; only here: {only_other}); "
+                "calibrate both with the same --offsets"
+            )
+    ordered = list(calibrations)
+    if all(c.calibrated_at is not None for c in ordered):
+        ordered.sort(key=lambda c: c.calibrated_at)  # stable: equal times keep the order given
+    steps = []
+    for i, new in enumerate(ordered[1:], start=1):
+        old = 0 if baseline else i - 1
+        joint = joint_change(ordered[old], new, limit)
+        steps.append(Step(old, i, offset_changes(ordered[old], new, limit, joint), joint))
+    return History(first.robot, tuple(ordered), tuple(steps), limit, baseline)
+
+
+def history_table(history: History) -> str:
+    """The calibrations and, per step, every offset's change as plain text."""
+    lines = [f"{len(history.calibrations)} calibrations of {history.robot}, in time order:"]
+    for i, c in enumerate(history.calibrations):
+        lines.append(f"  [{i + 1}] {c.time_text}  {c.source}")
+    for step in history.steps:
+        lines += [
+            "",
+            f"[{step.old + 1}] -> [{step.new + 1}]",
+            f"{'offset':<22}{'old [deg]':>11}{'new [deg]':>11}{'change [deg]':>14}"
+            f"{'comb. s.e.':>12}{'change [s.e.]':>15}",
+        ]
+        for c in step.changes:
+            z = f"{c.change_se:+15.1f}" if math.isfinite(c.change_se) else f"{'undetermined':>15}"
+            lines.append(
+                f"{c.offset:<22}{c.old_deg:>11.4f}{c.new_deg:>11.4f}{c.change_deg:>+14.4f}"
+                f"{c.combined_se_deg:>12.4f}{z}"
+                + (
+                    "  CHANGED: camera knocked?"
+                    if c.flagged
+                    else "  within noise jointly"
+                    if c.exceeds
+                    else ""
+                )
+            )
+        if step.joint is not None:
+            lines.append(step.joint.text)
+    lines += ["", history.verdict]
+    return "\n".join(lines)
+
+
+def drift_figure(history: History):  # noqa: ANN201
+    """A matplotlib Figure: every offset minus its first value over the history [deg].
+
+    One panel per offset; error bars +-``limit`` s.e. of each calibration; a
+    flagged step's new point in red. The x axis is the calibration time when
+    every calibration has one, else the index.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    names = list(history.calibrations[0].offsets_deg)
+    timed = all(c.calibrated_at is not None for c in history.calibrations)
+    x: list[Any] = (
+        [c.calibrated_at for c in history.calibrations]
+        if timed
+        else list(range(1, len(history.calibrations) + 1))
+    )
+    flagged = {(s.new, c.offset) for s, c in history.flagged}
+    figure = Figure(figsize=(8.0, 1.8 * len(names) + 0.8), layout="constrained")
+    axes = figure.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
+    for ax, name in zip(axes, names, strict=True):
+        first = history.calibrations[0].offsets_deg[name]
+        y = [c.offsets_deg[name] - first for c in history.calibrations]
+        bars = [
+            history.limit * c.standard_errors_deg[name]
+            if math.isfinite(c.standard_errors_deg[name])
+            else 0.0
+            for c in history.calibrations
+        ]
+        ax.errorbar(x, y, yerr=bars, fmt="o-", color="tab:blue", capsize=3, lw=1, ms=4)
+        red = [i for i in range(len(y)) if (i, name) in flagged]
+        if red:
+            label = f"changed > {history.limit:g} s.e."
+            ax.plot(
+                [x[i] for i in red], [y[i] for i in red], "o", color="tab:red", ms=8, label=label
+            )
+            ax.legend(loc="best", fontsize=8)
+        ax.axhline(0.0, color="0.6", lw=0.8)
+        ax.set_ylabel(f"{name}\n[deg]", fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("calibration time (UTC)" if timed else "calibration (argument order)")
+    if timed:
+        from matplotlib.dates import AutoDateLocator, ConciseDateFormatter
+
+        locator = AutoDateLocator()
+        axes[-1].xaxis.set_major_locator(locator)
+        axes[-1].xaxis.set_major_formatter(ConciseDateFormatter(locator))
+    figure.suptitle(
+        f"{history.robot}: offsets relative to the first calibration "
+        f"(bars +-{history.limit:g} s.e.)",
+        fontsize=10,
+    )
+    return figure

@@ -1,0 +1,513 @@
+"""The calibration problem: data + robot + offset set -> residuals, cost J, Jacobian.
+
+Building the problem (:meth:`CalibrationProblem.build`) is separate from
+solving it (:mod:`calibrate.solve.solvers`): a problem can be evaluated and tested
+without any optimiser.
+
+- Each detection's pixel is undistorted once into a camera ray; only the
+  camera poses depend on the offsets x (K,) [rad].
+- Outliers: :mod:`calibrate.solve.outliers` at ``outlier_x`` (default x = 0, the
+  paper's); detections whose ray misses the ground there are removed too
+  (reason ``no_ground``).
+- ``residual='ground'`` (default, the paper's): ``p_hat_i(x) - p_i`` on the
+  ground [m]; ``residual='image'``: reprojection error of the true marker
+  centre [px], where the noise really is. The paper's cost
+  ``J(x) = sum_i |p_hat_i(x) - p_i|^2`` over inliers is always available.
+- A ray that misses the ground at some x during optimisation contributes
+  ``MISS_PENALTY_M`` per axis (and no gradient) instead of NaN.
+- Several cameras (dataset version 2): each detection is undistorted and
+  projected with its frame's camera, the outlier rule groups detections by
+  camera and marker, and :meth:`CalibrationProblem.camera_view` gives the
+  problem of one camera's frames (same inliers, same offsets x).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from calibrate.exceptions import CalibrationError, ObservabilityError
+from calibrate.session.binding import BoundDataset, HeldPoseFunction, hold
+from calibrate.solve.outliers import OutlierResult, OutlierRule, remove_outliers
+from ipm.ground import rays_to_ground
+from robot_description.kinematics import skew
+
+MISS_PENALTY_M = 10.0
+IMAGE_MISS_PENALTY_PX = 1e4
+_UPPER = [(i, j) for i in range(6) for j in range(i, 6)]
+RESIDUALS = ("ground", "image")
+
+
+@dataclass(frozen=True)
+class Observability:
+    """Singular values of the column-scaled Jacobian at x = 0, and what they say."""
+
+    singular_values: np.ndarray  # (K,) descending, of the column-normalised Jacobian
+    column_norms: np.ndarray  # (K,) sensitivity of the residuals to each offset
+    null_direction: np.ndarray  # (K,) right singular vector of the smallest value
+
+    @property
+    def condition(self) -> float:
+        s = self.singular_values
+        return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+
+
+class CalibrationProblem:
+    """Residuals and cost of one dataset for one offset set (x in the order of ``offsets``)."""
+
+    def __init__(
+        self,
+        bound: BoundDataset,
+        *,
+        rule: OutlierRule | None = None,
+        residual: str = "ground",
+        height: float = 0.0,
+        outlier_x: np.ndarray | None = None,
+    ) -> None:
+        if residual not in RESIDUALS:
+            raise CalibrationError(f"residual must be one of {RESIDUALS}, got {residual!r}")
+        self.bound = bound
+        self.residual_kind = residual
+        self.height = float(height)
+        self.rule = rule or OutlierRule()
+        dataset = bound.dataset
+        #: the estimated offsets (the model's, but those ``bound`` holds)
+        self.offsets: tuple[str, ...] = bound.offsets
+        self.camera = dataset.camera
+        #: intrinsics per robot camera (index as ``bound.robot.camera_names``)
+        self.camera_models = bound.camera_models
+        self.pose_index_all = bound.detection_frames
+        #: (N,) index of each detection's camera
+        self.camera_index_all = bound.camera_index[self.pose_index_all]
+        if len(self.camera_models) == 1:
+            normalized = self.camera.undistort(dataset.detections.pixels)
+        else:
+            normalized = np.empty((len(self.pose_index_all), 2))
+            for c, mask in self._camera_masks(self.camera_index_all):
+                normalized[mask] = self.camera_models[c].undistort(
+                    dataset.detections.pixels[mask]
+                )
+        self.rays_all = np.column_stack([normalized, np.ones(len(normalized))])
+        self.targets_all = dataset.marker_positions()
+        self.marker_ids_all = dataset.detections.marker_ids
+        self.pixels_all = dataset.detections.pixels
+        #: (N,) the robot state (one stamp) of each detection, with several cameras:
+        #: their images of one state share its encoder and IMU errors (None: one camera,
+        #: every frame its own state)
+        self.state_all: np.ndarray | None = None
+        if len(self.camera_models) > 1:
+            _, state_of_row = np.unique(dataset.frames.stamps, return_inverse=True)
+            self.state_all = state_of_row[self.pose_index_all]
+        self._select(np.zeros(len(self.offsets)) if outlier_x is None else outlier_x)
+
+    def _select(self, outlier_x: np.ndarray | Sequence[float]) -> None:
+        """Outlier removal at ``outlier_x`` and the inlier arrays (grouped by frame)."""
+        self.outlier_x = np.asarray(outlier_x, dtype=float)
+        points0, valid0 = self._ground(self.outlier_x, self.rays_all, self.pose_index_all)
+        self.points_at_outlier_x = points0
+        self.no_ground = ~valid0 | ~np.all(np.isfinite(self.rays_all), axis=1)
+        self.outliers: OutlierResult = remove_outliers(
+            np.nan_to_num(points0[:, :2]), self.outlier_groups(), ~self.no_ground, self.rule
+        )
+        self._use_inliers(self.outliers.keep)
+
+    def _use_inliers(self, inlier: np.ndarray) -> None:
+        """The inlier arrays of the (N,) mask ``inlier``, grouped by frame."""
+        self.inlier = inlier
+        if self.inlier.sum() < max(3, len(self.offsets)):
+            raise CalibrationError(
+                f"only {int(self.inlier.sum())} usable detections of {len(self.inlier)} "
+                f"({int(self.no_ground.sum())} miss the ground): too few to calibrate "
+                f"{len(self.offsets)} offsets"
+            )
+        # inliers grouped by frame (for the normal equations)
+        self.inlier_index = np.flatnonzero(self.inlier)
+        self.inlier_index = self.inlier_index[
+            np.argsort(self.pose_index_all[self.inlier_index], kind="stable")
+        ]
+        self.rays = self.rays_all[self.inlier_index]
+        self.pose_index = self.pose_index_all[self.inlier_index]
+        self.targets = self.targets_all[self.inlier_index]
+        self.pixels = self.pixels_all[self.inlier_index]
+        self.camera_index = self.camera_index_all[self.inlier_index]
+        self.state = None if self.state_all is None else self.state_all[self.inlier_index]
+        self._segment_starts = np.flatnonzero(np.r_[True, np.diff(self.pose_index) != 0])
+        self._segment_frames = self.pose_index[self._segment_starts]
+
+    def _camera_masks(self, index: np.ndarray) -> list[tuple[int, np.ndarray]]:
+        """(camera, mask) of every camera that has rows in ``index`` (N,)."""
+        return [(int(c), index == c) for c in np.unique(index)]
+
+    def outlier_groups(self) -> np.ndarray:
+        """(N,) the outlier rule's group of each detection: its marker id, per camera when
+        the detections come from several cameras (each camera sees a marker's cluster
+        smeared by its own mount offsets)."""
+        cameras = np.unique(self.camera_index_all)
+        if len(cameras) <= 1:
+            return self.marker_ids_all
+        span = int(np.max(np.abs(self.marker_ids_all), initial=0)) + 1
+        return self.camera_index_all.astype(np.int64) * 2 * span + self.marker_ids_all
+
+    @property
+    def camera_names(self) -> tuple[str, ...]:
+        """The robot's cameras (index as ``camera_index``)."""
+        return self.bound.robot.camera_names
+
+    def cameras_present(self) -> list[int]:
+        """Indices of the cameras that have detections in this problem."""
+        return sorted(set(np.unique(self.camera_index_all).tolist()))
+
+    def camera_view(self, camera: int | str) -> CalibrationProblem:
+        """The problem of one camera's frames: the same offsets x, rule and outlier point
+        (so the same inliers: the rule groups by camera), for per-camera statistics."""
+        index = camera if isinstance(camera, int) else self.camera_names.index(camera)
+        rows = np.flatnonzero(self.bound.camera_index == index)
+        return self.frame_subset(rows)
+
+    def holding(self, held: Mapping[str, float]) -> CalibrationProblem:
+        """The same problem (same inliers) with the offsets ``held`` (name -> [rad])
+        held at those values as well: fewer offsets to estimate."""
+        bound = self.bound
+        merged = {**(bound.held or {}), **{k: float(v) for k, v in held.items()}}
+        if isinstance(bound.poses, HeldPoseFunction):
+            base = bound.poses.poses
+        else:
+            base = bound.poses
+        view = copy.copy(self)
+        view.bound = dataclasses.replace(
+            bound, poses=hold(base, bound.robot, merged), held=merged
+        )
+        keep = [i for i, n in enumerate(self.offsets) if n not in merged]
+        view.offsets = view.bound.offsets
+        view.outlier_x = self.outlier_x[keep]
+        return view
+
+    @classmethod
+    def build(cls, bound: BoundDataset, **kwargs: object) -> CalibrationProblem:
+        """Build the problem (outlier removal at x = 0 included); see the class docstring."""
+        return cls(bound, **kwargs)  # type: ignore[arg-type]
+
+    def with_outliers_at(
+        self, outlier_x: np.ndarray | Sequence[float], rule: OutlierRule | None = None
+    ) -> CalibrationProblem:
+        """The same data with the outlier rule (``rule``, default this problem's) applied
+        at ``outlier_x`` instead (the undistorted rays are shared, not recomputed)."""
+        problem = copy.copy(self)
+        if rule is not None:
+            problem.rule = rule
+        problem._select(outlier_x)
+        return problem
+
+    def excluding(self, rows: np.ndarray | Sequence[int]) -> CalibrationProblem:
+        """The same problem without the inlier detections ``rows`` (positions in this
+        problem's inlier arrays, the order of :meth:`residuals`' pairs); the outlier
+        rule's result is kept as it is."""
+        inlier = self.inlier.copy()
+        inlier[self.inlier_index[np.asarray(rows, dtype=int)]] = False
+        problem = copy.copy(self)
+        problem._use_inliers(inlier)
+        return problem
+
+    def frame_subset(
+        self,
+        rows: np.ndarray | Sequence[int],
+        *,
+        rule: OutlierRule | None = None,
+        outlier_x: np.ndarray | Sequence[float] | None = None,
+    ) -> CalibrationProblem:
+        """The same problem on the detections of the frames ``rows`` only (rows of
+        the dataset's frame table), with ``rule`` (default: this problem's) applied
+        at ``outlier_x`` (default: this problem's).
+
+        For solving on a subsample: the camera poses are rebuilt for these frames
+        alone (one Pinocchio pass over them), so every evaluation costs in
+        proportion to the frames kept; ``bound.dataset`` stays the whole dataset.
+        """
+        rows = np.unique(np.asarray(rows, dtype=int))
+        bound = self.bound
+        frames = bound.dataset.frames
+        if len(bound.quaternions) != len(frames.frame_ids):
+            # rows index the dataset's frames, which a subset no longer has all of
+            raise CalibrationError(
+                "frame_subset of a problem that is already a frame subset: take the "
+                "subset from the whole problem"
+            )
+        joints = bound.joints
+        if joints is None:
+            joints = {k: v for k, v in frames.joints.items() if k in bound.robot.joint_names}
+        joints = {k: v[rows] for k, v in joints.items()}
+        placement = bound.dataset.placement
+        cameras = None if bound.frame_cameras is None else bound.frame_cameras[rows]
+        poses = hold(
+            bound.robot.pose_function(
+                joints, bound.quaternions[rows], (placement.x, placement.y, placement.yaw), cameras
+            ),
+            bound.robot,
+            bound.held,
+        )
+        new_row = np.full(len(frames.frame_ids), -1)
+        new_row[rows] = np.arange(len(rows))
+        keep = new_row[self.pose_index_all] >= 0
+        subset = copy.copy(self)
+        subset.bound = dataclasses.replace(
+            bound,
+            quaternions=bound.quaternions[rows],
+            poses=poses,
+            detection_frames=new_row[bound.detection_frames[keep]],
+            frame_cameras=cameras,
+        )
+        subset.rays_all = self.rays_all[keep]
+        subset.pose_index_all = new_row[self.pose_index_all[keep]]
+        subset.targets_all = self.targets_all[keep]
+        subset.marker_ids_all = self.marker_ids_all[keep]
+        subset.pixels_all = self.pixels_all[keep]
+        subset.camera_index_all = self.camera_index_all[keep]
+        subset.state_all = None if self.state_all is None else self.state_all[keep]
+        if rule is not None:
+            subset.rule = rule
+        subset._select(self.outlier_x if outlier_x is None else outlier_x)
+        return subset
+
+    def with_residual(self, residual: str) -> CalibrationProblem:
+        """The same problem (same inliers) with another residual kind."""
+        if residual not in RESIDUALS:
+            raise CalibrationError(f"residual must be one of {RESIDUALS}, got {residual!r}")
+        view = copy.copy(self)
+        view.residual_kind = residual
+        return view
+
+    # -- sizes -----------------------------------------------------------------
+    @property
+    def n_detections(self) -> int:
+        """Inlier detections used in the cost."""
+        return int(self.inlier.sum())
+
+    @property
+    def n_removed(self) -> int:
+        return int((~self.inlier).sum())
+
+    # -- ground points -----------------------------------------------------------
+    def _ground(self, x: np.ndarray, rays: np.ndarray, pose_index: np.ndarray):  # noqa: ANN202
+        poses = self.bound.poses(x)
+        return rays_to_ground(
+            poses.R_world_camera, poses.t_world_camera, rays, pose_index, self.height
+        )
+
+    def ground_points(
+        self, x: np.ndarray, inliers_only: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 3) ground points [m] and (N,) validity of the (inlier) detections at x."""
+        if inliers_only:
+            return self._ground(np.asarray(x, float), self.rays, self.pose_index)
+        return self._ground(np.asarray(x, float), self.rays_all, self.pose_index_all)
+
+    def ground_errors(self, x: np.ndarray) -> np.ndarray:
+        """(N, 2) ``p_hat - p`` of the inliers [m]; misses count ``MISS_PENALTY_M`` per axis."""
+        points, valid = self.ground_points(x)
+        errors = points[:, :2] - self.targets
+        errors[~valid] = MISS_PENALTY_M
+        return errors
+
+    def cost(self, x: np.ndarray) -> float:
+        """The paper's J(x) = sum |p_hat - p|^2 over the inliers [m^2]."""
+        return float(np.sum(self.ground_errors(x) ** 2))
+
+    # -- residuals -------------------------------------------------------------
+    def residuals(self, x: np.ndarray) -> np.ndarray:
+        """(2N,) residuals of the chosen kind ([m] on the ground or [px] in the image)."""
+        x = np.asarray(x, dtype=float)
+        if self.residual_kind == "ground":
+            return self.ground_errors(x).ravel()
+        return self._image_errors(x).ravel()
+
+    def _image_errors(self, x: np.ndarray) -> np.ndarray:
+        poses = self.bound.poses(x)
+        R = poses.R_world_camera[self.pose_index]
+        targets = np.column_stack([self.targets, np.full(len(self.targets), self.height)])
+        points_camera = np.einsum("nji,nj->ni", R, targets - poses.t_world_camera[self.pose_index])
+        pixels, valid = self._project(points_camera)
+        errors = pixels - self.pixels
+        errors[~valid] = IMAGE_MISS_PENALTY_PX
+        return errors
+
+    def _project(self, points_camera: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels of the inliers' camera-frame points (N, 3), each with its camera; valid
+        only in front of the camera and inside the distortion's injective region (beyond it
+        the polynomial folds back, or runs off to 1e30 px for a wrong-id target far outside
+        the view: a miss, not a residual)."""
+        if len(self.camera_models) == 1:
+            return self._project_with(self.camera, points_camera)
+        pixels = np.empty((len(points_camera), 2))
+        valid = np.zeros(len(points_camera), dtype=bool)
+        for c, mask in self._camera_masks(self.camera_index):
+            pixels[mask], valid[mask] = self._project_with(
+                self.camera_models[c], points_camera[mask]
+            )
+        return pixels, valid
+
+    @staticmethod
+    def _project_with(camera, points_camera: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
+        pixels, valid = camera.project(points_camera)
+        if valid.any():
+            front = points_camera[valid]
+            valid[valid] = camera.in_valid_domain(front[:, :2] / front[:, 2:3])
+        return pixels, valid
+
+    def _project_jacobian(self, points_camera: np.ndarray) -> np.ndarray:
+        """(N, 2, 3) pixel derivatives of the inliers' camera-frame points, per camera."""
+        if len(self.camera_models) == 1:
+            return self.camera.project_jacobian(points_camera)
+        out = np.empty((len(points_camera), 2, 3))
+        for c, mask in self._camera_masks(self.camera_index):
+            out[mask] = self.camera_models[c].project_jacobian(points_camera[mask])
+        return out
+
+    def objective(self, x: np.ndarray) -> float:
+        """Sum of squared residuals of the chosen kind (what the solvers minimise)."""
+        r = self.residuals(x)
+        return float(r @ r)
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        """(2N, K) analytic Jacobian of :meth:`residuals` (Pinocchio-derived pose derivatives)."""
+        _, blocks, _, pose_jac = self._blocks(np.asarray(x, dtype=float))
+        frame_jac = pose_jac[self.pose_index]  # (N, K, 6)
+        return np.einsum("ijn,nkj->nik", blocks, frame_jac).reshape(-1, len(self.offsets))
+
+    def normal_equations(
+        self,
+        x: np.ndarray,
+        weights: np.ndarray | None = None,
+        curvature: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``J^T W J`` (K, K), ``J^T W r`` (K,) and the residuals (N, 2) at x.
+
+        Assembled frame by frame: a detection's residual depends on x only
+        through its frame's camera pose, ``J_n = C_n J_f`` with ``C_n`` (2, 6)
+        and the frame's pose derivative ``J_f`` (6, K), so
+        ``J^T J = sum_f J_f^T (sum_n C_n^T C_n) J_f``: the per-detection work
+        is independent of K and no (2N, K) matrix is formed.
+
+        ``weights`` (N,) w_n; ``curvature`` (N,) c_n adds a rank-one term per
+        detection to the first matrix only: ``sum_n J_n^T (w_n I + c_n r_n
+        r_n^T) J_n``, the Gauss-Newton part of a robust loss's Hessian
+        (w = rho', c = 2 rho'' / s^2), while the second stays ``J^T W r``.
+        """
+        residuals, blocks, _, pose_jac = self._blocks(np.asarray(x, dtype=float))
+        weighted = blocks if weights is None else blocks * weights
+        hessian = weighted
+        if curvature is not None:
+            projected = blocks[0] * residuals[:, 0] + blocks[1] * residuals[:, 1]  # (6, N)
+            hessian = weighted.copy()
+            for a in range(2):
+                hessian[a] += (curvature * residuals[:, a]) * projected
+        rows = np.empty((len(_UPPER) + 6, residuals.shape[0]))  # filled in place
+        other = np.empty(residuals.shape[0])
+        for row, (i, j) in enumerate(_UPPER):
+            np.multiply(hessian[0, i], blocks[0, j], out=rows[row])
+            rows[row] += np.multiply(hessian[1, i], blocks[1, j], out=other)
+        for i in range(6):
+            np.multiply(weighted[0, i], residuals[:, 0], out=rows[len(_UPPER) + i])
+            rows[len(_UPPER) + i] += np.multiply(weighted[1, i], residuals[:, 1], out=other)
+        sums = np.add.reduceat(rows, self._segment_starts, axis=1)  # (27, S)
+        gram = np.empty((len(self._segment_starts), 6, 6))
+        for row, (i, j) in enumerate(_UPPER):
+            gram[:, i, j] = gram[:, j, i] = sums[row]
+        jf = pose_jac[self._segment_frames]  # (S, K, 6)
+        jtj = np.einsum("ski,sij,slj->kl", jf, gram, jf, optimize=True)
+        jtr = np.einsum("ski,is->k", jf, sums[len(_UPPER) :])
+        return jtj, jtr, residuals
+
+    def _blocks(self, x: np.ndarray):  # noqa: ANN202
+        """Residuals (N, 2), their derivative w.r.t. each detection's camera pose
+        as [phi, dt] (world left perturbation) stored (2, 6, N), validity (N,),
+        and the pose Jacobian (F, K, 6)."""
+        poses, pose_jac = self.bound.poses.with_jacobian(x)
+        R = poses.R_world_camera[self.pose_index]
+        t = poses.t_world_camera[self.pose_index]
+        n = len(self.pose_index)
+        if self.residual_kind == "ground":
+            blocks = np.zeros((2, 6, n))
+            d = np.einsum("nij,nj->ni", R, self.rays)  # ray directions, world
+            tau = (self.height - t[:, 2]) / d[:, 2]
+            valid = np.isfinite(tau) & (tau > 0)
+            residuals = t[:, :2] + tau[:, None] * d[:, :2] - self.targets
+            # p = t + tau d on z = h; R <- exp([w]) R, t <- t + dt:
+            # dp = P (dt + tau w x d), P = I - d e_z^T / d_z (stays on the plane)
+            dx, dy, dz = d.T
+            px, py = -dx / dz, -dy / dz
+            blocks[0, 3], blocks[0, 5] = 1.0, px
+            blocks[1, 4], blocks[1, 5] = 1.0, py
+            # -tau P [d]x, with [d]x rows (0, -dz, dy), (dz, 0, -dx), (-dy, dx, 0)
+            blocks[0, 0] = tau * px * dy
+            blocks[0, 1] = -tau * (px * dx - dz)
+            blocks[0, 2] = -tau * dy
+            blocks[1, 0] = -tau * (dz - py * dy)
+            blocks[1, 1] = -tau * py * dx
+            blocks[1, 2] = tau * dx
+            residuals[~valid] = MISS_PENALTY_M
+        else:
+            targets = np.column_stack([self.targets, np.full(n, self.height)])
+            offset = targets - t
+            points_camera = np.einsum("nji,nj->ni", R, offset)
+            pixels, valid = self._project(points_camera)
+            residuals = pixels - self.pixels
+            residuals[~valid] = IMAGE_MISS_PENALTY_PX
+            d_pixel = self._project_jacobian(points_camera)  # (N, 2, 3)
+            # P_C = R^T (P - t): dP_C = R^T [P - t]x w - R^T dt
+            RT = np.swapaxes(R, 1, 2)
+            d_point_pose = np.concatenate([RT @ skew(offset), -RT], axis=2)  # (N, 3, 6)
+            blocks = np.ascontiguousarray(np.moveaxis(d_pixel @ d_point_pose, 0, -1))
+        blocks[..., ~valid] = 0.0
+        return residuals, blocks, valid, pose_jac
+
+    # -- statistics --------------------------------------------------------------
+    def statistics(self, x: np.ndarray) -> dict[str, float]:
+        """J, J/N, RMS and mean distance on the ground at x (the paper's numbers)."""
+        errors = self.ground_errors(x)
+        distances = np.linalg.norm(errors, axis=1)
+        cost = float(np.sum(distances**2))
+        n = len(distances)
+        return {
+            "J": cost,
+            "J_per_detection": cost / n,
+            "rms_m": float(np.sqrt(cost / n)),
+            "mean_error_m": float(distances.mean()),
+            "max_error_m": float(distances.max()),
+        }
+
+    def observability(self, x: np.ndarray | None = None) -> Observability:
+        """Singular values of the column-normalised Jacobian (at x, default 0)."""
+        x = np.zeros(len(self.offsets)) if x is None else np.asarray(x, float)
+        jac = self.jacobian(x)
+        norms = np.linalg.norm(jac, axis=0)
+        scaled = jac / np.where(norms > 0, norms, 1.0)
+        _, s, vt = np.linalg.svd(scaled, full_matrices=False)
+        return Observability(s, norms, vt[-1])
+
+    def check_observable(self, tolerance: float = 1e-6) -> Observability:
+        """Raise :class:`ObservabilityError` when the data cannot constrain the offset set."""
+        obs = self.observability()
+        scale = obs.column_norms.max() if obs.column_norms.size else 0.0
+        dead = [
+            n
+            for n, v in zip(self.offsets, obs.column_norms, strict=True)
+            if v <= 1e-9 * max(scale, 1e-300)
+        ]
+        if dead:
+            raise ObservabilityError(
+                f"offset(s) {dead} do not change any residual of this data: no data constrains "
+                "them; remove them from --offsets"
+            )
+        if obs.singular_values[-1] < tolerance * obs.singular_values[0]:
+            involved = [
+                n for n, v in zip(self.offsets, obs.null_direction, strict=True) if abs(v) > 0.2
+            ]
+            raise ObservabilityError(
+                f"offsets {involved} cannot be told apart by this data (condition number "
+                f"{obs.condition:.3g}); record more varied neck poses or drop one of them"
+            )
+        return obs
