@@ -38,7 +38,8 @@ from calibrate.solve.points import CalibrationProblem
 from calibrate.solve.solvers import SolverResult, global_start, resolve_loss, solve
 from robot_description.export import export_calibrated_urdf
 from robot_description.offsets import offsets_mapping
-from robot_description.plumbing.fileio import atomic_write_text, output_error, yaml_number
+from robot_description.plumbing.files import atomic_write_text, output_error
+from robot_description.plumbing.values import yaml_number
 
 if TYPE_CHECKING:
     from calibrate.assess.cameras import CameraResult

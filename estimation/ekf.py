@@ -23,19 +23,19 @@ per-sample measurement noise from the accelerometer gate.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import warnings
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 from numpy.typing import ArrayLike, NDArray
 
-from .exceptions import EstimationConfigError, ImuDataError, ImuGapWarning
-from .imu_log import ImuSamples, first_non_increasing
-from .imu_sim import STANDARD_GRAVITY, ImuSpec
-from .orientation import OrientationTrack, roll_pitch_jacobian
+from estimation.exceptions import EstimationConfigError, ImuDataError, ImuGapWarning
+from estimation.imu_log import ImuSamples, first_non_increasing
+from estimation.imu_sim import STANDARD_GRAVITY, ImuSpec
+from estimation.orientation import OrientationTrack, roll_pitch_jacobian
 
 logger = logging.getLogger(__name__)
 
@@ -115,19 +115,26 @@ class EkfConfig:
             ) from None
 
 
-class _TiltBiasKF(ExtendedKalmanFilter):
-    """filterpy EKF whose ``predict_x`` integrates the gyro into the nominal quaternion."""
+@functools.cache
+def _tilt_bias_kf() -> type:
+    """The filterpy EKF class whose ``predict_x`` integrates the gyro into the nominal
+    quaternion. filterpy imports scipy.stats (about 1.5 s): only a run that filters an
+    IMU log pays for it."""
+    from filterpy.kalman import ExtendedKalmanFilter
 
-    def __init__(self) -> None:
-        super().__init__(dim_x=5, dim_z=3)
-        self.q = [0.0, 0.0, 0.0, 1.0]  # nominal q_world_imu, xyzw
+    class TiltBiasKF(ExtendedKalmanFilter):
+        def __init__(self) -> None:
+            super().__init__(dim_x=5, dim_z=3)
+            self.q = [0.0, 0.0, 0.0, 1.0]  # nominal q_world_imu, xyzw
 
-    def predict_x(self, u: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)) -> None:
-        # u = (omega_x, omega_y, omega_z, dt): measured mean rate over the step.
-        b = self.x[2:5, 0]
-        wx, wy, wz = (u[0] - b[0]) * u[3], (u[1] - b[1]) * u[3], (u[2] - b[2]) * u[3]
-        self.q = _normalized(_mul(self.q, _exp(wx, wy, wz)))
-        # The tilt error stays zero: the nominal orientation absorbs the motion.
+        def predict_x(self, u: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)) -> None:
+            # u = (omega_x, omega_y, omega_z, dt): measured mean rate over the step.
+            b = self.x[2:5, 0]
+            wx, wy, wz = (u[0] - b[0]) * u[3], (u[1] - b[1]) * u[3], (u[2] - b[2]) * u[3]
+            self.q = _normalized(_mul(self.q, _exp(wx, wy, wz)))
+            # The tilt error stays zero: the nominal orientation absorbs the motion.
+
+    return TiltBiasKF
 
 
 def _exp(ax: float, ay: float, az: float) -> list[float]:
@@ -229,7 +236,7 @@ class OrientationEKF:
             )
         c = self.config
         self.sample_rate = float(sample_rate)
-        self.kf = _TiltBiasKF()
+        self.kf = _tilt_bias_kf()()
         self.kf.q = _normalized([float(v) for v in q])
         self.kf.x[2:5, 0] = _vector3(gyro_bias, "gyro_bias")
         self.kf.P = np.diag([c.initial_tilt_std**2] * 2 + [c.initial_gyro_bias_std**2] * 3)

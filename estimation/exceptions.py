@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from robot_description.exceptions import IpmcalError
+from robot_description.plumbing.errors import IpmcalError
 
 
 class EstimationError(IpmcalError):

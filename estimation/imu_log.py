@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from robot_description.plumbing.fileio import TextDecodeError, atomic_write_text, decode_text
-
-from .exceptions import ImuDataError
+from estimation.exceptions import ImuDataError
+from robot_description.plumbing.files import atomic_write_text
+from robot_description.plumbing.text import TextDecodeError, decode_text
 
 #: Largest accepted |gyro| [rad/s] (MEMS gyros saturate at 35..70 rad/s) and
 #: |accel| [m/s^2] (1000 g): beyond, a logging bug, and the filter's maths breaks.

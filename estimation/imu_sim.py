@@ -23,8 +23,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
-from .exceptions import EstimationConfigError, ImuDataError
-from .imu_log import ImuSamples, first_non_increasing
+from estimation.exceptions import EstimationConfigError, ImuDataError
+from estimation.imu_log import ImuSamples, first_non_increasing
 
 STANDARD_GRAVITY = 9.80665  # [m/s^2]
 GRAVITY_WORLD = np.array([0.0, 0.0, -STANDARD_GRAVITY])  # g_W, z up

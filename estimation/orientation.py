@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
-from .exceptions import OrientationTrackError, OutOfRangeError
+from estimation.exceptions import OrientationTrackError, OutOfRangeError
 
 UNIT_NORM_TOLERANCE = 1e-6
 

@@ -42,7 +42,8 @@ import numpy as np
 import yaml
 
 from ipm.exceptions import CameraModelError, IpmInputError, UndistortionError
-from robot_description.plumbing.fileio import TextDecodeError, decode_text, parse_yaml
+from robot_description.plumbing.safe_yaml import parse_yaml
+from robot_description.plumbing.text import TextDecodeError, decode_text
 
 PLUMB_BOB = "plumb_bob"
 EQUIDISTANT = "equidistant"

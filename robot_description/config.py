@@ -28,7 +28,8 @@ from robot_description.offsets import (
     check_offset_names,
     split_camera,
 )
-from robot_description.plumbing.fileio import finite_number, read_yaml, shown_value
+from robot_description.plumbing.safe_yaml import read_yaml
+from robot_description.plumbing.values import finite_number, shown_value
 from robot_description.urdf import (
     BUNDLED_ROBOTS,
     UrdfJoint,

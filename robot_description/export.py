@@ -27,7 +27,7 @@ import numpy as np
 from robot_description.exceptions import OffsetError
 from robot_description.kinematics import rotation_about
 from robot_description.model import RobotModel
-from robot_description.plumbing.fileio import atomic_write_text
+from robot_description.plumbing.files import atomic_write_text
 from robot_description.urdf import matrix_to_rpy, rpy_to_matrix
 from robot_description.virtual_joints import ADDED_IMU_JOINT, ADDED_IMU_LINK, chain_order
 

@@ -22,11 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from robot_description.config import RobotConfig, resolve_config, validate_config
-from robot_description.exceptions import (
-    JointVectorError,
-    UnknownNameError,
-    UrdfParseError,
-)
+from robot_description.exceptions import JointVectorError, UnknownNameError, UrdfParseError
 from robot_description.kinematics import (
     TorsoKinematics,
     TorsoKinematicsDerivative,

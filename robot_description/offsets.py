@@ -22,12 +22,9 @@ from typing import Any
 import yaml
 
 from robot_description.exceptions import OffsetError
-from robot_description.plumbing.fileio import (
-    atomic_write_text,
-    finite_number,
-    read_yaml,
-    shown_value,
-)
+from robot_description.plumbing.files import atomic_write_text
+from robot_description.plumbing.safe_yaml import read_yaml
+from robot_description.plumbing.values import finite_number, shown_value
 
 FORMAT = "ipm-calibration-offsets"
 NAMED_OFFSETS = (

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from robot_description.exceptions import UnknownNameError, UrdfParseError
-from robot_description.plumbing.fileio import TextDecodeError, decode_text
+from robot_description.plumbing.text import TextDecodeError, decode_text
 from robot_description.xacro import (
     check_not_xacro,
     expand_xacro,

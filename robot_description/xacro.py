@@ -333,8 +333,8 @@ def expand_xacro(path: str | Path) -> str:
 
 def _encoding_error(source: str) -> XacroError:
     """The file xacro could not decode (innermost include first), named with the byte,
-    line and column (robot_description.plumbing.fileio.decode_text)."""
-    from robot_description.plumbing.fileio import TextDecodeError, decode_text
+    line and column (robot_description.plumbing.text.decode_text)."""
+    from robot_description.plumbing.text import TextDecodeError, decode_text
 
     for name in [*reversed([f for f in (xacro.filestack or []) if f]), source]:
         try:

@@ -29,6 +29,9 @@ def test_every_data_file_is_package_data() -> None:
         relative = path.relative_to(REPO)
         covered = False
         for package, globs in patterns.items():
+            if package == "*":  # setuptools: every package, the glob on the file's name
+                covered |= any(fnmatch.fnmatch(relative.name, g) for g in globs)
+                continue
             root = Path(*package.split("."))
             if root in relative.parents:
                 inside = relative.relative_to(root).as_posix()

@@ -41,7 +41,7 @@ def pin_to_one_core() -> None:
 
 def write_section(section: str, body: str, path: Path = BENCH_FILE) -> None:
     """Replace (or append) the ``<!-- bench:section -->`` block of docs/benchmarks.md atomically."""
-    from robot_description.plumbing.fileio import atomic_write_text
+    from robot_description.plumbing.files import atomic_write_text
 
     begin, end = f"<!-- bench:{section} -->", f"<!-- /bench:{section} -->"
     block = f"{begin}\n{body}\n{end}"

@@ -32,7 +32,7 @@ import numpy as np
 
 from calibrate.exceptions import CalibrationError
 from robot_description.offsets import is_mount, split_camera
-from robot_description.plumbing.fileio import yaml_number
+from robot_description.plumbing.values import yaml_number
 
 if TYPE_CHECKING:
     from calibrate.pipeline import CalibrationRun

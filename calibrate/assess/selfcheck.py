@@ -60,7 +60,7 @@ from calibrate.assess.validation import (
 )
 from calibrate.exceptions import CalibrationError
 from calibrate.solve import solvers
-from robot_description.plumbing.fileio import yaml_number
+from robot_description.plumbing.values import yaml_number
 
 if TYPE_CHECKING:
     from calibrate.pipeline import CalibrationRun

@@ -73,7 +73,7 @@ from scipy import stats
 from calibrate.exceptions import CalibrationError
 from calibrate.solve import solvers
 from calibrate.solve.points import IMAGE_MISS_PENALTY_PX, CalibrationProblem
-from robot_description.plumbing.fileio import yaml_number
+from robot_description.plumbing.values import yaml_number
 
 ESTIMATORS = ("frames", "naive")
 #: |design correlation| at or above which two offsets "cannot be told apart".

@@ -20,7 +20,7 @@ import sys
 import threading
 from collections.abc import Collection, Sequence
 
-from robot_description.exceptions import IpmcalError
+from robot_description.plumbing.errors import IpmcalError
 
 #: Subcommand name -> module under calibrate.cli.commands.
 COMMANDS: dict[str, str] = {

@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from calibrate.exceptions import CalibrationError
-from robot_description.plumbing.fileio import yaml_number
+from robot_description.plumbing.values import yaml_number
 
 #: A change above this many combined standard errors is flagged.
 LIMIT_SE = 3.0
@@ -109,7 +109,7 @@ def calibration_file(path: str | Path) -> Path:
 
 def load_calibration(path: str | Path) -> Calibration:
     """Read a calibration directory or calibration.yaml (see :func:`calibration_from_mapping`)."""
-    from robot_description.plumbing.fileio import read_yaml
+    from robot_description.plumbing.safe_yaml import read_yaml
 
     file = calibration_file(path)
     return calibration_from_mapping(read_yaml(file, CompareError), str(file))

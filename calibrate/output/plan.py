@@ -652,7 +652,7 @@ def write_plan(plan: Plan, out_dir: str | Path) -> dict[str, Path]:
     """Write waypoints.csv, trajectory.yaml and plan.yaml into a fresh ``out_dir``."""
     import yaml
 
-    from robot_description.plumbing.fileio import atomic_write_text, output_folder
+    from robot_description.plumbing.files import atomic_write_text, output_folder
 
     out = Path(out_dir)
     with output_folder(out, PLAN_FILES) as folder:
@@ -672,7 +672,7 @@ def read_waypoints(path: str | Path, robot: RobotModel | None = None) -> Traject
     Times must start at 0 or later and increase; angles finite [rad]; with
     ``robot``, every column must name one of its movable joints.
     """
-    from robot_description.plumbing.fileio import read_text
+    from robot_description.plumbing.text import read_text
 
     path = Path(path)
     text = read_text(path, PlanError)
@@ -684,7 +684,7 @@ def read_waypoints(path: str | Path, robot: RobotModel | None = None) -> Traject
         movable = set(stance(robot))
         for name in joints:
             if name not in movable:
-                from robot_description.exceptions import close_names
+                from robot_description.plumbing.errors import close_names
 
                 raise PlanError(
                     f"{path}: line 1: column '{name}' is not a movable joint of "

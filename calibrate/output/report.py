@@ -49,7 +49,7 @@ from calibrate.output.figures import (
 )
 from calibrate.pipeline import CalibrationRun
 from calibrate.solve.latency import DIRECTION_MIN_RAD, DIRECTION_Z
-from robot_description.plumbing.fileio import atomic_path, atomic_write_text
+from robot_description.plumbing.files import atomic_path, atomic_write_text
 
 #: A removed detection this many final spreads from its marker's kept mean is a false detection.
 FALSE_DETECTION_SPREADS = FAR_SPREADS

@@ -18,8 +18,8 @@ from calibrate.exceptions import CalibrationError, DatasetError
 from calibrate.session.dataset import Dataset
 from estimation.ekf import estimate_orientation
 from estimation.orientation import OrientationTrack, frames_orientation_table
-from robot_description.exceptions import close_names
 from robot_description.model import CameraPoses, OffsetPoseFunction, RobotModel
+from robot_description.plumbing.errors import close_names
 from robot_description.urdf import BUNDLED_ROBOTS
 
 log = logging.getLogger(__name__)

@@ -32,16 +32,11 @@ from estimation.exceptions import ImuDataError
 from estimation.imu_log import ImuSamples, read_imu_csv, write_imu_csv
 from ipm.camera import CameraModel
 from robot_description.config import CAMERA_NAME
-from robot_description.exceptions import IpmcalError
-from robot_description.plumbing.fileio import (
-    atomic_path,
-    atomic_write_text,
-    finite_number,
-    output_error,
-    read_text,
-    read_yaml,
-    shown_value,
-)
+from robot_description.plumbing.errors import IpmcalError
+from robot_description.plumbing.files import atomic_path, atomic_write_text, output_error
+from robot_description.plumbing.safe_yaml import read_yaml
+from robot_description.plumbing.text import read_text
+from robot_description.plumbing.values import finite_number, shown_value
 
 log = logging.getLogger(__name__)
 

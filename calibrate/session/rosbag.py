@@ -68,9 +68,9 @@ from calibrate.targets.carpet.detect import DetectionReport, Progress, detect_da
 from calibrate.targets.carpet.layout import Carpet, default_carpet, load_carpet
 from estimation.imu_log import ImuSamples
 from ipm.camera import CameraModel
-from robot_description.exceptions import IpmcalError, close_names
 from robot_description.model import RobotModel
-from robot_description.plumbing.fileio import atomic_write_bytes, atomic_write_text
+from robot_description.plumbing.errors import IpmcalError, close_names
+from robot_description.plumbing.files import atomic_write_bytes, atomic_write_text
 from robot_description.urdf import BUNDLED_ROBOTS
 
 try:  # the sqlite3 storage of rosbags; its errors can surface while reading messages

@@ -75,7 +75,7 @@ from ipm.camera import CameraModel
 from ipm.ground import ground_to_pixels
 from robot_description.model import CameraPoses, RobotModel
 from robot_description.offsets import JOINT_PREFIX, write_offsets
-from robot_description.plumbing.fileio import atomic_path, output_folder
+from robot_description.plumbing.files import atomic_path, output_folder
 from robot_description.urdf import BUNDLED_ROBOTS
 
 log = logging.getLogger(__name__)

@@ -19,8 +19,9 @@ from calibrate.exceptions import DatasetError
 from calibrate.session.dataset import CameraModel, load_dataset, write_dataset
 from calibrate.simulation.simulate import SimulationSettings, default_camera, simulate
 from robot_description.config import load_config, resolve_config
-from robot_description.exceptions import IpmcalError, RobotConfigError
+from robot_description.exceptions import RobotConfigError
 from robot_description.model import RobotModel
+from robot_description.plumbing.errors import IpmcalError
 from tests.conftest import REPO
 
 EXAMPLES = REPO / "examples" / "robots"

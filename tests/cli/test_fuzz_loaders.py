@@ -40,8 +40,8 @@ from calibrate.targets.carpet.layout import Carpet, default_carpet, load_carpet
 from estimation.imu_log import ImuSamples, read_imu_csv
 from ipm.camera import CameraModel
 from robot_description.config import load_config
-from robot_description.exceptions import IpmcalError
 from robot_description.offsets import read_offsets
+from robot_description.plumbing.errors import IpmcalError
 from robot_description.urdf import UrdfTree, bundled_path, read_urdf
 
 FUZZ = settings(
@@ -348,7 +348,7 @@ def test_loader_raises_only_ipmcal_errors(loader: str, folder: Path) -> None:
     _fuzz(folder, loader, relative, load)
 
 
-#: The YAML readers (one shared loader, robot_description.plumbing.fileio.parse_yaml) and how many
+#: The YAML readers (one shared loader, robot_description.plumbing.safe_yaml.parse_yaml) and how many
 #: typed-value examples each: fewer than the byte fuzz's 2000 (which splices typed tags
 #: too), as every example here reaches a constructor.
 YAML_LOADERS = ("robot-config", "dataset.yaml", "carpet.yaml", "ros-camera", "offsets")

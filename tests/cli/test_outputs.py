@@ -21,9 +21,9 @@ import pytest
 
 import calibrate.output.report as report_module
 import calibrate.pipeline as run_module
-import robot_description.plumbing.fileio as fileio
+import robot_description.plumbing.files as fileio
 from calibrate.cli.main import main
-from robot_description.plumbing.fileio import (
+from robot_description.plumbing.files import (
     OutputError,
     atomic_path,
     atomic_write_text,

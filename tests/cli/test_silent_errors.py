@@ -577,7 +577,7 @@ def test_from_bag_rerun_replaces_the_dataset_whole(
 
 @pytest.mark.parametrize("error", [ValueError, RuntimeError])
 def test_shared_yaml_loader_names_typed_values_whatever_the_error_class(error: type) -> None:
-    from robot_description.plumbing.fileio import parse_yaml
+    from robot_description.plumbing.safe_yaml import parse_yaml
 
     for text, message in (
         ("a: 1\na: 2\n", "x.yaml:2: duplicate key 'a'"),

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from ipm.camera import _CHUNK, TABLE_MARGIN_PX, CameraModel
 from ipm.exceptions import CameraModelError, IpmInputError, UndistortionError
-from robot_description.exceptions import IpmcalError
+from robot_description.plumbing.errors import IpmcalError
 from tests.conftest import opencv_undistort
 
 K600 = [600.0, 0.0, 320.0, 0.0, 600.0, 240.0, 0.0, 0.0, 1.0]

@@ -46,7 +46,7 @@ def _model(args: argparse.Namespace, offsets: dict[str, float]):  # noqa: ANN202
     from robot_description.config import config_from_mapping
     from robot_description.exceptions import OffsetError
     from robot_description.model import RobotModel
-    from robot_description.plumbing.fileio import read_yaml
+    from robot_description.plumbing.safe_yaml import read_yaml
 
     if args.robot is not None or args.config is not None:
         return RobotModel.load(args.robot, args.config, offsets=list(offsets))
@@ -84,7 +84,7 @@ def check_plausible(offsets: dict[str, float], args: argparse.Namespace) -> None
 def run(args: argparse.Namespace) -> int:
     from robot_description.export import export_calibrated_urdf
     from robot_description.offsets import read_offsets
-    from robot_description.plumbing.fileio import refuse_inputs
+    from robot_description.plumbing.files import refuse_inputs
 
     refuse_inputs(args.out, [args.offsets, args.robot, args.config])
     offsets = read_offsets(args.offsets)

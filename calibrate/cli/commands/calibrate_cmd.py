@@ -174,7 +174,7 @@ OUTPUTS = ("calibration.yaml", "calibrated.urdf", "report.md", "figures")
 
 def check_out(out: str | Path, dataset: Dataset, robot: str | None, config: str | None) -> None:
     """Refuse an ``--out`` that is the dataset's folder or would replace a robot file read."""
-    from robot_description.plumbing.fileio import OutputError, refuse_inputs, same_file
+    from robot_description.plumbing.files import OutputError, refuse_inputs, same_file
 
     if dataset.root is not None and same_file(out, dataset.root):
         raise OutputError(f"--out {out}: is the dataset's directory; choose another folder")
@@ -228,7 +228,7 @@ def run(args: argparse.Namespace) -> int:
     from calibrate.session.dataset import load_dataset
     from calibrate.solve.outliers import OutlierRule
     from calibrate.targets.field.session import is_field_dataset
-    from robot_description.plumbing.fileio import output_folder
+    from robot_description.plumbing.files import output_folder
 
     if is_field_dataset(args.dataset):
         from calibrate.targets.field import cli as _field

@@ -54,7 +54,7 @@ def _page_size(text: str) -> tuple[float, float]:
 def run(args: argparse.Namespace) -> int:
     from calibrate.targets.carpet.layout import default_carpet, load_carpet, write_carpet
     from calibrate.targets.carpet.pdf import write_carpet_pdf, write_preview_png
-    from robot_description.plumbing.fileio import refuse_inputs
+    from robot_description.plumbing.files import refuse_inputs
 
     start = time.perf_counter()
     page = args.page

@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         history_table,
         load_calibration,
     )
-    from robot_description.plumbing.fileio import OutputError, atomic_path, refuse_inputs
+    from robot_description.plumbing.files import OutputError, atomic_path, refuse_inputs
 
     calibrations = [load_calibration(path) for path in args.calibrations]
     history = compare_calibrations(calibrations, limit=args.limit, baseline=args.baseline)

@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     from calibrate.session.dataset import load_dataset
     from calibrate.simulation.simulate import paper_truth, simulate, write_simulation
     from robot_description.model import RobotModel
-    from robot_description.plumbing.fileio import output_folder
+    from robot_description.plumbing.files import output_folder
 
     if args.field:
         from calibrate.targets.field import cli as _field

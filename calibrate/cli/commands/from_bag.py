@@ -161,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from calibrate.session.rosbag import BagTopics, _check_out_dir, import_bag, parse_bag_camera
-    from robot_description.plumbing.fileio import output_folder
+    from robot_description.plumbing.files import output_folder
 
     start = time.perf_counter()
     placement = parse_placement(args.placement) if args.placement is not None else None

@@ -76,7 +76,7 @@ def _time_offset(path: str) -> float:
     import math
 
     from robot_description.exceptions import OffsetError
-    from robot_description.plumbing.fileio import read_yaml
+    from robot_description.plumbing.safe_yaml import read_yaml
 
     value = read_yaml(Path(path), OffsetError).get("time_offset_s", 0.0) or 0.0
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
@@ -101,7 +101,7 @@ def dataset_inputs(dataset, *others: str | None) -> list[Path]:  # noqa: ANN001
 def run(args: argparse.Namespace) -> int:
     from calibrate.session.dataset import load_dataset
     from robot_description.offsets import read_offsets
-    from robot_description.plumbing.fileio import atomic_write_text, refuse_inputs
+    from robot_description.plumbing.files import atomic_write_text, refuse_inputs
 
     start = time.perf_counter()
     dataset = load_dataset(args.dataset)

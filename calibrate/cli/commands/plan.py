@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     from calibrate.targets.carpet.layout import load_carpet
     from ipm.camera import CameraModel
     from robot_description.model import RobotModel
-    from robot_description.plumbing.fileio import refuse_inputs
+    from robot_description.plumbing.files import refuse_inputs
 
     start = time.perf_counter()
     if args.sessions < 1:

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 from calibrate.cli.options import add_json_argument, degrees, print_json
 from calibrate.exceptions import CalibrationError
-from robot_description.exceptions import IpmcalError
+from robot_description.plumbing.errors import IpmcalError
 
 if TYPE_CHECKING:
     import numpy as np
@@ -112,7 +112,7 @@ def load_calibration(calibration_dir: str | Path) -> tuple[CalibrationRun, Path]
     from robot_description.config import config_from_mapping
     from robot_description.model import RobotModel
     from robot_description.offsets import offsets_from_mapping
-    from robot_description.plumbing.fileio import read_yaml
+    from robot_description.plumbing.safe_yaml import read_yaml
 
     path = Path(calibration_dir) / CALIBRATION_FILE
     if not path.is_file():
@@ -279,7 +279,7 @@ REPORT_OUTPUTS = ("report.md", "figures")
 
 
 def run(args: argparse.Namespace) -> int:
-    from robot_description.plumbing.fileio import output_folder
+    from robot_description.plumbing.files import output_folder
 
     start = time.perf_counter()
     calibration_run, dataset_path = load_calibration(args.calibration_dir)

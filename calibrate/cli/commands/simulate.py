@@ -181,7 +181,7 @@ def check_out(args: argparse.Namespace) -> None:
     """Refuse to replace an existing dataset without ``--force``, or any input file."""
     from calibrate.simulation.simulate import SIMULATION_FILES
     from calibrate.targets.field.simulate import FIELD_SIMULATION_FILES
-    from robot_description.plumbing.fileio import OutputError, refuse_inputs
+    from robot_description.plumbing.files import OutputError, refuse_inputs
 
     out = Path(args.out)
     if (out / "dataset.yaml").exists() and not args.force:

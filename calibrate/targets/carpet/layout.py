@@ -23,12 +23,9 @@ import numpy as np
 import yaml
 
 from calibrate.exceptions import CarpetError
-from robot_description.plumbing.fileio import (
-    atomic_write_text,
-    finite_number,
-    read_yaml,
-    shown_value,
-)
+from robot_description.plumbing.files import atomic_write_text
+from robot_description.plumbing.safe_yaml import read_yaml
+from robot_description.plumbing.values import finite_number, shown_value
 
 CARPET_FORMAT = "ipm-calibration-carpet"
 CARPET_VERSION = 1

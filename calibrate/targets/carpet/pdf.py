@@ -25,7 +25,7 @@ from reportlab.pdfgen import canvas as pdf_canvas
 
 from calibrate.exceptions import CarpetError
 from calibrate.targets.carpet.layout import Carpet, marker_rectangles
-from robot_description.plumbing.fileio import atomic_write_bytes
+from robot_description.plumbing.files import atomic_write_bytes
 
 PT_PER_MM = 72.0 / 25.4
 PAGE_SIZES_MM: dict[str, tuple[float, float]] = {

@@ -124,9 +124,9 @@ def truth_of(
     root: Path | None,
 ) -> tuple[dict[str, float] | None, tuple[float, float, float] | None]:
     """A simulated field dataset's truth.yaml: offsets [rad] and the placement error."""
-    from robot_description.exceptions import IpmcalError
     from robot_description.offsets import OffsetError, read_offsets
-    from robot_description.plumbing.fileio import read_yaml
+    from robot_description.plumbing.errors import IpmcalError
+    from robot_description.plumbing.safe_yaml import read_yaml
 
     if root is None or not (Path(root) / "truth.yaml").is_file():
         return None, None
@@ -154,7 +154,7 @@ def calibrate(args: argparse.Namespace) -> int:
     from calibrate.targets.field.run import calibrate_field, summary_table, write_field_results
     from calibrate.targets.field.session import load_field_session
     from robot_description.offsets import read_offsets
-    from robot_description.plumbing.fileio import output_folder
+    from robot_description.plumbing.files import output_folder
 
     carpet_only = [
         name
@@ -244,7 +244,7 @@ def demo(args: argparse.Namespace) -> int:
         write_field_simulation,
     )
     from robot_description.model import RobotModel
-    from robot_description.plumbing.fileio import output_folder
+    from robot_description.plumbing.files import output_folder
 
     say = functools.partial(print, file=sys.stderr if args.json else sys.stdout)
     start = time.perf_counter()

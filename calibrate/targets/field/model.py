@@ -24,7 +24,8 @@ from typing import Any
 import numpy as np
 
 from calibrate.exceptions import DatasetError
-from robot_description.plumbing.fileio import atomic_write_text, read_yaml
+from robot_description.plumbing.files import atomic_write_text
+from robot_description.plumbing.safe_yaml import read_yaml
 
 FIELD_FORMAT = "ipm-calibration-field"
 FIELD_VERSION = 1

@@ -15,7 +15,7 @@ import numpy as np
 from calibrate.output.report import FIGURE_DIR, REPORT_FILE
 from calibrate.targets.field.model import FieldModel
 from calibrate.targets.field.run import FieldRun, advice, summary_table
-from robot_description.plumbing.fileio import atomic_path, atomic_write_text
+from robot_description.plumbing.files import atomic_path, atomic_write_text
 
 FIELD_FIGURE = "field_points.png"
 #: At most this many points are drawn per panel.

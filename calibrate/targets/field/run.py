@@ -71,7 +71,7 @@ from calibrate.targets.field.problem import PLACE_NAMES, PLACE_UNITS, FieldProbl
 from calibrate.targets.field.session import FieldSession
 from robot_description.model import RobotModel
 from robot_description.offsets import offsets_mapping
-from robot_description.plumbing.fileio import yaml_number
+from robot_description.plumbing.values import yaml_number
 
 if TYPE_CHECKING:
     from calibrate.targets.field.selfcheck import FieldSelfCheck

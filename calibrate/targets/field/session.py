@@ -21,7 +21,8 @@ import numpy as np
 from calibrate.exceptions import DatasetError
 from calibrate.session.dataset import DATASET_FILE, FRAMES_FILE, Dataset, load_dataset
 from calibrate.targets.field.model import FEATURE_KINDS, FieldModel, load_field
-from robot_description.plumbing.fileio import atomic_write_text, read_text
+from robot_description.plumbing.files import atomic_write_text
+from robot_description.plumbing.text import read_text
 
 LINE_POINTS_FILE = "line_points.csv"
 FIELD_FILE = "field.yaml"
@@ -134,7 +135,7 @@ class FieldSession:
 
 def is_field_dataset(path: str | os.PathLike[str]) -> bool:
     """Whether the dataset at ``path`` says ``target: field`` (False when unreadable)."""
-    from robot_description.plumbing.fileio import read_yaml
+    from robot_description.plumbing.safe_yaml import read_yaml
 
     path = Path(path)
     yaml_path = path if path.suffix in (".yaml", ".yml") else path / DATASET_FILE

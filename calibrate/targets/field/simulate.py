@@ -37,7 +37,7 @@ from calibrate.targets.field.session import (
 from ipm.camera import CameraModel
 from ipm.ground import ground_to_pixels
 from robot_description.model import CameraPoses, RobotModel
-from robot_description.plumbing.fileio import output_folder
+from robot_description.plumbing.files import output_folder
 
 log = logging.getLogger(__name__)
 

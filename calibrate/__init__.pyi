@@ -1,0 +1,69 @@
+"""Calibration: carpet, datasets, detection, simulation, the problem, solvers and runs."""
+
+from calibrate.exceptions import (
+    CalibrationError,
+    CarpetError,
+    DatasetError,
+    DetectionError,
+    ImplausibleResultError,
+    ObservabilityError,
+)
+from calibrate.pipeline import CalibrationRun, calibrate_dataset, summary_table, write_results
+from calibrate.session.binding import BoundDataset, bind, robot_for_dataset
+from calibrate.session.dataset import (
+    Dataset,
+    Detections,
+    FrameTable,
+    Placement,
+    load_dataset,
+    write_dataset,
+)
+from calibrate.simulation.simulate import Simulation, SimulationSettings, paper_truth, simulate
+from calibrate.solve.outliers import OutlierResult, OutlierRule, remove_outliers
+from calibrate.solve.points import CalibrationProblem
+from calibrate.solve.solvers import METHODS, SolverResult, solve
+from calibrate.targets.carpet.layout import (
+    Carpet,
+    Marker,
+    default_carpet,
+    load_carpet,
+    write_carpet,
+)
+
+__all__ = [
+    "METHODS",
+    "BoundDataset",
+    "CalibrationError",
+    "CalibrationProblem",
+    "CalibrationRun",
+    "Carpet",
+    "CarpetError",
+    "Dataset",
+    "DatasetError",
+    "DetectionError",
+    "Detections",
+    "FrameTable",
+    "ImplausibleResultError",
+    "Marker",
+    "ObservabilityError",
+    "OutlierResult",
+    "OutlierRule",
+    "Placement",
+    "Simulation",
+    "SimulationSettings",
+    "SolverResult",
+    "bind",
+    "calibrate_dataset",
+    "default_carpet",
+    "load_carpet",
+    "load_dataset",
+    "paper_truth",
+    "remove_outliers",
+    "robot_for_dataset",
+    "simulate",
+    "solve",
+    "summary_table",
+    "write_carpet",
+    "write_dataset",
+    "write_results",
+]
