@@ -8,7 +8,9 @@ from calibrate.exceptions import (
     ImplausibleResultError,
     ObservabilityError,
 )
-from calibrate.pipeline import CalibrationRun, calibrate_dataset, summary_table, write_results
+from calibrate.output.summary import summary_table
+from calibrate.pipeline import CalibrationSettings, calibrate_dataset, fit_dataset
+from calibrate.results import CalibrationRun, write_results
 from calibrate.session.binding import BoundDataset, bind, robot_for_dataset
 from calibrate.session.dataset import (
     Dataset,
@@ -36,6 +38,7 @@ __all__ = [
     "CalibrationError",
     "CalibrationProblem",
     "CalibrationRun",
+    "CalibrationSettings",
     "Carpet",
     "CarpetError",
     "Dataset",
@@ -55,6 +58,7 @@ __all__ = [
     "bind",
     "calibrate_dataset",
     "default_carpet",
+    "fit_dataset",
     "load_carpet",
     "load_dataset",
     "paper_truth",

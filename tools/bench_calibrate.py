@@ -34,7 +34,7 @@ import tracemalloc  # noqa: E402
 import numpy as np  # noqa: E402
 
 from calibrate.cli.main import main as ipmcal  # noqa: E402
-from calibrate.pipeline import calibrate_dataset  # noqa: E402
+from calibrate.pipeline import CalibrationSettings, calibrate_dataset  # noqa: E402
 from calibrate.session.binding import bind  # noqa: E402
 from calibrate.simulation.simulate import (  # noqa: E402
     SimulationSettings,
@@ -77,7 +77,7 @@ def estimators(robot: RobotModel, repeat: int) -> list[tuple[str, str, float, fl
             best = None
             for _ in range(runs):
                 start = time.perf_counter()
-                run = calibrate_dataset(data, **options)
+                run = calibrate_dataset(data, CalibrationSettings(**options))
                 wall = time.perf_counter() - start
                 if best is None or run.result.seconds < best[0].result.seconds:
                     best = (run, wall)

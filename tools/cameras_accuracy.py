@@ -68,7 +68,7 @@ def export_error(model, offsets: dict[str, float]) -> float:  # noqa: ANN001
 
 
 def run_one(name: str, states: int, seed: int) -> None:
-    from calibrate.pipeline import calibrate_dataset
+    from calibrate.pipeline import CalibrationSettings, calibrate_dataset
     from calibrate.simulation.simulate import SimulationSettings, default_camera, simulate
     from robot_description.model import RobotModel
 
@@ -82,7 +82,7 @@ def run_one(name: str, states: int, seed: int) -> None:
     )  # fmt: skip
     rendered = time.perf_counter() - start
     dataset = dataclasses.replace(simulation.dataset, root=REPO)
-    run = calibrate_dataset(dataset, robot=urdf, config=config)
+    run = calibrate_dataset(dataset, CalibrationSettings(robot=urdf, config=config))
     se = dict(zip(run.problem.offsets, run.selfcheck.uncertainty.standard_errors, strict=True))
     print(
         f"\n{name}, seed {seed}: {states} states x {len(model.camera_names)} cameras, "

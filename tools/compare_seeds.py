@@ -27,8 +27,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from se_honesty import ROBOTS, normal_scale  # noqa: E402
 
-from calibrate.output.compare import calibration_from_mapping, joint_change, offset_changes  # noqa: E402
-from calibrate.pipeline import calibrate_dataset  # noqa: E402
+from calibrate.output.compare import joint_change, offset_changes  # noqa: E402
+from calibrate.pipeline import (
+    CalibrationSettings,
+    calibrate_dataset,  # noqa: E402
+)
+from calibrate.results import calibration_from_mapping  # noqa: E402
 from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
 from calibrate.solve.outliers import OutlierRule  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
@@ -39,7 +43,7 @@ DOF: dict[str, np.ndarray] = {}  # seed label -> (K,) degrees of freedom of its 
 def calibrated(robot: RobotModel, urdf: str, config: str | None, truth: dict, settings, rule=None):  # noqa: ANN001, ANN201
     """A simulated session calibrated as ``ipmcal calibrate`` does -> compare.Calibration."""
     sim = simulate(robot, truth, settings, robot_reference=urdf, robot_config_reference=config)
-    run = calibrate_dataset(sim.dataset, robot=urdf, config=config, rule=rule)
+    run = calibrate_dataset(sim.dataset, CalibrationSettings(robot=urdf, config=config, rule=rule))
     label = f"seed {settings.seed}"
     DOF[label] = run.selfcheck.uncertainty.degrees_of_freedom
     return calibration_from_mapping(run.to_mapping(), label)

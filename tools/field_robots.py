@@ -51,10 +51,12 @@ from calibrate.simulation.simulate import (  # noqa: E402
 )
 from calibrate.solve.outliers import OutlierRule  # noqa: E402
 from calibrate.solve.points import CalibrationProblem  # noqa: E402
+from calibrate.targets.field.defaults import FIELD_FRAMES, FIELD_LEAN_DEG  # noqa: E402
 from calibrate.targets.field.model import load_field  # noqa: E402
 from calibrate.targets.field.run import calibrate_field  # noqa: E402
 from calibrate.targets.field.session import FieldSession  # noqa: E402
-from calibrate.targets.field.simulate import FIELD_FRAMES, FIELD_LEAN_DEG, simulate_field  # noqa: E402
+from calibrate.targets.field.simulate import simulate_field  # noqa: E402
+from calibrate.targets.field.solve import FieldSettings  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
 ROBOTS = {"g1": ROBOT_FILES["g1"], "kidsize2": ROBOT_FILES["two cameras"], "romeo": ROBOT_FILES["romeo"]}
@@ -100,7 +102,7 @@ def one(
     simulated = time.perf_counter() - start
     session = FieldSession(simulation.dataset, field, simulation.points)
     held = {n: simulation.truth[n] for n in hold if n in simulation.truth}
-    run = calibrate_field(session, robot=urdf, config=config, fixed=held)
+    run = calibrate_field(session, FieldSettings(robot=urdf, config=config, fixed=held))
     seconds = time.perf_counter() - start
     truth = simulation.truth
     errors = {

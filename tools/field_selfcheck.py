@@ -24,11 +24,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from calibrate.simulation.simulate import SimulationSettings, paper_truth  # noqa: E402
+from calibrate.targets.field.defaults import FIELD_LEAN_DEG  # noqa: E402
 from calibrate.targets.field.model import load_field  # noqa: E402
 from calibrate.targets.field.run import calibrate_field  # noqa: E402
 from calibrate.targets.field.selfcheck import field_self_check  # noqa: E402
 from calibrate.targets.field.session import FieldSession, LinePoints  # noqa: E402
-from calibrate.targets.field.simulate import FIELD_LEAN_DEG, simulate_field  # noqa: E402
+from calibrate.targets.field.simulate import simulate_field
 from robot_description.model import RobotModel  # noqa: E402
 
 

@@ -64,10 +64,12 @@ from calibrate.session.binding import bind  # noqa: E402
 from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
 from calibrate.solve.outliers import OutlierRule  # noqa: E402
 from calibrate.solve.points import CalibrationProblem  # noqa: E402
+from calibrate.targets.field.defaults import FIELD_FRAMES, FIELD_LEAN_DEG  # noqa: E402
 from calibrate.targets.field.model import load_field  # noqa: E402
 from calibrate.targets.field.run import calibrate_field  # noqa: E402
 from calibrate.targets.field.session import FieldSession  # noqa: E402
-from calibrate.targets.field.simulate import FIELD_FRAMES, FIELD_LEAN_DEG, simulate_field  # noqa: E402
+from calibrate.targets.field.simulate import simulate_field  # noqa: E402
+from calibrate.targets.field.solve import FieldSettings  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
 ROBOTS = {k: ROBOT_FILES[k] for k in ("kidsize", "op3", "wolfgang")}
@@ -184,7 +186,7 @@ def leans(field, frames: int, seeds: list[int], settings_text: list[str]) -> int
         for seed in seeds:
             settings = SimulationSettings(n_frames=frames, seed=seed, lean_sweep_deg=lean)
             sim = simulate_field(robot, truth, field, settings)
-            run = calibrate_field(FieldSession(sim.dataset, field, sim.points), placement="xyz")
+            run = calibrate_field(FieldSession(sim.dataset, field, sim.points), FieldSettings(placement="xyz"))
             se = run.standard_errors
             error, which = worst(run.offsets, truth)
             yaw_error = math.degrees(run.values["place_yaw"] - sim.placement_error[2])

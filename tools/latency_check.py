@@ -26,7 +26,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from calibrate.pipeline import calibrate_dataset  # noqa: E402
+
+from calibrate.pipeline import (
+    CalibrationSettings,
+    calibrate_dataset,  # noqa: E402
+)
 from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
@@ -88,7 +92,7 @@ def main() -> int:
             )
             data = simulate(robot, truth, settings, trajectory=trajectory).dataset
             estimated = calibrate_dataset(data)
-            fixed = calibrate_dataset(data, time_offset=0.0)
+            fixed = calibrate_dataset(data, CalibrationSettings(time_offset=0.0))
             tau_err.append(1000 * (estimated.bound.time_offset + args.latency))
             tau_se.append(1000 * (estimated.time_offset.standard_error or math.nan))
             errors = {k: math.degrees(v - truth[k]) for k, v in estimated.result.offsets.items()}

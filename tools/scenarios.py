@@ -38,7 +38,11 @@ from benchlib import ROBOT_FILES  # noqa: E402
 
 from calibrate.assess.validation import held_out_mask  # noqa: E402
 from calibrate.exceptions import CalibrationError  # noqa: E402
-from calibrate.pipeline import CalibrationRun, calibrate_dataset  # noqa: E402
+from calibrate.pipeline import (
+    CalibrationSettings,
+    calibrate_dataset,  # noqa: E402
+)
+from calibrate.results import CalibrationRun
 from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
 from calibrate.solve.outliers import OutlierRule, remove_outliers  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
@@ -157,7 +161,7 @@ def held_out_ratios(
     robot_options = robot_options or {}
     held, _ = held_out_mask(p, "markers", 0.2)
     x_train = calibrate_dataset(
-        subset(p.bound.dataset, ~held), plausibility_limit_deg=90.0, **robot_options, **options
+        subset(p.bound.dataset, ~held), CalibrationSettings(plausibility_limit_deg=90.0, **robot_options, **options)
     ).result.x
     points, valid = p.ground_points(x_train, inliers_only=False)
     # held-out detections chosen by the rule (the default one for an estimator without it)
@@ -215,9 +219,9 @@ def run_scenario(
     # what the data allow: the default on the real detections alone (the simulator knows them)
     reference = calibrate_dataset(
         subset(sim.dataset, real),
-        plausibility_limit_deg=90.0,
+        CalibrationSettings(plausibility_limit_deg=90.0,
         **robot_options,
-        **estimators(scenario.residual)[0][1],
+        **estimators(scenario.residual)[0][1]),
     )
     lines.append(
         f"| (default on the real detections only) | "
@@ -229,7 +233,7 @@ def run_scenario(
         start = time.perf_counter()
         try:
             run = calibrate_dataset(
-                sim.dataset, plausibility_limit_deg=90.0, **robot_options, **options
+                sim.dataset, CalibrationSettings(plausibility_limit_deg=90.0, **robot_options, **options)
             )
         except CalibrationError as error:
             lines.append(f"| {label} | error: {error} | | | |")

@@ -44,7 +44,10 @@ from benchlib import ROBOT_FILES  # noqa: E402
 
 from calibrate.assess.selfcheck import run_loss, run_uncertainty  # noqa: E402
 from calibrate.assess.uncertainty import COVERAGE_SIGMAS, Uncertainty, reported_uncertainty  # noqa: E402
-from calibrate.pipeline import calibrate_dataset  # noqa: E402
+from calibrate.pipeline import (
+    CalibrationSettings,
+    calibrate_dataset,  # noqa: E402
+)
 from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
@@ -109,7 +112,7 @@ def main() -> int:
         )
         sim = simulate(robot, truth, settings, robot_reference=urdf, robot_config_reference=config)
         for name, options in fits.items():
-            run = calibrate_dataset(sim.dataset, robot=urdf, config=config, **options)
+            run = calibrate_dataset(sim.dataset, CalibrationSettings(robot=urdf, config=config, **options))
             x = run.result.x
             errors[name].append(np.degrees(x - true_x))
             add(f"{name}, s.e. as reported", x, run_uncertainty(run))

@@ -26,17 +26,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from calibrate.assess.uncertainty import reported_uncertainty
 from calibrate.exceptions import CalibrationError
+from calibrate.solve.fit import PointFit
+from calibrate.solve.offset_selection import select_offsets
+from calibrate.solve.points import CalibrationProblem
+from calibrate.solve.solvers import STEP_TOLERANCE, solve
 from robot_description.offsets import is_mount, split_camera
 from robot_description.plumbing.values import yaml_number
-
-if TYPE_CHECKING:
-    from calibrate.pipeline import CalibrationRun
-    from calibrate.solve.points import CalibrationProblem
 
 
 @dataclass(frozen=True)
@@ -96,7 +97,7 @@ class CameraResult:
         }
 
 
-def camera_results(run: CalibrationRun) -> list[CameraResult]:
+def camera_results(run: PointFit) -> list[CameraResult]:
     """The per-camera results of ``run`` (empty when its data has one camera)."""
     problem = run.problem
     present = problem.cameras_present()
@@ -105,12 +106,7 @@ def camera_results(run: CalibrationRun) -> list[CameraResult]:
     return [_camera_result(run, problem, index) for index in present]
 
 
-def _camera_result(run: CalibrationRun, problem: CalibrationProblem, index: int) -> CameraResult:
-    from calibrate.assess.uncertainty import reported_uncertainty
-    from calibrate.pipeline import STEP_TOLERANCE
-    from calibrate.solve.offset_selection import select_offsets
-    from calibrate.solve.solvers import solve
-
+def _camera_result(run: PointFit, problem: CalibrationProblem, index: int) -> CameraResult:
     name = problem.camera_names[index]
     x = run.result.x
     values = dict(zip(problem.offsets, x.tolist(), strict=True))
@@ -132,7 +128,7 @@ def _camera_result(run: CalibrationRun, problem: CalibrationProblem, index: int)
     notes: list[str] = []
     # the fit alone on the detections the joint fit used (every one with a ground point
     # for the robust default), its statistics above on the outlier rule's inliers
-    fitted = getattr(run, "fitted", problem)
+    fitted = run.fitted
     fit_view = view if fitted is problem else fitted.camera_view(index)
     try:
         candidates = fit_view.holding(others)
@@ -156,57 +152,3 @@ def _camera_result(run: CalibrationRun, problem: CalibrationProblem, index: int)
         alone_standard_errors=se,
         notes=tuple(notes),
     )
-
-
-def camera_table(results: list[CameraResult], run: CalibrationRun) -> list[str]:
-    """Plain-text lines: per camera its numbers, and the joint vs alone offsets."""
-    if not results:
-        return []
-    return joint_and_alone_lines(
-        results, run.problem.offsets, run.result.x, run.selfcheck.uncertainty.standard_errors
-    )
-
-
-def joint_and_alone_lines(
-    results: list[CameraResult],
-    offsets: tuple[str, ...],
-    x: np.ndarray,
-    se: np.ndarray,
-    statistic: tuple[str, str] = ("rms_m", "RMS"),
-) -> list[str]:
-    """:func:`camera_table`'s lines for the joint solution ``x`` (K,) [rad] of ``offsets``
-    with standard errors ``se`` (K,) [rad] (a field run: calibrate/targets/field/cameras.py);
-    ``statistic``: the before/after key of the results shown, and its heading."""
-    if not results:
-        return []
-    joint = dict(zip(offsets, np.asarray(x).tolist(), strict=True))
-    joint_se = dict(zip(offsets, np.asarray(se).tolist(), strict=True))
-    key, label = statistic
-    lines = ["", "per camera (at the joint solution; 'alone': that camera's data only)"]
-    before, after = f"{label} before [cm]", f"{label} after [cm]"
-    lines.append(
-        f"{'camera':<10}{'frames':>8}{'used':>8}{before:>{len(before) + 2}}{after:>{len(after) + 2}}"
-    )
-    for r in results:
-        lines.append(
-            f"{r.name:<10}{r.frames:>8}{r.detections_used:>8}"
-            f"{100 * r.before[key]:>{len(before) + 2}.2f}{100 * r.after[key]:>{len(after) + 2}.2f}"
-        )
-    lines += ["", f"{'offset':<22}{'joint [deg]':>12}{'s.e.':>8}" + "".join(
-        f"{r.name + ' alone':>16}{'s.e.':>8}" for r in results
-    )]
-    for name in offsets:
-        row = f"{name:<22}{math.degrees(joint[name]):>12.4f}{math.degrees(joint_se[name]):>8.4f}"
-        for r in results:
-            if r.alone_x is not None and name in r.alone_offsets:
-                i = r.alone_offsets.index(name)
-                row += (
-                    f"{math.degrees(r.alone_x[i]):>16.4f}"
-                    f"{math.degrees(r.alone_standard_errors[i]):>8.4f}"  # type: ignore[index]
-                )
-            else:
-                row += f"{'-':>16}{'':>8}"
-        lines.append(row)
-    for r in results:
-        lines += [f"{r.name}: {note}" for note in r.notes]
-    return lines

@@ -38,17 +38,15 @@ A failed check does not change the exit code of ``ipmcal calibrate`` unless
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import logging
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from calibrate.assess.uncertainty import (
     Uncertainty,
-    default_scale,
     offset_uncertainty,
     reported_uncertainty,
 )
@@ -60,10 +58,8 @@ from calibrate.assess.validation import (
 )
 from calibrate.exceptions import CalibrationError
 from calibrate.solve import solvers
+from calibrate.solve.fit import PointFit
 from robot_description.plumbing.values import yaml_number
-
-if TYPE_CHECKING:
-    from calibrate.pipeline import CalibrationRun
 
 log = logging.getLogger(__name__)
 
@@ -82,34 +78,26 @@ HOLDOUT, HOLDOUT_FRACTION = "markers", 0.2
 CROSS_CHECK_LOSS = "cauchy"
 
 
-def run_loss(run: CalibrationRun) -> tuple[str, float | None]:
+def run_loss(run: PointFit) -> tuple[str, float | None]:
     """The loss the run's fit minimised (``'auto'`` resolved) and its scale (None: linear).
 
     From the solver result when it records them, else from ``run.loss`` with
     the scale estimated from the residuals at the solution as the solver does.
     """
-    loss = getattr(run.result, "loss", None) or run.loss
+    loss = run.result.loss or run.loss
     if loss == "linear" and run.loss != "linear":
         loss = run.loss  # a result rebuilt from calibration.yaml without the loss
-    resolve = getattr(solvers, "resolve_loss", None)
-    loss = resolve(loss) if resolve is not None else loss
+    loss = solvers.resolve_loss(loss)
     if loss == "linear":
         return loss, None
-    scale = getattr(run.result, "f_scale", None)
+    scale = run.result.f_scale
     if scale is None:
-        fitted = getattr(run, "fitted", run.problem)  # the detections the fit used
-        scale = _data_scale(fitted.residuals(run.result.x), loss, fitted.residual_kind)
+        fitted = run.fitted  # the detections the fit used
+        scale = float(solvers.data_scale(fitted.residuals(run.result.x), loss))
     return loss, float(scale)
 
 
-def _data_scale(residuals: np.ndarray, loss: str, residual_kind: str) -> float:
-    estimate = getattr(solvers, "data_scale", None)
-    if estimate is None:
-        return default_scale(residual_kind)
-    return float(estimate(residuals, loss))
-
-
-def run_uncertainty(run: CalibrationRun) -> Uncertainty:
+def run_uncertainty(run: PointFit) -> Uncertainty:
     """:func:`reported_uncertainty` of the run's fit with its loss and scale.
 
     When the run estimated the camera's time offset with the offsets, their
@@ -118,9 +106,9 @@ def run_uncertainty(run: CalibrationRun) -> Uncertainty:
     """
     loss, scale = run_loss(run)
     x = run.result.x
-    fitted = getattr(run, "fitted", run.problem)  # the detections the fit used
+    fitted = run.fitted  # the detections the fit used
     base = reported_uncertainty(fitted, x, loss=loss, scale=scale)
-    latency = getattr(run, "time_offset", None)
+    latency = run.time_offset
     if latency is None or not latency.estimated:
         return base
     joint = latency.joint  # computed by the estimate; not kept in calibration.yaml
@@ -148,7 +136,7 @@ def run_uncertainty(run: CalibrationRun) -> Uncertainty:
     )
 
 
-def other_fit(run: CalibrationRun, leave_out: np.ndarray | None = None) -> tuple[np.ndarray, str]:
+def other_fit(run: PointFit, leave_out: np.ndarray | None = None) -> tuple[np.ndarray, str]:
     """(x [rad], loss) of the other loss on the same inliers, started from the run's fit.
 
     For a robust run the linear fit without the inliers ``leave_out`` ((N,) bool in
@@ -156,18 +144,14 @@ def other_fit(run: CalibrationRun, leave_out: np.ndarray | None = None) -> tuple
     any, its ``linear_result`` when it has one. Else LM with the run's step
     tolerance (so a run rebuilt from calibration.yaml gets the same fit).
     """
-    from calibrate import pipeline as run_module
-
-    options = {}
-    if "xtol" in inspect.signature(solvers.solve).parameters:
-        options["xtol"] = getattr(run_module, "STEP_TOLERANCE", 1e-11)
+    options = {"xtol": solvers.STEP_TOLERANCE}
     loss, _ = run_loss(run)
     if loss != "linear":
         if leave_out is not None and leave_out.any():
             kept = run.problem.excluding(np.flatnonzero(leave_out))
             fit = solvers.solve(kept, "lm", x0=run.result.x, loss="linear", **options)
             return fit.x, "linear"
-        linear = getattr(run, "linear_result", None)
+        linear = run.linear_result
         if linear is not None:
             return np.asarray(linear.x, float), "linear"
         fit = solvers.solve(run.problem, "lm", x0=run.result.x, loss="linear", **options)
@@ -361,7 +345,7 @@ def failed_line(
 
 
 def self_check(
-    run: CalibrationRun,
+    run: PointFit,
     *,
     uncertainty: Uncertainty | None = None,
     validation: HeldOutValidation | None = None,
@@ -390,7 +374,7 @@ def self_check(
                 fraction=fraction,
                 method="lm",
                 loss=run.loss,
-                fit_rule=getattr(run, "fitted", p).rule,
+                fit_rule=run.fitted.rule,
             )
         except CalibrationError as error:  # e.g. too few markers to hold some out
             log.warning("self-check without the held-out fit: %s", error)
@@ -401,7 +385,7 @@ def self_check(
     se = uncertainty.standard_errors
     se_other = se
     if loss == "linear":  # the yardstick is the robust fit's s.e., the smaller on bad data
-        scale_other = _data_scale(p.residuals(x_other), other_loss, p.residual_kind)
+        scale_other = float(solvers.data_scale(p.residuals(x_other), other_loss))
         se_other = offset_uncertainty(
             p, x_other, loss=other_loss, scale=scale_other
         ).standard_errors
@@ -481,7 +465,7 @@ def self_check(
     )
 
 
-def _ignored(run: CalibrationRun, x_robust: np.ndarray) -> np.ndarray:
+def _ignored(run: PointFit, x_robust: np.ndarray) -> np.ndarray:
     """(N,) inlier detections more than ``FAR_SIGMAS`` noise sigmas off at the robust fit.
 
     sigma = median |r| / sqrt(2 ln 2) (the Rayleigh median, as the solver's

@@ -35,3 +35,80 @@ def print_json(value: Any) -> None:
     """Print ``value`` as indented JSON on stdout."""
     json.dump(value, sys.stdout, indent=2, sort_keys=False)
     sys.stdout.write("\n")
+
+
+def show(outcome: Any, as_json: bool) -> None:
+    """Print a target step's :class:`~calibrate.targets.base.Outcome`: its lines, or its
+    mapping as JSON."""
+    if as_json:
+        print_json(dict(outcome.mapping))
+    else:
+        for line in outcome.lines:
+            print(line)
+
+
+def fixed_offsets(text: str | None, path: str | None) -> dict[str, float] | None:
+    """``--fix`` / ``--fix-from`` -> offset name -> held value [rad] (None: none held)."""
+    from robot_description.exceptions import OffsetError
+    from robot_description.offsets import check_offset_names, read_offsets
+
+    if text is None and path is None:
+        return None
+    known = read_offsets(path) if path is not None else {}
+    if text is None:
+        return known
+    fixed: dict[str, float] = {}
+    for part in (p.strip() for p in text.split(",") if p.strip()):
+        name, _, value = part.partition("=")
+        name = name.strip()
+        if value.strip():
+            try:
+                degrees = float(value)
+            except ValueError:
+                degrees = math.nan
+            if not math.isfinite(degrees):
+                raise OffsetError(f"--fix {part}: expected NAME=DEGREES, got {value.strip()!r}")
+            fixed[name] = math.radians(degrees)
+        elif path is not None:
+            if name not in known:
+                raise OffsetError(
+                    f"--fix {name}: not in --fix-from {path} (it has {', '.join(known)})"
+                )
+            fixed[name] = known[name]
+        else:
+            fixed[name] = 0.0
+    check_offset_names(fixed, "--fix")
+    if not fixed:
+        raise OffsetError("--fix: no offset named")
+    return fixed
+
+
+def refuse_foreign_options(
+    args: argparse.Namespace, target: str, own: Mapping[str, list[argparse.Action]]
+) -> None:
+    """Refuse the options of other targets than ``target`` (``own``: each target's actions)
+    that were given: they would be ignored."""
+    from calibrate.exceptions import CalibrationError
+
+    given = [
+        _shown(action, getattr(args, action.dest))
+        for name, actions in own.items()
+        if name != target
+        for action in actions
+        if getattr(args, action.dest, action.default) != action.default
+    ]
+    if given:
+        others = sorted({name for name in own if name != target})
+        raise CalibrationError(
+            f"{args.dataset}: a {target} dataset (target: {target}); {', '.join(given)} "
+            f"apply to {' and '.join(others)} datasets only"
+        )
+
+
+def _shown(action: argparse.Action, value: Any) -> str:
+    """An option as given: ``--paper``, ``--residual image``, ``--refine/--no-refine``."""
+    if isinstance(action, argparse.BooleanOptionalAction):
+        return "/".join(action.option_strings)
+    if action.nargs == 0:
+        return action.option_strings[0]
+    return f"{action.option_strings[0]} {value}"

@@ -35,176 +35,23 @@ every offset over that history.
 
 from __future__ import annotations
 
-import datetime
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from calibrate.exceptions import CalibrationError
+from calibrate.results import SavedCalibration
 from robot_description.plumbing.values import yaml_number
 
 #: A change above this many combined standard errors is flagged.
 LIMIT_SE = 3.0
-#: The file ``ipmcal calibrate`` writes into its output directory.
-CALIBRATION_FILE = "calibration.yaml"
 
 
 class CompareError(CalibrationError):
-    """Calibrations that cannot be compared (missing, malformed, other robot or offsets)."""
-
-
-@dataclass(frozen=True)
-class Calibration:
-    """One calibration.yaml: where, which robot, when, offsets and s.e. [deg].
-
-    ``standard_errors_deg`` values are ``math.inf`` for offsets the data did
-    not determine; ``calibrated_at`` is None when the file has no time.
-    """
-
-    source: str
-    robot: str
-    calibrated_at: datetime.datetime | None
-    offsets_deg: dict[str, float]
-    standard_errors_deg: dict[str, float]
-    #: {offset: {offset: [deg^2]}} of the estimated offsets (None: the file has none)
-    covariance_deg2: dict[str, dict[str, float]] | None = None
-
-    @property
-    def time_text(self) -> str:
-        if self.calibrated_at is None:
-            return "(no time)"
-        return self.calibrated_at.strftime("%Y-%m-%d %H:%M:%S UTC")
-
-    def to_mapping(self) -> dict[str, Any]:
-        return {
-            "source": self.source,
-            "robot": self.robot,
-            "calibrated_at": None
-            if self.calibrated_at is None
-            else self.calibrated_at.strftime("%Y-%m-%dT%H:%M:%S.%fZ"),
-            "offsets_deg": dict(self.offsets_deg),
-            "standard_errors_deg": {k: yaml_number(v) for k, v in self.standard_errors_deg.items()},
-        }
-
-
-def calibration_file(path: str | Path) -> Path:
-    """``path`` itself (a file) or ``path/calibration.yaml`` (a directory); must exist."""
-    path = Path(path)
-    if path.is_dir():
-        inner = path / CALIBRATION_FILE
-        if not inner.is_file():
-            raise CompareError(
-                f"{path}: no {CALIBRATION_FILE} in this directory (give a directory written "
-                "by ipmcal calibrate, or a calibration.yaml)"
-            )
-        return inner
-    if not path.exists():
-        raise CompareError(f"{path}: no such file or directory")
-    return path
-
-
-def load_calibration(path: str | Path) -> Calibration:
-    """Read a calibration directory or calibration.yaml (see :func:`calibration_from_mapping`)."""
-    from robot_description.plumbing.safe_yaml import read_yaml
-
-    file = calibration_file(path)
-    return calibration_from_mapping(read_yaml(file, CompareError), str(file))
-
-
-def _number(value: Any, where: str, allow_inf: bool = False) -> float:
-    if allow_inf and value in ("inf", math.inf):
-        return math.inf
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise CompareError(f"{where} must be a finite number, got {value!r}")
-    return float(value)
-
-
-def _time(value: Any, where: str) -> datetime.datetime | None:
-    if value is None:
-        return None
-    if isinstance(value, datetime.datetime):  # YAML may parse an unquoted timestamp
-        moment = value
-    else:
-        try:
-            moment = datetime.datetime.fromisoformat(str(value).replace("Z", "+00:00"))
-        except ValueError:
-            raise CompareError(
-                f"{where} must be an ISO 8601 time (2026-12-15T12:00:00Z), got {value!r}"
-            ) from None
-    if moment.tzinfo is None:
-        moment = moment.replace(tzinfo=datetime.UTC)
-    return moment.astimezone(datetime.UTC)
-
-
-def calibration_from_mapping(mapping: Any, source: str) -> Calibration:
-    """A parsed calibration.yaml -> :class:`Calibration`; ``source`` names it in errors.
-
-    Needs ``offsets_deg`` and ``standard_errors_deg`` (ipmcal calibrate writes
-    both); the robot is ``robot`` (or the stem of ``robot_config.urdf`` in
-    files without it), the time ``calibrated_at`` (optional).
-    """
-    if not isinstance(mapping, dict) or mapping.get("format") != "ipm-calibration-offsets":
-        raise CompareError(
-            f"{source}: not a calibration.yaml (key 'format' must be 'ipm-calibration-offsets')"
-        )
-    offsets = mapping.get("offsets_deg")
-    if not isinstance(offsets, dict) or not offsets:
-        raise CompareError(f"{source}: key 'offsets_deg' must map offset names to degrees")
-    errors = mapping.get("standard_errors_deg")
-    if not isinstance(errors, dict):
-        raise CompareError(
-            f"{source}: no key 'standard_errors_deg' (an offsets file, or a calibration.yaml "
-            "of an older ipmcal): calibrate again with ipmcal calibrate to compare it"
-        )
-    missing = sorted(set(offsets) - set(errors))
-    if missing:
-        raise CompareError(f"{source}: key 'standard_errors_deg' has no value for {missing}")
-    values = {str(k): _number(v, f"{source}: key 'offsets_deg.{k}'") for k, v in offsets.items()}
-    se = {
-        str(k): _number(errors[k], f"{source}: key 'standard_errors_deg.{k}'", allow_inf=True)
-        for k in offsets
-    }
-    negative = [k for k, v in se.items() if v < 0]
-    if negative:
-        raise CompareError(f"{source}: key 'standard_errors_deg': negative for {negative}")
-    robot = mapping.get("robot")
-    if robot is None:
-        config = mapping.get("robot_config")
-        urdf = config.get("urdf") if isinstance(config, dict) else None
-        robot = Path(str(urdf)).stem if urdf else None
-    if not isinstance(robot, str) or not robot:
-        raise CompareError(f"{source}: key 'robot' must name the robot")
-    moment = _time(mapping.get("calibrated_at"), f"{source}: key 'calibrated_at'")
-    covariance = _covariance(mapping.get("covariance_deg2"), se, source)
-    return Calibration(source, robot, moment, values, se, covariance)
-
-
-def _covariance(
-    value: Any, se: dict[str, float], source: str
-) -> dict[str, dict[str, float]] | None:
-    """``covariance_deg2`` checked: for every pair of offsets with a finite, non-zero
-    s.e. a finite number (held offsets, s.e. 0, and undetermined ones may be absent)."""
-    if value is None:
-        return None
-    key = f"{source}: key 'covariance_deg2"
-    if not isinstance(value, dict):
-        raise CompareError(f"{key}' must map offset names to {{offset: deg^2}}")
-    known = [k for k, v in se.items() if 0 < v < math.inf]
-    out: dict[str, dict[str, float]] = {}
-    for a in known:
-        row = value.get(a)
-        if not isinstance(row, dict):
-            raise CompareError(f"{key}' has no row for '{a}'")
-        out[a] = {}
-        for b in known:
-            if b not in row:
-                raise CompareError(f"{key}.{a}' has no value for '{b}'")
-            out[a][b] = _number(row[b], f"{key}.{a}.{b}'")
-    return out
+    """Calibrations that cannot be compared (fewer than two, other robot or offsets)."""
 
 
 @dataclass(frozen=True)
@@ -304,7 +151,9 @@ def _normal_tail(z: float) -> float:
     return 0.5 * math.erfc(z / math.sqrt(2.0))
 
 
-def joint_change(old: Calibration, new: Calibration, limit: float = LIMIT_SE) -> JointChange:
+def joint_change(
+    old: SavedCalibration, new: SavedCalibration, limit: float = LIMIT_SE
+) -> JointChange:
     """The joint test of the change from ``old`` to ``new`` (see the module doc)."""
     from scipy import stats
 
@@ -324,7 +173,7 @@ def joint_change(old: Calibration, new: Calibration, limit: float = LIMIT_SE) ->
         return JointChange(0.0, 0, 1.0, p_limit, math.inf, correlations, exact)
     d = np.array([new.offsets_deg[n] - old.offsets_deg[n] for n in names])
 
-    def covariance(c: Calibration) -> np.ndarray:
+    def covariance(c: SavedCalibration) -> np.ndarray:
         se = np.array([c.standard_errors_deg[n] for n in names])
         if not correlations:
             return np.diag(se**2)
@@ -351,7 +200,10 @@ def joint_change(old: Calibration, new: Calibration, limit: float = LIMIT_SE) ->
 
 
 def offset_changes(
-    old: Calibration, new: Calibration, limit: float = LIMIT_SE, joint: JointChange | None = None
+    old: SavedCalibration,
+    new: SavedCalibration,
+    limit: float = LIMIT_SE,
+    joint: JointChange | None = None,
 ) -> tuple[OffsetChange, ...]:
     """Every offset's change from ``old`` to ``new`` (same offsets, in ``old``'s order).
 
@@ -389,7 +241,7 @@ class History:
     """Calibrations of one robot in time order and the steps between them."""
 
     robot: str
-    calibrations: tuple[Calibration, ...]
+    calibrations: tuple[SavedCalibration, ...]
     steps: tuple[Step, ...]
     limit: float
     baseline: bool
@@ -445,7 +297,7 @@ class History:
 
 
 def compare_calibrations(
-    calibrations: Sequence[Calibration], *, limit: float = LIMIT_SE, baseline: bool = False
+    calibrations: Sequence[SavedCalibration], *, limit: float = LIMIT_SE, baseline: bool = False
 ) -> History:
     """Order ``calibrations`` in time and compare each with the one before (or the first).
 

@@ -47,7 +47,7 @@ from calibrate.output.figures import (
     residual_vs_velocity_figure,
     zoom_markers,
 )
-from calibrate.pipeline import CalibrationRun
+from calibrate.results import CalibrationRun
 from calibrate.solve.latency import DIRECTION_MIN_RAD, DIRECTION_Z
 from robot_description.plumbing.files import atomic_path, atomic_write_text
 

@@ -27,6 +27,7 @@ import yaml
 
 from calibrate.exceptions import CarpetError, DatasetError
 from calibrate.session.joint_stream import JointStream
+from calibrate.targets import registry
 from calibrate.targets.carpet.layout import Carpet, carpet_yaml, load_carpet
 from estimation.exceptions import ImuDataError
 from estimation.imu_log import ImuSamples, read_imu_csv, write_imu_csv
@@ -495,6 +496,29 @@ def _load_carpet(root: Path, value: Any) -> tuple[Carpet, str]:
         f"{DATASET_FILE}: carpet: expected a file name (carpet.yaml) or an inline layout, "
         f"got {value!r}"
     )
+
+
+def dataset_target(path: str | os.PathLike[str]) -> str:
+    """The ``target:`` a dataset's dataset.yaml names (``carpet`` when it names none, or
+    when the file cannot be read: the carpet's loader then says why); a name that no
+    target has raises :class:`DatasetError`."""
+    path = Path(path)
+    yaml_path = path if path.suffix in (".yaml", ".yml") else path / DATASET_FILE
+    if not yaml_path.is_file():
+        return registry.DEFAULT_TARGET
+    try:
+        mapping = read_yaml(yaml_path, DatasetError, DATASET_FILE)
+    except DatasetError:
+        return registry.DEFAULT_TARGET
+    if not isinstance(mapping, dict):
+        return registry.DEFAULT_TARGET
+    target = mapping.get("target", registry.DEFAULT_TARGET)
+    if target not in registry.names():
+        raise DatasetError(
+            f"{DATASET_FILE}: target: expected one of {', '.join(registry.names())}, "
+            f"got {target!r}"
+        )
+    return target
 
 
 def no_carpet() -> Carpet:

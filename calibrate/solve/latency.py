@@ -30,13 +30,19 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from calibrate.exceptions import CalibrationError
-from calibrate.session.binding import BoundDataset, HeldPoseFunction, frame_orientations, hold
+from calibrate.session.binding import (
+    BoundDataset,
+    HeldPoseFunction,
+    bind,
+    frame_orientations,
+    hold,
+)
+from calibrate.solve.points import CalibrationProblem
 from robot_description.kinematics import camera_pose_chain
 from robot_description.model import CameraPoses, OffsetPoseFunction, quaternions_to_matrices
 
 if TYPE_CHECKING:
     from calibrate.assess.uncertainty import Uncertainty
-    from calibrate.solve.points import CalibrationProblem
 
 #: The name of the time offset in a problem's parameter vector.
 TIME_OFFSET = "time_offset"
@@ -431,3 +437,23 @@ class TimeOffset:
             "direction_before": None if before is None else before.to_mapping(),
             "direction_after": None if after is None else after.to_mapping(),
         }
+
+
+def shown_sweeps(
+    problem: CalibrationProblem, x: np.ndarray, latency: TimeOffset
+) -> tuple[SweepResiduals | None, SweepResiduals | None]:
+    """The residuals against the sweep velocity (before, after) on ``problem``'s
+    inliers: at ``x``, and for an estimated time offset at its start with the
+    offsets fitted there (``ipmcal report`` rebuilds the same)."""
+    after = sweep_residuals(problem, x)
+    at_start = latency.offsets_at_start
+    if not latency.estimated or not at_start or list(at_start) != list(problem.offsets):
+        return after, after
+    bound = problem.bound
+    first = CalibrationProblem.build(
+        bind(bound.dataset, bound.robot, float(latency.start), track=bound.track, held=bound.held),
+        rule=problem.rule,
+        residual=problem.residual_kind,
+        outlier_x=problem.outlier_x,
+    )
+    return sweep_residuals(first, np.array(list(at_start.values()))), after

@@ -57,6 +57,10 @@ SCALE_TOLERANCE = 1e-3
 #: LM moves no offset by more than this in one step [rad]: a far start once sent
 #: torso_roll from 0 to 380 deg in a single step.
 MAX_STEP = math.radians(30.0)
+#: The local solver of a calibration stops on a step below this [rad] (1.7e-4 deg, a
+#: fiftieth of the statistical error at 60k detections; LM converges quadratically
+#: there, so what is left is far smaller).
+STEP_TOLERANCE = 1e-5
 #: The fixed scales of before (5 cm, 2 px): the s of the least-squares objective's
 #: arithmetic (``--paper`` stays bit-identical) and of the reprojection stage of a
 #: fixed-scale fit.

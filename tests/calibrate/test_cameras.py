@@ -310,14 +310,15 @@ def test_export_writes_every_camera_mount(tmp_path) -> None:
 
 
 def _run(dataset, **kwargs):
-    from calibrate.pipeline import calibrate_dataset
+    from calibrate.pipeline import CalibrationSettings, calibrate_dataset
 
     dataset = dataclasses.replace(dataset, root=Path("."))
-    return calibrate_dataset(dataset, **kwargs)
+    return calibrate_dataset(dataset, CalibrationSettings(**kwargs))
 
 
 def test_joint_calibration(tmp_path) -> None:
-    from calibrate.pipeline import summary_table, write_results
+    from calibrate.output.summary import summary_table
+    from calibrate.results import write_results
 
     simulation = small_session(n_frames=80, seed=2)
     run = _run(simulation.dataset)
@@ -554,7 +555,7 @@ def test_camera_only_mode_against_known_torso_offsets(tmp_path) -> None:
     """A second camera calibrated later: --fix-from the first camera's calibration holds
     the torso and neck offsets, only the new camera's mount is estimated."""
     from calibrate.cli.main import main
-    from calibrate.pipeline import write_results
+    from calibrate.results import write_results
     from robot_description.offsets import read_offsets
 
     model = two_camera_model()
@@ -588,7 +589,7 @@ def test_camera_only_mode_against_known_torso_offsets(tmp_path) -> None:
     check_export(model, found, tmp_path / "again.urdf")
     assert (tmp_path / "again.urdf").read_text() == (tmp_path / "cal" / "calibrated.urdf").read_text()
     # --fix NAME=DEG: explicit values; NAME alone: 0 (or the --fix-from file's)
-    from calibrate.cli.commands.calibrate_cmd import fixed_offsets
+    from calibrate.cli.options import fixed_offsets
 
     assert fixed_offsets("torso_roll=7,torso_pitch", None) == {
         "torso_roll": math.radians(7.0), "torso_pitch": 0.0
@@ -603,7 +604,7 @@ def test_ipm_and_ground_mapper_per_camera(tmp_path) -> None:
     """ipmcal ipm maps each detection with its camera; GroundMapper(camera="bottom")
     gives the same point for a frame of that camera, and the true markers."""
     from calibrate.cli.main import main
-    from calibrate.pipeline import write_results
+    from calibrate.results import write_results
     from ipm.exceptions import IpmError
     from ipm.runtime import GroundMapper
 
@@ -667,19 +668,17 @@ def test_report_per_camera() -> None:
 def test_report_command_rebuilds_joint_and_camera_only_runs(tmp_path) -> None:
     """ipmcal report rebuilds a joint calibration and a camera-only one from their
     calibration.yaml: the same offsets and statistics."""
-    from calibrate.cli.commands.report import load_calibration
-    from calibrate.pipeline import write_results
+    from calibrate.pipeline import CalibrationSettings, calibrate_dataset, rebuild_run
+    from calibrate.results import write_results
 
     simulation = small_session(n_frames=20, seed=11)
     write_dataset(simulation.dataset, tmp_path / "d")
     dataset = load_dataset(tmp_path / "d")
     held = {"torso_roll": math.radians(7.0), "torso_pitch": math.radians(-1.2)}
     for name, fixed in (("joint", None), ("held", held)):
-        from calibrate.pipeline import calibrate_dataset
-
-        run = calibrate_dataset(dataset, fixed=fixed)
+        run = calibrate_dataset(dataset, CalibrationSettings(fixed=fixed))
         write_results(run, tmp_path / name, dataset_path=str(tmp_path / "d"))
-        again, _ = load_calibration(tmp_path / name)
+        again, _ = rebuild_run(tmp_path / name)
         assert again.problem.offsets == run.problem.offsets
         np.testing.assert_allclose(again.result.x, run.result.x, atol=1e-12)
         assert again.after["rms_m"] == pytest.approx(run.after["rms_m"], rel=1e-9)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from calibrate.exceptions import CalibrationError, DatasetError, ObservabilityError
-from calibrate.pipeline import calibrate_dataset
+from calibrate.pipeline import CalibrationSettings, calibrate_dataset
 from calibrate.session.binding import bind
 from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
 from calibrate.solve.outliers import OutlierRule
@@ -44,7 +44,7 @@ def test_lm_recovers_truth_on_60k_detections(false_positives) -> None:
     sim = simulation(false_positives=false_positives)
     n = len(sim.dataset.detections)
     assert 55_000 <= n * (1 - false_positives) <= 70_000  # the paper's ~60k true detections
-    run = calibrate_dataset(sim.dataset, method="lm")
+    run = calibrate_dataset(sim.dataset, CalibrationSettings(method="lm"))
     x_true = truth_vector(run.bound.robot)
     error_deg = np.degrees(run.result.x - x_true)
     assert np.all(np.abs(error_deg) < 0.05), error_deg
@@ -114,7 +114,7 @@ def test_jacobian_matches_finite_differences(residual) -> None:
 
 def test_image_residual_recovers_truth() -> None:
     sim = simulation()
-    run = calibrate_dataset(sim.dataset, residual="image")
+    run = calibrate_dataset(sim.dataset, CalibrationSettings(residual="image"))
     error_deg = np.degrees(run.result.x - truth_vector(run.bound.robot))
     assert np.all(np.abs(error_deg) < 0.05), error_deg
     assert run.after["J"] < 0.01 * run.before["J"]  # J on the ground is reported either way
@@ -122,7 +122,7 @@ def test_image_residual_recovers_truth() -> None:
 
 def test_robust_loss_solves_the_same_problem() -> None:
     sim = simulation()
-    run = calibrate_dataset(sim.dataset, loss="soft_l1")
+    run = calibrate_dataset(sim.dataset, CalibrationSettings(loss="soft_l1"))
     error_deg = np.degrees(run.result.x - truth_vector(run.bound.robot))
     assert np.all(np.abs(error_deg) < 0.05), error_deg
 

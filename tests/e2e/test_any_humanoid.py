@@ -17,7 +17,8 @@ from scipy.spatial.transform import Rotation
 
 from calibrate.assess.selfcheck import run_uncertainty
 from calibrate.cli.main import main
-from calibrate.pipeline import calibrate_dataset, summary_table
+from calibrate.output.summary import summary_table
+from calibrate.pipeline import CalibrationSettings, calibrate_dataset
 from calibrate.session.binding import bind
 from calibrate.simulation.simulate import SimulationSettings, random_truth, simulate, sweep_joints
 from calibrate.solve.offset_selection import select_offsets
@@ -94,7 +95,7 @@ def test_simulated_session_calibrates_with_defaults(urdf, config, frames, tmp_pa
         robot_reference=str(urdf),
         robot_config_reference=None if config is None else str(config),
     )
-    run = calibrate_dataset(simulation.dataset, robot=urdf, config=config)
+    run = calibrate_dataset(simulation.dataset, CalibrationSettings(robot=urdf, config=config))
     found = run.result.offsets
     assert set(found) == set(simulation.truth)
     errors = {k: math.degrees(v - simulation.truth[k]) for k, v in found.items()}

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from calibrate.pipeline import calibrate_dataset
+from calibrate.pipeline import CalibrationSettings, calibrate_dataset
 from calibrate.simulation.simulate import SimulationSettings, random_truth, simulate, sweep_joints
 from robot_description.config import load_config
 from robot_description.export import calibrated_urdf_text
@@ -98,7 +98,7 @@ def _simulate_and_calibrate(
         robot_config_reference=str(config),
     )
     assert len(sim.dataset.detections) > 10 * settings.n_frames, description
-    run = calibrate_dataset(sim.dataset, robot=str(urdf), config=str(config))
+    run = calibrate_dataset(sim.dataset, CalibrationSettings(robot=str(urdf), config=str(config)))
     return model, description, sim, run
 
 

@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         help="largest plausible |offset| [deg] (default: as ipmcal calibrate's, "
-        "the DEFAULT_PLAUSIBILITY_DEG of calibrate/pipeline.py)",
+        "the DEFAULT_PLAUSIBILITY_DEG of calibrate/results.py)",
     )
     parser.add_argument(
         "--accept-implausible",
@@ -67,7 +67,7 @@ def check_plausible(offsets: dict[str, float], args: argparse.Namespace) -> None
     """The plausibility limit of ``ipmcal calibrate``: refuse beyond it unless
     ``--accept-implausible`` (a typo of 1e9 deg must not become a URDF)."""
     from calibrate.exceptions import ImplausibleResultError
-    from calibrate.pipeline import DEFAULT_PLAUSIBILITY_DEG, implausible_offsets
+    from calibrate.results import DEFAULT_PLAUSIBILITY_DEG, implausible_offsets
 
     limit = DEFAULT_PLAUSIBILITY_DEG if args.plausibility_deg is None else args.plausibility_deg
     bad = implausible_offsets(offsets, limit)

@@ -55,15 +55,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from calibrate.output.compare import (
-        compare_calibrations,
-        drift_figure,
-        history_table,
-        load_calibration,
-    )
+    from calibrate.output.compare import compare_calibrations, drift_figure, history_table
+    from calibrate.results import read_calibration
     from robot_description.plumbing.files import OutputError, atomic_path, refuse_inputs
 
-    calibrations = [load_calibration(path) for path in args.calibrations]
+    calibrations = [read_calibration(path) for path in args.calibrations]
     history = compare_calibrations(calibrations, limit=args.limit, baseline=args.baseline)
     plot = None
     if args.plot is not None:

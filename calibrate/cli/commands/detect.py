@@ -1,12 +1,12 @@
-"""``ipmcal detect``: detect the carpet's markers in a dataset's images -> detections.csv."""
+"""``ipmcal detect``: detect a dataset's target in its images (the carpet's markers ->
+detections.csv; a field's white lines -> line_points.csv)."""
 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
-from calibrate.cli.options import add_json_argument, print_json
+from calibrate.cli.options import add_json_argument, show
 
 HELP = (
     "detect ArUco markers in DATASET_DIR/images and write DATASET_DIR/detections.csv "
@@ -23,21 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from calibrate.targets.carpet.detect import detect_dataset
-    from calibrate.targets.field.session import is_field_dataset
+    from calibrate.session.dataset import dataset_target
+    from calibrate.targets import registry
 
-    if is_field_dataset(args.dataset):
-        from calibrate.targets.field import cli as _field
-
-        return _field.detect(args)
-
-    # a progress line on a terminal only; -v logs the counts and timings instead
-    progress = sys.stderr.isatty()
-    _, report = detect_dataset(args.dataset, workers=args.workers, progress=progress)
-    out = args.dataset / "detections.csv"
-    if args.json:
-        print_json({"detections_file": str(out), **report.to_mapping()})
-        return 0
-    print(report.summary())
-    print(f"wrote {out}")
+    target = registry.get(dataset_target(args.dataset))
+    show(target.detect(args.dataset, args), args.json)
     return 0

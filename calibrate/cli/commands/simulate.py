@@ -5,10 +5,9 @@ from __future__ import annotations
 import argparse
 import logging
 import math
-import time
 from pathlib import Path
 
-from calibrate.cli.options import add_json_argument, add_robot_arguments, degrees, print_json
+from calibrate.cli.options import add_json_argument, add_robot_arguments, show
 
 HELP = (
     "simulate a robot on the carpet (or the field: --target field) sweeping its neck; "
@@ -20,10 +19,10 @@ log = logging.getLogger(__name__)
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from calibrate.simulation.simulate import FALSE_KINDS
-    from calibrate.targets.field.simulate import FIELD_FRAMES, FIELD_LEAN_DEG
+    from calibrate.targets import registry
     from robot_description.offsets import parse_offset_list
 
-    field_lean = ",".join(f"{v:g}" for v in FIELD_LEAN_DEG)
+    targets = [registry.get(name) for name in registry.names()]
 
     add_robot_arguments(parser, required=False)
     parser.add_argument("--out", required=True, help="dataset directory to write")
@@ -42,8 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--frames",
         type=int,
         default=None,
-        help="number of images (default 600, --target field: "
-        f"{FIELD_FRAMES}; with --plan: the plan's length at --frame-rate)",
+        help=f"number of images (default {_per_target(targets, 'default_frames')}; with --plan: "
+        "the plan's length at --frame-rate)",
     )
     parser.add_argument(
         "--frame-rate",
@@ -116,36 +115,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="BOW_DEG,SIDE_DEG",
         help="the lean protocol: the torso bows forward 0..BOW and leans +-SIDE sideways at "
-        "the hips (or waist), feet flat, while the neck sweeps; 0 for none (default: none on "
-        f"the carpet, {field_lean} on the field, where it tells neck_yaw from the "
-        "placement's yaw)",
+        "the hips (or waist), feet flat, while the neck sweeps; 0 for none (default: "
+        + ", ".join(
+            f"{_lean_text(t.default_lean_deg)} on the {t.name}" for t in targets
+        )
+        + "; on the field it tells neck_yaw from the placement's yaw)",
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--target",
-        choices=("carpet", "field"),
-        default="carpet",
-        help="what the robot sees: the marker carpet (default) or a soccer field's lines "
-        "(a target: field dataset with line_points.csv; --render renders the field)",
-    )
-    parser.add_argument(
-        "--field",
-        default="kidsize",
-        metavar="kidsize|adultsize|spl|FILE",
-        help="--target field: the field (a bundled one or a field.yaml; default kidsize)",
-    )
-    parser.add_argument(
-        "--placement",
-        default="penalty_mark",
-        metavar="penalty_mark|centre",
-        help="--target field: where the feet centre stands, facing the +x goal",
-    )
-    parser.add_argument(
-        "--placement-error",
-        default=None,
-        metavar="DX,DY,DYAW",
-        help="--target field: the true placement's error [m, m, deg] (default: random within "
-        "+-4 cm, +-4 cm, +-3 deg)",
+        choices=[t.name for t in targets],
+        default=registry.DEFAULT_TARGET,
+        help="what the robot sees: "
+        + ", ".join(f"{t.summary} ({t.name})" for t in targets)
+        + "; --render renders it",
     )
     parser.add_argument(
         "--force",
@@ -153,16 +136,34 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="replace the dataset already in --out (its files and images; others are kept)",
     )
     add_json_argument(parser, "the dataset written, its counts and the truth [deg]")
+    for target in targets:
+        target.add_simulate_arguments(
+            parser.add_argument_group(f"{target.name} sessions (--target {target.name})")
+        )
 
 
-def lean_setting(text: str | None, target: str) -> tuple[float, float] | None:
+def _per_target(targets: list, attribute: str) -> str:  # noqa: ANN001
+    """'600, --target field: 900': the first target's value, then the others'."""
+    first, *others = targets
+    return ", ".join(
+        [str(getattr(first, attribute))]
+        + [f"--target {t.name}: {getattr(t, attribute)}" for t in others]
+    )
+
+
+def _lean_text(lean: tuple[float, float] | None) -> str:
+    return "none" if lean is None else ",".join(f"{v:g}" for v in lean)
+
+
+def lean_setting(
+    text: str | None, default: tuple[float, float] | None
+) -> tuple[float, float] | None:
     """``--lean BOW,SIDE`` [deg] (or ``0``: none) -> SimulationSettings.lean_sweep_deg;
-    None: the target's default (none on the carpet, FIELD_LEAN on the field)."""
+    None: the target's ``default``."""
     from calibrate.exceptions import CalibrationError
-    from calibrate.targets.field.simulate import FIELD_LEAN_DEG
 
     if text is None:
-        return FIELD_LEAN_DEG if target == "field" else None
+        return default
     parts = [p.strip() for p in text.split(",")]
     try:
         values = [float(p) for p in parts]
@@ -177,10 +178,9 @@ def lean_setting(text: str | None, target: str) -> tuple[float, float] | None:
     return values[0], values[1]
 
 
-def check_out(args: argparse.Namespace) -> None:
-    """Refuse to replace an existing dataset without ``--force``, or any input file."""
-    from calibrate.simulation.simulate import SIMULATION_FILES
-    from calibrate.targets.field.simulate import FIELD_SIMULATION_FILES
+def check_out(args: argparse.Namespace, files: tuple[str, ...]) -> None:
+    """Refuse to replace an existing dataset without ``--force``, or any input file (the
+    target writes ``files``)."""
     from robot_description.plumbing.files import OutputError, refuse_inputs
 
     out = Path(args.out)
@@ -190,7 +190,7 @@ def check_out(args: argparse.Namespace) -> None:
             "another folder"
         )
     inputs = [args.truth, args.robot, args.config, args.plan]
-    for name in (*SIMULATION_FILES, *FIELD_SIMULATION_FILES):
+    for name in files:
         refuse_inputs(out / name, inputs)
 
 
@@ -219,18 +219,14 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from calibrate.exceptions import CalibrationError
-    from calibrate.simulation.simulate import (
-        SimulationSettings,
-        paper_truth,
-        random_truth,
-        simulate,
-        write_simulation,
-    )
+    from calibrate.simulation.simulate import SimulationSettings, paper_truth, random_truth
+    from calibrate.targets import registry
+    from calibrate.targets.base import SimulationRequest
     from robot_description.model import RobotModel
     from robot_description.offsets import read_offsets
 
-    start = time.perf_counter()
-    check_out(args)
+    target = registry.get(args.target)
+    check_out(args, target.simulation_files)
     given = read_offsets(args.truth) if args.truth else None
     offsets = args.offsets or (tuple(given) if given else None)
     robot = RobotModel.load(args.robot, args.config, offsets=offsets)
@@ -245,21 +241,7 @@ def run(args: argparse.Namespace) -> int:
         if not (math.isfinite(args.frame_rate) and args.frame_rate > 0):
             raise CalibrationError(f"simulate: --frame-rate must be > 0 Hz, got {args.frame_rate}")
         interval = 1.0 / args.frame_rate
-    from calibrate.targets.field.simulate import FIELD_FRAMES
-
-    default_frames = FIELD_FRAMES if args.target == "field" else 600
-    trajectory, frames = None, default_frames if args.frames is None else args.frames
-    if args.plan is not None:
-        from calibrate.output.plan import PlanError, frames_of, read_waypoints
-
-        trajectory = read_waypoints(args.plan, robot)
-        most = frames_of(trajectory.duration, 1.0 / interval)
-        frames = most if args.frames is None else args.frames
-        if frames > most:
-            raise PlanError(
-                f"--frames {frames}: the plan {args.plan} lasts {trajectory.duration:g} s, "
-                f"{most} frames at {1.0 / interval:g} Hz"
-            )
+    trajectory, frames = _trajectory(args, robot, interval, target.default_frames)
     settings = SimulationSettings(
         n_frames=frames,
         frame_interval=interval,
@@ -271,60 +253,38 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         latency=args.latency,
         joint_rate=args.joint_rate,
-        lean_sweep_deg=lean_setting(args.lean, args.target),
+        lean_sweep_deg=lean_setting(args.lean, target.default_lean_deg),
     )
-    if args.target == "field":
-        from calibrate.targets.field import cli as _field
-
-        return _field.simulate(
-            args, robot, truth, settings, trajectory, _cameras(args.cameras, robot)
+    outcome = target.simulate(
+        SimulationRequest(
+            robot=robot,
+            truth=truth,
+            settings=settings,
+            out=Path(args.out),
+            trajectory=trajectory,
+            cameras=_cameras(args.cameras, robot),
+            robot_reference=str(args.robot),
+            config_reference=args.config,
+            options=args,
         )
-    simulation = simulate(
-        robot,
-        truth,
-        settings,
-        robot_reference=str(args.robot),
-        robot_config_reference=args.config,
-        trajectory=trajectory,
-        cameras=_cameras(args.cameras, robot),
     )
-    log.info(
-        "simulated %d frames: %d detections (%d false) (%.1f s)",
-        settings.n_frames, len(simulation.dataset.detections), simulation.n_false,
-        time.perf_counter() - start,
-    )  # fmt: skip
-    written = write_simulation(simulation, args.out)
-    log.info("wrote %s (%.1f s in all)", written, time.perf_counter() - start)
-    if args.json:
-        print_json(
-            {
-                "dataset": str(args.out),
-                "truth_file": str(Path(args.out) / "truth.yaml"),
-                "robot": str(robot.config.urdf),
-                "frames": len(simulation.dataset.frames),
-                "rendered": bool(args.render),
-                "orientation": settings.orientation,
-                "detections": len(simulation.dataset.detections),
-                "false_detections": simulation.n_false,
-                "false_kind": settings.false_kind,
-                "seed": settings.seed,
-                "latency_s": settings.latency,
-                "joint_stream": simulation.dataset.joint_stream is not None,
-                "truth_deg": degrees(simulation.truth),
-                "cameras": list(simulation.dataset.camera_names),
-            }
-        )
-        return 0
-    print(
-        f"wrote {args.out}: {len(simulation.dataset.frames)} frames"
-        + (
-            f" ({settings.n_frames} robot states x {len(simulation.dataset.camera_names)} cameras"
-            f": {', '.join(simulation.dataset.camera_names)})"
-            if simulation.dataset.cameras
-            else ""
-        )
-        + f", {len(simulation.dataset.detections)} detections "
-        f"({simulation.n_false} false, {settings.false_kind}); truth: "
-        + ", ".join(f"{k} {math.degrees(v):+.3f} deg" for k, v in simulation.truth.items())
-    )
+    show(outcome, args.json)
     return 0
+
+
+def _trajectory(args: argparse.Namespace, robot, interval: float, default_frames: int):  # noqa: ANN001, ANN202
+    """``--plan``'s trajectory (None: the built-in sweep) and the number of frames."""
+    frames = default_frames if args.frames is None else args.frames
+    if args.plan is None:
+        return None, frames
+    from calibrate.output.plan import PlanError, frames_of, read_waypoints
+
+    trajectory = read_waypoints(args.plan, robot)
+    most = frames_of(trajectory.duration, 1.0 / interval)
+    frames = most if args.frames is None else args.frames
+    if frames > most:
+        raise PlanError(
+            f"--frames {frames}: the plan {args.plan} lasts {trajectory.duration:g} s, "
+            f"{most} frames at {1.0 / interval:g} Hz"
+        )
+    return trajectory, frames

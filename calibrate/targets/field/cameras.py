@@ -19,19 +19,19 @@ parameters, each camera's own mount offsets). Per camera:
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from calibrate.assess.cameras import CameraResult
+from calibrate.assess.uncertainty import offset_uncertainty
 from calibrate.exceptions import CalibrationError
+from calibrate.solve.offset_selection import select_offsets
+from calibrate.solve.solvers import STEP_TOLERANCE, solve
+from calibrate.targets.field.problem import FieldProblem
+from calibrate.targets.field.solve import GATE_M, WIDE_GATE_M, FieldFit
 from robot_description.offsets import is_mount, split_camera
 
-if TYPE_CHECKING:
-    from calibrate.targets.field.run import FieldRun
 
-
-def field_camera_results(run: FieldRun) -> list[CameraResult]:
+def field_camera_results(run: FieldFit) -> list[CameraResult]:
     """The per-camera results of ``run`` (empty when its points come from one camera)."""
     problem = run.problem
     camera_of_frame = problem.bound.camera_index
@@ -41,14 +41,7 @@ def field_camera_results(run: FieldRun) -> list[CameraResult]:
     return [_camera_result(run, int(index)) for index in present]
 
 
-def _camera_result(run: FieldRun, index: int) -> CameraResult:
-    from calibrate.assess.uncertainty import offset_uncertainty
-    from calibrate.pipeline import STEP_TOLERANCE
-    from calibrate.solve.offset_selection import select_offsets
-    from calibrate.solve.solvers import solve
-    from calibrate.targets.field.problem import FieldProblem
-    from calibrate.targets.field.run import GATE_M, WIDE_GATE_M
-
+def _camera_result(run: FieldFit, index: int) -> CameraResult:
     problem = run.problem
     name = problem.bound.robot.camera_names[index]
     rows = np.flatnonzero(problem.bound.camera_index == index)

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -42,12 +42,9 @@ from calibrate.assess.selfcheck import (
 )
 from calibrate.assess.uncertainty import difference_standard_errors
 from calibrate.assess.validation import held_out_mask
-from calibrate.pipeline import STEP_TOLERANCE
-from calibrate.solve.solvers import solve
-
-if TYPE_CHECKING:
-    from calibrate.targets.field.problem import FieldProblem
-    from calibrate.targets.field.run import FieldRun
+from calibrate.solve.solvers import STEP_TOLERANCE, solve
+from calibrate.targets.field.problem import FieldProblem
+from calibrate.targets.field.solve import FieldFit
 
 #: The median of |r| of a 1-D standard normal (sigma = median |r| / this).
 MEDIAN_ABS_NORMAL = 0.6745
@@ -167,7 +164,7 @@ def _refit(problem: FieldProblem, x: np.ndarray, loss: str) -> np.ndarray:
 
 
 def field_self_check(
-    run: FieldRun, *, held_out_x: np.ndarray | None = None, limit: float = LIMIT_SE
+    run: FieldFit, *, held_out_x: np.ndarray | None = None, limit: float = LIMIT_SE
 ) -> FieldSelfCheck:
     """Compare the run's fit with the linear refit and the held-out refit (module doc).
 

@@ -26,6 +26,7 @@ import numpy as np
 
 from calibrate.session.dataset import Dataset, Detections, Placement, no_carpet
 from calibrate.simulation.simulate import SimulationSettings, _write_simulation, simulate
+from calibrate.targets.field.defaults import FIELD_FRAMES, FIELD_LEAN_DEG
 from calibrate.targets.field.model import FieldModel
 from calibrate.targets.field.placement import named_placement
 from calibrate.targets.field.session import (
@@ -43,13 +44,6 @@ log = logging.getLogger(__name__)
 
 #: The placement error a real robot makes, drawn per session: +-this in x, y [m] and yaw [deg].
 PLACEMENT_ERROR = (0.04, 0.04, 3.0)
-#: The lean protocol a field session follows by default: the torso bows forward 0..45 deg
-#: and leans +-10 deg sideways at the hips while the neck sweeps (SimulationSettings.
-#: lean_sweep_deg): a yaw offset about the torso's z is then told from the placement's yaw.
-FIELD_LEAN_DEG = (45.0, 10.0)
-#: Frames of a field session by default (``ipmcal simulate --target field``): 90 s at
-#: 10 Hz, five bows (docs/field.md: 600 frames left neck_yaw 0.052 deg off on one session).
-FIELD_FRAMES = 900
 #: Line points farther than this from the camera (along the ground) are not seen [m].
 MAX_RANGE_M = 5.0
 #: Sample spacing along the lines for the projected (unrendered) points [m].
@@ -190,8 +184,8 @@ def simulate_field(
         "features": features, "trajectory": trajectory, "cameras": cameras,
     }  # fmt: skip
     if robot.config.offsets_auto:
-        from calibrate.targets.field.run import choose_on_session
         from calibrate.targets.field.session import FieldSession
+        from calibrate.targets.field.solve import choose_on_session
 
         every = RobotModel(dataclasses.replace(robot.config, offsets_auto=False), robot.offsets)
         probe = simulate_field(

@@ -12,7 +12,8 @@ import yaml
 
 from calibrate.assess.selfcheck import LIMIT_SE, self_check
 from calibrate.cli.main import main
-from calibrate.pipeline import calibrate_dataset, summary_table
+from calibrate.output.summary import summary_table
+from calibrate.pipeline import CalibrationSettings, calibrate_dataset
 from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
 from calibrate.targets.carpet.layout import Carpet
 from robot_description.model import RobotModel
@@ -166,7 +167,7 @@ def test_held_out_disagreement_alone_is_too_little_data() -> None:
 
 def test_a_least_squares_run_is_checked_against_a_robust_refit() -> None:
     dataset = simulation(40, 2, True).dataset
-    paper = calibrate_dataset(dataset, loss="linear")
+    paper = calibrate_dataset(dataset, CalibrationSettings(loss="linear"))
     check = self_check(paper, holdout=None)
     assert check.loss == "linear" and check.other_loss == "cauchy" and check.z_held_out is None
     assert not check.passed

@@ -12,13 +12,13 @@ import yaml
 from calibrate.cli.main import main
 from calibrate.output.compare import (
     CompareError,
-    calibration_from_mapping,
     compare_calibrations,
     history_table,
     joint_change,
     offset_changes,
 )
 from calibrate.pipeline import calibrate_dataset
+from calibrate.results import calibration_from_mapping
 from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
 from robot_description.model import RobotModel
 

@@ -133,7 +133,7 @@ def test_default_plan_no_longer_than_demo_sweep_prediction_holds(tmp_path, capsy
     along it, recorded as the plan assumes, whose reported s.e. are within 1.3x of the
     prediction and whose every offset is within 0.02 deg (20 sessions per robot:
     tools/plan_check.py, docs/plan.md)."""
-    from calibrate.cli.commands.demo import demo_settings
+    from calibrate.targets.carpet.target import demo_settings
 
     demo = demo_settings()
     demo_sweep = demo.n_frames * demo.frame_interval  # the demo's sweep spans this [s]

@@ -11,7 +11,7 @@ import yaml
 
 from calibrate.cli.main import main
 from calibrate.output.report import latency_figure, latency_markdown
-from calibrate.pipeline import calibrate_dataset
+from calibrate.pipeline import CalibrationSettings, calibrate_dataset
 from calibrate.session.binding import bind
 from calibrate.session.dataset import load_dataset, write_dataset
 from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
@@ -105,7 +105,7 @@ def test_latency_estimated_with_the_offsets(session, estimated) -> None:
     assert rms[0] < 0.5 * rms[1], rms
 
     # without estimating it, the latency moves the offsets and the check says so
-    fixed = calibrate_dataset(session.dataset, time_offset=0.0)
+    fixed = calibrate_dataset(session.dataset, CalibrationSettings(time_offset=0.0))
     assert not fixed.time_offset.estimated and fixed.bound.time_offset == 0.0
     errors = [math.degrees(v - session.truth[k]) for k, v in fixed.result.offsets.items()]
     assert max(map(abs, errors)) > 0.1, errors
@@ -245,7 +245,7 @@ def test_without_a_stream_the_report_names_a_latency_it_sees(session) -> None:
     summary, the report section and the figure say so (velocities from frames.csv)."""
     from dataclasses import replace
 
-    from calibrate.pipeline import summary_table
+    from calibrate.output.summary import summary_table
     from calibrate.session.dataset import FrameTable
 
     data = session.dataset
@@ -269,14 +269,14 @@ def test_ipmcal_report_rebuilds_the_time_offset(session, estimated, tmp_path: Pa
     offset, the same inliers, the same report section and sweep residuals."""
     from dataclasses import replace
 
-    from calibrate.cli.commands.report import load_calibration
-    from calibrate.pipeline import write_results
+    from calibrate.pipeline import rebuild_run
+    from calibrate.results import write_results
 
     root = tmp_path / "data"
     write_dataset(session.dataset, root)
     run = replace(estimated, bound=replace(estimated.bound, dataset=load_dataset(root)))
     write_results(run, tmp_path / "cal", dataset_path=str(root))
-    rebuilt, _ = load_calibration(tmp_path / "cal")
+    rebuilt, _ = rebuild_run(tmp_path / "cal")
     assert rebuilt.bound.time_offset == estimated.bound.time_offset
     assert rebuilt.problem.n_detections == estimated.problem.n_detections
     latency, original = rebuilt.time_offset, estimated.time_offset
@@ -299,7 +299,7 @@ def test_latency_estimated_with_wrong_ids(robot) -> None:
         false_positive_rate=0.15, false_kind="wrong-id",
     )  # fmt: skip
     sim = simulate(robot, truth, settings, robot_reference="kidsize")
-    run = calibrate_dataset(sim.dataset, robot="kidsize")
+    run = calibrate_dataset(sim.dataset, CalibrationSettings(robot="kidsize"))
     assert run.time_offset.estimated, run.time_offset.message
     assert abs(run.bound.time_offset + LATENCY) < 0.002
     for name, value in zip(robot.offsets, run.result.x, strict=True):

@@ -28,7 +28,8 @@ from scipy.optimize import minimize
 from calibrate.assess.validation import held_out_mask
 from calibrate.cli.main import main
 from calibrate.exceptions import CalibrationError
-from calibrate.pipeline import CalibrationRun, calibrate_dataset
+from calibrate.pipeline import CalibrationSettings, calibrate_dataset
+from calibrate.results import CalibrationRun
 from calibrate.session.binding import bind
 from calibrate.simulation.simulate import (
     SimulationSettings,
@@ -100,7 +101,7 @@ def held_out_ratio(run: CalibrationRun, x_true: np.ndarray, **options) -> float:
     """
     p = run.problem
     held, _ = held_out_mask(p, "markers", 0.2)
-    x_train = calibrate_dataset(subset(p.bound.dataset, ~held), **options).result.x
+    x_train = calibrate_dataset(subset(p.bound.dataset, ~held), CalibrationSettings(**options)).result.x
     points, valid = p.ground_points(x_train, inliers_only=False)
     kept = remove_outliers(np.nan_to_num(points[:, :2]), p.marker_ids_all, valid, p.rule).keep
     used = kept & held & p.ground_points(np.zeros_like(x_true), inliers_only=False)[1]
@@ -115,7 +116,7 @@ def held_out_ratio(run: CalibrationRun, x_true: np.ndarray, **options) -> float:
 
 def real_only_fit(sim, **options) -> np.ndarray:  # noqa: ANN001
     """The default estimator on the real detections alone (the simulator knows them)."""
-    return calibrate_dataset(subset(sim.dataset, ~sim.false_mask), **options).result.x
+    return calibrate_dataset(subset(sim.dataset, ~sim.false_mask), CalibrationSettings(**options)).result.x
 
 
 # ----------------------------------------------------------------------------- 60k detections
@@ -153,7 +154,7 @@ def test_large_offsets_from_a_zero_start() -> None:
 def test_image_residual_meets_the_same_numbers_and_checks_itself() -> None:
     sim = session("wrong-id", 0.2)
     x_true = x_of(sim.truth)
-    run = calibrate_dataset(sim.dataset, residual="image")
+    run = calibrate_dataset(sim.dataset, CalibrationSettings(residual="image"))
     assert worst_deg(run.result.x, x_true) < 0.02, np.degrees(run.result.x - x_true)
     assert held_out_ratio(run, x_true, residual="image") <= 1.02
     assert run.residual_check is not None and run.residual_check.agree
@@ -164,7 +165,7 @@ def test_image_residual_meets_the_same_numbers_and_checks_itself() -> None:
 def test_image_residual_is_never_silently_worse(caplog) -> None:
     """Least squares on image residuals with 20 % wrong ids ends 24 deg off: it says so."""
     sim = session("wrong-id", 0.2)
-    run = calibrate_dataset(sim.dataset, residual="image", loss="linear")
+    run = calibrate_dataset(sim.dataset, CalibrationSettings(residual="image", loss="linear"))
     assert worst_deg(run.result.x, x_of(sim.truth)) > 1
     assert not run.residual_check.agree
     assert "disagrees with the ground residual fit" in caplog.text
@@ -197,7 +198,7 @@ def test_random_truths_and_random_starts_within_15_deg(seed) -> None:
     x_true = x_of(truth)
     starts = [None, *(rng.uniform(-15, 15, len(x_true)) * DEG for _ in range(2))]
     found = [
-        calibrate_dataset(sim.dataset, x0=x0, plausibility_limit_deg=20).result.x for x0 in starts
+        calibrate_dataset(sim.dataset, CalibrationSettings(x0=x0, plausibility_limit_deg=20)).result.x for x0 in starts
     ]
     for x in found:
         assert worst_deg(x, x_true) < 0.02, (np.degrees(x_true), np.degrees(x - x_true))
@@ -281,20 +282,20 @@ def test_linear_result_is_least_squares_from_the_robust_solution() -> None:
     again = solve(run.problem, "lm", x0=run.result.x, loss="linear")
     assert worst_deg(run.linear_result.x, again.x) < 1e-4
     assert worst_deg(run.linear_result.x, run.result.x) > 0.1  # the wrong ids pull it away
-    assert calibrate_dataset(sim.dataset, loss="linear").linear_result is None
+    assert calibrate_dataset(sim.dataset, CalibrationSettings(loss="linear")).linear_result is None
 
 
 def test_fixed_scale_and_every_loss() -> None:
     sim = session("wrong-id", 0.2, frames=200, seed=2)
     x_true = x_of(sim.truth)
-    fixed = calibrate_dataset(sim.dataset, f_scale=0.05)
+    fixed = calibrate_dataset(sim.dataset, CalibrationSettings(f_scale=0.05))
     assert fixed.estimator == "fixed-scale" and fixed.result.f_scale == 0.05
     assert not fixed.result.scale_from_data
     for loss in ("cauchy", "tukey"):
-        assert worst_deg(calibrate_dataset(sim.dataset, loss=loss).result.x, x_true) < 0.05
+        assert worst_deg(calibrate_dataset(sim.dataset, CalibrationSettings(loss=loss)).result.x, x_true) < 0.05
     # another method: the robust loss with its scale from the data, restarted until stable
     small = session("wrong-id", 0.2, frames=60, seed=2)
-    nelder_mead = calibrate_dataset(small.dataset, method="nelder-mead").result
+    nelder_mead = calibrate_dataset(small.dataset, CalibrationSettings(method="nelder-mead")).result
     lm = calibrate_dataset(small.dataset).result
     assert nelder_mead.scale_from_data and worst_deg(nelder_mead.x, lm.x) < 1e-3
 
@@ -344,7 +345,7 @@ PAPER_BEFORE = [
 
 def test_paper_is_exactly_the_papers_procedure() -> None:
     sim = session("random", 0.1, frames=120, seed=5)
-    run = calibrate_dataset(sim.dataset, paper=True)
+    run = calibrate_dataset(sim.dataset, CalibrationSettings(paper=True))
     assert run.estimator == "paper" and run.result.method == "nelder-mead"
     assert run.problem.rule == OutlierRule(passes=1) and not np.any(run.problem.outlier_x)
     assert run.result.global_stage is None and run.linear_result is None
@@ -352,11 +353,11 @@ def test_paper_is_exactly_the_papers_procedure() -> None:
     np.testing.assert_allclose(run.result.x, PAPER_BEFORE, rtol=0, atol=1e-12)
     explicit = calibrate_dataset(
         sim.dataset,
-        method="nelder-mead",
+        CalibrationSettings(method="nelder-mead",
         rule=OutlierRule(passes=1),
         refine=False,
         loss="linear",
-        global_stage=False,
+        global_stage=False),
     )
     assert np.array_equal(explicit.result.x, run.result.x)
 
@@ -377,7 +378,7 @@ def test_paper_is_exactly_the_papers_procedure() -> None:
 def test_paper_refuses_conflicting_options(options) -> None:
     sim = session("random", 0.0, frames=20, seed=5)
     with pytest.raises(CalibrationError, match="--paper runs the paper's procedure"):
-        calibrate_dataset(sim.dataset, paper=True, **options)
+        calibrate_dataset(sim.dataset, CalibrationSettings(paper=True, **options))
 
 
 def test_cli_default_paper_and_conflicts(tmp_path, capsys) -> None:

@@ -16,7 +16,7 @@ import pytest
 from calibrate.assess.selfcheck import run_loss, run_uncertainty
 from calibrate.assess.uncertainty import offset_uncertainty
 from calibrate.exceptions import CalibrationError
-from calibrate.pipeline import calibrate_dataset
+from calibrate.pipeline import CalibrationSettings, calibrate_dataset
 from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
 from robot_description.model import RobotModel
 
@@ -56,7 +56,7 @@ def test_default_fits_every_detection_and_reports_its_se(sim) -> None:  # noqa: 
     x_truth = np.array([sim.truth[k] for k in shown.offsets])
     assert np.all(np.abs(run.result.x - x_truth) <= 3.5 * se)
 
-    before = calibrate_dataset(sim.dataset, rule_in_fit=True)
+    before = calibrate_dataset(sim.dataset, CalibrationSettings(rule_in_fit=True))
     assert before.rule_in_fit and before.fitted is before.problem
     assert before.to_mapping()["outlier_rule"]["in_fit"] is True
     assert before.problem.n_detections == shown.n_detections
@@ -64,9 +64,9 @@ def test_default_fits_every_detection_and_reports_its_se(sim) -> None:  # noqa: 
 
 
 def test_least_squares_and_paper_fit_the_rules_inliers(sim) -> None:  # noqa: ANN001
-    linear = calibrate_dataset(sim.dataset, loss="linear")
+    linear = calibrate_dataset(sim.dataset, CalibrationSettings(loss="linear"))
     assert linear.fitted is linear.problem and linear.rule_in_fit
-    paper = calibrate_dataset(sim.dataset, paper=True)
+    paper = calibrate_dataset(sim.dataset, CalibrationSettings(paper=True))
     assert paper.rule_in_fit and paper.problem.rule.passes == 1
     with pytest.raises(CalibrationError, match="rule_in_fit False"):
-        calibrate_dataset(sim.dataset, paper=True, rule_in_fit=False)
+        calibrate_dataset(sim.dataset, CalibrationSettings(paper=True, rule_in_fit=False))

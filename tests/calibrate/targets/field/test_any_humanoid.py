@@ -16,6 +16,7 @@ from calibrate.targets.field.model import load_field
 from calibrate.targets.field.run import calibrate_field
 from calibrate.targets.field.session import FieldSession, load_field_session
 from calibrate.targets.field.simulate import simulate_field
+from calibrate.targets.field.solve import FieldSettings
 from robot_description.model import RobotModel
 from tests.conftest import EXAMPLES, THIRD_PARTY
 
@@ -42,7 +43,7 @@ def test_g1_offsets_auto_chosen_on_the_field_session_and_recovered() -> None:
     chosen = tuple(simulation.truth)
     assert {"torso_roll", "torso_pitch"} <= set(chosen) < set(robot.offsets)
     session = FieldSession(simulation.dataset, field, simulation.points)
-    run = calibrate_field(session, robot=G1_URDF, config=G1_CONFIG)
+    run = calibrate_field(session, FieldSettings(robot=G1_URDF, config=G1_CONFIG))
     # calibration chooses the same set on the same session, and says why it left one out
     assert tuple(run.offsets) == chosen
     notes = [n for n in run.bound.robot.config.notes if n.startswith("offsets: ")]
@@ -171,14 +172,14 @@ def test_g1_with_every_offset_true_needs_the_left_out_one_held() -> None:
         robot, paper_truth(robot.offsets), field, SimulationSettings(n_frames=60, seed=2)
     )
     session = FieldSession(simulation.dataset, field, simulation.points)
-    default = calibrate_field(session, robot=G1_URDF, config=G1_CONFIG)
+    default = calibrate_field(session, FieldSettings(robot=G1_URDF, config=G1_CONFIG))
     assert "camera_pitch" not in default.offsets
     assert abs(_errors_deg(default, simulation.truth)["torso_pitch"]) > 0.5
     assert any(n.startswith("camera_pitch not estimated") for n in default.notes)
     # held at its value (a carpet calibration's; here the truth), the rest come out right
     truth = simulation.truth
     held = calibrate_field(
-        session, robot=G1_URDF, config=G1_CONFIG, fixed={"camera_pitch": truth["camera_pitch"]}
+        session, FieldSettings(robot=G1_URDF, config=G1_CONFIG, fixed={"camera_pitch": truth["camera_pitch"]})
     )
     assert held.offsets["camera_pitch"] == truth["camera_pitch"]
     assert not any(n.startswith("camera_pitch not estimated") for n in held.notes)

@@ -26,6 +26,7 @@ from calibrate.targets.field.problem import FieldProblem
 from calibrate.targets.field.run import calibrate_field
 from calibrate.targets.field.session import FieldSession, load_field_session, read_line_points
 from calibrate.targets.field.simulate import simulate_field
+from calibrate.targets.field.solve import FieldSettings
 from ipm.camera import CameraModel
 from ipm.ground import pixels_to_ground
 from robot_description.model import RobotModel
@@ -158,7 +159,7 @@ def test_true_parameters_put_the_points_on_the_lines(kidsize, small_session) -> 
 def test_calibration_recovers_offsets_and_placement(kidsize, small_session) -> None:
     sim, session = small_session
     truth = sim.truth
-    run = calibrate_field(session, fixed={"neck_yaw": truth["neck_yaw"]})
+    run = calibrate_field(session, FieldSettings(fixed={"neck_yaw": truth["neck_yaw"]}))
     assert "place_yaw" in run.problem.offsets
     for name in ("torso_roll", "torso_pitch", "neck_roll", "neck_pitch"):
         assert math.degrees(run.offsets[name] - truth[name]) == pytest.approx(0.0, abs=0.12)

@@ -17,9 +17,10 @@ from calibrate.session.binding import bind
 from calibrate.simulation.simulate import SimulationSettings, lean_joints, paper_truth, simulate
 from calibrate.targets.field.model import load_field
 from calibrate.targets.field.problem import FieldProblem
-from calibrate.targets.field.run import _yaw_degenerate, calibrate_field
+from calibrate.targets.field.run import calibrate_field
 from calibrate.targets.field.session import FieldSession, load_field_session
 from calibrate.targets.field.simulate import simulate_field
+from calibrate.targets.field.solve import _yaw_degenerate
 from robot_description.model import RobotModel
 from tests.conftest import THIRD_PARTY
 

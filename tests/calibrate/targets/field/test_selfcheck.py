@@ -14,11 +14,13 @@ import yaml
 
 from calibrate.cli.main import main
 from calibrate.simulation.simulate import SimulationSettings, paper_truth
+from calibrate.targets.field.defaults import FIELD_LEAN_DEG
 from calibrate.targets.field.model import load_field
 from calibrate.targets.field.run import calibrate_field, summary_table
 from calibrate.targets.field.selfcheck import field_self_check
 from calibrate.targets.field.session import FieldSession, LinePoints
-from calibrate.targets.field.simulate import FIELD_LEAN_DEG, simulate_field
+from calibrate.targets.field.simulate import simulate_field
+from calibrate.targets.field.solve import FieldSettings
 from robot_description.model import RobotModel
 
 field_selfcheck = importlib.import_module("calibrate.targets.field.selfcheck")
@@ -148,7 +150,7 @@ def test_with_the_off_the_lines_warning_the_likely_cause_is_wrong_lines() -> Non
 
 def test_a_least_squares_run_is_checked_against_a_robust_refit() -> None:
     sim = simulation(100, 1)
-    r = calibrate_field(FieldSession(sim.dataset, load_field("kidsize"), sim.points), loss="linear")
+    r = calibrate_field(FieldSession(sim.dataset, load_field("kidsize"), sim.points), FieldSettings(loss="linear"))
     check = r.selfcheck
     assert r.loss == "linear" and check.loss == "linear"
     assert check.passed, check.message

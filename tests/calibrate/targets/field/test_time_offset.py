@@ -10,10 +10,12 @@ import yaml
 
 from calibrate.cli.main import main
 from calibrate.simulation.simulate import SimulationSettings, paper_truth
+from calibrate.targets.field.defaults import FIELD_LEAN_DEG
 from calibrate.targets.field.model import load_field
 from calibrate.targets.field.run import calibrate_field, summary_table
 from calibrate.targets.field.session import FieldSession
-from calibrate.targets.field.simulate import FIELD_LEAN_DEG, simulate_field
+from calibrate.targets.field.simulate import simulate_field
+from calibrate.targets.field.solve import FieldSettings
 from robot_description.model import RobotModel
 
 LATENCY = 0.025  # [s] image stamps late: the true time offset is -LATENCY
@@ -37,7 +39,7 @@ def _worst_deg(run, truth) -> float:  # noqa: ANN001
 def test_the_held_time_offset_removes_the_latency_and_the_note_names_it() -> None:
     sim, session = _session()
     assert sim.dataset.joint_stream is not None
-    held = calibrate_field(session, time_offset=-LATENCY)
+    held = calibrate_field(session, FieldSettings(time_offset=-LATENCY))
     ignored = calibrate_field(session)
     assert _worst_deg(held, sim.truth) < 0.05
     # 25 ms of a 60 deg/s sweep left out goes into the neck offsets

@@ -1,0 +1,127 @@
+"""The plain-text summary of a calibration, as ``ipmcal calibrate`` prints it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from calibrate.assess.cameras import CameraResult
+from calibrate.results import CalibrationRun
+from calibrate.solve.solvers import SolverResult
+
+
+def _loss_text(result: SolverResult, residual_kind: str) -> str:
+    if result.loss == "linear" or result.f_scale is None:
+        text = "least squares"
+    else:
+        scale = f"{result.f_scale:.3g} px"
+        if residual_kind == "ground":
+            scale = f"{100 * result.f_scale:.3g} cm"
+        origin = "from the residuals" if result.scale_from_data else "given"
+        text = f"{result.loss} loss, scale {scale} ({origin})"
+    text += f", {residual_kind} residuals"
+    if result.global_stage is not None:
+        stage = result.global_stage
+        text += f"; global stage: {len(stage.starts)} start(s) on {stage.frames} frames"
+    return text
+
+
+def summary_table(run: CalibrationRun, truth: dict[str, float] | None = None) -> str:
+    """The paper's numbers and the offsets, as a plain-text table."""
+    b, a, r = run.before, run.after, run.result
+    p = run.problem
+    lines = [
+        f"method {r.method}: {r.iterations} iterations, {r.evaluations} evaluations, {r.seconds:.2f} s",
+        f"estimator {run.estimator}: {_loss_text(r, p.residual_kind)}",
+        *([run.residual_check.message] if run.residual_check is not None else []),
+        f"detections: {run.detections_text}",
+        *run.bound.notes,  # counted skips of the input (imu.csv samples, joint readings)
+        "",
+        f"{'':<22}{'before':>12}{'after':>12}",
+        f"{'J [m^2]':<22}{b['J']:>12.3f}{a['J']:>12.3f}   ({run.reduction_percent:.2f} % reduction)",
+        f"{'J / detection [m^2]':<22}{b['J_per_detection']:>12.6f}{a['J_per_detection']:>12.6f}",
+        f"{'RMS error [cm]':<22}{100 * b['rms_m']:>12.2f}{100 * a['rms_m']:>12.2f}",
+        f"{'mean error [cm]':<22}{100 * b['mean_error_m']:>12.2f}{100 * a['mean_error_m']:>12.2f}",
+        "",
+        f"{'offset':<22}{'found [deg]':>12}"
+        + (f"{'true [deg]':>12}{'error':>10}" if truth else ""),
+    ]
+    for name, value in run.offsets.items():
+        row = f"{name:<22}{math.degrees(value):>12.4f}"
+        if truth and name in truth:
+            row += f"{math.degrees(truth[name]):>12.4f}{math.degrees(value - truth[name]):>+10.4f}"
+        if name in run.fixed:
+            row += "   (fixed)"
+        lines.append(row)
+    if run.implausible:
+        lines.append(
+            f"IMPLAUSIBLE: {', '.join(run.implausible)} beyond {run.plausibility_limit_deg:g} deg"
+        )
+    if run.time_offset is not None:  # the camera's latency (calibrate/solve/latency.py)
+        lines.append(run.time_offset.message)
+        warning = run.time_offset.direction_message()
+        if warning:
+            lines.append(warning)
+    # the offset set chosen on this data (a robot without a neck): what was left out, and why
+    lines += [note for note in run.bound.robot.config.notes if note.startswith("offsets: ")]
+    # how sure, and does the fit agree with itself (calibrate/assess/selfcheck.py)
+    lines += ["", run.selfcheck.uncertainty.frames_needed().message, run.selfcheck.message]
+    lines += camera_table(run.cameras, run)
+    return "\n".join(lines)
+
+
+def camera_table(results: list[CameraResult], run: CalibrationRun) -> list[str]:
+    """Plain-text lines: per camera its numbers, and the joint vs alone offsets."""
+    if not results:
+        return []
+    return joint_and_alone_lines(
+        results, run.problem.offsets, run.result.x, run.selfcheck.uncertainty.standard_errors
+    )
+
+
+def joint_and_alone_lines(
+    results: list[CameraResult],
+    offsets: tuple[str, ...],
+    x: np.ndarray,
+    se: np.ndarray,
+    statistic: tuple[str, str] = ("rms_m", "RMS"),
+) -> list[str]:
+    """:func:`camera_table`'s lines for the joint solution ``x`` (K,) [rad] of ``offsets``
+    with standard errors ``se`` (K,) [rad] (a field run: calibrate/targets/field/cameras.py);
+    ``statistic``: the before/after key of the results shown, and its heading."""
+    if not results:
+        return []
+    joint = dict(zip(offsets, np.asarray(x).tolist(), strict=True))
+    joint_se = dict(zip(offsets, np.asarray(se).tolist(), strict=True))
+    key, label = statistic
+    lines = ["", "per camera (at the joint solution; 'alone': that camera's data only)"]
+    before, after = f"{label} before [cm]", f"{label} after [cm]"
+    lines.append(
+        f"{'camera':<10}{'frames':>8}{'used':>8}{before:>{len(before) + 2}}{after:>{len(after) + 2}}"
+    )
+    for r in results:
+        lines.append(
+            f"{r.name:<10}{r.frames:>8}{r.detections_used:>8}"
+            f"{100 * r.before[key]:>{len(before) + 2}.2f}{100 * r.after[key]:>{len(after) + 2}.2f}"
+        )
+    lines += [
+        "",
+        f"{'offset':<22}{'joint [deg]':>12}{'s.e.':>8}"
+        + "".join(f"{r.name + ' alone':>16}{'s.e.':>8}" for r in results),
+    ]
+    for name in offsets:
+        row = f"{name:<22}{math.degrees(joint[name]):>12.4f}{math.degrees(joint_se[name]):>8.4f}"
+        for r in results:
+            if r.alone_x is not None and name in r.alone_offsets:
+                i = r.alone_offsets.index(name)
+                row += (
+                    f"{math.degrees(r.alone_x[i]):>16.4f}"
+                    f"{math.degrees(r.alone_standard_errors[i]):>8.4f}"  # type: ignore[index]
+                )
+            else:
+                row += f"{'-':>16}{'':>8}"
+        lines.append(row)
+    for r in results:
+        lines += [f"{r.name}: {note}" for note in r.notes]
+    return lines

@@ -1,0 +1,17 @@
+"""Calibration targets: what the robot's camera sees, with known geometry."""
+
+from calibrate.targets.base import Calibrated, Outcome, Session, SimulationRequest, Target
+from calibrate.targets.registry import DEFAULT_TARGET, get, names, register, unregister
+
+__all__ = [
+    "DEFAULT_TARGET",
+    "Calibrated",
+    "Outcome",
+    "Session",
+    "SimulationRequest",
+    "Target",
+    "get",
+    "names",
+    "register",
+    "unregister",
+]
