@@ -23,8 +23,9 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from ipm.camera import _CHUNK, CameraModel
+from ipm.camera import CameraModel
 from ipm.exceptions import IpmInputError, RayMissesGroundError
+from ipm.undistortion import CHUNK
 
 _ROTATION_TOL = 1e-6  # max |R^T R - I| accepted as a rotation
 
@@ -182,8 +183,8 @@ def _intersect_chunks(
     points = np.empty((n, 3))
     valid = np.empty(n, dtype=bool)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        for start in range(0, n, _CHUNK):
-            sl = slice(start, start + _CHUNK)
+        for start in range(0, n, CHUNK):
+            sl = slice(start, start + CHUNK)
             hb = h if h.ndim == 0 else h[sl]
             rx, ry, rz = rays(sl)
             valid[sl] = _intersect_block(columns, idx[sl], rx, ry, rz, hb, points[sl])

@@ -114,7 +114,7 @@ def run(n_pixels: int, n_poses: int, repeats: int) -> tuple[list[list[str]], lis
                 f"{n_pixels / base_t / 1e6:.2f}",
                 f"{base_t / ours_t:.1f}x",
                 f"{build * 1e3:.0f}",
-                f"{camera._plumb_bob_table.step:g} px, {camera._plumb_bob_table.newton_steps}",
+                f"{camera._undistorter.plumb_bob_table.step:g} px, {camera._undistorter.plumb_bob_table.newton_steps}",
                 f"{np.nanmax(undist_err):.1e}",
                 f"{ground_err:.1e}",
                 f"{np.nanmax(base_err):.1e}",

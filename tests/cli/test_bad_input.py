@@ -703,6 +703,6 @@ def test_big_images_build_a_bounded_table_quickly() -> None:
     pixels = np.array([[3000.0, 4000.0], [9000.0, 5000.0]])
     xy = camera.undistort(pixels)
     assert time.perf_counter() - start < 15.0
-    table = camera._plumb_bob_table
+    table = camera._undistorter.plumb_bob_table
     assert table.cells_u * table.cells_v < 100_000
     assert np.allclose(camera.distort(xy), pixels, atol=1e-4)

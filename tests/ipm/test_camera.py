@@ -1,9 +1,8 @@
-"""Tests of ipm.camera: projection, distortion, undistortion and loading."""
+"""Tests of ipm.camera: projection and its Jacobian, input checks, the dataclass, mappings."""
 
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -12,48 +11,11 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ipm.camera import _CHUNK, TABLE_MARGIN_PX, CameraModel
+from ipm.camera import CameraModel
 from ipm.exceptions import CameraModelError, IpmInputError, UndistortionError
 from robot_description.plumbing.errors import IpmcalError
 from tests.conftest import opencv_undistort
-
-K600 = [600.0, 0.0, 320.0, 0.0, 600.0, 240.0, 0.0, 0.0, 1.0]
-K500 = [500.0, 0.0, 319.5, 0.0, 505.0, 239.5, 0.0, 0.0, 1.0]
-
-# module level: each camera builds its undistortion table once for all tests
-CAMERAS = {
-    "pinhole": CameraModel(640, 480, K500, "plumb_bob", []),
-    "barrel": CameraModel(640, 480, K600, "plumb_bob", [-0.3, 0.0, 0.0, 0.0, 0.0]),
-    "typical": CameraModel(640, 480, K500, "plumb_bob", [-0.3, 0.1, 1e-3, -5e-4, 0.0]),
-    "four": CameraModel(640, 480, K500, "radtan", [0.12, -0.05, -2e-3, 1e-3]),
-    "rational": CameraModel(
-        640, 480, K500, "rational_polynomial", [-0.3, 0.08, 1e-3, 0.0, -0.01, 0.01, 0.0, 0.0]
-    ),
-    "fisheye": CameraModel(
-        640,
-        480,
-        [280.0, 0, 320.0, 0, 282.0, 240.0, 0, 0, 1],
-        "fisheye",
-        [-0.01, 0.003, -2e-3, 4e-4],
-    ),
-    "fisheye_strong": CameraModel(
-        640,
-        480,
-        [200.0, 0, 310.0, 0, 200.0, 250.0, 0, 0, 1],
-        "equidistant",
-        [0.05, -0.1, 0.02, 0.0],
-    ),
-}
-PLUMB_BOB = [name for name, cam in CAMERAS.items() if cam.distortion_model == "plumb_bob"]
-FISHEYE = [name for name, cam in CAMERAS.items() if cam.distortion_model == "equidistant"]
-
-
-def image_grid(camera: CameraModel, step: float, margin: float = 0.0) -> np.ndarray:
-    """(N, 2) pixels on a grid over the image [-0.5, size - 0.5] (corners included)."""
-    u = np.append(np.arange(-0.5 - margin, camera.width - 0.5 + margin, step), camera.width - 0.5)
-    v = np.append(np.arange(-0.5 - margin, camera.height - 0.5 + margin, step), camera.height - 0.5)
-    uu, vv = np.meshgrid(u, v)
-    return np.column_stack([uu.ravel(), vv.ravel()])
+from tests.ipm.cameras import CAMERAS, K500
 
 
 def cv2_project(camera: CameraModel, points: np.ndarray) -> np.ndarray:
@@ -132,113 +94,15 @@ def test_project_jacobian_is_nan_where_invalid() -> None:
     assert np.isnan(jac[0]).all() and np.isfinite(jac[1]).all()
 
 
-# -- undistortion ----------------------------------------------------------------
-
-
-@pytest.mark.parametrize("name", list(CAMERAS))
-def test_undistort_round_trip_everywhere_in_the_image(name: str) -> None:
-    camera = CAMERAS[name]
-    # a dense grid (corners and borders included) plus random sub-pixel positions
-    rng = np.random.default_rng(7)
-    pixels = np.vstack(
-        [
-            image_grid(camera, 1.7),
-            np.column_stack(
-                [rng.uniform(-0.5, camera.width - 0.5, 20000), rng.uniform(-0.5, 479.5, 20000)]
-            ),
-        ]
-    )
-    normalized = camera.undistort(pixels)
-    finite = np.isfinite(normalized).all(axis=1)
-    if name == "fisheye_strong":  # the image corners lie beyond 90 deg: no rays there
-        assert 0.5 < finite.mean() < 0.95
-    else:
-        assert finite.all(), "every image pixel has a ray"
-    error = np.linalg.norm(camera.distort(normalized[finite]) - pixels[finite], axis=1)
-    assert error.max() < 1e-4
-    assert error.max() < 1e-5  # the fast path is validated to 1e-6 px
-
-
-@pytest.mark.parametrize("name", list(CAMERAS))
-def test_undistort_matches_opencv_with_tight_criteria(name: str) -> None:
-    camera = CAMERAS[name]
-    pixels = image_grid(camera, 9.3, margin=TABLE_MARGIN_PX + 40.0)  # also off the table
-    ours = camera.undistort(pixels)
-    ref = opencv_undistort(camera, pixels)
-    ok = np.isfinite(ours).all(axis=1)
-    if name != "fisheye_strong":
-        assert ok[camera.in_image(pixels)].all()
-    # compare in pixels of an ideal camera with the same focal length
-    np.testing.assert_allclose(ours[ok] * camera.fx, ref[ok] * camera.fx, atol=1e-5)
-    # where ours is NaN, OpenCV's answer is no valid ray either
-    with np.errstate(invalid="ignore", over="ignore"):
-        reprojects = np.linalg.norm(camera.distort(ref[~ok]) - pixels[~ok], axis=1) < 1e-3
-    assert not (reprojects & camera.in_valid_domain(ref[~ok])).any()
-
-
-def test_undistort_is_nan_beyond_the_fold_and_exact_before_it() -> None:
-    # k1 = -0.3 alone folds at r = 1/sqrt(0.9): distorted radius 2 / (3 sqrt(0.9)) = 0.7027
-    camera = CameraModel(640, 480, [450.0, 0, 320.0, 0, 450.0, 240.0, 0, 0, 1], "plumb_bob",
-                         [-0.3, 0.0, 0.0, 0.0, 0.0])  # fmt: skip
-    fold = 2.0 / (3.0 * np.sqrt(0.9))
-    pixels = image_grid(camera, 3.1, margin=60.0)
-    radius = np.hypot(pixels[:, 0] - 320.0, pixels[:, 1] - 240.0) / 450.0
-    normalized = camera.undistort(pixels)
-    finite = np.isfinite(normalized).all(axis=1)
-    assert not finite[radius > fold * (1 + 1e-9)].any()
-    assert finite[radius < 0.995 * fold].all()
-    error = np.linalg.norm(camera.distort(normalized[finite]) - pixels[finite], axis=1)
-    assert error.max() < 1e-4
-    # the solutions are on the first branch (before the fold)
-    assert np.hypot(*normalized[finite].T).max() < 1.0 / np.sqrt(0.9)
-    beyond = pixels[radius > 1.01 * fold][0]
-    with pytest.raises(UndistortionError, match=r"valid domain"):
-        camera.undistort_pixel(beyond)
-
-
-def test_fisheye_is_nan_beyond_ninety_degrees() -> None:
-    camera = CAMERAS["fisheye_strong"]
-    kernel_limit = 0.5 * np.pi * (1 + 0.05 * (np.pi / 2) ** 2 - 0.1 * (np.pi / 2) ** 4
-                                  + 0.02 * (np.pi / 2) ** 6)  # fmt: skip
-    pixels = image_grid(camera, 4.3, margin=50.0)
-    radius = np.hypot((pixels[:, 0] - 310.0) / 200.0, (pixels[:, 1] - 250.0) / 200.0)
-    finite = np.isfinite(camera.undistort(pixels)).all(axis=1)
-    assert not finite[radius >= kernel_limit].any()
-    assert finite[radius < 0.999 * kernel_limit].all()
-
-
-@settings(max_examples=40, deadline=None)
-@given(
-    name=st.sampled_from(list(CAMERAS)),
-    n=st.integers(0, 40),
-    seed=st.integers(0, 2**32 - 1),
-)
-def test_undistort_batch_rows_are_independent(name: str, n: int, seed: int) -> None:
-    camera = CAMERAS[name]
-    rng = np.random.default_rng(seed)
-    pixels = np.column_stack([rng.uniform(-40, 680, n), rng.uniform(-40, 520, n)])
-    pixels[rng.random(n) < 0.1] = np.nan
-    before = pixels.copy()
-    batch = camera.undistort(pixels)
-    np.testing.assert_array_equal(pixels, before)  # input untouched
-    assert batch.shape == (n, 2)
-    for i in range(n):
-        single = camera.undistort(pixels[i : i + 1])[0]
-        np.testing.assert_allclose(batch[i], single, rtol=0, atol=1e-12)
-        if np.isfinite(pixels[i]).all() and np.isfinite(single).all():
-            np.testing.assert_allclose(camera.undistort_pixel(pixels[i]), single, atol=1e-12)
-    assert np.isnan(batch[~np.isfinite(pixels).all(axis=1)]).all()
-
-
-def test_undistort_across_chunk_boundaries() -> None:
-    camera = CAMERAS["typical"]
-    rng = np.random.default_rng(11)
-    n = 2 * _CHUNK + 17
-    pixels = np.column_stack([rng.uniform(-0.5, 639.5, n), rng.uniform(-0.5, 479.5, n)])
-    batch = camera.undistort(pixels)
-    pieces = np.vstack([camera.undistort(pixels[i : i + 1000]) for i in range(0, n, 1000)])
-    np.testing.assert_allclose(batch, pieces, rtol=0, atol=1e-12)
-    assert np.linalg.norm(camera.distort(batch) - pixels, axis=1).max() < 1e-4
+def test_in_valid_domain_and_in_image() -> None:
+    camera = CAMERAS["barrel"]
+    inside = camera.in_valid_domain(np.array([[0.0, 0.0], [0.7, 0.7], [1.2, 0.0]]))
+    assert inside.tolist() == [True, True, False]
+    assert camera.in_image(np.array([[-0.5, -0.5], [639.4, 479.4], [639.5, 0.0]])).tolist() == [
+        True,
+        True,
+        False,
+    ]
 
 
 def test_undistort_pixel_rejects_non_finite_and_bad_shape() -> None:
@@ -251,24 +115,6 @@ def test_undistort_pixel_rejects_non_finite_and_bad_shape() -> None:
         camera.undistort(np.zeros((3, 3)))
     with pytest.raises(IpmInputError, match=r"points_camera: expected shape \(N, 3\)"):
         camera.project(np.zeros(3))
-
-
-def test_zero_distortion_undistort_is_the_pinhole_inverse() -> None:
-    camera = CAMERAS["pinhole"]
-    pixels = image_grid(camera, 13.0, margin=500.0)
-    expected = np.column_stack([(pixels[:, 0] - 319.5) / 500.0, (pixels[:, 1] - 239.5) / 505.0])
-    np.testing.assert_allclose(camera.undistort(pixels), expected, rtol=0, atol=1e-14)
-
-
-def test_in_valid_domain_and_in_image() -> None:
-    camera = CAMERAS["barrel"]
-    inside = camera.in_valid_domain(np.array([[0.0, 0.0], [0.7, 0.7], [1.2, 0.0]]))
-    assert inside.tolist() == [True, True, False]
-    assert camera.in_image(np.array([[-0.5, -0.5], [639.4, 479.4], [639.5, 0.0]])).tolist() == [
-        True,
-        True,
-        False,
-    ]
 
 
 # -- the dataclass ---------------------------------------------------------------
@@ -375,187 +221,3 @@ def test_from_mapping_accepts_nested_matrix_and_extra_keys() -> None:
     mapping["camera_matrix"] = np.reshape(mapping["camera_matrix"], (3, 3)).tolist()
     mapping["comment"] = "extra keys are allowed"
     assert CameraModel.from_mapping(mapping) == CAMERAS["fisheye"]
-
-
-ROS_YAML = """\
-image_width: 640
-image_height: 480
-camera_name: head_camera
-camera_matrix:
-  rows: 3
-  cols: 3
-  data: [500.0, 0.0, 319.5, 0.0, 505.0, 239.5, 0.0, 0.0, 1.0]
-distortion_model: plumb_bob
-distortion_coefficients:
-  rows: 1
-  cols: 5
-  data: [-0.3, 0.1, 0.001, -0.0005, 0.0]
-rectification_matrix:
-  rows: 3
-  cols: 3
-  data: [1, 0, 0, 0, 1, 0, 0, 0, 1]
-projection_matrix:
-  rows: 3
-  cols: 4
-  data: [400, 0, 320, 0, 0, 400, 240, 0, 0, 0, 1, 0]
-"""
-
-CAMERA_INFO_YAML = """\
-header: {frame_id: camera_optical_frame}
-height: 480
-width: 640
-distortion_model: radtan
-D: [-0.3, 0.1, 0.001, -0.0005, 0.0]
-K: [500.0, 0.0, 319.5, 0.0, 505.0, 239.5, 0.0, 0.0, 1.0]
-R: [1, 0, 0, 0, 1, 0, 0, 0, 1]
-"""
-
-
-def test_from_file_ros_camera_calibration(tmp_path: Path) -> None:
-    path = tmp_path / "camera.yaml"
-    path.write_text(ROS_YAML)
-    assert CameraModel.from_file(path) == CAMERAS["typical"]
-
-
-def test_from_file_camera_info_message(tmp_path: Path) -> None:
-    path = tmp_path / "info.yaml"
-    path.write_text(CAMERA_INFO_YAML)
-    assert CameraModel.from_file(path) == CAMERAS["typical"]
-    path.write_text(CAMERA_INFO_YAML.replace("D:", "d:").replace("K:", "k:"))
-    assert CameraModel.from_file(path) == CAMERAS["typical"]
-
-
-def test_from_file_dataset_style_mapping(tmp_path: Path) -> None:
-    path = tmp_path / "cam.yaml"
-    path.write_text(yaml.safe_dump(CAMERAS["rational"].to_mapping()))
-    assert CameraModel.from_file(path) == CAMERAS["rational"]
-
-
-@pytest.mark.parametrize("suffix", [".yaml", ".xml"])
-@pytest.mark.parametrize("name", ["typical", "fisheye"])
-def test_from_file_opencv_filestorage(tmp_path: Path, suffix: str, name: str) -> None:
-    camera = CAMERAS[name]
-    path = tmp_path / f"calib{suffix}"
-    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
-    fs.write("image_width", camera.width)
-    fs.write("image_height", camera.height)
-    fs.write("camera_matrix", np.array(camera.camera_matrix))
-    fs.write("distortion_coefficients", np.array(camera.distortion).reshape(-1, 1))
-    if camera.distortion_model == "equidistant":
-        fs.write("distortion_model", "fisheye")
-    fs.release()
-    if suffix == ".yaml":
-        assert path.read_text().startswith("%YAML") and "!!opencv-matrix" in path.read_text()
-    assert CameraModel.from_file(path) == camera
-
-
-OPENCV_YAML_1_0 = """\
-%YAML:1.0
----
-image_width: 640
-image_height: 480
-camera_matrix: !!opencv-matrix
-   rows: 3
-   cols: 3
-   dt: d
-   data: [ 500., 0., 319.5, 0., 505., 239.5, 0., 0., 1. ]
-distortion_coefficients: !!opencv-matrix
-   rows: 1
-   cols: 5
-   dt: d
-   data: [ -0.3, 0.1, 0.001, -0.0005, 0. ]
-"""
-
-
-def test_from_file_old_opencv_yaml_header(tmp_path: Path) -> None:
-    path = tmp_path / "ost.yml"
-    path.write_text(OPENCV_YAML_1_0)
-    assert CameraModel.from_file(path) == CAMERAS["typical"]
-
-
-def test_from_file_opencv_filestorage_width_height_and_default_model(tmp_path: Path) -> None:
-    path = tmp_path / "calib.yaml"
-    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
-    fs.write("width", 640)
-    fs.write("height", 480)
-    fs.write("camera_matrix", np.reshape(K500, (3, 3)))
-    fs.write("distortion_coefficients", np.array([[-0.3, 0.1, 1e-3, -5e-4, 0.0]]))
-    fs.release()
-    assert CameraModel.from_file(path) == CAMERAS["typical"]
-
-
-def line_of(text: str, fragment: str) -> int:
-    return next(i for i, line in enumerate(text.splitlines(), 1) if fragment in line)
-
-
-@pytest.mark.parametrize(
-    ("old", "new", "key", "message"),
-    [
-        ("image_width: 640\n", "", None, r"missing key 'image_width'"),
-        ("  data: [500.0, 0.0, 319.5, 0.0, 505.0, 239.5, 0.0, 0.0, 1.0]",
-         "  data: [500.0, 0.0, 319.5, 0.0, 505.0, 239.5, 0.0, 0.0]",
-         "camera_matrix.data", r"rows x cols = 3 x 3 does not match 8 numbers"),
-        ("  data: [-0.3, 0.1, 0.001, -0.0005, 0.0]", "  data: [-0.3, .nan, 0.001, -0.0005, 0.0]",
-         "distortion_coefficients.data", r"non-finite value"),
-        ("distortion_model: plumb_bob", "distortion_model: mei", "distortion_model",
-         r"unknown distortion model 'mei'; valid: .*equidistant.*plumb_bob"),
-        ("image_height: 480", "image_height: 0", "image_height", r"must be positive"),
-        ("  data: [500.0, 0.0,", "  data: [-500.0, 0.0,", "camera_matrix",
-         r"focal lengths must be positive"),
-    ],
-)  # fmt: skip
-def test_from_file_errors_name_file_line_and_key(
-    tmp_path: Path, old: str, new: str, key: str | None, message: str
-) -> None:
-    text = ROS_YAML.replace(old, new)
-    assert text != ROS_YAML
-    path = tmp_path / "camera.yaml"
-    path.write_text(text)
-    with pytest.raises(CameraModelError, match=message) as info:
-        CameraModel.from_file(path)
-    text_of_error = str(info.value)
-    assert str(path) in text_of_error
-    if key is not None:
-        line = line_of(text, key.split(".")[-1] + ":") if "." not in key else None
-        if "." in key:
-            parent, child = key.split(".")
-            start = line_of(text, parent + ":")
-            line = start + line_of("\n".join(text.splitlines()[start:]), child + ":")
-        assert f"{path}:{line}: {key}" in text_of_error
-
-
-def test_from_file_opencv_errors(tmp_path: Path) -> None:
-    path = tmp_path / "calib.yaml"
-    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
-    fs.write("image_width", 640)
-    fs.write("image_height", 480)
-    fs.write("distortion_coefficients", np.zeros((5, 1)))
-    fs.release()
-    with pytest.raises(CameraModelError, match=r"calib.yaml: missing key 'camera_matrix'"):
-        CameraModel.from_file(path)
-    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
-    fs.write("image_width", 640)
-    fs.write("image_height", 480)
-    fs.write("camera_matrix", np.eye(2, 4))
-    fs.write("distortion_coefficients", np.zeros((5, 1)))
-    fs.release()
-    with pytest.raises(CameraModelError, match=r"calib.yaml: camera_matrix: expected a 3x3"):
-        CameraModel.from_file(path)
-    path.write_text("%YAML:1.0\n---\nimage_width: [unclosed\n")
-    with pytest.raises(CameraModelError, match=r"calib.yaml"):
-        CameraModel.from_file(path)
-
-
-def test_from_file_unreadable_or_wrong_content(tmp_path: Path) -> None:
-    with pytest.raises(CameraModelError, match=r"missing.yaml: cannot read"):
-        CameraModel.from_file(tmp_path / "missing.yaml")
-    path = tmp_path / "list.yaml"
-    path.write_text("- 1\n- 2\n")
-    with pytest.raises(CameraModelError, match=r"list.yaml: expected a ROS camera_info"):
-        CameraModel.from_file(path)
-    path.write_text("image_width: 640\nfoo: 1\n")
-    with pytest.raises(CameraModelError, match=r"missing key 'camera_matrix'"):
-        CameraModel.from_file(path)
-    path.write_text("a: [1, 2\n")
-    with pytest.raises(CameraModelError, match=r"not valid YAML"):
-        CameraModel.from_file(path)

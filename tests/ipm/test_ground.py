@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from ipm.camera import _CHUNK, CameraModel
+from ipm.camera import CameraModel
 from ipm.exceptions import IpmInputError, RayMissesGroundError, UndistortionError
 from ipm.ground import (
     ground_point_jacobian,
@@ -18,6 +18,7 @@ from ipm.ground import (
     pixels_to_ground,
     rays_to_ground,
 )
+from ipm.undistortion import CHUNK
 from tests.conftest import opencv_undistort
 
 K500 = [500.0, 0.0, 319.5, 0.0, 505.0, 239.5, 0.0, 0.0, 1.0]
@@ -255,7 +256,7 @@ def test_batches_across_chunks_equal_rays_to_ground() -> None:
     camera = CAMERAS["barrel"]
     rng = np.random.default_rng(9)
     R, t = random_poses(50, rng)
-    n = 2 * _CHUNK + 5
+    n = 2 * CHUNK + 5
     pixels = np.column_stack([rng.uniform(-0.5, 639.5, n), rng.uniform(-0.5, 479.5, n)])
     idx = rng.integers(0, 50, n)
     R.setflags(write=False)
