@@ -382,13 +382,69 @@ def estimate_orientation(
     config = EkfConfig() if config is None else config
     if not isinstance(max_gap, int | float) or not max_gap > 0:
         raise EstimationConfigError(f"estimate_orientation: max_gap must be > 0 [s], got {max_gap}")
-    stamps_all = samples.stamps
-    k = first_non_increasing(stamps_all)
+    _check_stamps(samples.stamps, source)
+    used = _finite_samples(samples, source)
+    gaps = _warn_of_gaps(used.stamps, max_gap, source)
+    ekf = OrientationEKF(
+        config,
+        sample_rate=_sample_rate(used.stamps),
+        quaternion=_start_quaternion(used, config, source),
+    )
+    history = _filter(ekf, used)
+    jac = roll_pitch_jacobian(history.quaternions)
+    return OrientationTrack(
+        stamps=used.stamps,
+        quaternions=history.quaternions,
+        roll_pitch_covariance=jac @ history.tilt_covariance @ np.swapaxes(jac, 1, 2),
+        gyro_bias=history.bias,
+        gyro_bias_covariance=history.bias_covariance,
+        n_skipped=int(used.skipped_rows.size),
+        skipped_rows=used.skipped_rows,
+        n_accel_rejected=ekf.n_accel_rejected,
+        gaps=gaps,
+    )
+
+
+@dataclass(frozen=True)
+class _UsedSamples:
+    """The samples the filter uses: those with finite gyro and accel values."""
+
+    stamps: NDArray[np.float64]
+    """(m,) [s]."""
+    gyro: NDArray[np.float64]
+    """(m, 3) [rad/s]."""
+    accel: NDArray[np.float64]
+    """(m, 3) [m/s^2]."""
+    skipped_rows: NDArray[np.intp]
+    """Rows of the input left out (a non-finite value)."""
+
+
+@dataclass(frozen=True)
+class _FilterHistory:
+    """The filter's state after every used sample (the first: the start)."""
+
+    quaternions: NDArray[np.float64]
+    """(m, 4) xyzw of R_world_imu."""
+    tilt_covariance: NDArray[np.float64]
+    """(m, 2, 2) covariance of the world-frame tilt error [rad^2]."""
+    bias: NDArray[np.float64]
+    """(m, 3) gyro bias [rad/s]."""
+    bias_covariance: NDArray[np.float64]
+    """(m, 3, 3) [rad^2/s^2]."""
+
+
+def _check_stamps(stamps: NDArray[np.float64], source: str) -> None:
+    """Stamps must increase strictly; the error names the first row that does not."""
+    k = first_non_increasing(stamps)
     if k is not None:
         raise ImuDataError(
-            f"{source}: stamp of row {k} ({float(stamps_all[k])!r} s) is not after row {k - 1} "
-            f"({float(stamps_all[k - 1])!r} s); stamps must increase strictly"
+            f"{source}: stamp of row {k} ({float(stamps[k])!r} s) is not after row {k - 1} "
+            f"({float(stamps[k - 1])!r} s); stamps must increase strictly"
         )
+
+
+def _finite_samples(samples: ImuSamples, source: str) -> _UsedSamples:
+    """The samples with finite values; the skipped ones are logged (none finite: error)."""
     finite = samples.finite_mask()
     skipped_rows = np.flatnonzero(~finite)
     if skipped_rows.size == finite.size:
@@ -401,11 +457,15 @@ def estimate_orientation(
             finite.size,
             skipped_rows[0],
         )
-    stamps = stamps_all[finite]
-    gyro = samples.gyro[finite]
-    accel = samples.accel[finite]
-    m = stamps.size
+    return _UsedSamples(
+        samples.stamps[finite], samples.gyro[finite], samples.accel[finite], skipped_rows
+    )
 
+
+def _warn_of_gaps(
+    stamps: NDArray[np.float64], max_gap: float, source: str
+) -> tuple[tuple[float, float], ...]:
+    """(start, end) [s] of the steps longer than ``max_gap``, logged and warned about."""
     gaps = _gaps(stamps, max_gap)
     if gaps:
         longest = max(b - a for a, b in gaps)
@@ -415,9 +475,20 @@ def estimate_orientation(
             "the filter coasts on the gyro there"
         )
         logger.warning(message)
-        warnings.warn(message, ImuGapWarning, stacklevel=2)
+        # stacklevel 3: the warning points at estimate_orientation's caller
+        warnings.warn(message, ImuGapWarning, stacklevel=3)
+    return gaps
 
-    rate = 1.0 / float(np.median(np.diff(stamps))) if m > 1 else 100.0
+
+def _sample_rate(stamps: NDArray[np.float64]) -> float:
+    """[Hz] from the median step; 100 Hz for a single sample."""
+    return 1.0 / float(np.median(np.diff(stamps))) if stamps.size > 1 else 100.0
+
+
+def _start_quaternion(used: _UsedSamples, config: EkfConfig, source: str) -> NDArray[np.float64]:
+    """The initial orientation from the accelerometer over ``config.init_window``, gated
+    on the gravity magnitude when any sample passes the gate."""
+    stamps, accel = used.stamps, used.accel
     window = stamps <= stamps[0] + config.init_window
     init_accel = accel[window]
     magnitude_ok = (
@@ -426,7 +497,7 @@ def estimate_orientation(
     if magnitude_ok.any():
         init_accel = init_accel[magnitude_ok]
     try:
-        start = quaternion_from_accel(init_accel)
+        return quaternion_from_accel(init_accel)
     except ImuDataError:
         mean = [float(v) for v in init_accel.mean(axis=0)] if len(init_accel) else []
         raise ImuDataError(
@@ -434,8 +505,12 @@ def estimate_orientation(
             f"{config.init_window:g} s, {len(init_accel)} samples): no gravity to start the "
             "filter from; are the accel_x, accel_y, accel_z columns filled, in m/s^2?"
         ) from None
-    ekf = OrientationEKF(config, sample_rate=rate, quaternion=start)
 
+
+def _filter(ekf: OrientationEKF, used: _UsedSamples) -> _FilterHistory:
+    """Predict with the trapezoid gyro rate and update with the accelerometer, sample by
+    sample (plain Python lists in the loop: it runs at the IMU's rate)."""
+    m = used.stamps.size
     quaternions = np.empty((m, 4))
     tilt_cov = np.empty((m, 2, 2))
     bias = np.empty((m, 3))
@@ -445,9 +520,9 @@ def estimate_orientation(
     tilt_cov[0] = kf.P[:2, :2]
     bias[0] = kf.x[2:5, 0]
     bias_cov[0] = kf.P[2:5, 2:5]
-    gyro_list = gyro.tolist()
-    accel_list = accel.tolist()
-    dts = np.diff(stamps).tolist()
+    gyro_list = used.gyro.tolist()
+    accel_list = used.accel.tolist()
+    dts = np.diff(used.stamps).tolist()
     for i in range(1, m):
         g0, g1 = gyro_list[i - 1], gyro_list[i]
         ekf._predict(
@@ -460,17 +535,4 @@ def estimate_orientation(
         tilt_cov[i] = P[:2, :2]
         bias[i] = kf.x[2:5, 0]
         bias_cov[i] = P[2:5, 2:5]
-
-    jac = roll_pitch_jacobian(quaternions)
-    roll_pitch_cov = jac @ tilt_cov @ np.swapaxes(jac, 1, 2)
-    return OrientationTrack(
-        stamps=stamps,
-        quaternions=quaternions,
-        roll_pitch_covariance=roll_pitch_cov,
-        gyro_bias=bias,
-        gyro_bias_covariance=bias_cov,
-        n_skipped=int(skipped_rows.size),
-        skipped_rows=skipped_rows,
-        n_accel_rejected=ekf.n_accel_rejected,
-        gaps=gaps,
-    )
+    return _FilterHistory(quaternions, tilt_cov, bias, bias_cov)
