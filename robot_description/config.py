@@ -177,6 +177,43 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
     """Build a config from parsed YAML; ``urdf`` is resolved against ``base_dir``."""
     if not isinstance(mapping, Mapping):
         raise RobotConfigError(f"{source}: expected a mapping of config keys")
+    _check_format_and_keys(mapping, source)
+    urdf = _urdf(mapping, source, base_dir)
+    convention = _camera_convention(mapping, source)
+    soles = _sole_frames(mapping, source)
+    sole_offset = _sole_offset(mapping, source)
+    neck_yaw = _name(mapping, "neck_yaw_joint", source, required=False)
+    neck_pitch = _name(mapping, "neck_pitch_joint", source, required=False)
+    offsets_setting = _offsets_setting(mapping, source)
+    fixed_joints = _fixed_joints(mapping, source)
+    torso_frame = _name(mapping, "torso_frame", source)
+    imu_frame = _name(mapping, "imu_frame", source, required=False)
+    cameras = _cameras(mapping, source)
+    if cameras:
+        camera_frame, convention = cameras[0].frame, cameras[0].convention
+    else:
+        camera_frame = _name(mapping, "camera_frame", source)
+    offsets, auto = _chosen_offsets(neck_yaw, neck_pitch, offsets_setting, cameras, source)
+    return RobotConfig(
+        urdf=urdf,
+        torso_frame=torso_frame,  # type: ignore[arg-type]
+        imu_frame=imu_frame,
+        camera_frame=camera_frame,  # type: ignore[arg-type]
+        camera_convention=convention,
+        cameras=cameras,
+        sole_frames=soles,
+        sole_offset=sole_offset,
+        neck_yaw_joint=neck_yaw,
+        neck_pitch_joint=neck_pitch,
+        offsets=offsets,
+        offsets_auto=auto,
+        fixed_joints=fixed_joints,
+        source=source,
+    )
+
+
+def _check_format_and_keys(mapping: Mapping[str, Any], source: str) -> None:
+    """``format``, ``version`` (1 or 2) and no key the version does not know."""
     if mapping.get("format") != FORMAT:
         raise RobotConfigError(
             f"{source}: key 'format' must be '{FORMAT}', got {mapping.get('format')!r}"
@@ -195,18 +232,31 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
     unknown = sorted(str(k) for k in mapping if k not in known)
     if unknown:
         raise RobotConfigError(f"{source}: unknown key(s) {unknown}; valid keys: {sorted(known)}")
+
+
+def _urdf(mapping: Mapping[str, Any], source: str, base_dir: Path) -> Path:
+    """The URDF: a bundled robot's by name, else a path relative to ``base_dir``."""
     urdf_value = _require(mapping, "urdf", source)
     if not isinstance(urdf_value, str) or not urdf_value.strip():
         raise RobotConfigError(
             f"{source}: key 'urdf' must be a URDF path or a bundled robot name "
             f"({', '.join(BUNDLED_ROBOTS)}), got {urdf_value!r}"
         )
-    urdf = bundled_path(urdf_value) if urdf_value in BUNDLED_ROBOTS else base_dir / urdf_value
+    return bundled_path(urdf_value) if urdf_value in BUNDLED_ROBOTS else base_dir / urdf_value
+
+
+def _camera_convention(mapping: Mapping[str, Any], source: str) -> str:
+    """``camera_convention`` of the one camera (default optical)."""
     convention = mapping.get("camera_convention", "optical")
     if convention not in CONVENTIONS:
         raise RobotConfigError(
             f"{source}: key 'camera_convention' must be one of {CONVENTIONS}, got {convention!r}"
         )
+    return convention
+
+
+def _sole_frames(mapping: Mapping[str, Any], source: str) -> tuple[str, str]:
+    """``sole_frames``: [left, right] frame names."""
     soles = _require(mapping, "sole_frames", source)
     if not (
         isinstance(soles, list | tuple)
@@ -214,13 +264,21 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
         and all(isinstance(s, str) and s for s in soles)
     ):
         raise RobotConfigError(f"{source}: key 'sole_frames' must be [left, right], got {soles!r}")
+    return soles[0], soles[1]
+
+
+def _sole_offset(mapping: Mapping[str, Any], source: str) -> tuple[float, float, float]:
+    """``sole_offset``: the sole point in each sole frame [m] (default the frame origin)."""
     offset = mapping.get("sole_offset", [0.0, 0.0, 0.0])
     numbers = [finite_number(v) for v in offset] if isinstance(offset, list | tuple) else []
     offset_values = tuple(v for v in numbers if v is not None)
     if len(numbers) != 3 or len(offset_values) != 3:
         raise RobotConfigError(f"{source}: key 'sole_offset' must be 3 finite numbers [m]")
-    neck_yaw = _name(mapping, "neck_yaw_joint", source, required=False)
-    neck_pitch = _name(mapping, "neck_pitch_joint", source, required=False)
+    return offset_values  # type: ignore[return-value]
+
+
+def _offsets_setting(mapping: Mapping[str, Any], source: str) -> Sequence[str] | str:
+    """``offsets`` as written: a non-empty list of valid offset names, or ``auto``."""
     offsets = mapping.get("offsets", AUTO)
     if offsets != AUTO and not (
         isinstance(offsets, list | tuple) and all(isinstance(o, str) for o in offsets)
@@ -230,7 +288,7 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
         )
     if offsets != AUTO:
         if not offsets:
-            # an empty set has nothing to calibrate (it used to fail deep in the solver)
+            # an empty set has nothing to calibrate: refused here, where the key is known
             raise RobotConfigError(
                 f"{source}: key 'offsets' is empty; give at least one offset name or '{AUTO}'"
             )
@@ -238,6 +296,11 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
             check_offset_names(offsets, f"{source}: key 'offsets'")
         except OffsetError as error:
             raise RobotConfigError(str(error)) from None
+    return offsets
+
+
+def _fixed_joints(mapping: Mapping[str, Any], source: str) -> dict[str, float]:
+    """``fixed_joints``: joint name -> value [rad or m] of joints datasets do not record."""
     fixed = mapping.get("fixed_joints") or {}
     if not isinstance(fixed, Mapping):
         raise RobotConfigError(f"{source}: key 'fixed_joints' must map joint names to [rad]")
@@ -254,36 +317,26 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
                 f"[rad or m, |value| <= {MAX_JOINT_VALUE:g}], got {shown_value(value)}"
             )
         fixed_values[joint] = number
-    torso_frame = _name(mapping, "torso_frame", source)
-    imu_frame = _name(mapping, "imu_frame", source, required=False)
-    cameras = _cameras(mapping, source)
-    if cameras:
-        camera_frame, convention = cameras[0].frame, cameras[0].convention
-    else:
-        camera_frame = _name(mapping, "camera_frame", source)
+    return fixed_values
+
+
+def _chosen_offsets(
+    neck_yaw: str | None,
+    neck_pitch: str | None,
+    setting: Sequence[str] | str,
+    cameras: tuple[CameraSpec, ...],
+    source: str,
+) -> tuple[tuple[str, ...], bool]:
+    """The offsets to calibrate and whether they are candidates (``default_offsets``),
+    with the camera mount offsets checked against the cameras."""
     offsets, auto = default_offsets(
-        neck_yaw, neck_pitch, offsets, tuple(c.name for c in cameras) if cameras else None
+        neck_yaw, neck_pitch, setting, tuple(c.name for c in cameras) if cameras else None
     )
     try:
         check_camera_offsets(offsets, tuple(c.name for c in cameras), f"{source}: key 'offsets'")
     except OffsetError as error:
         raise RobotConfigError(str(error)) from None
-    return RobotConfig(
-        urdf=urdf,
-        torso_frame=torso_frame,  # type: ignore[arg-type]
-        imu_frame=imu_frame,
-        camera_frame=camera_frame,  # type: ignore[arg-type]
-        camera_convention=convention,
-        cameras=cameras,
-        sole_frames=(soles[0], soles[1]),
-        sole_offset=offset_values,  # type: ignore[arg-type]
-        neck_yaw_joint=neck_yaw,
-        neck_pitch_joint=neck_pitch,
-        offsets=offsets,
-        offsets_auto=auto,
-        fixed_joints=fixed_values,
-        source=source,
-    )
+    return offsets, auto
 
 
 def _cameras(mapping: Mapping[str, Any], source: str) -> tuple[CameraSpec, ...]:
