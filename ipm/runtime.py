@@ -39,7 +39,7 @@ class GroundMapper:
         intrinsics: the camera model of the raw image.
         camera: which of the robot's cameras (a name of its config's ``cameras``;
             needed when it has several). A :class:`CameraModel` here is taken
-            as ``intrinsics`` (the older keyword).
+            as ``intrinsics``.
         config: robot config file (when ``robot`` is a path or name).
         offsets: calibration offsets [rad] by name, or the path of an offsets
             file; default none (e.g. for a calibrated URDF).
@@ -80,7 +80,7 @@ class GroundMapper:
         if camera is not None and camera not in names and len(names) > 1:
             raise IpmError(f"camera {camera!r}: not a camera of the robot ({', '.join(names)})")
         self.robot = model
-        #: the intrinsics of the raw image (the attribute keeps its older name)
+        #: the intrinsics of the raw image
         self.camera = intrinsics
         #: which robot camera (index into ``robot.camera_names``)
         self.camera_index = names.index(camera) if camera in names else 0
