@@ -1,30 +1,19 @@
-"""Robot model: FK against yourdfpy, zero offsets, export round trip, derivatives."""
+"""Tests of robot_description.model: FK against yourdfpy, zero offsets, derivatives, the
+camera pose chain, and errors naming the frame or joint."""
 
 from __future__ import annotations
 
 import dataclasses
-import warnings
 
 import numpy as np
 import pinocchio as pin
 import pytest
-import yourdfpy
 from scipy.spatial.transform import Rotation
 
-from robot_description.export import calibrated_urdf_text, export_calibrated_urdf
+from robot_description.config import resolve_config
+from robot_description.exceptions import JointVectorError, UnknownNameError
 from robot_description.model import RobotModel
-
-
-def random_joints(model: RobotModel, rng: np.random.Generator, n: int = 1) -> dict:
-    return {name: rng.uniform(-0.6, 0.6, n) for name in model.joint_names}
-
-
-def load_yourdfpy(path) -> yourdfpy.URDF:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return yourdfpy.URDF.load(
-            str(path), load_meshes=False, build_scene_graph=True, load_collision_meshes=False
-        )
+from tests.robot_description.helpers import load_yourdfpy, random_joints
 
 
 def test_fk_matches_yourdfpy(robot_spec) -> None:
@@ -61,50 +50,6 @@ def test_zero_offsets_equal_plain_model(robot_spec) -> None:
             a = model.data.oMf[model.frame_id(frame)].homogeneous
             b = plain_data.oMf[model.plain_model.getFrameId(frame)].homogeneous
             np.testing.assert_allclose(a, b, atol=1e-12)
-
-
-def test_export_reproduces_augmented_model(robot_spec, tmp_path) -> None:
-    model = RobotModel.load(*robot_spec)
-    rng = np.random.default_rng(2)
-    for trial in range(5):
-        x = rng.uniform(-0.2, 0.2, len(model.offsets))
-        path = tmp_path / f"calibrated_{trial}.urdf"
-        export_calibrated_urdf(model, dict(zip(model.offsets, x, strict=True)), path)
-        exported = RobotModel(
-            dataclasses.replace(model.config, urdf=path, imu_frame=model.imu_frame), offsets=()
-        )
-        reference = load_yourdfpy(path)  # loads in yourdfpy too
-        for _ in range(10):
-            joints = {k: float(v[0]) for k, v in random_joints(model, rng).items()}
-            pin.framesForwardKinematics(model.model, model.data, model.configuration(joints, x)[0])
-            pin.framesForwardKinematics(
-                exported.model, exported.data, exported.configuration(joints)[0]
-            )
-            reference.update_cfg(joints)
-            for frame in (model.config.camera_frame, model.imu_frame):
-                expected = model.data.oMf[model.frame_id(frame)].homogeneous
-                np.testing.assert_allclose(
-                    exported.data.oMf[exported.frame_id(frame)].homogeneous, expected, atol=1e-9
-                )
-                np.testing.assert_allclose(
-                    reference.get_transform(frame, reference.base_link), expected, atol=1e-9
-                )
-
-
-def test_export_keeps_everything_else(tmp_path) -> None:
-    model = RobotModel.load("kidsize")
-    text = calibrated_urdf_text(model, {"neck_yaw": 0.01})
-    assert "<visual>" in text and "<inertial>" in text
-    assert "ipmcal bundled kid-size humanoid" in text  # comments are kept
-    before = {j.name: j for j in model.tree.joints.values()}
-    exported_path = tmp_path / "c.urdf"
-    exported_path.write_text(text)
-    after = RobotModel(
-        dataclasses.replace(model.config, urdf=exported_path), offsets=()
-    ).tree.joints
-    assert set(after) == set(before)
-    changed = [n for n in after if not np.allclose(after[n].rotation, before[n].rotation)]
-    assert changed == ["neck_yaw"]
 
 
 def _pose_fd(function, x: np.ndarray, eps: float = 1e-6) -> np.ndarray:
@@ -204,21 +149,50 @@ def test_continuous_joint(tmp_path) -> None:
     np.testing.assert_allclose(f(x).t_world_camera, a.t_world_camera, atol=1e-12)
 
 
-def test_calibrated_urdf_without_imu_link_is_used_as_is(tmp_path) -> None:
-    """An exported URDF gets ipmcal_imu_link; loading it with the robot's own config uses it."""
+def test_unknown_frame_lists_close_names(tmp_path) -> None:
+    config = resolve_config("kidsize")
+    bad = dataclasses.replace(config, camera_frame="camera_optcal")
+    with pytest.raises(
+        UnknownNameError, match=r"frame 'camera_optcal' does not exist; close names: camera_optical"
+    ):
+        RobotModel(bad)
+    model = RobotModel(config)
+    with pytest.raises(UnknownNameError, match="close names: .*l_sole"):
+        model.frame_id("l_sol")
+
+
+def test_unknown_joint_in_joint_table() -> None:
     model = RobotModel.load("kidsize")
-    no_imu = dataclasses.replace(model.config, imu_frame=None)
-    robot = RobotModel(no_imu)
-    assert robot.imu_frame == "ipmcal_imu_link"
-    x = np.radians([7.0, -1.2, 0.6, 0.9, 1.4])
-    path = tmp_path / "calibrated.urdf"
-    export_calibrated_urdf(robot, dict(zip(robot.offsets, x, strict=True)), path)
-    calibrated = RobotModel(dataclasses.replace(no_imu, urdf=path), offsets=())
-    assert calibrated.config.imu == "ipmcal_imu_link"
-    rng = np.random.default_rng(9)
-    joints = random_joints(model, rng, 5)
-    quats = Rotation.from_euler("xy", rng.normal(0, 0.05, (5, 2))).as_quat()
-    a = robot.camera_poses(joints, quats, offsets=x)
-    b = calibrated.camera_poses(joints, quats)
-    np.testing.assert_allclose(b.R_world_camera, a.R_world_camera, atol=1e-9)
-    np.testing.assert_allclose(b.t_world_camera, a.t_world_camera, atol=1e-9)
+    joints = {name: np.zeros(3) for name in model.joint_names}
+    joints["neck_yav"] = np.zeros(3)
+    with pytest.raises(
+        UnknownNameError, match="joint 'neck_yav' does not exist; close names: neck_yaw"
+    ):
+        model.configuration(joints)
+
+
+def test_missing_joint_says_how_to_fix() -> None:
+    model = RobotModel.load("kidsize")
+    joints = {name: np.zeros(3) for name in model.joint_names if name != "l_elbow"}
+    with pytest.raises(JointVectorError, match=r"missing joint\(s\) \['l_elbow'\].*fixed_joints"):
+        model.configuration(joints)
+    fixed = RobotModel(dataclasses.replace(model.config, fixed_joints={"l_elbow": -0.5}))
+    assert fixed.configuration(joints).shape == (3, fixed.model.nq)
+
+
+def test_wrong_length_and_non_finite_joint_vectors() -> None:
+    model = RobotModel.load("kidsize")
+    joints = {name: np.zeros(3) for name in model.joint_names}
+    joints["neck_pitch"] = np.zeros(2)
+    with pytest.raises(
+        JointVectorError, match=r"joint 'neck_pitch' has \(2,\) values, expected \(3,\)"
+    ):
+        model.configuration(joints)
+    joints["neck_pitch"] = np.array([0.0, np.nan, 0.0])
+    with pytest.raises(JointVectorError, match="joint 'neck_pitch' has non-finite values"):
+        model.configuration(joints)
+    joints["neck_pitch"] = np.zeros(3)
+    with pytest.raises(JointVectorError, match=r"offsets: expected 5 finite values"):
+        model.configuration(joints, offsets=[0.0, 0.0])
+    with pytest.raises(JointVectorError, match=r"imu_quaternions: expected shape \(3, 4\)"):
+        model.camera_poses(joints, np.zeros((2, 4)))
