@@ -36,6 +36,7 @@ from robot_description.urdf import (
     UrdfTree,
     bundled_path,
     read_urdf,
+    resolve_robot,
     rpy_to_matrix,
 )
 
@@ -918,18 +919,12 @@ def resolve_config(robot: str | Path, config: str | Path | None = None) -> Robot
     this URDF); else detection from the URDF.
     """
     if config is not None:
-        urdf = None if robot is None else _urdf_path(robot)
+        urdf = None if robot is None else resolve_robot(robot)
         return load_config(config, urdf=urdf)
-    urdf = _urdf_path(robot)
+    urdf = resolve_robot(robot)
     if isinstance(robot, str) and robot in BUNDLED_ROBOTS:
         return load_config(urdf.with_suffix(".yaml"))
     return detect_config(urdf)
-
-
-def _urdf_path(robot: str | Path) -> Path:
-    from robot_description.urdf import resolve_robot
-
-    return resolve_robot(robot)
 
 
 def with_offsets(config: RobotConfig, offsets: Sequence[str]) -> RobotConfig:

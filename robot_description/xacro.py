@@ -42,6 +42,7 @@ import xacro
 from xacro import substitution_args
 
 from robot_description.exceptions import UrdfParseError
+from robot_description.plumbing.text import TextDecodeError, decode_text
 
 log = logging.getLogger(__name__)
 
@@ -334,8 +335,6 @@ def expand_xacro(path: str | Path) -> str:
 def _encoding_error(source: str) -> XacroError:
     """The file xacro could not decode (innermost include first), named with the byte,
     line and column (robot_description.plumbing.text.decode_text)."""
-    from robot_description.plumbing.text import TextDecodeError, decode_text
-
     for name in [*reversed([f for f in (xacro.filestack or []) if f]), source]:
         try:
             decode_text(Path(name).read_bytes())
