@@ -10,14 +10,9 @@ from calibrate.exceptions import (
 )
 from calibrate.pipeline import CalibrationRun, calibrate_dataset, summary_table, write_results
 from calibrate.session.binding import BoundDataset, bind, robot_for_dataset
-from calibrate.session.dataset import (
-    Dataset,
-    Detections,
-    FrameTable,
-    Placement,
-    load_dataset,
-    write_dataset,
-)
+from calibrate.session.dataset import Dataset, Detections, FrameTable, Placement
+from calibrate.session.reader import load_dataset
+from calibrate.session.writer import write_dataset
 from calibrate.simulation.simulate import Simulation, SimulationSettings, paper_truth, simulate
 from calibrate.solve.outliers import OutlierResult, OutlierRule, remove_outliers
 from calibrate.solve.points import CalibrationProblem

@@ -27,14 +27,9 @@ sys.path.insert(0, str(REPO))
 
 from benchlib import write_section  # noqa: E402
 
-from calibrate.session.dataset import (  # noqa: E402
-    Dataset,
-    Detections,
-    FrameTable,
-    Placement,
-    load_dataset,
-    write_dataset,
-)
+from calibrate.session.dataset import Dataset, Detections, FrameTable, Placement  # noqa: E402
+from calibrate.session.reader import load_dataset  # noqa: E402
+from calibrate.session.writer import write_dataset  # noqa: E402
 from calibrate.targets.carpet.detect import detect_markers  # noqa: E402
 from calibrate.targets.carpet.layout import default_carpet  # noqa: E402
 from calibrate.targets.carpet.render import look_pose, ray_grid, render_frame  # noqa: E402

@@ -61,9 +61,9 @@ from calibrate.session.dataset import (
     Detections,
     FrameTable,
     Placement,
-    write_dataset,
 )
 from calibrate.session.joint_stream import JointStream
+from calibrate.session.writer import write_dataset
 from calibrate.targets.carpet.detect import DetectionReport, Progress, detect_dataset
 from calibrate.targets.carpet.layout import Carpet, default_carpet, load_carpet
 from estimation.imu_log import ImuSamples

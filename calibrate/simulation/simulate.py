@@ -66,9 +66,9 @@ from calibrate.session.dataset import (
     FrameTable,
     Placement,
     default_image_paths,
-    write_dataset,
 )
 from calibrate.session.joint_stream import JointStream
+from calibrate.session.writer import write_dataset
 from calibrate.targets.carpet.layout import Carpet, default_carpet, marker_bits, marker_corners
 from estimation.imu_sim import ImuSpec, mounted, simulate_imu, standing_sway
 from ipm.camera import CameraModel

@@ -16,8 +16,10 @@ import pytest
 import yaml
 
 from calibrate.exceptions import DatasetError
-from calibrate.session.dataset import CameraModel, load_dataset, write_dataset
+from calibrate.session.reader import load_dataset
+from calibrate.session.writer import write_dataset
 from calibrate.simulation.simulate import SimulationSettings, default_camera, simulate
+from ipm.camera import CameraModel
 from robot_description.config import load_config, resolve_config
 from robot_description.exceptions import RobotConfigError
 from robot_description.model import RobotModel

@@ -24,18 +24,11 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from calibrate.session.dataset import (
-    Dataset,
-    Detections,
-    FrameTable,
-    Placement,
-    _read_detections,
-    _read_frames,
-    _validate_detections,
-    _validate_frames,
-    load_dataset,
-    write_dataset,
-)
+from calibrate.session.checks import validate_detections, validate_frames
+from calibrate.session.csv_reader import read_detections, read_frames
+from calibrate.session.dataset import Dataset, Detections, FrameTable, Placement
+from calibrate.session.reader import load_dataset
+from calibrate.session.writer import write_dataset
 from calibrate.targets.carpet.layout import Carpet, default_carpet, load_carpet
 from estimation.imu_log import ImuSamples, read_imu_csv
 from ipm.camera import CameraModel
@@ -305,15 +298,15 @@ def _dataset(path: Path) -> None:
 
 
 def _frames(path: Path) -> None:
-    frames = _read_frames(path)
-    _validate_frames(frames.table, frames.lines)
+    frames = read_frames(path)
+    validate_frames(frames.table, frames.lines)
 
 
 def _detections(path: Path) -> None:
     # the frames, carpet and camera of the unmutated dataset, as load_dataset has them
     reference = _reference(path.parents[1] / "data")
-    detections, lines = _read_detections(path)
-    _validate_detections(
+    detections, lines = read_detections(path)
+    validate_detections(
         detections, reference.frames, reference.carpet, lines, "carpet.yaml",
         camera=reference.camera,
     )  # fmt: skip

@@ -121,7 +121,7 @@ def test_ipm_on_third_party_robot_matches_independent_pose(tmp_path) -> None:
     import yourdfpy
     from scipy.spatial.transform import Rotation
 
-    from calibrate.session.dataset import load_dataset
+    from calibrate.session.reader import load_dataset
 
     data = tmp_path / "op3"
     args = [

@@ -299,7 +299,7 @@ def test_calibrate_keeps_files_it_does_not_own(datasets: tuple[Path, Path], tmp_
 def test_write_results_removes_a_stale_urdf(datasets: tuple[Path, Path], tmp_path: Path) -> None:
     from calibrate.exceptions import ImplausibleResultError
     from calibrate.pipeline import calibrate_dataset, write_results
-    from calibrate.session.dataset import load_dataset
+    from calibrate.session.reader import load_dataset
 
     data, _ = datasets
     run = calibrate_dataset(load_dataset(data), plausibility_limit_deg=0.001)

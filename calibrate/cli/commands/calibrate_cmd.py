@@ -225,7 +225,7 @@ def run(args: argparse.Namespace) -> int:
     from calibrate.cli.commands.report import simulation_truth
     from calibrate.output.report import write_report
     from calibrate.pipeline import calibrate_dataset, summary_table, write_results
-    from calibrate.session.dataset import load_dataset
+    from calibrate.session.reader import load_dataset
     from calibrate.solve.outliers import OutlierRule
     from calibrate.targets.field.session import is_field_dataset
     from robot_description.plumbing.files import output_folder

@@ -69,7 +69,7 @@ def demo_settings(frames: int | None = None, fast: bool = False, seed: int = 7):
 def run(args: argparse.Namespace) -> int:
     from calibrate.output.report import write_report
     from calibrate.pipeline import calibrate_dataset, summary_table, write_results
-    from calibrate.session.dataset import load_dataset
+    from calibrate.session.reader import load_dataset
     from calibrate.simulation.simulate import paper_truth, simulate, write_simulation
     from robot_description.model import RobotModel
     from robot_description.plumbing.files import output_folder

@@ -99,7 +99,7 @@ def dataset_inputs(dataset, *others: str | None) -> list[Path]:  # noqa: ANN001
 
 
 def run(args: argparse.Namespace) -> int:
-    from calibrate.session.dataset import load_dataset
+    from calibrate.session.reader import load_dataset
     from robot_description.offsets import read_offsets
     from robot_description.plumbing.files import atomic_write_text, refuse_inputs
 

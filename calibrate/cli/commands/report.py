@@ -105,7 +105,7 @@ def load_calibration(calibration_dir: str | Path) -> tuple[CalibrationRun, Path]
     from calibrate.assess.uncertainty import untrimmed
     from calibrate.pipeline import DEFAULT_PLAUSIBILITY_DEG, CalibrationRun
     from calibrate.session.binding import bind
-    from calibrate.session.dataset import load_dataset
+    from calibrate.session.reader import load_dataset
     from calibrate.solve.outliers import OutlierRule
     from calibrate.solve.points import CalibrationProblem
     from calibrate.solve.solvers import LOSSES, SolverResult, robust_sum

@@ -41,9 +41,9 @@ from calibrate.session.dataset import (
     DETECTIONS_FILE,
     IMAGE_PATTERN,
     Detections,
-    load_dataset,
-    write_detections,
 )
+from calibrate.session.reader import load_dataset
+from calibrate.session.writer import write_detections
 from calibrate.targets.carpet.layout import Carpet, aruco_dictionary
 
 log = logging.getLogger(__name__)

@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from calibrate.exceptions import DatasetError
-from calibrate.session.dataset import DATASET_FILE, FRAMES_FILE, Dataset, load_dataset
+from calibrate.session.dataset import DATASET_FILE, FRAMES_FILE, Dataset
+from calibrate.session.reader import load_dataset
 from calibrate.targets.field.model import FEATURE_KINDS, FieldModel, load_field
 from robot_description.plumbing.files import atomic_write_text
 from robot_description.plumbing.text import read_text

@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from calibrate.session.dataset import Dataset, Detections, Placement, no_carpet
+from calibrate.session.dataset import Dataset, Detections, Placement
+from calibrate.session.target import no_carpet
 from calibrate.simulation.simulate import SimulationSettings, _write_simulation, simulate
 from calibrate.targets.field.model import FieldModel
 from calibrate.targets.field.placement import named_placement

@@ -23,7 +23,8 @@ from calibrate.output.plan import (
     stance,
     waypoints_csv,
 )
-from calibrate.session.dataset import Placement, load_dataset
+from calibrate.session.dataset import Placement
+from calibrate.session.reader import load_dataset
 from calibrate.simulation.simulate import PAPER_TRUTH_DEG, default_camera, neck_sweep
 from calibrate.targets.carpet.layout import default_carpet
 from robot_description.model import RobotModel

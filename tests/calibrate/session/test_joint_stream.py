@@ -11,9 +11,11 @@ import pytest
 import yaml
 
 from calibrate.exceptions import DatasetError
-from calibrate.session.dataset import FrameTable, load_dataset, write_dataset
+from calibrate.session.dataset import FrameTable
 from calibrate.session.joint_stream import JointStream
-from tests.calibrate.session.test_dataset import assert_same, make_dataset
+from calibrate.session.reader import load_dataset
+from calibrate.session.writer import write_dataset
+from tests.calibrate.session.datasets import assert_same, make_dataset
 
 
 def with_stream(rng: np.random.Generator, keep_frame_joints: bool = False):  # noqa: ANN201

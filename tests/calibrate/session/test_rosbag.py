@@ -33,7 +33,7 @@ from calibrate.exceptions import (
     DatasetError,
 )
 from calibrate.pipeline import calibrate_dataset
-from calibrate.session.dataset import load_dataset
+from calibrate.session.reader import load_dataset
 from calibrate.session.rosbag import (
     BagTopics,
     camera_from_info,

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from calibrate.session.dataset import load_dataset
+from calibrate.session.reader import load_dataset
 from calibrate.simulation.simulate import (
     SimulationSettings,
     default_camera,

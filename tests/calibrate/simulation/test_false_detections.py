@@ -11,7 +11,7 @@ import pytest
 
 from calibrate.cli.main import main
 from calibrate.exceptions import CalibrationError
-from calibrate.session.dataset import load_dataset
+from calibrate.session.reader import load_dataset
 from calibrate.simulation.simulate import (
     FALSE_KINDS,
     Simulation,

@@ -13,7 +13,8 @@ from calibrate.cli.main import main
 from calibrate.output.report import latency_figure, latency_markdown
 from calibrate.pipeline import calibrate_dataset
 from calibrate.session.binding import bind
-from calibrate.session.dataset import load_dataset, write_dataset
+from calibrate.session.reader import load_dataset
+from calibrate.session.writer import write_dataset
 from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
 from calibrate.solve.latency import time_offset_problem
 from calibrate.solve.points import CalibrationProblem
@@ -171,8 +172,8 @@ def test_a_bag_with_latency_gives_the_direct_numbers(robot, tmp_path: Path) -> N
     own rates, images at their stamps) -> from-bag (joints.csv) -> calibrate: the direct
     path's time offset and offsets. Images are blank PNGs: the simulation's detections
     are put in (detection from rendered images is tests/calibrate/session/test_rosbag.py's)."""
-    from calibrate.session.dataset import write_detections
     from calibrate.session.rosbag import import_bag
+    from calibrate.session.writer import write_detections
     from tests.calibrate.session.test_rosbag import EPOCH_NS, NS, Recording, write_bag
 
     settings = SimulationSettings(

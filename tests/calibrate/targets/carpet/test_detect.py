@@ -12,14 +12,9 @@ import pytest
 
 from calibrate.cli.main import main
 from calibrate.exceptions import DatasetError, DetectionError
-from calibrate.session.dataset import (
-    Dataset,
-    Detections,
-    FrameTable,
-    Placement,
-    load_dataset,
-    write_dataset,
-)
+from calibrate.session.dataset import Dataset, Detections, FrameTable, Placement
+from calibrate.session.reader import load_dataset
+from calibrate.session.writer import write_dataset
 from calibrate.targets.carpet.detect import detect_dataset, detect_markers, diagonal_intersection
 from calibrate.targets.carpet.layout import Carpet, default_carpet, marker_corners
 from calibrate.targets.carpet.render import look_pose, render_frame
