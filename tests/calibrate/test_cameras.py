@@ -480,7 +480,7 @@ def _two_camera_bag(path: Path, simulation) -> Path:
     from scipy.interpolate import CubicSpline
     from scipy.spatial.transform import Rotation, Slerp
 
-    from tests.calibrate.session.test_rosbag import (
+    from tests.calibrate.session.rosbag.bags import (
         EPOCH_NS,
         NS,
         TS,

@@ -19,7 +19,7 @@ import yaml
 from calibrate.cli.main import COMMANDS, build_parser, command_in, main
 from calibrate.session.reader import load_dataset
 from robot_description.offsets import read_offsets
-from tests.calibrate.session.test_rosbag import small_recording, write_bag
+from tests.calibrate.session.rosbag.bags import small_recording, write_bag
 from tests.conftest import REPO
 
 cli_module = importlib.import_module("calibrate.cli.main")

@@ -550,7 +550,7 @@ def test_interrupted_rerun_never_mixes_calibration_and_report(
 def test_from_bag_rerun_replaces_the_dataset_whole(
     tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
-    from tests.calibrate.session.test_rosbag import EPOCH_NS, NS, small_recording, write_bag
+    from tests.calibrate.session.rosbag.bags import EPOCH_NS, NS, small_recording, write_bag
 
     def snapshot(folder: Path) -> dict[str, bytes]:
         return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}  # fmt: skip

@@ -16,7 +16,7 @@ from calibrate.exceptions import DatasetError
 
 if TYPE_CHECKING:
     from calibrate.session.dataset import Placement
-    from calibrate.session.rosbag import BagImport
+    from calibrate.session.rosbag.report import BagImport
 
 HELP = "read a ROS 2 bag (sqlite3 or MCAP) into a dataset, then detect the markers"
 
@@ -24,7 +24,8 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from calibrate.session.rosbag import DEFAULT_MAX_PAIRING_GAP, ORIENTATION_MODES
+    from calibrate.session.rosbag.importer import DEFAULT_MAX_PAIRING_GAP
+    from calibrate.session.rosbag.series import ORIENTATION_MODES
 
     parser.add_argument("bag", type=Path, metavar="BAG", help="rosbag2 directory, .db3 or .mcap")
     parser.add_argument("--out", required=True, type=Path, metavar="DATASET_DIR")
@@ -160,14 +161,15 @@ BAG_OUTPUTS = (
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from calibrate.session.rosbag import BagTopics, _check_out_dir, import_bag, parse_bag_camera
+    from calibrate.session.rosbag.importer import BagImportSettings, check_out_dir, import_bag
+    from calibrate.session.rosbag.topics import BagTopics, parse_bag_camera
     from robot_description.plumbing.files import output_folder
 
     start = time.perf_counter()
     placement = parse_placement(args.placement) if args.placement is not None else None
     # a progress line on a terminal only; -v logs the counts and timings instead
     progress = sys.stderr.isatty()
-    _check_out_dir(Path(args.out), args.force)  # a non-empty DATASET_DIR needs --force
+    check_out_dir(Path(args.out), args.force)  # a non-empty DATASET_DIR needs --force
     camera_file, cameras = None, None
     given = args.camera or []
     if len(given) == 1 and given[0].count(":") != 2:
@@ -181,27 +183,29 @@ def run(args: argparse.Namespace) -> int:
         result = import_bag(
             args.bag,
             folder,
-            topics=BagTopics(
-                image=args.image_topic,
-                camera_info=args.camera_info_topic,
-                joints=args.joint_topic,
-                imu=args.imu_topic,
+            BagImportSettings(
+                topics=BagTopics(
+                    image=args.image_topic,
+                    camera_info=args.camera_info_topic,
+                    joints=args.joint_topic,
+                    imu=args.imu_topic,
+                ),
+                robot=args.robot,
+                config=args.config,
+                carpet=args.carpet,
+                camera=camera_file,
+                cameras=tuple(cameras or ()),
+                orientation=args.orientation,
+                max_pairing_gap=args.max_pairing_gap,
+                placement=placement,
+                skip_unpaired=args.skip_unpaired,
+                ignore_unknown_joints=args.ignore_unknown_joints,
+                detect=args.detect,
+                workers=args.workers,
+                overwrite=True,  # the fresh folder is empty; --force was checked on DATASET_DIR
+                progress=progress,
+                joint_stream=args.joint_stream,
             ),
-            robot=args.robot,
-            config=args.config,
-            carpet=args.carpet,
-            camera=camera_file,
-            cameras=cameras,
-            orientation=args.orientation,
-            max_pairing_gap=args.max_pairing_gap,
-            placement=placement,
-            skip_unpaired=args.skip_unpaired,
-            ignore_unknown_joints=args.ignore_unknown_joints,
-            detect=args.detect,
-            workers=args.workers,
-            overwrite=True,  # the fresh folder is empty; --force was checked on DATASET_DIR
-            progress=progress,
-            joint_stream=args.joint_stream,
         )
     result = dataclasses.replace(result, dataset_dir=Path(args.out))
     log.info(

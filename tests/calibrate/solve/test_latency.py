@@ -171,10 +171,10 @@ def test_a_bag_with_latency_gives_the_direct_numbers(robot, tmp_path: Path) -> N
     """Simulated session (stamps 25 ms late, raw IMU) -> bag (JointState and Imu at their
     own rates, images at their stamps) -> from-bag (joints.csv) -> calibrate: the direct
     path's time offset and offsets. Images are blank PNGs: the simulation's detections
-    are put in (detection from rendered images is tests/calibrate/session/test_rosbag.py's)."""
-    from calibrate.session.rosbag import import_bag
+    are put in (detection from rendered images is tests/calibrate/session/rosbag/'s)."""
+    from calibrate.session.rosbag.importer import BagImportSettings, import_bag
     from calibrate.session.writer import write_detections
-    from tests.calibrate.session.test_rosbag import EPOCH_NS, NS, Recording, write_bag
+    from tests.calibrate.session.rosbag.bags import EPOCH_NS, NS, Recording, write_bag
 
     settings = SimulationSettings(
         n_frames=150, frame_interval=1 / 30, latency=LATENCY, orientation="imu", seed=4
@@ -200,7 +200,7 @@ def test_a_bag_with_latency_gives_the_direct_numbers(robot, tmp_path: Path) -> N
         compressed=True,
     )
     bag = write_bag(tmp_path / "bag", recording, storage="mcap")
-    done = import_bag(bag, tmp_path / "ds", robot="kidsize", detect=False)
+    done = import_bag(bag, tmp_path / "ds", BagImportSettings(robot="kidsize", detect=False))
     assert done.orientation == "ekf" and done.joint_samples == len(stream)
     assert f"joints.csv: {len(stream)} joint states" in done.summary()
     write_detections(data.detections, tmp_path / "ds" / "detections.csv")
@@ -213,7 +213,9 @@ def test_a_bag_with_latency_gives_the_direct_numbers(robot, tmp_path: Path) -> N
     for name, value in direct.result.offsets.items():
         assert abs(math.degrees(via_bag.result.offsets[name] - value)) < 1e-4, name
     # without the stream the bag gives a version-1 dataset: nothing to estimate
-    import_bag(bag, tmp_path / "v1", robot="kidsize", detect=False, joint_stream=False)
+    import_bag(
+        bag, tmp_path / "v1", BagImportSettings(robot="kidsize", detect=False, joint_stream=False)
+    )
     assert load_dataset(tmp_path / "v1", require_detections=False).joint_stream is None
 
 
