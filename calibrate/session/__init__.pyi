@@ -1,0 +1,80 @@
+"""A recording session: the dataset (types, reader, writer, checks), the joint stream,
+the binding to the robot, and ROS 2 bags (``rosbag``)."""
+
+from calibrate.session.binding import (
+    BoundDataset,
+    HeldPoseFunction,
+    bind,
+    frame_orientations,
+    hold,
+    robot_for_dataset,
+)
+from calibrate.session.checks import QUATERNION_TOLERANCE, validate_dataset
+from calibrate.session.dataset import (
+    CAMERA_IMAGE_PATTERN,
+    CARPET_FILE,
+    DATASET_FILE,
+    DATASET_FORMAT,
+    DATASET_VERSION,
+    DATASET_VERSIONS,
+    DETECTIONS_FILE,
+    FRAMES_FILE,
+    IMAGE_PATTERN,
+    IMU_FILE,
+    JOINTS_FILE,
+    SINGLE_CAMERA,
+    Dataset,
+    Detections,
+    FrameTable,
+    Orientation,
+    Placement,
+    default_image_paths,
+)
+from calibrate.session.joint_stream import JointStream
+from calibrate.session.reader import load_dataset
+from calibrate.session.target import TARGETS, no_carpet
+from calibrate.session.writer import (
+    detections_csv,
+    frames_csv,
+    joints_csv,
+    write_dataset,
+    write_detections,
+)
+
+__all__ = [
+    "CAMERA_IMAGE_PATTERN",
+    "CARPET_FILE",
+    "DATASET_FILE",
+    "DATASET_FORMAT",
+    "DATASET_VERSION",
+    "DATASET_VERSIONS",
+    "DETECTIONS_FILE",
+    "FRAMES_FILE",
+    "IMAGE_PATTERN",
+    "IMU_FILE",
+    "JOINTS_FILE",
+    "QUATERNION_TOLERANCE",
+    "SINGLE_CAMERA",
+    "TARGETS",
+    "BoundDataset",
+    "Dataset",
+    "Detections",
+    "FrameTable",
+    "HeldPoseFunction",
+    "JointStream",
+    "Orientation",
+    "Placement",
+    "bind",
+    "default_image_paths",
+    "detections_csv",
+    "frame_orientations",
+    "frames_csv",
+    "hold",
+    "joints_csv",
+    "load_dataset",
+    "no_carpet",
+    "robot_for_dataset",
+    "validate_dataset",
+    "write_dataset",
+    "write_detections",
+]
