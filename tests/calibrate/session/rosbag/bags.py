@@ -17,17 +17,9 @@ from ipm.camera import CameraModel
 from robot_description.model import RobotModel
 
 TS = get_typestore(Stores.ROS2_HUMBLE)
-
-
 T = TS.types
-
-
 NS = 1_000_000_000
-
-
 EPOCH_NS = 1_700_000_000 * NS  # wall-clock ROS time, as on a robot
-
-
 STORAGES = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}
 
 

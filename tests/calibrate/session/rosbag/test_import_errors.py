@@ -9,6 +9,7 @@ import pytest
 
 from calibrate.cli.main import main
 from calibrate.exceptions import (
+    BagError,
     BagJointError,
     BagMessageError,
     BagMessageTypeError,
@@ -16,12 +17,8 @@ from calibrate.exceptions import (
     BagTopicError,
 )
 from calibrate.session.rosbag.importer import BagImportSettings, import_bag
-from calibrate.session.rosbag.topics import BagTopics
-from tests.calibrate.session.rosbag.bags import (
-    imu_msg,
-    small_recording,
-    write_bag,
-)
+from calibrate.session.rosbag.topics import BagCamera, BagTopics
+from tests.calibrate.session.rosbag.bags import imu_msg, small_recording, write_bag
 
 
 def test_missing_topic_lists_the_topics_in_the_bag(tmp_path) -> None:
@@ -127,3 +124,32 @@ def test_cli_error_is_one_line(tmp_path, capsys) -> None:
     assert err.startswith("ipmcal from-bag: error: ") and "no topic '/cam'" in err
     assert main(["from-bag", str(bag), "--out", str(tmp_path / "ds"), "--placement", "1,2"]) == 2
     assert "--placement: expected X,Y,YAW" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        (BagImportSettings(orientation="gyro"), r"^orientation: expected one of auto, field, ekf"),
+        (BagImportSettings(max_pairing_gap=0.0), r"^--max-pairing-gap: expected a positive number"),
+        (
+            BagImportSettings(camera="cam.yaml", topics=BagTopics(camera_info="/info")),
+            r"^give either a camera file or a CameraInfo topic, not both",
+        ),
+        (
+            BagImportSettings(
+                topics=BagTopics(image="/image"), cameras=(BagCamera("top", "/top/image"),)
+            ),
+            r"^--camera NAME:IMAGE_TOPIC:INFO_TOPIC \(several cameras\) replaces --image-topic",
+        ),
+        (
+            BagImportSettings(cameras=(BagCamera("top", "/a"), BagCamera("top", "/b"))),
+            r"^--camera: camera\(s\) \['top'\] given more than once",
+        ),
+    ],
+)
+def test_contradicting_settings_are_refused_before_the_bag_is_read(
+    tmp_path, settings: BagImportSettings, message: str
+) -> None:
+    with pytest.raises(BagError, match=message):
+        import_bag(tmp_path / "no-bag", tmp_path / "ds", settings)
+    assert not (tmp_path / "ds").exists()

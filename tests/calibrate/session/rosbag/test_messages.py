@@ -11,11 +11,7 @@ from calibrate.exceptions import (
 )
 from calibrate.session.rosbag.messages import camera_from_info, decode_compressed, image_to_grey
 from calibrate.simulation.simulate import default_camera
-from tests.calibrate.session.rosbag.bags import (
-    compressed_msg,
-    image_msg,
-    info_msg,
-)
+from tests.calibrate.session.rosbag.bags import compressed_msg, image_msg, info_msg
 
 
 def test_every_image_encoding_gives_the_same_grey(tmp_path) -> None:

@@ -1,0 +1,38 @@
+"""The target of a dataset: a carpet (a file or inline), or a field without carpet and
+without detections.csv."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from calibrate.exceptions import DatasetError
+from calibrate.session.target import no_carpet, read_target, writes_carpet
+from calibrate.targets.carpet.layout import default_carpet
+from tests.calibrate.session.datasets import make_dataset
+
+
+def test_a_field_dataset_has_no_carpet_and_no_detections(tmp_path: Path) -> None:
+    target = read_target(tmp_path, {"target": "field"})
+    assert target.carpet == no_carpet() and not target.carpet.markers
+    assert not target.has_detections
+    assert target.carpet_name == "dataset.yaml: (no carpet, target: field)"
+
+
+def test_a_carpet_dataset_names_its_carpet(written: Path) -> None:
+    target = read_target(written, {"carpet": "carpet.yaml"})
+    assert target.carpet == default_carpet() and target.carpet_name == "carpet.yaml"
+    assert target.has_detections
+    with pytest.raises(DatasetError, match=r"^dataset.yaml: missing key 'carpet'"):
+        read_target(written, {"target": "carpet"})
+    with pytest.raises(DatasetError, match=r"^dataset.yaml: target: expected one of carpet, field"):
+        read_target(written, {"target": "moon", "carpet": "carpet.yaml"})
+
+
+def test_only_a_carpet_dataset_writes_its_carpet(rng: np.random.Generator) -> None:
+    dataset = make_dataset(rng, frames=2, detections=2)
+    assert writes_carpet(dataset)
+    assert not writes_carpet(replace(dataset, metadata={"target": "field"}))
