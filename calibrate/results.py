@@ -30,7 +30,7 @@ from calibrate.assess.selfcheck import SelfCheck
 from calibrate.assess.uncertainty import covariance_deg2, untrimmed
 from calibrate.exceptions import CalibrationError, ImplausibleResultError
 from calibrate.session.binding import BoundDataset, bind
-from calibrate.session.dataset import load_dataset
+from calibrate.session.reader import load_dataset
 from calibrate.solve.fit import PointFit
 from calibrate.solve.latency import TimeOffset, shown_sweeps
 from calibrate.solve.outliers import OutlierRule

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 if TYPE_CHECKING:
     from calibrate.exceptions import ImplausibleResultError
     from calibrate.session.dataset import Dataset
+    from calibrate.session.target import DatasetTarget
     from calibrate.simulation.simulate import SimulationSettings
     from robot_description.model import RobotModel
 
@@ -113,6 +114,19 @@ class Target(Protocol):
     simulation_files: tuple[str, ...]
     #: what ``calibrate`` writes into ``--out`` (replaced all at once on a rerun)
     calibration_outputs: tuple[str, ...]
+
+    def read_layout(self, root: Path, mapping: Mapping[str, Any]) -> DatasetTarget:
+        """This target's part of dataset.yaml ``mapping`` (files relative to ``root``):
+        its points at known positions, if it has any."""
+        ...
+
+    def layout_keys(self, dataset: Dataset) -> dict[str, Any]:
+        """This target's keys of ``dataset``'s dataset.yaml (its ``target:`` is metadata)."""
+        ...
+
+    def write_layout(self, dataset: Dataset, folder: Path) -> None:
+        """Write this target's files of ``dataset`` (its layout, its detections) into ``folder``."""
+        ...
 
     def add_simulate_arguments(self, group: argparse._ArgumentGroup) -> None:
         """This target's own ``ipmcal simulate`` options."""

@@ -300,7 +300,7 @@ def test_write_results_removes_a_stale_urdf(datasets: tuple[Path, Path], tmp_pat
     from calibrate.exceptions import ImplausibleResultError
     from calibrate.pipeline import CalibrationSettings, calibrate_dataset
     from calibrate.results import write_results
-    from calibrate.session.dataset import load_dataset
+    from calibrate.session.reader import load_dataset
 
     data, _ = datasets
     run = calibrate_dataset(load_dataset(data), CalibrationSettings(plausibility_limit_deg=0.001))

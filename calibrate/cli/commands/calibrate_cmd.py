@@ -123,7 +123,7 @@ def check_out(
 
 
 def run(args: argparse.Namespace) -> int:
-    from calibrate.session.dataset import dataset_target
+    from calibrate.session.target import dataset_target
     from calibrate.targets import registry
     from robot_description.plumbing.files import output_folder
 

@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from calibrate.session.dataset import dataset_target
+    from calibrate.session.target import dataset_target
     from calibrate.targets import registry
 
     target = registry.get(dataset_target(args.dataset))

@@ -22,7 +22,8 @@ import cv2
 import numpy as np
 import yaml
 
-from calibrate.exceptions import CarpetError
+from calibrate.exceptions import CarpetError, DatasetError
+from calibrate.session.dataset import DATASET_FILE
 from robot_description.plumbing.files import atomic_write_text
 from robot_description.plumbing.safe_yaml import read_yaml
 from robot_description.plumbing.values import finite_number, shown_value
@@ -424,3 +425,25 @@ def carpet_yaml(carpet: Carpet) -> str:
 def write_carpet(carpet: Carpet, path: str | Path) -> None:
     """Write ``carpet`` as ``carpet.yaml`` atomically."""
     atomic_write_text(path, carpet_yaml(carpet))
+
+
+def read_carpet_reference(root: Path, value: Any) -> tuple[Carpet, str]:
+    """dataset.yaml's ``carpet:``: a carpet.yaml beside it, or an inline layout; the carpet
+    and how messages name it."""
+    if isinstance(value, str):
+        path = root / value
+        if not path.is_file():
+            raise DatasetError(f"{DATASET_FILE}: carpet: file '{value}' not found (in {root})")
+        try:
+            return load_carpet(path), Path(value).name
+        except CarpetError as error:
+            raise DatasetError(str(error)) from None
+    if isinstance(value, Mapping):
+        try:
+            return Carpet.from_mapping(value, f"{DATASET_FILE}: carpet"), f"{DATASET_FILE}: carpet"
+        except CarpetError as error:
+            raise DatasetError(str(error)) from None
+    raise DatasetError(
+        f"{DATASET_FILE}: carpet: expected a file name (carpet.yaml) or an inline layout, "
+        f"got {value!r}"
+    )

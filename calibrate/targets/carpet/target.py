@@ -14,12 +14,12 @@ import logging
 import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from calibrate.exceptions import ImplausibleResultError
+from calibrate.exceptions import DatasetError, ImplausibleResultError
 from calibrate.targets.base import Outcome, SimulationRequest
 
 log = logging.getLogger(__name__)
@@ -122,6 +122,33 @@ class CarpetTarget:
         "truth.yaml", "images",
     )  # fmt: skip
     calibration_outputs = ("calibration.yaml", "calibrated.urdf", "report.md", "figures")
+
+    # -- its part of a dataset -----------------------------------------------------------
+    def read_layout(self, root: Path, mapping: Mapping[str, Any]) -> Any:
+        from calibrate.session.dataset import DATASET_FILE
+        from calibrate.session.target import DatasetTarget
+        from calibrate.targets.carpet.layout import read_carpet_reference
+
+        if "carpet" not in mapping:
+            raise DatasetError(
+                f"{DATASET_FILE}: missing key 'carpet' (carpet.yaml or inline layout)"
+            )
+        carpet, name = read_carpet_reference(root, mapping["carpet"])
+        return DatasetTarget(self.name, carpet, name, True)
+
+    def layout_keys(self, dataset: Any) -> dict[str, Any]:
+        from calibrate.session.dataset import CARPET_FILE
+
+        return {"carpet": CARPET_FILE}
+
+    def write_layout(self, dataset: Any, folder: Path) -> None:
+        from calibrate.session.dataset import CARPET_FILE, DETECTIONS_FILE
+        from calibrate.session.writer import write_detections
+        from calibrate.targets.carpet.layout import carpet_yaml
+        from robot_description.plumbing.files import atomic_write_text
+
+        atomic_write_text(folder / CARPET_FILE, carpet_yaml(dataset.carpet))
+        write_detections(dataset.detections, folder / DETECTIONS_FILE)
 
     # -- the command line --------------------------------------------------------------
     def add_simulate_arguments(self, group: argparse._ArgumentGroup) -> None:
@@ -246,7 +273,7 @@ class CarpetTarget:
         )
 
     def load(self, dataset_dir: Path) -> CarpetSession:
-        from calibrate.session.dataset import load_dataset
+        from calibrate.session.reader import load_dataset
 
         start = time.perf_counter()
         dataset = load_dataset(dataset_dir)
@@ -333,7 +360,7 @@ class CarpetTarget:
         from calibrate.output.summary import summary_table
         from calibrate.pipeline import CalibrationSettings, calibrate_dataset
         from calibrate.results import write_results
-        from calibrate.session.dataset import load_dataset
+        from calibrate.session.reader import load_dataset
         from calibrate.simulation.simulate import paper_truth, simulate, write_simulation
         from robot_description.model import RobotModel
         from robot_description.plumbing.files import output_folder

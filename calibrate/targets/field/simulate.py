@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from calibrate.session.dataset import Dataset, Detections, Placement, no_carpet
+from calibrate.session.dataset import Dataset, Detections, Placement
 from calibrate.simulation.simulate import SimulationSettings, _write_simulation, simulate
 from calibrate.targets.field.defaults import FIELD_FRAMES, FIELD_LEAN_DEG
 from calibrate.targets.field.model import FieldModel
@@ -266,7 +266,7 @@ def simulate_field(
     }
     dataset = dataclasses.replace(
         base,
-        carpet=no_carpet(),
+        carpet=None,
         placement=nominal,
         detections=Detections.empty(),
         metadata=metadata,

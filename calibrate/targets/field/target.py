@@ -14,7 +14,7 @@ import argparse
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -142,6 +142,22 @@ class FieldTarget:
         "field.yaml", "line_points.csv",
     )  # fmt: skip
     calibration_outputs = ("calibration.yaml", "calibrated.urdf", "report.md", "figures")
+
+    # -- its part of a dataset -----------------------------------------------------------
+    def read_layout(self, root: Path, mapping: Mapping[str, Any]) -> Any:
+        """No points at known positions: the field's lines and its line points are read by
+        :func:`calibrate.targets.field.session.load_field_session`."""
+        from calibrate.session.dataset import DATASET_FILE
+        from calibrate.session.target import DatasetTarget
+
+        return DatasetTarget(self.name, None, f"{DATASET_FILE}: (no carpet, target: field)", False)
+
+    def layout_keys(self, dataset: Any) -> dict[str, Any]:
+        return {}
+
+    def write_layout(self, dataset: Any, folder: Path) -> None:
+        """Nothing: a field session's field.yaml and line points are written by
+        :func:`calibrate.targets.field.simulate.write_field_simulation`."""
 
     # -- the command line --------------------------------------------------------------
     def add_simulate_arguments(self, group: argparse._ArgumentGroup) -> None:
