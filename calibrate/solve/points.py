@@ -14,11 +14,14 @@ without any optimiser.
   centre [px], where the noise really is. The paper's cost
   ``J(x) = sum_i |p_hat_i(x) - p_i|^2`` over inliers is always available.
 - A ray that misses the ground at some x during optimisation contributes
-  ``MISS_PENALTY_M`` per axis (and no gradient) instead of NaN.
+  :data:`~calibrate.solve.problem.MISS_PENALTY_M` per axis (and no gradient)
+  instead of NaN.
 - Several cameras (dataset version 2): each detection is undistorted and
   projected with its frame's camera, the outlier rule groups detections by
   camera and marker, and :meth:`CalibrationProblem.camera_view` gives the
   problem of one camera's frames (same inliers, same offsets x).
+
+It is the point targets' :class:`~calibrate.solve.problem.PointProblem`.
 """
 
 from __future__ import annotations
@@ -33,13 +36,12 @@ import numpy as np
 from calibrate.exceptions import CalibrationError, ObservabilityError
 from calibrate.session.binding import BoundDataset, HeldPoseFunction, hold
 from calibrate.solve.outliers import OutlierResult, OutlierRule, remove_outliers
+from calibrate.solve.problem import IMAGE_MISS_PENALTY_PX, MISS_PENALTY_M, RESIDUALS
+from calibrate.solve.selection import DetectionSubsets
 from ipm.ground import rays_to_ground
 from robot_description.kinematics import skew
 
-MISS_PENALTY_M = 10.0
-IMAGE_MISS_PENALTY_PX = 1e4
 _UPPER = [(i, j) for i in range(6) for j in range(i, 6)]
-RESIDUALS = ("ground", "image")
 
 
 @dataclass(frozen=True)
@@ -56,7 +58,7 @@ class Observability:
         return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
 
 
-class CalibrationProblem:
+class CalibrationProblem(DetectionSubsets):
     """Residuals and cost of one dataset for one offset set (x in the order of ``offsets``)."""
 
     def __init__(
@@ -113,9 +115,9 @@ class CalibrationProblem:
         self.outliers: OutlierResult = remove_outliers(
             np.nan_to_num(points0[:, :2]), self.outlier_groups(), ~self.no_ground, self.rule
         )
-        self._use_inliers(self.outliers.keep)
+        self._use(self.outliers.keep)
 
-    def _use_inliers(self, inlier: np.ndarray) -> None:
+    def _use(self, inlier: np.ndarray) -> None:
         """The inlier arrays of the (N,) mask ``inlier``, grouped by frame."""
         self.inlier = inlier
         if self.inlier.sum() < max(3, len(self.offsets)):
@@ -202,32 +204,28 @@ class CalibrationProblem:
         problem._select(outlier_x)
         return problem
 
-    def excluding(self, rows: np.ndarray | Sequence[int]) -> CalibrationProblem:
-        """The same problem without the inlier detections ``rows`` (positions in this
-        problem's inlier arrays, the order of :meth:`residuals`' pairs); the outlier
-        rule's result is kept as it is."""
-        inlier = self.inlier.copy()
-        inlier[self.inlier_index[np.asarray(rows, dtype=int)]] = False
-        problem = copy.copy(self)
-        problem._use_inliers(inlier)
-        return problem
-
-    def frame_subset(
-        self,
-        rows: np.ndarray | Sequence[int],
-        *,
-        rule: OutlierRule | None = None,
-        outlier_x: np.ndarray | Sequence[float] | None = None,
+    def rebuilt(
+        self, bound: BoundDataset, *, rule: OutlierRule | None = None
     ) -> CalibrationProblem:
-        """The same problem on the detections of the frames ``rows`` only (rows of
-        the dataset's frame table), with ``rule`` (default: this problem's) applied
-        at ``outlier_x`` (default: this problem's).
+        """The same kind of problem (residual kind, ground height) built on ``bound``,
+        another bound dataset of the same robot, with ``rule`` (default this
+        problem's) applied at x = 0."""
+        return type(self).build(
+            bound,
+            rule=self.rule if rule is None else rule,
+            residual=self.residual_kind,
+            height=self.height,
+        )
 
-        For solving on a subsample: the camera poses are rebuilt for these frames
-        alone (one Pinocchio pass over them), so every evaluation costs in
-        proportion to the frames kept; ``bound.dataset`` stays the whole dataset.
-        """
-        rows = np.unique(np.asarray(rows, dtype=int))
+    # -- the selection (excluding and frame_subset: DetectionSubsets) ---------------
+    def _selection(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.inlier, self.inlier_index
+
+    def _keep_frames(self, rows: np.ndarray, keep: np.ndarray) -> None:
+        """The candidates ``keep`` (M,) of the frames ``rows`` alone, with the camera poses
+        rebuilt for these frames (one Pinocchio pass over them), so every evaluation
+        costs in proportion to the frames kept; ``bound.dataset`` stays the whole
+        dataset."""
         bound = self.bound
         frames = bound.dataset.frames
         if len(bound.quaternions) != len(frames.frame_ids):
@@ -251,26 +249,20 @@ class CalibrationProblem:
         )
         new_row = np.full(len(frames.frame_ids), -1)
         new_row[rows] = np.arange(len(rows))
-        keep = new_row[self.pose_index_all] >= 0
-        subset = copy.copy(self)
-        subset.bound = dataclasses.replace(
+        self.bound = dataclasses.replace(
             bound,
             quaternions=bound.quaternions[rows],
             poses=poses,
             detection_frames=new_row[bound.detection_frames[keep]],
             frame_cameras=cameras,
         )
-        subset.rays_all = self.rays_all[keep]
-        subset.pose_index_all = new_row[self.pose_index_all[keep]]
-        subset.targets_all = self.targets_all[keep]
-        subset.marker_ids_all = self.marker_ids_all[keep]
-        subset.pixels_all = self.pixels_all[keep]
-        subset.camera_index_all = self.camera_index_all[keep]
-        subset.state_all = None if self.state_all is None else self.state_all[keep]
-        if rule is not None:
-            subset.rule = rule
-        subset._select(self.outlier_x if outlier_x is None else outlier_x)
-        return subset
+        self.rays_all = self.rays_all[keep]
+        self.pose_index_all = new_row[self.pose_index_all[keep]]
+        self.targets_all = self.targets_all[keep]
+        self.marker_ids_all = self.marker_ids_all[keep]
+        self.pixels_all = self.pixels_all[keep]
+        self.camera_index_all = self.camera_index_all[keep]
+        self.state_all = None if self.state_all is None else self.state_all[keep]
 
     def with_residual(self, residual: str) -> CalibrationProblem:
         """The same problem (same inliers) with another residual kind."""
@@ -288,7 +280,13 @@ class CalibrationProblem:
 
     @property
     def n_removed(self) -> int:
+        """Detections removed: outliers and those without a ground point at ``outlier_x``."""
         return int((~self.inlier).sum())
+
+    @property
+    def marker_ids(self) -> np.ndarray:
+        """(N,) the marker id of each inlier detection."""
+        return self.marker_ids_all[self.inlier_index]
 
     # -- ground points -----------------------------------------------------------
     def _ground(self, x: np.ndarray, rays: np.ndarray, pose_index: np.ndarray):  # noqa: ANN202

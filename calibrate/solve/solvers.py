@@ -1,4 +1,4 @@
-"""Solvers for a :class:`~calibrate.solve.points.CalibrationProblem`.
+"""Solvers for a :class:`~calibrate.solve.problem.Problem`.
 
 - ``lm`` (default): Levenberg-Marquardt with the analytic Jacobian, on the
   normal equations the problem assembles frame by frame (robust losses by
@@ -38,7 +38,7 @@ from scipy.optimize import minimize
 
 from calibrate.exceptions import CalibrationError
 from calibrate.solve.outliers import OutlierRule
-from calibrate.solve.points import MISS_PENALTY_M, CalibrationProblem
+from calibrate.solve.problem import MISS_PENALTY_M, Problem
 
 log = logging.getLogger(__name__)
 
@@ -162,9 +162,9 @@ class _Groups:
     one nearest its prediction (:meth:`mask`); least squares counts them all.
     """
 
-    def __init__(self, problem: CalibrationProblem) -> None:
+    def __init__(self, problem: Problem) -> None:
         self.n = problem.n_detections
-        ids = problem.marker_ids_all[problem.inlier_index].astype(np.int64)
+        ids = problem.marker_ids.astype(np.int64)
         key = problem.pose_index.astype(np.int64) * (int(ids.max(initial=0)) + 1) + ids
         order = np.argsort(key, kind="stable")
         sorted_key = key[order]
@@ -190,7 +190,7 @@ class _Objective:
     """``sum_i m_i rho(|r_i|^2 / s^2) s^2`` of a problem's residuals (m: :class:`_Groups`'
     mask for robust losses, all ones for ``linear``), counting its evaluations."""
 
-    def __init__(self, problem: CalibrationProblem, loss: str, f_scale: float) -> None:
+    def __init__(self, problem: Problem, loss: str, f_scale: float) -> None:
         self.problem, self.loss, self.f_scale = problem, loss, f_scale
         self.groups = None if loss == "linear" else _Groups(problem)
         self.evaluations = 0
@@ -219,7 +219,7 @@ class _Objective:
         return self.value(self.problem.residuals(x))
 
 
-def counted(problem: CalibrationProblem, x: np.ndarray, loss: str = "auto") -> np.ndarray:
+def counted(problem: Problem, x: np.ndarray, loss: str = "auto") -> np.ndarray:
     """(N,) 1 for the inlier detections the robust objective counts at ``x``, 0 for the
     others of a frame's shared marker id (:class:`_Groups`); all ones for ``linear``."""
     if resolve_loss(loss) == "linear":
@@ -228,9 +228,7 @@ def counted(problem: CalibrationProblem, x: np.ndarray, loss: str = "auto") -> n
     return _Groups(problem).mask(squared)
 
 
-def irls_weights(
-    problem: CalibrationProblem, x: np.ndarray, loss: str, f_scale: float | None
-) -> np.ndarray:
+def irls_weights(problem: Problem, x: np.ndarray, loss: str, f_scale: float | None) -> np.ndarray:
     """(N,) the weights the fit gives the inliers at ``x``: rho'(|r|^2 / s^2) times
     :func:`counted` (ones for ``linear``; ``f_scale`` None: the solver's scale from
     the residuals at x)."""
@@ -245,7 +243,7 @@ def irls_weights(
 
 
 def solve(
-    problem: CalibrationProblem,
+    problem: Problem,
     method: str = "lm",
     *,
     x0: np.ndarray | None = None,
@@ -426,7 +424,7 @@ GLOBAL_FRAMES = 160
 
 
 def global_start(
-    problem: CalibrationProblem,
+    problem: Problem,
     x0: np.ndarray | None = None,
     *,
     loss: str = "auto",

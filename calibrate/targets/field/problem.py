@@ -22,9 +22,9 @@ Residuals (the solvers' (N, 2) layout):
 The ray-to-ground map and its Jacobian come from a
 :class:`~calibrate.solve.points.CalibrationProblem` over the same rays (one
 reference target: its residual is the ground point minus that target), so the
-field uses the carpet's geometry and analytic derivatives unchanged. The
-problem object quacks like the carpet's one for :mod:`calibrate.solve.solvers` and
-:mod:`calibrate.assess.uncertainty` (residual kind ``ground``).
+field uses the carpet's geometry and analytic derivatives unchanged.
+:class:`FieldProblem` is a :class:`~calibrate.solve.problem.Problem` (residual
+kind ``ground``) for the solvers, the standard errors and the offset selection.
 """
 
 from __future__ import annotations
@@ -39,7 +39,9 @@ from calibrate.exceptions import CalibrationError
 from calibrate.session.binding import BoundDataset
 from calibrate.session.dataset import Detections
 from calibrate.solve.outliers import OutlierResult, OutlierRule
-from calibrate.solve.points import MISS_PENALTY_M, CalibrationProblem
+from calibrate.solve.points import CalibrationProblem
+from calibrate.solve.problem import MISS_PENALTY_M
+from calibrate.solve.selection import DetectionSubsets
 from calibrate.targets.carpet.layout import Carpet, Marker
 from calibrate.targets.field.model import FieldModel, circle_distances, segment_distances
 from calibrate.targets.field.session import FieldSession
@@ -82,7 +84,7 @@ def _rotation(yaw: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
-class FieldProblem:
+class FieldProblem(DetectionSubsets):
     """Residuals, Jacobian and normal equations of a field session (x: offsets, placement).
 
     ``placement``: which of :data:`PLACE_NAMES` are estimated (default all);
@@ -214,43 +216,30 @@ class FieldProblem:
         return cls(bound, session, **kwargs)  # type: ignore[arg-type]
 
     def with_outliers_at(
-        self, x: np.ndarray | Sequence[float], rule: object | None = None, gate: float | None = None
+        self,
+        outlier_x: np.ndarray | Sequence[float],
+        rule: OutlierRule | None = None,
+        gate: float | None = None,
     ) -> FieldProblem:
-        """The same data with the points re-selected at ``x`` (and ``gate``, default this one's)."""
+        """The same data with the points re-selected at ``outlier_x`` (and ``gate``,
+        default this one's); the field has no outlier rule (``rule`` is not used)."""
         problem = copy.copy(self)
         if gate is not None:
             problem.gate = float(gate)
-        problem._select(np.asarray(x, dtype=float))
+        problem._select(np.asarray(outlier_x, dtype=float))
         return problem
 
-    def excluding(self, rows: np.ndarray | Sequence[int]) -> FieldProblem:
-        """The same problem without the used points ``rows`` (indices into its N points),
-        e.g. those a robust fit ignores (the selection is not redone)."""
-        problem = copy.copy(self)
-        keep = self.keep.copy()
-        keep[np.flatnonzero(self.keep)[np.asarray(rows, dtype=int)]] = False
-        problem._use(keep)
-        return problem
+    # -- the selection (excluding and frame_subset: DetectionSubsets) -----------------
+    def _selection(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.keep, np.flatnonzero(self.keep)
 
-    def frame_subset(
-        self,
-        rows: np.ndarray | Sequence[int],
-        *,
-        rule: object | None = None,
-        outlier_x: np.ndarray | Sequence[float] | None = None,
-    ) -> FieldProblem:
-        """The same problem on the points of the frames ``rows`` only (the global stage)."""
-        rows = np.unique(np.asarray(rows, dtype=int))
-        subset = copy.copy(self)
-        frames = self.base.pose_index_all
-        keep = np.isin(frames, rows)
-        base = self.base.frame_subset(rows, outlier_x=self.base.outlier_x)
-        subset.base = base
-        subset.kinds_all = self.kinds_all[keep]
-        subset._select(self.select_x if outlier_x is None else np.asarray(outlier_x, float))
-        return subset
+    def _keep_frames(self, rows: np.ndarray, keep: np.ndarray) -> None:
+        """The line points ``keep`` of the frames ``rows`` alone (the global stage)."""
+        self.base = self.base.frame_subset(rows, outlier_x=self.base.outlier_x)
+        self.kinds_all = self.kinds_all[keep]
 
     def with_residual(self, residual: str) -> FieldProblem:
+        """This problem: the field has ground residuals only."""
         if residual != "ground":
             raise CalibrationError(
                 f"the field problem has ground residuals only (distance to a line), got {residual!r}"
@@ -259,11 +248,18 @@ class FieldProblem:
 
     @property
     def n_detections(self) -> int:
+        """The line points used."""
         return int(self.keep.sum())
 
     @property
     def n_removed(self) -> int:
+        """Line points not used: no ground point, or farther than ``gate`` from a line."""
         return int(len(self.kinds_all) - self.n_detections)
+
+    @property
+    def marker_ids(self) -> np.ndarray:
+        """(N,) one id per used point: a line point is no identified target."""
+        return self.marker_ids_all[self.inlier_index]
 
     # -- geometry --------------------------------------------------------------------
     def _points(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -387,6 +383,7 @@ class FieldProblem:
         return self._evaluate(x, True)[2].reshape(-1, len(self.offsets))
 
     def cost(self, x: np.ndarray) -> float:
+        """The sum of squared residuals at x [m^2] (distances to the lines and features)."""
         r = self.residuals(x)
         return float(r @ r)
 
@@ -400,7 +397,7 @@ class FieldProblem:
         curvature: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``sum_n J_n^T (w_n I + c_n r_n r_n^T) J_n`` (K, K), ``J^T W r`` (K,), residuals (N, 2)
-        (the contract of :meth:`calibrate.solve.points.CalibrationProblem.normal_equations`)."""
+        (the contract of :meth:`calibrate.solve.problem.Problem.normal_equations`)."""
         residuals, _, jac = self._evaluate(x, True)
         w = np.ones(len(residuals)) if weights is None else weights
         jtj = np.einsum("n,nik,nil->kl", w, jac, jac)
