@@ -28,6 +28,7 @@ the median residual.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -54,13 +55,13 @@ TUNING = {"soft_l1": 1.288, "huber": 1.483, "cauchy": 2.521, "tukey": 5.09}
 RAYLEIGH_MEDIAN = math.sqrt(2.0 * math.log(2.0))
 #: The scale is stable when it changes by less than this (relative) in a step.
 SCALE_TOLERANCE = 1e-3
-#: LM moves no offset by more than this in one step [rad]: a far start once sent
-#: torso_roll from 0 to 380 deg in a single step.
+#: LM moves no offset by more than this in one step [rad]: from a far start a full
+#: step can take torso_roll from 0 to 380 deg.
 MAX_STEP = math.radians(30.0)
-#: The fixed scales of before (5 cm, 2 px): the s of the least-squares objective's
-#: arithmetic (``--paper`` stays bit-identical) and of the reprojection stage of a
-#: fixed-scale fit.
-LEGACY_SCALE = {"ground": 0.05, "image": 2.0}
+#: The scale s (5 cm, 2 px) where none comes from the data: of least squares, where s
+#: cancels from the minimum but not from the arithmetic of the objective's value, and
+#: of the reprojection stage that brings a start with rays above the horizon in.
+FIXED_SCALE = {"ground": 0.05, "image": 2.0}
 
 
 @dataclass(frozen=True)
@@ -266,6 +267,55 @@ def solve(
     ``damping``: LM's initial damping (relative to the diagonal). Robust LM
     without ``x0`` starts where :func:`global_start` (from zero) ends.
     """
+    loss, x0, auto_start = _checked_start(problem, method, x0, loss, f_scale)
+    tuning = TUNING[loss] if loss != "linear" and f_scale is None else None
+    start = time.perf_counter()
+    scale = FIXED_SCALE[problem.residual_kind] if f_scale is None else f_scale
+    objective = _Objective(problem, loss, scale)
+    residuals0 = problem.residuals(x0).reshape(-1, 2)
+    if tuning is not None:
+        objective.f_scale = tuning * objective.sigma(residuals0)
+    before = objective.value(residuals0)
+    stage = None
+    if method == "lm":
+        settings = _LMSettings(max_evaluations, tuning, xtol, damping)
+        descent, stage = _solve_lm(
+            objective, x0, residuals0, settings, auto_start=auto_start, warm_start=warm_start
+        )
+    else:
+        descent = _solve_by_restarts(objective, method, x0, tuning, seed, max_evaluations)
+    x, residuals = _within_half_turn(descent.x, descent.residuals)
+    residuals = problem.residuals(x) if residuals is None else residuals
+    if tuning is not None:  # the scale at the solution (the last step came after its update)
+        objective.f_scale = tuning * objective.sigma(residuals)
+    seconds = time.perf_counter() - start
+    ground = problem.residual_kind == "ground"
+    return SolverResult(
+        method=method,
+        x=np.asarray(x, dtype=float),
+        offsets=dict(zip(problem.offsets, (float(v) for v in x), strict=True)),
+        J_before=float(np.sum(residuals0**2)) if ground else problem.cost(x0),
+        J_after=float(np.sum(residuals**2)) if ground else problem.cost(x),
+        objective_before=before,
+        objective_after=objective.value(residuals),
+        iterations=descent.iterations,
+        evaluations=descent.evaluations,
+        seconds=seconds,
+        success=descent.success,
+        message=descent.message,
+        loss=loss,
+        f_scale=None if loss == "linear" else float(objective.f_scale),
+        scale_from_data=tuning is not None,
+        x0=x0,
+        global_stage=stage,
+    )
+
+
+def _checked_start(
+    problem: Problem, method: str, x0: np.ndarray | None, loss: str, f_scale: float | None
+) -> tuple[str, np.ndarray, bool]:
+    """The resolved loss, the start x0 (K,) (default zeros) and whether the global stage
+    chooses the start (robust LM without ``x0``); raises on a bad argument."""
     if method not in METHODS:
         raise CalibrationError(f"method must be one of {METHODS}, got {method!r}")
     loss = resolve_loss(loss)
@@ -278,101 +328,115 @@ def solve(
         raise CalibrationError(f"x0 must be {k} finite values for {list(problem.offsets)}")
     if f_scale is not None and not (math.isfinite(f_scale) and f_scale > 0):
         raise CalibrationError(f"f_scale must be a positive number, got {f_scale}")
-    tuning = TUNING[loss] if loss != "linear" and f_scale is None else None
-    start = time.perf_counter()
-    if f_scale is None:  # linear: any s gives the same objective
-        f_scale = LEGACY_SCALE[problem.residual_kind]
-    objective = _Objective(problem, loss, f_scale)
-    residuals0 = problem.residuals(x0).reshape(-1, 2)
-    if tuning is not None:
-        objective.f_scale = tuning * objective.sigma(residuals0)
-    before = objective.value(residuals0)
-    ground = problem.residual_kind == "ground"
+    return loss, x0, auto_start
+
+
+@dataclass(frozen=True)
+class _Descent:
+    """Where a local solver ended: x (K,), its iterations and evaluations, whether it
+    converged and how, and the residuals (N, 2) at x (None: not evaluated there)."""
+
+    x: np.ndarray
+    iterations: int
+    evaluations: int
+    success: bool
+    message: str
+    residuals: np.ndarray | None = None
+
+
+def _solve_lm(
+    objective: _Objective,
+    x0: np.ndarray,
+    residuals0: np.ndarray,
+    settings: _LMSettings,
+    *,
+    auto_start: bool,
+    warm_start: bool,
+) -> tuple[_Descent, GlobalStart | None]:
+    """LM on ``objective`` from x0 (residuals0 (N, 2) there), and the global stage when
+    it chose the start (``auto_start``); a start with rays above the horizon is
+    brought in by reprojection errors first. Counts include both stages."""
+    problem = objective.problem
+    iterations = evaluations = 0
+    start_x, start_residuals = x0, residuals0
     stage = None
-    if method == "lm":
-        iterations = evaluations = 0
-        start_x, start_residuals = x0, residuals0
-        if auto_start:
-            stage = global_start(problem, x0, loss=loss)
-            start_x, start_residuals, warm_start = stage.x, None, True
-            residuals0_at_start = problem.residuals(start_x).reshape(-1, 2)
-            evaluations = stage.evaluations
-        else:
-            residuals0_at_start = residuals0
-        # (a ground residual is MISS_PENALTY_M on both axes exactly when its ray misses)
-        if ground and np.any(np.all(residuals0_at_start == MISS_PENALTY_M, axis=1)):
-            # Rays above the horizon at x0: ground errors explode near the horizon and
-            # give no gradient past it. Reprojection errors stay bounded there, so
-            # they bring x into the basin first.
-            image = _Objective(problem.with_residual("image"), loss, LEGACY_SCALE["image"])
-            start_x, iterations, image_evaluations, *_ = _levenberg_marquardt(
-                image, start_x, max_evaluations, tuning, xtol, damping=damping
-            )
-            evaluations += image_evaluations
-            start_residuals, warm_start = None, False
-        elif auto_start:
-            start_residuals = residuals0_at_start
-            if tuning is not None:
-                objective.f_scale = tuning * objective.sigma(start_residuals)
-        x, more_iterations, more_evaluations, success, message, residuals = _levenberg_marquardt(
-            objective,
-            start_x,
-            max_evaluations,
-            tuning,
-            xtol,
-            start_residuals,
-            warm_start,
-            damping,
-        )
-        iterations += more_iterations
-        evaluations += more_evaluations
+    if auto_start:
+        stage = global_start(problem, x0, loss=objective.loss)
+        start_x, start_residuals, warm_start = stage.x, None, True
+        residuals_at_start = problem.residuals(start_x).reshape(-1, 2)
+        evaluations = stage.evaluations
     else:
-        x, iterations, evaluations, success, message, residuals = x0, 0, 0, True, "", None
-        for _ in range(1 if tuning is None else 10):
-            if tuning is not None:
-                objective.f_scale = tuning * objective.sigma(problem.residuals(x))
-            objective.evaluations = 0
-            previous = x
-            if method == "nelder-mead":
-                x, more_iterations, success, message = _nelder_mead(objective, x, max_evaluations)
-            else:
-                x, more_iterations, success, message = _cma_es(objective, x, seed, max_evaluations)
-            iterations += more_iterations
-            evaluations += objective.evaluations
-            if tuning is None:
-                break
-            new_scale = tuning * objective.sigma(problem.residuals(x))
-            if abs(new_scale / objective.f_scale - 1.0) < SCALE_TOLERANCE and np.allclose(
-                x, previous, rtol=0.0, atol=1e-9
-            ):
-                break
+        residuals_at_start = residuals0
+    # (a ground residual is MISS_PENALTY_M on both axes exactly when its ray misses)
+    if problem.residual_kind == "ground" and np.any(
+        np.all(residuals_at_start == MISS_PENALTY_M, axis=1)
+    ):
+        image = _image_stage(problem, start_x, objective.loss, settings)
+        start_x, iterations = image.x, image.iterations
+        evaluations += image.evaluations
+        start_residuals, warm_start = None, False
+    elif auto_start:
+        start_residuals = residuals_at_start
+        if settings.tuning is not None:
+            objective.f_scale = settings.tuning * objective.sigma(start_residuals)
+    descent = _LevenbergMarquardt(objective, start_x, settings, start_residuals, warm_start).run()
+    return dataclasses.replace(
+        descent,
+        iterations=iterations + descent.iterations,
+        evaluations=evaluations + descent.evaluations,
+    ), stage
+
+
+def _image_stage(problem: Problem, x0: np.ndarray, loss: str, settings: _LMSettings) -> _Descent:
+    """LM on reprojection errors from x0: rays above the horizon at x0 make ground errors
+    explode near the horizon and give no gradient past it; reprojection errors stay
+    bounded there, so they bring x into the basin first."""
+    image = _Objective(problem.with_residual("image"), loss, FIXED_SCALE["image"])
+    return _LevenbergMarquardt(image, x0, settings).run()
+
+
+def _solve_by_restarts(
+    objective: _Objective,
+    method: str,
+    x0: np.ndarray,
+    tuning: float | None,
+    seed: int,
+    max_evaluations: int,
+) -> _Descent:
+    """Nelder-Mead or CMA-ES from x0; with a scale from the data (``tuning``) restarted
+    at the new scale until scale and x are stable (at most 10 runs)."""
+    problem = objective.problem
+    x, iterations, evaluations, success, message = x0, 0, 0, True, ""
+    for _ in range(1 if tuning is None else 10):
+        if tuning is not None:
+            objective.f_scale = tuning * objective.sigma(problem.residuals(x))
+        objective.evaluations = 0
+        previous = x
+        if method == "nelder-mead":
+            x, more_iterations, success, message = _nelder_mead(objective, x, max_evaluations)
+        else:
+            x, more_iterations, success, message = _cma_es(objective, x, seed, max_evaluations)
+        iterations += more_iterations
+        evaluations += objective.evaluations
+        if tuning is None:
+            break
+        new_scale = tuning * objective.sigma(problem.residuals(x))
+        if abs(new_scale / objective.f_scale - 1.0) < SCALE_TOLERANCE and np.allclose(
+            x, previous, rtol=0.0, atol=1e-9
+        ):
+            break
+    return _Descent(x, iterations, evaluations, success, message)
+
+
+def _within_half_turn(
+    x: np.ndarray, residuals: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """x (K,) with every offset beyond +-180 deg wrapped into it (offsets are angles),
+    and the residuals at x (None when x moved)."""
     x = np.asarray(x, dtype=float)
-    if np.any(np.abs(x) > math.pi):  # offsets are angles: report them within +-180 deg
-        x = np.where(np.abs(x) > math.pi, np.mod(x + math.pi, 2.0 * math.pi) - math.pi, x)
-        residuals = None
-    residuals = problem.residuals(x) if residuals is None else residuals
-    if tuning is not None:  # the scale at the solution (the last step came after its update)
-        objective.f_scale = tuning * objective.sigma(residuals)
-    seconds = time.perf_counter() - start
-    return SolverResult(
-        method=method,
-        x=np.asarray(x, dtype=float),
-        offsets=dict(zip(problem.offsets, (float(v) for v in x), strict=True)),
-        J_before=float(np.sum(residuals0**2)) if ground else problem.cost(x0),
-        J_after=float(np.sum(residuals**2)) if ground else problem.cost(x),
-        objective_before=before,
-        objective_after=objective.value(residuals),
-        iterations=iterations,
-        evaluations=evaluations,
-        seconds=seconds,
-        success=success,
-        message=message,
-        loss=loss,
-        f_scale=None if loss == "linear" else float(objective.f_scale),
-        scale_from_data=tuning is not None,
-        x0=x0,
-        global_stage=stage,
-    )
+    if np.any(np.abs(x) > math.pi):
+        return np.where(np.abs(x) > math.pi, np.mod(x + math.pi, 2.0 * math.pi) - math.pi, x), None
+    return x, residuals
 
 
 def _nelder_mead(objective: _Objective, x0: np.ndarray, max_evaluations: int):  # noqa: ANN202
@@ -517,125 +581,183 @@ def _newton_step(jtj: np.ndarray, jtr: np.ndarray) -> np.ndarray | None:
     return -np.linalg.solve(lower.T, np.linalg.solve(lower, jtr))
 
 
-def _levenberg_marquardt(
-    objective: _Objective,
-    x0: np.ndarray,
-    max_evaluations: int,
-    tuning: float | None = None,
-    xtol: float = 1e-11,
-    residuals: np.ndarray | None = None,
-    warm_start: bool = False,
-    damping: float = 1e-3,
-):  # noqa: ANN202
+@dataclass(frozen=True)
+class _LMSettings:
+    """LM's options: at most ``max_evaluations`` candidate steps; ``tuning`` not None:
+    the robust scale is ``tuning`` * the residuals' sigma; ``xtol`` [rad]: a step
+    below it converges; ``damping``: the initial damping (relative to the diagonal)."""
+
+    max_evaluations: int
+    tuning: float | None = None
+    xtol: float = 1e-11
+    damping: float = 1e-3
+
+
+@dataclass(frozen=True)
+class _Step:
+    """An accepted step (K,), the x it leads to, the residuals (N, 2) and cost there."""
+
+    step: np.ndarray
+    x: np.ndarray
+    residuals: np.ndarray
+    cost: float
+
+
+class _LevenbergMarquardt:
     """LM with Marquardt's diagonal scaling; robust losses by Newton steps on IRLS.
 
-    ``tuning`` not None: the scale is ``tuning`` * the residuals' sigma,
-    re-estimated after every accepted step (a step is accepted when it lowers
-    the objective at the current scale). Stops when a step lowers the
+    ``settings.tuning`` not None: the scale is ``tuning`` * the residuals'
+    sigma, re-estimated after every accepted step (a step is accepted when it
+    lowers the objective at the current scale). Stops when a step lowers the
     objective by less than 1e-10 of itself or moves no offset by more than
     ``xtol`` [rad]; robust losses: when the scale is stable and the undamped
     Newton step moves no offset by more than ``xtol`` (that step is then taken
     without a new Jacobian), or a step with little damping meets the first
     rule.
-    ``residuals``: those at x0 if known; ``warm_start``: exact curvature from
-    the first step. Returns x, iterations, evaluations (of candidate steps),
-    success, message and the residuals at x; the final scale is left in
+    ``residuals``: those at x0 if known (then ``objective.f_scale`` is set for
+    them); ``warm_start``: exact curvature from the first step. :meth:`run`
+    counts the evaluations of candidate steps; the final scale is left in
     ``objective.f_scale``.
     """
-    problem, loss = objective.problem, objective.loss
-    x = x0.copy()
-    if residuals is None:  # else they are x0's and objective.f_scale is set for them
-        residuals = problem.residuals(x).reshape(-1, 2)
-        if tuning is not None:
-            objective.f_scale = tuning * objective.sigma(residuals)
-    cost = objective.value(residuals)
-    iterations, evaluations = 0, 0
-    settled = warm_start  # the scale changed by less than 5 % in the last step: exact curvature
-    stable = tuning is None
-    while evaluations < max_evaluations:
-        if loss == "linear":
-            jtj, jtr, residuals = problem.normal_equations(x)
-        else:
-            # Newton on the robust objective: IRLS weights rho' plus the curvature
-            # 2 rho'' / s^2 along each residual (IRLS alone converges linearly, at
-            # half the error per step on this problem); while the scale still moves,
-            # clamped so that no detection's curvature is negative (far from the
-            # solution the detections beyond the scale make the matrix indefinite)
-            s2 = objective.f_scale**2
-            squared, mask = objective.terms(residuals)
-            _, first, second = _rho3(squared / s2, loss)
-            curvature = 2.0 * second / s2
-            if not settled:
-                curvature = np.maximum(curvature, -first / np.maximum(squared, 1e-300))
-            if mask is not None:
-                first, curvature = first * mask, curvature * mask
-            jtj, jtr, residuals = problem.normal_equations(x, first, curvature)
-        iterations += 1
-        if not (np.all(np.isfinite(jtj)) and np.all(np.isfinite(jtr))):
-            message = "stopped: non-finite Jacobian"
-            return x, iterations, evaluations, False, message, residuals
-        if loss != "linear" and stable:
-            # converged when the undamped Newton step is below xtol (a damped step is
-            # small also far from the solution, after rejected steps): take it
-            newton = _newton_step(jtj, jtr)
-            if newton is not None and np.max(np.abs(newton)) <= xtol:
-                message = "converged (Newton step below tolerance)"
-                candidate = x + newton
-                new_residuals = problem.residuals(candidate).reshape(-1, 2)
-                evaluations += 1
-                if objective.value(new_residuals) <= cost:
-                    x, residuals = candidate, new_residuals
-                return x, iterations, evaluations, True, message, residuals
+
+    def __init__(
+        self,
+        objective: _Objective,
+        x0: np.ndarray,
+        settings: _LMSettings,
+        residuals: np.ndarray | None = None,
+        warm_start: bool = False,
+    ) -> None:
+        self.objective, self.settings = objective, settings
+        self.problem, self.loss = objective.problem, objective.loss
+        self.x = x0.copy()
+        if residuals is None:
+            residuals = self.problem.residuals(self.x).reshape(-1, 2)
+            if settings.tuning is not None:
+                objective.f_scale = settings.tuning * objective.sigma(residuals)
+        self.residuals = residuals
+        self.cost = objective.value(residuals)
+        self.iterations, self.evaluations = 0, 0
+        self.damping = settings.damping
+        #: the scale changed by less than 5 % in the last step: exact curvature
+        self.settled = warm_start
+        self.stable = settings.tuning is None
+
+    def run(self) -> _Descent:
+        """Iterate until converged or out of evaluations."""
+        while self.evaluations < self.settings.max_evaluations:
+            jtj, jtr = self._normal_equations()
+            self.iterations += 1
+            if not (np.all(np.isfinite(jtj)) and np.all(np.isfinite(jtr))):
+                return self._end(False, "stopped: non-finite Jacobian")
+            if self.loss != "linear" and self.stable:
+                # converged when the undamped Newton step is below xtol (a damped step is
+                # small also far from the solution, after rejected steps): take it
+                newton = _newton_step(jtj, jtr)
+                if newton is not None and np.max(np.abs(newton)) <= self.settings.xtol:
+                    return self._take_last(newton)
+            found = self._damped_step(jtj, jtr)
+            if isinstance(found, _Descent):
+                return found
+            decrease = self.cost - found.cost
+            self.x, self.residuals, self.cost = found.x, found.residuals, found.cost
+            self._update_damping(jtj, jtr, found.step, decrease)
+            log.debug(
+                "lm iteration %d: objective %.6g, step %.3g deg, damping %.2g, %d evaluations",
+                self.iterations, self.cost, math.degrees(np.max(np.abs(found.step))),
+                self.damping, self.evaluations,
+            )  # fmt: skip
+            self._update_scale()
+            if self._converged(found.step, decrease):
+                return self._end(True, "converged (cost and step below tolerance)")
+        return self._end(False, f"stopped after {self.evaluations} evaluations")
+
+    def _end(self, success: bool, message: str) -> _Descent:
+        return _Descent(self.x, self.iterations, self.evaluations, success, message, self.residuals)
+
+    def _normal_equations(self) -> tuple[np.ndarray, np.ndarray]:
+        """``J^T W J`` (K, K) and ``J^T W r`` (K,) at x (the residuals at x follow)."""
+        if self.loss == "linear":
+            jtj, jtr, self.residuals = self.problem.normal_equations(self.x)
+            return jtj, jtr
+        # Newton on the robust objective: IRLS weights rho' plus the curvature
+        # 2 rho'' / s^2 along each residual (IRLS alone converges linearly, at
+        # half the error per step on this problem); while the scale still moves,
+        # clamped so that no detection's curvature is negative (far from the
+        # solution the detections beyond the scale make the matrix indefinite)
+        s2 = self.objective.f_scale**2
+        squared, mask = self.objective.terms(self.residuals)
+        _, first, second = _rho3(squared / s2, self.loss)
+        curvature = 2.0 * second / s2
+        if not self.settled:
+            curvature = np.maximum(curvature, -first / np.maximum(squared, 1e-300))
+        if mask is not None:
+            first, curvature = first * mask, curvature * mask
+        jtj, jtr, self.residuals = self.problem.normal_equations(self.x, first, curvature)
+        return jtj, jtr
+
+    def _take_last(self, newton: np.ndarray) -> _Descent:
+        """Converged: take the Newton step ``newton`` (K,) if it does not raise the cost."""
+        candidate = self.x + newton
+        new_residuals = self.problem.residuals(candidate).reshape(-1, 2)
+        self.evaluations += 1
+        if self.objective.value(new_residuals) <= self.cost:
+            self.x, self.residuals = candidate, new_residuals
+        return self._end(True, "converged (Newton step below tolerance)")
+
+    def _damped_step(self, jtj: np.ndarray, jtr: np.ndarray) -> _Step | _Descent:
+        """The damped step that lowers the cost (raising the damping until one does),
+        or the end when none does or the equations are singular."""
         diagonal = np.diag(jtj).copy()
         diagonal[diagonal <= 0] = 1.0
         while True:
             try:
-                step = np.linalg.solve(jtj + damping * np.diag(diagonal), -jtr)
+                step = np.linalg.solve(jtj + self.damping * np.diag(diagonal), -jtr)
             except np.linalg.LinAlgError:
-                damping *= 10.0
-                if damping > 1e12:
-                    message = "stopped: singular normal equations"
-                    return x, iterations, evaluations, False, message, residuals
+                self.damping *= 10.0
+                if self.damping > 1e12:
+                    return self._end(False, "stopped: singular normal equations")
                 continue
             largest = np.max(np.abs(step))
             if largest > MAX_STEP:  # a trust region: far from the solution the model is poor
                 step = step * (MAX_STEP / largest)
-            candidate = x + step
-            new_residuals = problem.residuals(candidate).reshape(-1, 2)
-            new_cost = objective.value(new_residuals)
-            evaluations += 1
-            if new_cost < cost:
-                break
-            damping *= 4.0
-            if damping > 1e12 or evaluations >= max_evaluations:
-                message = "converged (no step reduces the cost)"
-                return x, iterations, evaluations, True, message, residuals
-        decrease = cost - new_cost
-        x, residuals, cost = candidate, new_residuals, new_cost
-        if loss == "linear":
-            damping = max(damping / 3.0, 1e-12)
-        else:  # by how well the quadratic model predicted the decrease (Nielsen, faster)
-            predicted = -(2.0 * jtr @ step + step @ jtj @ step)
-            gain = decrease / predicted if predicted > 0 else 0.0
-            damping = max(damping * max(0.1, 1.0 - (2.0 * gain - 1.0) ** 3), 1e-12)
-        log.debug(
-            "lm iteration %d: objective %.6g, step %.3g deg, damping %.2g, %d evaluations",
-            iterations, cost, math.degrees(np.max(np.abs(step))), damping, evaluations,
-        )  # fmt: skip
-        if tuning is not None:
-            new_scale = tuning * objective.sigma(residuals)
-            change = abs(new_scale / objective.f_scale - 1.0)
-            stable, settled = change < SCALE_TOLERANCE, change < 0.05
-            objective.f_scale = new_scale
-            cost = objective.value(residuals)
-        if loss == "linear":
-            converged = decrease <= 1e-10 * cost or np.max(np.abs(step)) <= xtol
-        else:
-            # with little damping the step is (nearly) the Newton step
-            small = decrease <= 1e-10 * cost or np.max(np.abs(step)) <= xtol
-            converged = stable and damping <= 1e-2 and small
-        if converged:
-            message = "converged (cost and step below tolerance)"
-            return x, iterations, evaluations, True, message, residuals
-    message = f"stopped after {evaluations} evaluations"
-    return x, iterations, evaluations, False, message, residuals
+            candidate = self.x + step
+            new_residuals = self.problem.residuals(candidate).reshape(-1, 2)
+            new_cost = self.objective.value(new_residuals)
+            self.evaluations += 1
+            if new_cost < self.cost:
+                return _Step(step, candidate, new_residuals, new_cost)
+            self.damping *= 4.0
+            if self.damping > 1e12 or self.evaluations >= self.settings.max_evaluations:
+                return self._end(True, "converged (no step reduces the cost)")
+
+    def _update_damping(
+        self, jtj: np.ndarray, jtr: np.ndarray, step: np.ndarray, decrease: float
+    ) -> None:
+        """Less damping after an accepted step: robust losses by how well the quadratic
+        model predicted the ``decrease`` (Nielsen, faster)."""
+        if self.loss == "linear":
+            self.damping = max(self.damping / 3.0, 1e-12)
+            return
+        predicted = -(2.0 * jtr @ step + step @ jtj @ step)
+        gain = decrease / predicted if predicted > 0 else 0.0
+        self.damping = max(self.damping * max(0.1, 1.0 - (2.0 * gain - 1.0) ** 3), 1e-12)
+
+    def _update_scale(self) -> None:
+        """A scale from the data: re-estimated at the new x, and the cost at it."""
+        tuning = self.settings.tuning
+        if tuning is None:
+            return
+        new_scale = tuning * self.objective.sigma(self.residuals)
+        change = abs(new_scale / self.objective.f_scale - 1.0)
+        self.stable, self.settled = change < SCALE_TOLERANCE, change < 0.05
+        self.objective.f_scale = new_scale
+        self.cost = self.objective.value(self.residuals)
+
+    def _converged(self, step: np.ndarray, decrease: float) -> bool:
+        """The step or the decrease below tolerance (robust losses: with a stable scale
+        and little damping, when the step is nearly the Newton step)."""
+        small = decrease <= 1e-10 * self.cost or np.max(np.abs(step)) <= self.settings.xtol
+        if self.loss == "linear":
+            return bool(small)
+        return bool(self.stable and self.damping <= 1e-2 and small)
