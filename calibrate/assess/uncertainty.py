@@ -72,7 +72,8 @@ from scipy import stats
 
 from calibrate.exceptions import CalibrationError
 from calibrate.solve import solvers
-from calibrate.solve.points import IMAGE_MISS_PENALTY_PX, CalibrationProblem
+from calibrate.solve.outliers import OutlierRule
+from calibrate.solve.problem import IMAGE_MISS_PENALTY_PX, Problem
 from robot_description.plumbing.values import yaml_number
 
 ESTIMATORS = ("frames", "naive")
@@ -107,7 +108,7 @@ def loss_derivatives(z: np.ndarray, loss: str) -> tuple[np.ndarray, np.ndarray]:
     rho'' by central differences of rho' (exact 0 for ``linear``), so every loss
     the solver knows works here.
     """
-    if loss == "auto" and hasattr(solvers, "resolve_loss"):
+    if loss == "auto":
         loss = solvers.resolve_loss(loss)
     if loss not in solvers.LOSSES:
         raise CalibrationError(f"loss must be one of {solvers.LOSSES}, got {loss!r}")
@@ -430,7 +431,7 @@ def _correlation(covariance: np.ndarray) -> np.ndarray:
     return corr
 
 
-def _used(problem: CalibrationProblem, x: np.ndarray) -> np.ndarray:
+def _used(problem: Problem, x: np.ndarray) -> np.ndarray:
     """(N,) inlier detections whose residual is defined at x (no miss penalty)."""
     if problem.residual_kind == "ground":
         return problem.ground_points(x)[1]
@@ -463,20 +464,20 @@ def _positive_definite(matrix: np.ndarray) -> bool:
     return bool(eigenvalues[0] > 1e-10 * eigenvalues[-1])
 
 
-def resolve_block_seconds(problem: CalibrationProblem, block_seconds: float | None) -> float:
+def resolve_block_seconds(problem: Problem, block_seconds: float | None) -> float:
     """The clusters' time block [s]: ``block_seconds``, or by default
     :data:`EKF_BLOCK_SECONDS` when the orientation comes from imu.csv through
     the EKF (its errors are correlated over seconds) and 0 (one robot state
     per cluster) otherwise."""
     if block_seconds is None:
-        orientation = getattr(problem.bound.dataset, "orientation", "frames")
+        orientation = problem.bound.dataset.orientation
         return EKF_BLOCK_SECONDS if orientation == "imu" else 0.0
     if not (math.isfinite(block_seconds) and block_seconds >= 0):
         raise CalibrationError(f"block_seconds must be >= 0 and finite, got {block_seconds}")
     return float(block_seconds)
 
 
-def cluster_labels(problem: CalibrationProblem, block_seconds: float) -> np.ndarray:
+def cluster_labels(problem: Problem, block_seconds: float) -> np.ndarray:
     """(N,) the cluster of each inlier detection of ``problem``.
 
     ``block_seconds`` 0: its robot state (the frame; with several cameras, the
@@ -484,7 +485,7 @@ def cluster_labels(problem: CalibrationProblem, block_seconds: float) -> np.ndar
     frame's stamp falls in (blocks counted from the first stamp): every state
     of a block errs together.
     """
-    state = getattr(problem, "state", None)
+    state = problem.state
     if block_seconds <= 0:
         return problem.pose_index if state is None else state
     stamps = np.asarray(problem.bound.dataset.frames.stamps, dtype=float)[problem.pose_index]
@@ -492,7 +493,7 @@ def cluster_labels(problem: CalibrationProblem, block_seconds: float) -> np.ndar
 
 
 def offset_uncertainty(
-    problem: CalibrationProblem,
+    problem: Problem,
     x: np.ndarray,
     *,
     estimator: str = "frames",
@@ -509,15 +510,8 @@ def offset_uncertainty(
     ``"frames"`` (frame-clustered CR3 sandwich with the small-sample t factor,
     default) or ``"naive"``; both covariances are returned either way.
     """
-    if estimator not in ESTIMATORS:
-        raise CalibrationError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
-    x = np.asarray(x, dtype=float)
+    x, scale = _checked_solution(problem, x, estimator, scale)
     k = len(problem.offsets)
-    if x.shape != (k,) or not np.all(np.isfinite(x)):
-        raise CalibrationError(f"x must be {k} finite values for {list(problem.offsets)}")
-    scale = default_scale(problem.residual_kind) if scale is None else float(scale)
-    if not scale > 0:
-        raise CalibrationError(f"scale must be > 0, got {scale}")
     used = _used(problem, x)
     if used.sum() * 2 <= k:
         raise CalibrationError(
@@ -527,25 +521,122 @@ def offset_uncertainty(
     jac = problem.jacobian(x).reshape(-1, 2, k)[used]  # (n, 2, K)
     res = problem.residuals(x).reshape(-1, 2)[used]  # (n, 2)
     block = resolve_block_seconds(problem, block_seconds)
-    frames = cluster_labels(problem, block)[used]
-    n_res = 2 * len(res)
-    z = np.sum(res**2, axis=1) / scale**2
-    w, w2 = loss_derivatives(z, loss)
-    flat_jac = jac.reshape(-1, k)
+    _, cluster = np.unique(cluster_labels(problem, block)[used], return_inverse=True)
+    w, w2 = loss_derivatives(np.sum(res**2, axis=1) / scale**2, loss)
+    design = _design(jac.reshape(-1, k))
+    spread = _covariances(jac, res, w, w2, scale, cluster, design.bread)
+    warnings = observability_warnings(
+        problem,
+        design.correlation,
+        design.singular_values,
+        design.weak_direction,
+        design.column_norms,
+        pair_limit=pair_limit,
+        weak_singular_value=weak_singular_value,
+    )
+    return Uncertainty(
+        offsets=problem.offsets,
+        x=x.copy(),
+        covariance=spread.reported if estimator == "frames" else spread.naive,
+        naive_covariance=spread.naive,
+        residual_variance=spread.residual_variance,
+        design_correlation=design.correlation,
+        singular_values=design.singular_values,
+        weak_direction=design.weak_direction,
+        n_residuals=2 * len(res),
+        n_frames=spread.n_clusters,
+        estimator=estimator,
+        residual_kind=problem.residual_kind,
+        warnings=tuple(warnings),
+        sandwich_covariance=spread.sandwich,
+        degrees_of_freedom=spread.degrees_of_freedom,
+        n_frames_recorded=len(problem.bound.dataset.frames),
+        loss=loss,
+        scale=scale,
+        downweighted=int(np.sum(w < 0.5)),
+        block_seconds=block,
+    )
+
+
+def _checked_solution(
+    problem: Problem, x: np.ndarray, estimator: str, scale: float | None
+) -> tuple[np.ndarray, float]:
+    """x (K,) as floats and the loss scale (default :func:`default_scale`); raises on a
+    bad estimator, x or scale."""
+    if estimator not in ESTIMATORS:
+        raise CalibrationError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
+    x = np.asarray(x, dtype=float)
+    k = len(problem.offsets)
+    if x.shape != (k,) or not np.all(np.isfinite(x)):
+        raise CalibrationError(f"x must be {k} finite values for {list(problem.offsets)}")
+    scale = default_scale(problem.residual_kind) if scale is None else float(scale)
+    if not scale > 0:
+        raise CalibrationError(f"scale must be > 0, got {scale}")
+    return x, scale
+
+
+@dataclass(frozen=True)
+class _Design:
+    """The data's geometry, noise aside: of the flattened Jacobian J (2n, K), the
+    ``column_norms`` (K,), ``bread`` = (J^T J)^-1 (K, K) (inf where undetermined), its
+    ``correlation`` (K, K), and the ``singular_values`` (K,) of J with unit-norm
+    columns with the right singular vector of the smallest (``weak_direction``)."""
+
+    column_norms: np.ndarray
+    bread: np.ndarray
+    correlation: np.ndarray
+    singular_values: np.ndarray
+    weak_direction: np.ndarray
+
+
+def _design(flat_jac: np.ndarray) -> _Design:
     information = flat_jac.T @ flat_jac
     norms = np.sqrt(np.diag(information))
-    design_bread = _inverse(information, norms)
+    bread = _inverse(information, norms)
+    scaled = flat_jac / np.where(norms > 0, norms, 1.0)
+    _, singular, vt = np.linalg.svd(scaled, full_matrices=False)
+    return _Design(norms, bread, _correlation(bread), singular, vt[-1])
 
-    _, cluster = np.unique(frames, return_inverse=True)
-    n_frames = int(cluster.max()) + 1
-    bread_f, g = _cluster_terms(jac, res, w, w2, scale, cluster, n_frames)
-    squared_f = np.zeros((n_frames, k, k))  # per frame w^2 J^T J
+
+@dataclass(frozen=True)
+class _Covariances:
+    """The covariances of x [rad^2] (K, K): ``naive`` (detections independent),
+    ``sandwich`` (clustered CR3), ``reported`` (the sandwich with the t factor);
+    the Satterthwaite ``degrees_of_freedom`` (K,), the ``residual_variance`` sigma^2
+    per residual component and the number of clusters."""
+
+    naive: np.ndarray
+    sandwich: np.ndarray
+    reported: np.ndarray
+    degrees_of_freedom: np.ndarray
+    residual_variance: float
+    n_clusters: int
+
+
+def _covariances(
+    jac: np.ndarray,
+    res: np.ndarray,
+    w: np.ndarray,
+    w2: np.ndarray,
+    scale: float,
+    cluster: np.ndarray,
+    design_bread: np.ndarray,
+) -> _Covariances:
+    """The covariances of x from the used detections' Jacobians ``jac`` (n, 2, K),
+    residuals ``res`` (n, 2), loss weights ``w``, ``w2`` (n,) at ``scale`` and clusters
+    ``cluster`` (n,) 0..F-1 (module docstring); offsets the data or the design leave
+    undetermined (``design_bread`` (K, K) inf on its diagonal) get inf."""
+    k = jac.shape[-1]
+    n_clusters = int(cluster.max()) + 1
+    bread_f, g = _cluster_terms(jac, res, w, w2, scale, cluster, n_clusters)
+    squared_f = np.zeros((n_clusters, k, k))  # per frame w^2 J^T J
     np.add.at(squared_f, cluster, np.einsum("n,nik,nil->nkl", w**2, jac, jac))
     bread_total = bread_f.sum(axis=0)
     bread = _inverse(bread_total, np.sqrt(np.abs(np.diag(bread_total))))
     finite = np.isfinite(np.diag(bread)) & np.isfinite(np.diag(design_bread))
 
     # naive: detections independent
+    n_res = 2 * len(res)
     psi2 = float(np.sum(w**2 * np.sum(res**2, axis=1)))
     sigma2 = psi2 / max(2.0 * float(np.sum(w**2)), 1e-300) * n_res / max(n_res - k, 1)
     naive = np.full((k, k), np.inf)
@@ -555,63 +646,47 @@ def offset_uncertainty(
     if finite.any():
         b = bread[ix]
         naive[ix] = sigma2 * b @ squared_f.sum(axis=0)[ix] @ b
-        # CR3: leave-one-frame-out shifts d_f = (A - A_f)^-1 g_f
-        shifts = np.empty((n_frames, int(finite.sum())))
-        working = np.empty_like(shifts)
-        for f in range(n_frames):
-            rest = bread_total[ix] - bread_f[f][ix]
-            try:
-                inv = np.linalg.inv(rest) if _positive_definite(rest) else b
-            except np.linalg.LinAlgError:
-                inv = b
-            shifts[f] = inv @ g[f][finite]
-            working[f] = np.einsum("kl,lm,km->k", inv, squared_f[f][ix], inv)
-        sandwich[ix] = shifts.T @ shifts
-        total = working.sum(axis=0)
-        squares = np.sum(working**2, axis=0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            dof[finite] = np.clip(
-                np.where(squares > 0, total**2 / squares, n_frames - 1), 1.0, max(n_frames - 1, 1)
-            )
+        sandwich[ix], dof[finite] = _cr3(bread_total[ix], bread_f, g, squared_f, b, finite)
     factor = np.array([_t_factor(v) if np.isfinite(v) else 1.0 for v in dof])
     reported = sandwich.copy()
     reported[ix] = sandwich[ix] * np.outer(factor[finite], factor[finite])
-    covariance = reported if estimator == "frames" else naive
+    return _Covariances(naive, sandwich, reported, dof, sigma2, n_clusters)
 
-    scaled = flat_jac / np.where(norms > 0, norms, 1.0)
-    _, singular, vt = np.linalg.svd(scaled, full_matrices=False)
-    design = _correlation(design_bread)
-    warnings = observability_warnings(
-        problem,
-        design,
-        singular,
-        vt[-1],
-        norms,
-        pair_limit=pair_limit,
-        weak_singular_value=weak_singular_value,
-    )
-    return Uncertainty(
-        offsets=problem.offsets,
-        x=x.copy(),
-        covariance=covariance,
-        naive_covariance=naive,
-        residual_variance=sigma2,
-        design_correlation=design,
-        singular_values=singular,
-        weak_direction=vt[-1],
-        n_residuals=n_res,
-        n_frames=n_frames,
-        estimator=estimator,
-        residual_kind=problem.residual_kind,
-        warnings=tuple(warnings),
-        sandwich_covariance=sandwich,
-        degrees_of_freedom=dof,
-        n_frames_recorded=len(problem.bound.dataset.frames),
-        loss=loss,
-        scale=scale,
-        downweighted=int(np.sum(w < 0.5)),
-        block_seconds=block,
-    )
+
+def _cr3(
+    bread_total: np.ndarray,
+    bread_f: np.ndarray,
+    g: np.ndarray,
+    squared_f: np.ndarray,
+    bread: np.ndarray,
+    finite: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The CR3 sandwich (k', k') over the ``finite`` (K,) offsets and its Satterthwaite
+    degrees of freedom (k',): the leave-one-cluster-out shifts ``d_f = (A - A_f)^-1
+    g_f`` from the bread ``bread_total`` A (k', k'), the clusters' breads ``bread_f``
+    (F, K, K), scores ``g`` (F, K) and ``w^2 J^T J`` ``squared_f`` (F, K, K); ``bread``
+    (k', k') = A^-1 where A - A_f is not positive definite."""
+    ix = np.ix_(finite, finite)
+    n_clusters = len(bread_f)
+    shifts = np.empty((n_clusters, int(finite.sum())))
+    working = np.empty_like(shifts)
+    for f in range(n_clusters):
+        rest = bread_total - bread_f[f][ix]
+        try:
+            inv = np.linalg.inv(rest) if _positive_definite(rest) else bread
+        except np.linalg.LinAlgError:
+            inv = bread
+        shifts[f] = inv @ g[f][finite]
+        working[f] = np.einsum("kl,lm,km->k", inv, squared_f[f][ix], inv)
+    total = working.sum(axis=0)
+    squares = np.sum(working**2, axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dof = np.clip(
+            np.where(squares > 0, total**2 / squares, n_clusters - 1),
+            1.0,
+            max(n_clusters - 1, 1),
+        )
+    return shifts.T @ shifts, dof
 
 
 def _cluster_terms(
@@ -642,7 +717,7 @@ def _cluster_terms(
 
 
 def _influence(
-    problem: CalibrationProblem,
+    problem: Problem,
     x: np.ndarray,
     loss: str,
     scale: float,
@@ -663,7 +738,7 @@ def _influence(
 
 
 def difference_standard_errors(
-    problem: CalibrationProblem,
+    problem: Problem,
     x_a: np.ndarray,
     x_b: np.ndarray,
     *,
@@ -700,15 +775,13 @@ def difference_standard_errors(
     return np.sqrt(variance)
 
 
-def untrimmed(problem: CalibrationProblem, x: np.ndarray) -> CalibrationProblem:
+def untrimmed(problem: Problem, x: np.ndarray) -> Problem:
     """``problem`` with every detection that has a ground point at ``x`` (no outlier rule)."""
-    from calibrate.solve.outliers import OutlierRule
-
     return problem.with_outliers_at(x, OutlierRule(passes=0))
 
 
 def reported_uncertainty(
-    problem: CalibrationProblem,
+    problem: Problem,
     x: np.ndarray,
     *,
     loss: str,
@@ -724,7 +797,7 @@ def reported_uncertainty(
     return offset_uncertainty(problem, x, loss=loss, scale=scale, block_seconds=block_seconds)
 
 
-def _joint_range_deg(problem: CalibrationProblem, joint: str) -> tuple[float, float] | None:
+def _joint_range_deg(problem: Problem, joint: str) -> tuple[float, float] | None:
     """(min, max) of a recorded joint over the frames with inlier detections [deg]."""
     joints = problem.bound.joints
     column = (problem.bound.dataset.frames.joints if joints is None else joints).get(joint)
@@ -736,7 +809,7 @@ def _joint_range_deg(problem: CalibrationProblem, joint: str) -> tuple[float, fl
     return float(values.min()), float(values.max())
 
 
-def advice_for(problem: CalibrationProblem, offsets: tuple[str, ...]) -> str:
+def advice_for(problem: Problem, offsets: tuple[str, ...]) -> str:
     """What to record so that ``offsets`` become distinguishable, with this data's neck ranges."""
     config = problem.bound.robot.config
     yaw = _joint_range_deg(problem, config.neck_yaw_joint)
@@ -766,7 +839,7 @@ def advice_for(problem: CalibrationProblem, offsets: tuple[str, ...]) -> str:
 
 
 def observability_warnings(
-    problem: CalibrationProblem,
+    problem: Problem,
     design_correlation: np.ndarray,
     singular_values: np.ndarray,
     weak_direction: np.ndarray,
