@@ -11,7 +11,9 @@
   the solution are consistently off from what their neighbours show (a
   printing or placement error).
 
-The rules (split, test statistic, thresholds) are in docs/report.md.
+The rules (split, test statistic, thresholds) are in docs/report.md. The
+``poses`` split works on any :class:`~calibrate.solve.problem.Problem`; the rest
+needs a :class:`~calibrate.solve.problem.PointProblem` (markers at known positions).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -29,7 +31,7 @@ from calibrate.exceptions import CalibrationError
 from calibrate.session.binding import BoundDataset
 from calibrate.session.dataset import Detections, Placement
 from calibrate.solve.outliers import OutlierRule, remove_outliers
-from calibrate.solve.points import CalibrationProblem
+from calibrate.solve.problem import PointProblem, Problem
 from calibrate.solve.solvers import solve
 
 DISTANCE_EDGES_M = (0.0, 0.5, 1.0, 1.5, 2.0, math.inf)
@@ -201,27 +203,37 @@ def _step(fraction: float) -> int:
 
 
 def held_out_mask(
-    problem: CalibrationProblem, split: str = "markers", fraction: float = 0.2
+    problem: Problem, split: str = "markers", fraction: float = 0.2
 ) -> tuple[np.ndarray, np.ndarray]:
     """(N,) held-out detections and the held-out marker ids / frame ids.
 
-    ``markers``: the markers that were detected, in order of distance from the
-    feet centre; every ``round(1/fraction)``-th is held out (so every distance
-    band keeps some). ``poses``: the frames in stamp order cut into
-    ``POSE_BLOCKS`` blocks of consecutive frames (one stretch of the neck
-    sweep each); every ``round(1/fraction)``-th block is held out.
+    ``markers`` (a :class:`~calibrate.solve.problem.PointProblem`): the markers
+    that were detected, in order of distance from the feet centre; every
+    ``round(1/fraction)``-th is held out (so every distance band keeps some).
+    ``poses``: the frames in stamp order cut into ``POSE_BLOCKS`` blocks of
+    consecutive frames (one stretch of the neck sweep each); every
+    ``round(1/fraction)``-th block is held out.
     """
     if split not in SPLITS:
         raise CalibrationError(f"held-out split must be one of {SPLITS}, got {split!r}")
     step = _step(fraction)
-    dataset = problem.bound.dataset
     if split == "markers":
-        ids = np.unique(problem.marker_ids_all)
-        positions = dataset.carpet.positions[dataset.carpet.index_of(ids)]
-        distance, _ = robot_polar(positions, dataset.placement)
-        ranked = ids[np.argsort(distance, kind="stable")]
-        held = np.sort(ranked[step // 2 :: step])
-        return np.isin(problem.marker_ids_all, held), held
+        return _held_out_markers(cast(PointProblem, problem), step)
+    return _held_out_poses(problem, step)
+
+
+def _held_out_markers(problem: PointProblem, step: int) -> tuple[np.ndarray, np.ndarray]:
+    dataset = problem.bound.dataset
+    ids = np.unique(problem.marker_ids_all)
+    positions = dataset.carpet.positions[dataset.carpet.index_of(ids)]
+    distance, _ = robot_polar(positions, dataset.placement)
+    ranked = ids[np.argsort(distance, kind="stable")]
+    held = np.sort(ranked[step // 2 :: step])
+    return np.isin(problem.marker_ids_all, held), held
+
+
+def _held_out_poses(problem: Problem, step: int) -> tuple[np.ndarray, np.ndarray]:
+    dataset = problem.bound.dataset
     rows = np.unique(problem.pose_index_all)
     rows = rows[np.argsort(dataset.frames.stamps[rows], kind="stable")]
     blocks = np.array_split(rows, min(POSE_BLOCKS, len(rows)))
@@ -245,7 +257,7 @@ def subset_bound(bound: BoundDataset, keep: np.ndarray) -> BoundDataset:
 
 
 def held_out_validation(
-    problem: CalibrationProblem,
+    problem: PointProblem,
     *,
     split: str = "markers",
     fraction: float = 0.2,
@@ -270,10 +282,7 @@ def held_out_validation(
     if not held.any() or held.all():
         raise CalibrationError(f"held-out split '{split}' leaves no test or no training data")
     refine = bool(np.any(problem.outlier_x != 0)) if refine is None else refine
-    train_bound = subset_bound(problem.bound, ~held)
-    train_rule = problem.rule if fit_rule is None else fit_rule
-    options: dict[str, Any] = {"rule": train_rule, "residual": problem.residual_kind}
-    train = CalibrationProblem.build(train_bound, **options)
+    train = problem.rebuilt(subset_bound(problem.bound, ~held), rule=fit_rule)
     result = solve(train, method, loss=loss)
     if refine:
         train = train.with_outliers_at(result.x)
@@ -436,7 +445,7 @@ def main_cluster(errors: np.ndarray, sigmas: float = CLUSTER_SIGMAS) -> np.ndarr
 
 
 def misplaced_markers(
-    problem: CalibrationProblem,
+    problem: PointProblem,
     x: np.ndarray,
     *,
     min_detections: int = MIN_DETECTIONS,
@@ -457,7 +466,7 @@ def misplaced_markers(
         )
     errors = problem.ground_errors(np.asarray(x, float))
     valid = problem.ground_points(np.asarray(x, float))[1]
-    ids = problem.marker_ids_all[problem.inlier_index][valid]
+    ids = problem.marker_ids[valid]
     errors = errors[valid]
     carpet = problem.bound.dataset.carpet
     misread_detection = misread_detections(
