@@ -432,7 +432,7 @@ def calibrate_dataset(
         estimator = "least-squares"
     else:
         estimator = "robust" if f_scale is None else "fixed-scale"
-    model, _ = model_for_dataset(dataset, offsets, robot, config)
+    model, _ = model_for_dataset(dataset, offsets, robot, config, build=CalibrationProblem.build)
     if offsets is None:  # the default set: no mount offsets of a camera without frames
         model = without_absent_cameras(model, dataset)
     if fixed:

@@ -874,13 +874,14 @@ def simulate(
         # The default set of a robot without a neck depends on the sweep: decide it on
         # this very session (as calibration will), then simulate the truth on that set.
         from calibrate.solve.offset_selection import choose_on
+        from calibrate.solve.points import CalibrationProblem
 
         fixed = RobotModel(dataclasses.replace(robot.config, offsets_auto=False), robot.offsets)
         probe = simulate(
             fixed, truth, settings, camera=camera, carpet=carpet, cameras=cameras,
             trajectory=trajectory,
         )  # fmt: skip
-        robot, _ = choose_on(probe.dataset, robot)
+        robot, _ = choose_on(probe.dataset, robot, CalibrationProblem.build)
         truth = {k: v for k, v in truth.items() if k in robot.offsets}
     unknown = sorted(set(truth) - set(robot.offsets))
     if unknown:

@@ -19,25 +19,25 @@ joints) is therefore pruned on the data:
    apart from, or the weak combination).
 
 Only the geometry of the data matters here (the Jacobian), not its noise.
-The problem may be the carpet's or the field's (:mod:`calibrate.targets.field.problem`,
-whose placement parameters are kept as the torso offsets are: they are not
-candidates, and only the robot's offsets are returned).
+The problem may be any target's :class:`~calibrate.solve.problem.Problem` (a
+field problem's placement parameters are kept as the torso offsets are: they
+are not candidates, and only the robot's offsets are returned).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import logging
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from calibrate.assess.uncertainty import PAIR_CORRELATION_LIMIT, WEAK_SINGULAR_VALUE
 from calibrate.exceptions import CalibrationError
-from calibrate.session.binding import bind, robot_for_dataset
+from calibrate.session.binding import BoundDataset, bind, robot_for_dataset
 from calibrate.session.dataset import Dataset
-from calibrate.solve.points import CalibrationProblem
+from calibrate.solve.problem import Problem
 from robot_description.model import RobotModel
 from robot_description.offsets import ALIASES, CAMERA_MOUNT_OFFSETS, split_camera
 
@@ -45,6 +45,10 @@ log = logging.getLogger(__name__)
 
 #: Mount offsets in the order they are tried (most distinct from the torso's first).
 _TRY_ORDER = ("camera_yaw", "camera_roll", "camera_pitch")
+
+#: Builds a target's problem on a bound dataset (x = 0 for the selection), e.g.
+#: ``CalibrationProblem.build``.
+ProblemBuilder = Callable[[BoundDataset], Problem]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,12 +77,11 @@ def _geometry(jacobian: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     return float(s[-1]), vt[-1], correlation
 
 
-def select_offsets(problem: CalibrationProblem) -> OffsetSelection:
+def select_offsets(problem: Problem) -> OffsetSelection:
     """Prune ``problem``'s offset set (the candidates) as the module docstring says.
 
-    ``problem``: anything with ``offsets`` (K names) and ``jacobian(x)`` (M, K) at
-    x = 0 (a carpet or a field problem); every name that is not a camera-mount
-    offset is kept."""
+    Of ``problem`` only ``offsets`` (K names) and ``jacobian(x)`` (M, K) at x = 0 are
+    used; every name that is not a camera-mount offset is kept."""
     names = problem.offsets
     jacobian = problem.jacobian(np.zeros(len(names)))
     column = {name: jacobian[:, i] for i, name in enumerate(names)}
@@ -121,29 +124,34 @@ def model_for_dataset(
     offsets: Sequence[str] | None = None,
     robot: str | Path | None = None,
     config: str | Path | None = None,
+    *,
+    build: ProblemBuilder,
 ) -> tuple[RobotModel, OffsetSelection | None]:
     """The robot model for ``dataset`` with its offset set decided.
 
     An explicit ``offsets`` or a config with a fixed set is used as it is
     (selection None); a candidate set (``offsets: auto``) is pruned on this
-    dataset by :func:`select_offsets`.
+    dataset by :func:`select_offsets`, on the problem ``build`` makes of it.
     """
     model = robot_for_dataset(dataset, offsets, robot, config)
     if offsets is not None or not model.config.offsets_auto:
         return model, None
-    return choose_on(dataset, model)
+    return choose_on(dataset, model, build)
 
 
-def choose_on(dataset: Dataset, model: RobotModel) -> tuple[RobotModel, OffsetSelection]:
-    """``model`` with its candidate offsets pruned on ``dataset``'s carpet detections."""
-    return choose_with(CalibrationProblem.build(bind(dataset, model)), model)
+def choose_on(
+    dataset: Dataset, model: RobotModel, build: ProblemBuilder
+) -> tuple[RobotModel, OffsetSelection]:
+    """``model`` with its candidate offsets pruned on ``dataset``'s detections (the
+    problem ``build`` makes of ``dataset`` bound to ``model``)."""
+    return choose_with(build(bind(dataset, model)), model)
 
 
-def choose_with(problem: object, model: RobotModel) -> tuple[RobotModel, OffsetSelection]:
+def choose_with(problem: Problem, model: RobotModel) -> tuple[RobotModel, OffsetSelection]:
     """``model`` with its candidate offsets pruned on ``problem`` (built on ``model``:
-    a carpet or a field problem, :func:`select_offsets`); the selection's offsets
-    are the robot's only (a field problem's placement parameters dropped)."""
-    selection = select_offsets(problem)  # type: ignore[arg-type]
+    :func:`select_offsets`); the selection's offsets are the robot's only (a field
+    problem's placement parameters dropped)."""
+    selection = select_offsets(problem)
     selection = dataclasses.replace(
         selection, offsets=tuple(n for n in selection.offsets if n in model.offsets)
     )
