@@ -31,6 +31,7 @@ import numpy as np
 
 from calibrate.exceptions import CalibrationError
 from calibrate.session.binding import BoundDataset, HeldPoseFunction, frame_orientations, hold
+from calibrate.solve.solvers import noise_sigma, robust_sum
 from robot_description.kinematics import camera_pose_chain
 from robot_description.model import CameraPoses, OffsetPoseFunction, quaternions_to_matrices
 
@@ -346,7 +347,6 @@ def profile_rise(
     squares for ``'linear'``). Plain squares would let false detections metres off
     decide it: their large residuals change more with a shifted time than the
     inliers' do, and the rise could come out hugely negative at a true minimum."""
-    from calibrate.solve.solvers import noise_sigma, robust_sum
 
     def objective(r: np.ndarray) -> float:
         if loss == "linear" or f_scale is None:
