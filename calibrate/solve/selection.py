@@ -9,6 +9,7 @@ its selection is and how to restrict its candidates to some frames.
 from __future__ import annotations
 
 import copy
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from typing import Self
 
@@ -17,7 +18,7 @@ import numpy as np
 from calibrate.solve.outliers import OutlierRule
 
 
-class DetectionSubsets:
+class DetectionSubsets(ABC):
     """``excluding`` and ``frame_subset`` of a problem, from the problem's own steps.
 
     A problem using this provides ``pose_index_all`` (the frame row of each
@@ -29,23 +30,23 @@ class DetectionSubsets:
     outlier_x: np.ndarray
     rule: OutlierRule
 
+    @abstractmethod
     def _selection(self) -> tuple[np.ndarray, np.ndarray]:
         """The (S,) bool mask of the used detections over the detections it selects from,
         and (N,) the positions in that mask of the used ones, in the residuals' order."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _use(self, mask: np.ndarray) -> None:
         """Use the detections of ``mask`` (S,) bool (the per-detection arrays follow)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _keep_frames(self, rows: np.ndarray, keep: np.ndarray) -> None:
         """Keep only the candidates ``keep`` (M,) bool, those of the frames ``rows``
         (sorted, unique); the selection is redone after this."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _select(self, outlier_x: np.ndarray | Sequence[float]) -> None:
         """Select the used detections among the candidates at ``outlier_x`` (K,)."""
-        raise NotImplementedError
 
     def excluding(self, rows: np.ndarray | Sequence[int]) -> Self:
         """The same problem without the used detections ``rows`` (positions in the
