@@ -29,8 +29,8 @@ simulate_module = importlib.import_module("calibrate.simulation.simulate")
 SEEDS = range(50)
 N_FRAMES = 40
 FALSE_RATE = 0.2
-#: the simulator's kinds of false detection (only 'random' before it had kinds)
-KINDS = tuple(getattr(simulate_module, "FALSE_KINDS", ("random",)))
+#: the simulator's kinds of false detection
+KINDS = simulate_module.FALSE_KINDS
 
 
 @cache

@@ -215,14 +215,11 @@ def test_error_bands_by_distance_and_bearing() -> None:
 # ----------------------------------------------------------------------------- wrong ids
 @cache
 def wrong_id_run(moved: tuple[float, float] | None = None):  # noqa: ANN201
-    """300 frames, 20 % false detections of the simulator's wrong-id kind (random before it had kinds)."""
+    """300 frames, 20 % false detections of the simulator's wrong-id kind."""
     robot = kidsize()
-    kind = (
-        {"false_kind": "wrong-id"}
-        if "false_kind" in SimulationSettings.__dataclass_fields__
-        else {}
+    settings = SimulationSettings(
+        n_frames=300, seed=5, false_positive_rate=0.2, false_kind="wrong-id"
     )
-    settings = SimulationSettings(n_frames=300, seed=5, false_positive_rate=0.2, **kind)
     sim = simulate(robot, paper_truth(robot.offsets), settings)
     dataset = sim.dataset
     if moved is not None:

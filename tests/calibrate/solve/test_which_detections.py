@@ -2,8 +2,8 @@
 
 The paper's 2-sigma rule runs at the solution for the statistics, figures and
 the least-squares cross-check; ``rule_in_fit=True`` (``--rule-in-fit``) is the
-robust fit on the rule's inliers, the default before 2026-12-15
-(docs/calibration.md, "Which detections"; docs/report.md for the measurements).
+robust fit on the rule's inliers (docs/calibration.md, "Which detections";
+docs/report.md for the measurements).
 """
 
 from __future__ import annotations

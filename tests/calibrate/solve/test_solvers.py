@@ -1,4 +1,4 @@
-"""The default estimator (issue #11): robust with its scale from the data, a global stage, --paper.
+"""The default estimator: robust with its scale from the data, a global stage, --paper.
 
 Sessions of the bundled kidsize robot at ~60k detections (1600 frames) with
 each kind of false detection the simulator makes, short sweeps, large
@@ -141,7 +141,7 @@ def test_robust_fit_matches_the_fit_on_real_detections_alone() -> None:
 
 
 def test_large_offsets_from_a_zero_start() -> None:
-    """Offsets of 6-10 deg on every axis, start at zero (linear loss: 0.07 deg before)."""
+    """Offsets of 6-10 deg on every axis, start at zero, 20 % wrong ids."""
     truth = (8.3, -6.4, 9.1, -7.2, 6.6)
     sim = session("wrong-id", 0.2, truth_deg=truth, seed=2)
     run = calibrate_dataset(sim.dataset)
@@ -225,7 +225,8 @@ def test_global_stage_starts_from_the_start_and_zero_and_keeps_the_best() -> Non
 
 
 def test_offsets_are_reported_within_180_deg() -> None:
-    """A far first step once took torso_roll from 0 to 380 deg (the same rotation)."""
+    """A far first step can take torso_roll from 0 to 380 deg (the same rotation): the
+    offsets come back within +-180 deg."""
     robot = kidsize()
     truth = {n: 0.0 for n in robot.offsets} | {"torso_roll": 20 * DEG}
     sim = simulate(robot, truth, SimulationSettings(n_frames=300, seed=0))
@@ -300,10 +301,10 @@ def test_fixed_scale_and_every_loss() -> None:
 
 
 # ----------------------------------------------------------------------------- --paper
-def _todays_paper_fit(dataset) -> np.ndarray:  # noqa: ANN001
-    """The paper's procedure as `--method nelder-mead --outlier-passes 1 --no-refine --loss
-    linear` ran it before the robust default: one 2-sigma pass at x = 0, then scipy's
-    Nelder-Mead from a 1 deg simplex on J (computed as the old objective did, with s = 5 cm)."""
+def _papers_procedure_fit(dataset) -> np.ndarray:  # noqa: ANN001
+    """The paper's procedure written out (`--method nelder-mead --outlier-passes 1
+    --no-refine --loss linear`): one 2-sigma pass at x = 0, then scipy's Nelder-Mead from
+    a 1 deg simplex on J (summed with the scale s = 5 cm, as the solvers' least squares)."""
     robot = kidsize()
     problem = CalibrationProblem.build(bind(dataset, robot), rule=OutlierRule(passes=1))
     s = 0.05
@@ -330,10 +331,10 @@ def _todays_paper_fit(dataset) -> np.ndarray:  # noqa: ANN001
     return result.x
 
 
-#: `ipmcal calibrate --method nelder-mead --outlier-passes 1 --no-refine --loss linear` on
-#: session("random", 0.1, frames=120, seed=5) with the code before the robust default
-#: (commit 11c626a) [rad]; regenerate only if the simulator's output changes.
-PAPER_BEFORE = [
+#: The paper's procedure (`ipmcal calibrate --method nelder-mead --outlier-passes 1
+#: --no-refine --loss linear`) on session("random", 0.1, frames=120, seed=5) [rad], the
+#: numbers --paper reproduces; regenerate only if the simulator's output changes.
+PAPER_X = [
     0.12071086920487589,
     -0.012108673627746938,
     0.012075267211555189,
@@ -348,8 +349,8 @@ def test_paper_is_exactly_the_papers_procedure() -> None:
     assert run.estimator == "paper" and run.result.method == "nelder-mead"
     assert run.problem.rule == OutlierRule(passes=1) and not np.any(run.problem.outlier_x)
     assert run.result.global_stage is None and run.linear_result is None
-    assert np.array_equal(run.result.x, _todays_paper_fit(sim.dataset))
-    np.testing.assert_allclose(run.result.x, PAPER_BEFORE, rtol=0, atol=1e-12)
+    assert np.array_equal(run.result.x, _papers_procedure_fit(sim.dataset))
+    np.testing.assert_allclose(run.result.x, PAPER_X, rtol=0, atol=1e-12)
     explicit = calibrate_dataset(
         sim.dataset,
         method="nelder-mead",
@@ -403,7 +404,7 @@ def test_cli_default_paper_and_conflicts(tmp_path, capsys) -> None:
     assert paper["outlier_rule"]["passes"] == 1 and paper["global_stage"] is None
     assert paper["offsets_deg"] == out["explicit"]["offsets_deg"]
     np.testing.assert_allclose(
-        list(paper["offsets_deg"].values()), np.degrees(PAPER_BEFORE), rtol=0, atol=1e-9
+        list(paper["offsets_deg"].values()), np.degrees(PAPER_X), rtol=0, atol=1e-9
     )
     # the summary: the paper's J over the inliers, and the estimator
     assert main(["calibrate", str(data), "--out", str(tmp_path / "s"), "--no-report"]) == 0
