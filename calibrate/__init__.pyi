@@ -18,7 +18,7 @@ from calibrate.session.writer import write_dataset
 from calibrate.simulation.simulate import Simulation, SimulationSettings, paper_truth, simulate
 from calibrate.solve.outliers import OutlierResult, OutlierRule, remove_outliers
 from calibrate.solve.points import CalibrationProblem
-from calibrate.solve.solvers import METHODS, SolverResult, solve
+from calibrate.solve.solvers import METHODS, SolverResult
 from calibrate.targets.carpet.layout import (
     Carpet,
     Marker,
@@ -60,7 +60,6 @@ __all__ = [
     "remove_outliers",
     "robot_for_dataset",
     "simulate",
-    "solve",
     "summary_table",
     "write_carpet",
     "write_dataset",

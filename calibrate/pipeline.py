@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from calibrate.assess.cameras import camera_results
-from calibrate.assess.residual_check import ResidualCheck, residual_check
+from calibrate.assess.residual_agreement import ResidualCheck, residual_check
 from calibrate.assess.selfcheck import self_check
 from calibrate.assess.uncertainty import reported_uncertainty
 from calibrate.exceptions import CalibrationError, ObservabilityError
@@ -321,7 +321,9 @@ def _check_paper(settings: CalibrationSettings) -> None:
 def _model(dataset: Dataset, settings: CalibrationSettings):  # noqa: ANN202
     """The robot model with its offset set: the default set loses the mount offsets of
     cameras without frames; held offsets join it."""
-    model, _ = model_for_dataset(dataset, settings.offsets, settings.robot, settings.config)
+    model, _ = model_for_dataset(
+        dataset, settings.offsets, settings.robot, settings.config, build=CalibrationProblem.build
+    )
     if settings.offsets is None:
         model = without_absent_cameras(model, dataset)
     if settings.fixed:

@@ -25,7 +25,7 @@ import numpy as np
 import yaml
 
 from calibrate.assess.cameras import CameraResult
-from calibrate.assess.residual_check import ResidualCheck
+from calibrate.assess.residual_agreement import ResidualCheck
 from calibrate.assess.selfcheck import SelfCheck
 from calibrate.assess.uncertainty import covariance_deg2, untrimmed
 from calibrate.exceptions import CalibrationError, ImplausibleResultError

@@ -33,7 +33,7 @@ import tracemalloc  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from calibrate.cli.main import main as ipmcal  # noqa: E402
+from calibrate.cli.program import main as ipmcal  # noqa: E402
 from calibrate.pipeline import CalibrationSettings, calibrate_dataset  # noqa: E402
 from calibrate.session.binding import bind  # noqa: E402
 from calibrate.simulation.simulate import (  # noqa: E402

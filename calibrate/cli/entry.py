@@ -15,7 +15,7 @@ import sys
 def main() -> int:
     """Run ``ipmcal`` on ``sys.argv[1:]``; return the exit code."""
     try:
-        from calibrate.cli.main import main as cli_main
+        from calibrate.cli.program import main as cli_main
 
         return cli_main()
     except KeyboardInterrupt:

@@ -28,11 +28,18 @@ from calibrate.session.dataset import (
     FrameTable,
     Orientation,
     Placement,
+    PointLayout,
     default_image_paths,
 )
 from calibrate.session.joint_stream import JointStream
 from calibrate.session.reader import load_dataset
-from calibrate.session.target import TARGETS, no_carpet
+from calibrate.session.target import (
+    DatasetTarget,
+    dataset_target,
+    read_target,
+    target_keys,
+    write_target,
+)
 from calibrate.session.writer import (
     detections_csv,
     frames_csv,
@@ -55,7 +62,7 @@ __all__ = [
     "JOINTS_FILE",
     "QUATERNION_TOLERANCE",
     "SINGLE_CAMERA",
-    "TARGETS",
+    "DatasetTarget",
     "BoundDataset",
     "Dataset",
     "Detections",
@@ -64,6 +71,7 @@ __all__ = [
     "JointStream",
     "Orientation",
     "Placement",
+    "PointLayout",
     "bind",
     "default_image_paths",
     "detections_csv",
@@ -72,7 +80,10 @@ __all__ = [
     "hold",
     "joints_csv",
     "load_dataset",
-    "no_carpet",
+    "dataset_target",
+    "read_target",
+    "target_keys",
+    "write_target",
     "robot_for_dataset",
     "validate_dataset",
     "write_dataset",

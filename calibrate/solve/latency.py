@@ -38,6 +38,7 @@ from calibrate.session.binding import (
     hold,
 )
 from calibrate.solve.points import CalibrationProblem
+from calibrate.solve.solvers import noise_sigma, robust_sum
 from robot_description.kinematics import camera_pose_chain
 from robot_description.model import CameraPoses, OffsetPoseFunction, quaternions_to_matrices
 
@@ -352,7 +353,6 @@ def profile_rise(
     squares for ``'linear'``). Plain squares would let false detections metres off
     decide it: their large residuals change more with a shifted time than the
     inliers' do, and the rise could come out hugely negative at a true minimum."""
-    from calibrate.solve.solvers import noise_sigma, robust_sum
 
     def objective(r: np.ndarray) -> float:
         if loss == "linear" or f_scale is None:

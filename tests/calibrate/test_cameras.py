@@ -459,7 +459,7 @@ def test_rendered_romeo_stereo(tmp_path) -> None:
 def test_detect_per_camera_folder(tmp_path) -> None:
     """A rendered two-camera dataset keeps each camera's images in images/<camera>/;
     ipmcal detect finds the same markers in them as the simulator's detector did."""
-    from calibrate.cli.main import main
+    from calibrate.cli.program import main
     from calibrate.simulation.simulate import write_simulation
 
     simulation = rendered_session()
@@ -528,7 +528,7 @@ def _two_camera_bag(path: Path, simulation) -> Path:
 
 
 def test_two_camera_bag_through_from_bag_and_calibrate(tmp_path) -> None:
-    from calibrate.cli.main import main
+    from calibrate.cli.program import main
 
     simulation = rendered_session()
     direct = _run(simulation.dataset).result.offsets
@@ -556,7 +556,7 @@ def test_two_camera_bag_through_from_bag_and_calibrate(tmp_path) -> None:
 def test_camera_only_mode_against_known_torso_offsets(tmp_path) -> None:
     """A second camera calibrated later: --fix-from the first camera's calibration holds
     the torso and neck offsets, only the new camera's mount is estimated."""
-    from calibrate.cli.main import main
+    from calibrate.cli.program import main
     from calibrate.results import write_results
     from robot_description.offsets import read_offsets
 
@@ -605,7 +605,7 @@ def test_camera_only_mode_against_known_torso_offsets(tmp_path) -> None:
 def test_ipm_and_ground_mapper_per_camera(tmp_path) -> None:
     """ipmcal ipm maps each detection with its camera; GroundMapper(camera="bottom")
     gives the same point for a frame of that camera, and the true markers."""
-    from calibrate.cli.main import main
+    from calibrate.cli.program import main
     from calibrate.results import write_results
     from ipm.exceptions import IpmError
     from ipm.runtime import GroundMapper

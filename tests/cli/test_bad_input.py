@@ -1,6 +1,6 @@
 """Issue #13, inputs: bad input gives ONE clear line naming what and where, exit code 2.
 
-Every case runs the real command line (``calibrate.cli.main.main``) on a copy of a
+Every case runs the real command line (``calibrate.cli.program.main``) on a copy of a
 small simulated dataset (or the bundled robot's files) broken in one way, and
 checks: exit code 2, exactly one stderr line, no traceback, no hang, and the
 input files left as they were. docs/reliability.md counts these cases per class.
@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 import yaml
 
-from calibrate.cli.main import main
+from calibrate.cli.program import main
 from ipm.camera import CameraModel
 from robot_description.urdf import bundled_path
 

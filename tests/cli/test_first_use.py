@@ -16,13 +16,13 @@ from pathlib import Path
 import pytest
 import yaml
 
-from calibrate.cli.main import COMMANDS, build_parser, command_in, main
+from calibrate.cli.program import COMMANDS, build_parser, command_in, main
 from calibrate.session.reader import load_dataset
 from robot_description.offsets import read_offsets
 from tests.calibrate.session.rosbag.bags import small_recording, write_bag
 from tests.conftest import REPO
 
-cli_module = importlib.import_module("calibrate.cli.main")
+cli_module = importlib.import_module("calibrate.cli.program")
 
 HEAVY = ("numpy", "pinocchio", "cv2", "scipy", "matplotlib", "filterpy", "reportlab", "rosbags")
 
@@ -55,7 +55,7 @@ def test_version(capsys) -> None:
 def test_help_imports_nothing_heavy() -> None:
     code = (
         "import sys\n"
-        "from calibrate.cli.main import main\n"
+        "from calibrate.cli.program import main\n"
         "try:\n    main(['--help'])\nexcept SystemExit as e:\n    assert e.code == 0\n"
         f"print('heavy:', ','.join(m for m in {HEAVY!r} if m in sys.modules))\n"
     )
@@ -123,7 +123,7 @@ def test_interrupt_during_imports_is_one_line() -> None:
         "import sys\n"
         "class Interrupt:\n"
         "    def find_spec(self, name, path=None, target=None):\n"
-        "        if name == 'calibrate.cli.main':\n"
+        "        if name == 'calibrate.cli.program':\n"
         "            raise KeyboardInterrupt\n"
         "sys.meta_path.insert(0, Interrupt())\n"
         "from calibrate.cli.entry import main\n"

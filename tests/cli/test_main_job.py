@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
-from calibrate.cli.main import COMMANDS, build_parser, main
+from calibrate.cli.program import COMMANDS, build_parser, main
 from robot_description.offsets import read_offsets, write_offsets
 from tests.conftest import THIRD_PARTY, opencv_undistort
 

@@ -22,7 +22,7 @@ import pytest
 import calibrate.output.report as report_module
 import calibrate.pipeline as run_module
 import robot_description.plumbing.files as fileio
-from calibrate.cli.main import main
+from calibrate.cli.program import main
 from robot_description.plumbing.files import (
     OutputError,
     atomic_path,
@@ -428,7 +428,7 @@ def test_sigterm_in_a_real_process_removes_the_temporary_figures(
     assert main(["calibrate", str(data), "--out", str(out), "--no-report"]) == 0
     old = snapshot(out)
     process = subprocess.Popen(
-        [sys.executable, "-c", "import sys; from calibrate.cli.main import main; sys.exit(main())",
+        [sys.executable, "-c", "import sys; from calibrate.cli.program import main; sys.exit(main())",
          "calibrate", str(data), "--out", str(out)],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
         env={**os.environ, "PYTHONPATH": str(REPO)},

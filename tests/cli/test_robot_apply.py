@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from calibrate.cli.main import main
+from calibrate.cli.program import main
 from robot_description.model import RobotModel
 from robot_description.offsets import write_offsets
 from tests.conftest import THIRD_PARTY

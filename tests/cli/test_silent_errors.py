@@ -1,6 +1,6 @@
 """Issue #17, the second list: wrong answers with exit code 0, and errors that name nothing.
 
-Each case runs the real command line (``calibrate.cli.main.main``) on a copy of the
+Each case runs the real command line (``calibrate.cli.program.main``) on a copy of the
 small simulated datasets of tests/cli/test_bad_input.py, broken in one way.
 Bad input: exit code 2, one stderr line naming what and where, no traceback,
 inputs unchanged. Counted skips: exit code 0 and the count in the summary /

@@ -16,7 +16,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from calibrate.assess.selfcheck import run_uncertainty
-from calibrate.cli.main import main
+from calibrate.cli.program import main
 from calibrate.output.summary import summary_table
 from calibrate.pipeline import CalibrationSettings, calibrate_dataset
 from calibrate.session.binding import bind

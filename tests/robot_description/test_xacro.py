@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from calibrate.cli.main import main
+from calibrate.cli.program import main
 from robot_description.config import resolve_config
 from robot_description.model import RobotModel
 from robot_description.urdf import bundled_path, read_urdf

@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from calibrate.assess.selfcheck import LIMIT_SE, self_check
-from calibrate.cli.main import main
+from calibrate.cli.program import main
 from calibrate.output.summary import summary_table
 from calibrate.pipeline import CalibrationSettings, calibrate_dataset
 from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate

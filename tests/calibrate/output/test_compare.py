@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from calibrate.cli.main import main
+from calibrate.cli.program import main
 from calibrate.output.compare import (
     CompareError,
     compare_calibrations,

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
-from calibrate.cli.main import main
+from calibrate.cli.program import main
 from calibrate.output.plan import (
     PlanError,
     Trajectory,

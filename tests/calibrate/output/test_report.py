@@ -12,7 +12,7 @@ import pytest
 import yaml
 from matplotlib.figure import Figure
 
-from calibrate.cli.main import main
+from calibrate.cli.program import main
 from calibrate.output.figures import View, draw_coverage
 from calibrate.output.report import (
     FALSE_DETECTION_SPREADS,

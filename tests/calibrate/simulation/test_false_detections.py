@@ -9,7 +9,7 @@ from functools import cache
 import numpy as np
 import pytest
 
-from calibrate.cli.main import main
+from calibrate.cli.program import main
 from calibrate.exceptions import CalibrationError
 from calibrate.session.reader import load_dataset
 from calibrate.simulation.simulate import (

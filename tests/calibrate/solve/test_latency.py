@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from calibrate.cli.main import main
+from calibrate.cli.program import main
 from calibrate.output.report import latency_figure, latency_markdown
 from calibrate.pipeline import CalibrationSettings, calibrate_dataset
 from calibrate.session.binding import bind

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from calibrate.cli.main import main
+from calibrate.cli.program import main
 from calibrate.exceptions import (
     BagError,
     BagJointError,

@@ -11,7 +11,7 @@ from functools import cache
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from calibrate.cli.main import main
+from calibrate.cli.program import main
 from calibrate.pipeline import calibrate_dataset
 from calibrate.session.reader import load_dataset
 from calibrate.session.rosbag.importer import BagImportSettings, import_bag

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from calibrate.cli.main import main
+from calibrate.cli.program import main
 from calibrate.exceptions import DatasetError, DetectionError
 from calibrate.session.dataset import Dataset, Detections, FrameTable, Placement
 from calibrate.session.reader import load_dataset

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from reportlab.pdfbase.pdfmetrics import stringWidth
 
-from calibrate.cli.main import main
+from calibrate.cli.program import main
 from calibrate.exceptions import CarpetError
 from calibrate.targets.carpet.detect import detect_markers
 from calibrate.targets.carpet.layout import (

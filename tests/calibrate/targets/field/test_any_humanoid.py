@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from calibrate.cli.main import main
+from calibrate.cli.program import main
 from calibrate.simulation.simulate import SimulationSettings, default_camera, paper_truth
 from calibrate.targets.field.model import load_field
 from calibrate.targets.field.run import calibrate_field

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
-from calibrate.cli.main import main
+from calibrate.cli.program import main
 from calibrate.exceptions import DatasetError
 from calibrate.session.binding import bind
 from calibrate.simulation.simulate import SimulationSettings, paper_truth

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from calibrate.cli.main import main
+from calibrate.cli.program import main
 from calibrate.session.binding import bind
 from calibrate.simulation.simulate import SimulationSettings, lean_joints, paper_truth, simulate
 from calibrate.targets.field.model import load_field

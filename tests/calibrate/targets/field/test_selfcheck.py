@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import yaml
 
-from calibrate.cli.main import main
+from calibrate.cli.program import main
 from calibrate.simulation.simulate import SimulationSettings, paper_truth
 from calibrate.targets.field.defaults import FIELD_LEAN_DEG
 from calibrate.targets.field.model import load_field

@@ -1,0 +1,3 @@
+"""The ``ipmcal`` subcommands (imported by name: :data:`calibrate.cli.program.COMMANDS`)."""
+
+__all__: list[str] = []

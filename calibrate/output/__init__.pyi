@@ -1,0 +1,36 @@
+"""What a calibration gives the user: the summary, the report and its figures, the
+comparison of calibrations, the recording plan."""
+
+from calibrate.output.compare import (
+    LIMIT_SE,
+    CompareError,
+    History,
+    JointChange,
+    OffsetChange,
+    compare_calibrations,
+    drift_figure,
+    history_table,
+    joint_change,
+    offset_changes,
+)
+from calibrate.output.report import Report, report_markdown, write_report
+from calibrate.output.summary import camera_table, joint_and_alone_lines, summary_table
+
+__all__ = [
+    "LIMIT_SE",
+    "CompareError",
+    "History",
+    "JointChange",
+    "OffsetChange",
+    "Report",
+    "camera_table",
+    "compare_calibrations",
+    "drift_figure",
+    "history_table",
+    "joint_and_alone_lines",
+    "joint_change",
+    "offset_changes",
+    "report_markdown",
+    "summary_table",
+    "write_report",
+]
