@@ -73,15 +73,15 @@ from scipy import stats
 from calibrate.exceptions import CalibrationError
 from calibrate.solve import solvers
 from calibrate.solve.outliers import OutlierRule
-from calibrate.solve.problem import IMAGE_MISS_PENALTY_PX, Problem
+from calibrate.solve.problem import (
+    IMAGE_MISS_PENALTY_PX,
+    PAIR_CORRELATION_LIMIT,
+    WEAK_SINGULAR_VALUE,
+    Problem,
+)
 from robot_description.plumbing.values import yaml_number
 
 ESTIMATORS = ("frames", "naive")
-#: |design correlation| at or above which two offsets "cannot be told apart".
-PAIR_CORRELATION_LIMIT = 0.99
-#: Smallest singular value of the column-normalised Jacobian below which a
-#: combination of offsets is weakly determined (its error inflated > 10x).
-WEAK_SINGULAR_VALUE = 0.1
 #: Share of the weak direction an offset must carry to be named in a warning.
 INVOLVED_SHARE = 0.3
 #: The reported s.e. makes +-COVERAGE_SIGMAS s.e. a Phi(COVERAGE_SIGMAS) interval.

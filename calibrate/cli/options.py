@@ -84,21 +84,23 @@ def fixed_offsets(text: str | None, path: str | None) -> dict[str, float] | None
 
 
 def refuse_foreign_options(
-    args: argparse.Namespace, target: str, own: Mapping[str, list[argparse.Action]]
+    args: argparse.Namespace,
+    target: str,
+    groups: Mapping[str, tuple[tuple[str, ...], list[argparse.Action]]],
 ) -> None:
-    """Refuse the options of other targets than ``target`` (``own``: each target's actions)
-    that were given: they would be ignored."""
+    """Refuse the options given of the groups ``target`` does not take (``groups``: each
+    group's targets and argparse actions): they would be ignored."""
     from calibrate.exceptions import CalibrationError
 
+    foreign = [(names, actions) for names, actions in groups.values() if target not in names]
     given = [
         _shown(action, getattr(args, action.dest))
-        for name, actions in own.items()
-        if name != target
+        for _, actions in foreign
         for action in actions
         if getattr(args, action.dest, action.default) != action.default
     ]
     if given:
-        others = sorted({name for name in own if name != target})
+        others = [name for names, actions in foreign for name in names]
         raise CalibrationError(
             f"{args.dataset}: a {target} dataset (target: {target}); {', '.join(given)} "
             f"apply to {' and '.join(others)} datasets only"

@@ -22,8 +22,8 @@ from typing import Any, Literal, Protocol
 import numpy as np
 
 from calibrate.exceptions import CarpetError, DatasetError
+from calibrate.registry import DEFAULT_TARGET
 from calibrate.session.joint_stream import JointStream
-from calibrate.targets.registry import DEFAULT_TARGET
 from estimation.imu_log import ImuSamples
 from ipm.camera import CameraModel
 

@@ -1,6 +1,6 @@
 """What a dataset calibrates against: ``target`` in dataset.yaml (default carpet).
 
-The target's name picks its object in :mod:`calibrate.targets.registry`; the
+The target's name picks its object in :mod:`calibrate.registry`; the
 target reads and writes its own part of a dataset (the carpet: the ``carpet:``
 key, carpet.yaml and detections.csv; the field: nothing here, its field.yaml
 and line_points.csv are its own). A target of points at known positions gives
@@ -15,9 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from calibrate import registry
 from calibrate.exceptions import DatasetError
 from calibrate.session.dataset import DATASET_FILE, Dataset, PointLayout
-from calibrate.targets import registry
 from robot_description.plumbing.safe_yaml import read_yaml
 
 

@@ -33,7 +33,9 @@ from calibrate.solve.points import CalibrationProblem, Observability
 from calibrate.solve.problem import (
     IMAGE_MISS_PENALTY_PX,
     MISS_PENALTY_M,
+    PAIR_CORRELATION_LIMIT,
     RESIDUALS,
+    WEAK_SINGULAR_VALUE,
     PointProblem,
     Problem,
 )
@@ -73,8 +75,10 @@ __all__ = [
     "MIN_PROFILE_RISE",
     "MIN_SWEEP_RATE",
     "MISS_PENALTY_M",
+    "PAIR_CORRELATION_LIMIT",
     "RAYLEIGH_MEDIAN",
     "RESIDUALS",
+    "WEAK_SINGULAR_VALUE",
     "ROBUST_LOSS",
     "SCALE_TOLERANCE",
     "TIME_OFFSET",

@@ -12,9 +12,9 @@ joints) is therefore pruned on the data:
 2. each mount offset, in the order yaw, roll, pitch (most to least distinct
    from the torso offsets), is added when the set stays well determined: the
    smallest singular value of the column-normalised Jacobian at x = 0 is at
-   least :data:`~calibrate.assess.uncertainty.WEAK_SINGULAR_VALUE` and no two
+   least :data:`~calibrate.solve.problem.WEAK_SINGULAR_VALUE` and no two
    offsets' design correlation reaches
-   :data:`~calibrate.assess.uncertainty.PAIR_CORRELATION_LIMIT`;
+   :data:`~calibrate.solve.problem.PAIR_CORRELATION_LIMIT`;
 3. an offset left out is named with the reason (the offset it cannot be told
    apart from, or the weak combination).
 
@@ -33,11 +33,10 @@ from pathlib import Path
 
 import numpy as np
 
-from calibrate.assess.uncertainty import PAIR_CORRELATION_LIMIT, WEAK_SINGULAR_VALUE
 from calibrate.exceptions import CalibrationError
 from calibrate.session.binding import BoundDataset, bind, robot_for_dataset
 from calibrate.session.dataset import Dataset
-from calibrate.solve.problem import Problem
+from calibrate.solve.problem import PAIR_CORRELATION_LIMIT, WEAK_SINGULAR_VALUE, Problem
 from robot_description.model import RobotModel
 from robot_description.offsets import ALIASES, CAMERA_MOUNT_OFFSETS, split_camera
 

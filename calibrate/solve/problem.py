@@ -39,6 +39,11 @@ MISS_PENALTY_M = 10.0
 IMAGE_MISS_PENALTY_PX = 1e4
 #: The residual kinds: on the ground [m] or in the image [px].
 RESIDUALS = ("ground", "image")
+#: |design correlation| at or above which two offsets "cannot be told apart".
+PAIR_CORRELATION_LIMIT = 0.99
+#: Smallest singular value of the column-normalised Jacobian below which a
+#: combination of offsets is weakly determined (its error inflated > 10x).
+WEAK_SINGULAR_VALUE = 0.1
 
 
 class Problem(Protocol):

@@ -1,7 +1,7 @@
 """Calibration targets: what the robot's camera sees, with known geometry."""
 
+from calibrate.registry import DEFAULT_TARGET, get, names, register, unregister
 from calibrate.targets.base import Calibrated, Outcome, Session, SimulationRequest, Target
-from calibrate.targets.registry import DEFAULT_TARGET, get, names, register, unregister
 
 __all__ = [
     "DEFAULT_TARGET",

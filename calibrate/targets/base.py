@@ -4,7 +4,7 @@ A target is a kind of thing with known geometry that the robot's camera sees:
 the carpet of ArUco markers (:mod:`calibrate.targets.carpet`), the soccer
 field's white lines (:mod:`calibrate.targets.field`), or any other. A dataset
 names its target in ``dataset.yaml`` (``target:``, default ``carpet``);
-:mod:`calibrate.targets.registry` maps the name to the target object. The
+:mod:`calibrate.registry` maps the name to the target object. The
 ``ipmcal`` commands (``simulate``, ``detect``, ``calibrate``, ``report``,
 ``demo``) take the target's own options and steps from it, and never ask which
 target it is: adding a target is one folder plus one registry line.
@@ -114,6 +114,10 @@ class Target(Protocol):
     simulation_files: tuple[str, ...]
     #: what ``calibrate`` writes into ``--out`` (replaced all at once on a rerun)
     calibration_outputs: tuple[str, ...]
+    #: the name of its group of ``ipmcal calibrate`` options: targets that calibrate alike
+    #: share one (every point target's is ``point targets``), and a group's options are
+    #: refused on the datasets of targets without it
+    calibrate_options: str
 
     def read_layout(self, root: Path, mapping: Mapping[str, Any]) -> DatasetTarget:
         """This target's part of dataset.yaml ``mapping`` (files relative to ``root``):
@@ -133,7 +137,7 @@ class Target(Protocol):
         ...
 
     def add_calibrate_arguments(self, group: argparse._ArgumentGroup) -> None:
-        """This target's own ``ipmcal calibrate`` options (refused on other targets)."""
+        """The options of its ``calibrate_options`` group (added once per group)."""
         ...
 
     def simulate(self, request: SimulationRequest) -> Outcome:

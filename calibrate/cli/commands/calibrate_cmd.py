@@ -19,9 +19,9 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from calibrate import registry
     from calibrate.results import DEFAULT_PLAUSIBILITY_DEG
     from calibrate.solve.solvers import LOSSES, METHODS, ROBUST_LOSS
-    from calibrate.targets import registry
     from robot_description.offsets import parse_offset_list
 
     parser.add_argument("dataset", help="dataset directory (dataset v1 or v2)")
@@ -91,15 +91,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=True,
         help="write report.md and figures/ (default on; --no-report to skip)",
     )
+    users: dict[str, list[str]] = {}  # group -> the targets that take its options
     for name in registry.names():
-        target = registry.get(name)
-        group = parser.add_argument_group(f"{name} datasets (target: {name})")
-        target.add_calibrate_arguments(group)
-        _OWN_OPTIONS[name] = list(group._group_actions)
+        users.setdefault(registry.get(name).calibrate_options, []).append(name)
+    for key, names in users.items():
+        group = parser.add_argument_group(
+            f"{' and '.join(names)} datasets (target: {', '.join(names)})"
+        )
+        registry.get(names[0]).add_calibrate_arguments(group)
+        _GROUPS[key] = (tuple(names), list(group._group_actions))
 
 
-#: Each target's own options (argparse actions), refused on other targets' datasets.
-_OWN_OPTIONS: dict[str, list[argparse.Action]] = {}
+#: Each group of target options: the targets that take them, and their argparse actions.
+_GROUPS: dict[str, tuple[tuple[str, ...], list[argparse.Action]]] = {}
 
 
 def check_out(
@@ -123,12 +127,12 @@ def check_out(
 
 
 def run(args: argparse.Namespace) -> int:
+    from calibrate import registry
     from calibrate.session.target import dataset_target
-    from calibrate.targets import registry
     from robot_description.plumbing.files import output_folder
 
     target = registry.get(dataset_target(args.dataset))
-    refuse_foreign_options(args, target.name, _OWN_OPTIONS)
+    refuse_foreign_options(args, target.name, _GROUPS)
     session = target.load(args.dataset)
     check_out(args.out, session.dataset, args.robot, args.config, target.calibration_outputs)
     args.held = fixed_offsets(args.fix, args.fix_from)  # camera-only mode

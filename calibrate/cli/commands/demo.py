@@ -23,7 +23,7 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from calibrate.targets import registry
+    from calibrate import registry
 
     parser.add_argument(
         "--out", default="ipmcal-demo", help="output directory (default ./ipmcal-demo)"
@@ -56,7 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from calibrate.targets import registry
+    from calibrate import registry
 
     target = registry.get("field" if args.field else args.target)
     # with --json, stdout is the JSON object only: the step lines go to stderr

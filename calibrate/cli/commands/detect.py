@@ -23,8 +23,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from calibrate import registry
     from calibrate.session.target import dataset_target
-    from calibrate.targets import registry
 
     target = registry.get(dataset_target(args.dataset))
     show(target.detect(args.dataset, args), args.json)

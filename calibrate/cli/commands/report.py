@@ -51,8 +51,8 @@ def add_report_options(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from calibrate import registry
     from calibrate.results import read_mapping, saved_target
-    from calibrate.targets import registry
 
     mapping, _ = read_mapping(args.calibration_dir)
     target = registry.get(saved_target(mapping))

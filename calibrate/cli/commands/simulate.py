@@ -18,8 +18,8 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from calibrate import registry
     from calibrate.simulation.simulate import FALSE_KINDS
-    from calibrate.targets import registry
     from robot_description.offsets import parse_offset_list
 
     targets = [registry.get(name) for name in registry.names()]
@@ -218,9 +218,9 @@ def _cameras(text: str | None, robot):  # noqa: ANN001, ANN202
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from calibrate import registry
     from calibrate.exceptions import CalibrationError
     from calibrate.simulation.simulate import SimulationSettings, paper_truth, random_truth
-    from calibrate.targets import registry
     from calibrate.targets.base import SimulationRequest
     from robot_description.model import RobotModel
     from robot_description.offsets import read_offsets

@@ -15,12 +15,12 @@ import math
 import sys
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from calibrate.exceptions import DatasetError, ImplausibleResultError
+from calibrate.exceptions import DatasetError
 from calibrate.targets.base import Outcome, SimulationRequest
+from calibrate.targets.points import PointTarget, in_degrees
 
 log = logging.getLogger(__name__)
 
@@ -41,76 +41,7 @@ def demo_settings(frames: int | None = None, fast: bool = False, seed: int = 7):
     )
 
 
-def in_degrees(offsets: dict[str, float]) -> dict[str, float]:
-    """Offsets [rad] -> {name: degrees} for JSON."""
-    return {name: math.degrees(float(value)) for name, value in offsets.items()}
-
-
-@dataclass(frozen=True)
-class CarpetSession:
-    """A carpet dataset (:class:`~calibrate.targets.base.Session`): its detections are part
-    of the dataset."""
-
-    dataset: Any  # calibrate.session.dataset.Dataset
-
-
-@dataclass(frozen=True)
-class CarpetCalibration:
-    """A carpet dataset's calibration (:class:`~calibrate.targets.base.Calibrated`)."""
-
-    run: Any  # calibrate.results.CalibrationRun
-    dataset_path: str
-    started: float
-
-    @property
-    def mapping(self) -> dict[str, Any]:
-        return self.run.to_mapping(self.dataset_path)
-
-    @property
-    def selfcheck_passed(self) -> bool:
-        return self.run.selfcheck.passed
-
-    @property
-    def selfcheck_message(self) -> str:
-        return self.run.selfcheck.message
-
-    def write(
-        self, folder: Path, *, accept_implausible: bool, shown_dir: Path, report: bool
-    ) -> tuple[dict[str, Path], ImplausibleResultError | None]:
-        from calibrate.output.report import write_report
-        from calibrate.results import write_results
-        from calibrate.simulation.truth import read_truth
-
-        implausible: ImplausibleResultError | None = None
-        try:
-            written = write_results(
-                self.run,
-                folder,
-                accept_implausible=accept_implausible,
-                dataset_path=self.dataset_path,
-                shown_dir=shown_dir,
-            )
-        except ImplausibleResultError as error:
-            implausible, written = error, {}
-        if report:  # an implausible result is when the report is most needed
-            truth = read_truth(self.run.bound.dataset.root)
-            written["report"] = write_report(
-                self.run, folder, truth=truth, source=self.dataset_path
-            ).markdown
-        log.info(
-            "wrote %s (%.1f s in all)",
-            ", ".join(str(shown_dir / p.relative_to(folder)) for p in written.values()),
-            time.perf_counter() - self.started,
-        )  # fmt: skip
-        return written, implausible
-
-    def summary(self) -> str:
-        from calibrate.output.summary import summary_table
-
-        return summary_table(self.run)
-
-
-class CarpetTarget:
+class CarpetTarget(PointTarget):
     """The carpet of ArUco markers (:class:`~calibrate.targets.base.Target`)."""
 
     name = "carpet"
@@ -121,7 +52,6 @@ class CarpetTarget:
         "dataset.yaml", "frames.csv", "detections.csv", "carpet.yaml", "imu.csv", "joints.csv",
         "truth.yaml", "images",
     )  # fmt: skip
-    calibration_outputs = ("calibration.yaml", "calibrated.urdf", "report.md", "figures")
 
     # -- its part of a dataset -----------------------------------------------------------
     def read_layout(self, root: Path, mapping: Mapping[str, Any]) -> Any:
@@ -153,59 +83,6 @@ class CarpetTarget:
     # -- the command line --------------------------------------------------------------
     def add_simulate_arguments(self, group: argparse._ArgumentGroup) -> None:
         """The carpet has no simulate options of its own (--false-frac is the session's)."""
-
-    def add_calibrate_arguments(self, group: argparse._ArgumentGroup) -> None:
-        group.add_argument(
-            "--paper",
-            action="store_true",
-            help="exactly the paper's procedure: one 2-sigma outlier pass at x = 0, linear loss, "
-            "Nelder-Mead from x = 0, no refinement (conflicting options are an error)",
-        )
-        group.add_argument(
-            "--residual",
-            choices=("ground", "image"),
-            default="ground",
-            help="fit ground errors [m] (the paper) or reprojection errors [px]",
-        )
-        group.add_argument(
-            "--f-scale",
-            type=float,
-            default=None,
-            help="the robust loss's scale, [m] (ground residuals) or [px] (image residuals) "
-            "(default: from the residuals, re-estimated until stable)",
-        )
-        group.add_argument(
-            "--outlier-passes",
-            type=int,
-            default=None,
-            help="2-sigma passes (1 = the paper's single pass; default: until stable, 1 with "
-            "--paper)",
-        )
-        group.add_argument(
-            "--outlier-sigmas", type=float, default=None, help="k of the k-sigma rule (default 2)"
-        )
-        group.add_argument(
-            "--global-start",
-            action=argparse.BooleanOptionalAction,
-            default=None,
-            help="start the local solver from the best of a coarse global stage (robust LM from "
-            "the start and from zero on a subsample of the frames; default on, off with --paper)",
-        )
-        group.add_argument(
-            "--refine",
-            action=argparse.BooleanOptionalAction,
-            default=None,
-            help="redo the outlier removal near the solution and solve again "
-            "(default on; --no-refine: the paper's procedure)",
-        )
-        group.add_argument(
-            "--rule-in-fit",
-            action="store_true",
-            default=None,
-            help="fit the robust loss on the outlier rule's inliers only (default: every "
-            "detection with a ground point, the rule for the paper's numbers and figures; "
-            "least squares and --paper always use the rule)",
-        )
 
     # -- the steps ---------------------------------------------------------------------
     def simulate(self, request: SimulationRequest) -> Outcome:
@@ -270,89 +147,6 @@ class CarpetTarget:
         return Outcome(
             (report.summary(), f"wrote {out}"),
             {"detections_file": str(out), **report.to_mapping()},
-        )
-
-    def load(self, dataset_dir: Path) -> CarpetSession:
-        from calibrate.session.reader import load_dataset
-
-        start = time.perf_counter()
-        dataset = load_dataset(dataset_dir)
-        log.info(
-            "dataset %s: %d frames, %d detections, orientation %s (%.1f s)",
-            dataset_dir, len(dataset.frames), len(dataset.detections), dataset.orientation,
-            time.perf_counter() - start,
-        )  # fmt: skip
-        return CarpetSession(dataset)
-
-    def calibrate(self, session: Any, options: argparse.Namespace) -> CarpetCalibration:
-        from calibrate.pipeline import CalibrationSettings, calibrate_dataset
-        from calibrate.solve.outliers import OutlierRule
-
-        start = time.perf_counter()
-        dataset = session.dataset
-        passes = 1 if options.paper and options.outlier_passes is None else options.outlier_passes
-        sigmas = 2.0 if options.outlier_sigmas is None else options.outlier_sigmas
-        settings = CalibrationSettings(
-            method=options.method,
-            offsets=options.offsets,
-            rule=OutlierRule(sigmas=sigmas, passes=passes),
-            residual=options.residual,
-            loss=options.loss,
-            robot=options.robot,
-            config=options.config,
-            plausibility_limit_deg=options.plausibility_deg,
-            refine=options.refine,
-            f_scale=options.f_scale,
-            global_stage=options.global_start,
-            paper=options.paper,
-            time_offset=options.time_offset,
-            fixed=options.held,
-            rule_in_fit=options.rule_in_fit,
-        )
-        run = calibrate_dataset(dataset, settings)
-        _log_run(run, len(dataset.detections))
-        return CarpetCalibration(run, str(Path(options.dataset).resolve()), start)
-
-    def report(
-        self, calibration_dir: Path, mapping: dict[str, Any], options: argparse.Namespace
-    ) -> Outcome:
-        from calibrate.output.report import write_report
-        from calibrate.pipeline import rebuild_run
-        from calibrate.results import CALIBRATION_FILE
-        from calibrate.simulation.truth import read_truth
-        from robot_description.plumbing.files import output_folder
-
-        start = time.perf_counter()
-        run, dataset_path = rebuild_run(calibration_dir)
-        log.info(
-            "rebuilt the calibration of %s: %d detections used (%.1f s)",
-            calibration_dir, run.problem.n_detections, time.perf_counter() - start,
-        )  # fmt: skip
-        out = Path(options.out) if options.out else Path(calibration_dir)
-        # the report and its figures go to a fresh folder that replaces them at the end: an
-        # interrupted or failed rerun leaves the previous report whole (calibration.yaml and
-        # the other files in the folder are kept)
-        with output_folder(out, REPORT_OUTPUTS) as folder:
-            written = write_report(
-                run,
-                folder,
-                holdout=None if options.holdout == "none" else options.holdout,
-                fraction=options.holdout_fraction,
-                truth=read_truth(run.bound.dataset.root),
-                source=f"dataset {dataset_path}, calibration {calibration_dir}",
-            ).markdown
-        markdown = out / written.relative_to(folder)
-        log.info("wrote %s (%.1f s in all)", markdown, time.perf_counter() - start)
-        return Outcome(
-            (f"wrote {markdown} and {out / 'figures'}/",),
-            {
-                "report": str(markdown),
-                "figures": str(out / "figures"),
-                "calibration": str(Path(calibration_dir) / CALIBRATION_FILE),
-                "dataset": str(dataset_path),
-                "detections_used": run.problem.n_detections,
-                "offsets_deg": in_degrees(run.result.offsets),
-            },
         )
 
     def demo(self, options: argparse.Namespace, say: Callable[[str], None]) -> Outcome:
@@ -425,27 +219,6 @@ class CarpetTarget:
             f"({seconds:.1f} s in all)",
         )
         return Outcome(lines, mapping)
-
-
-#: What ``ipmcal report`` writes into its folder: replaced together on a rerun.
-REPORT_OUTPUTS = ("report.md", "figures")
-
-
-def _log_run(run: Any, total: int) -> None:
-    result = run.result
-    log.info(
-        "outliers: %d of %d detections removed, %d used; %d fitted",
-        run.problem.n_removed, total, run.problem.n_detections, run.fitted.n_detections,
-    )  # fmt: skip
-    log.info(
-        "solve: %s, loss %s, %d iterations, %d evaluations, %.2f s, %s",
-        result.method, result.loss, result.iterations, result.evaluations, result.seconds,
-        "converged" if result.success else f"not converged ({result.message})",
-    )  # fmt: skip
-    log.info(
-        "offsets [deg]: %s",
-        ", ".join(f"{k} {math.degrees(v):+.4f}" for k, v in result.offsets.items()),
-    )
 
 
 CARPET = CarpetTarget()

@@ -29,7 +29,7 @@ that bows and leans during the session (the lean protocol, docs/field.md)
 tilts the neck's axis away from the vertical and tells them apart.
 ``placement='auto'`` estimates ``place_yaw`` when no estimated offset is
 degenerate with it (the design correlation at the start of the last stage,
-:data:`calibrate.assess.uncertainty.PAIR_CORRELATION_LIMIT`): on a leaning session;
+:data:`calibrate.solve.problem.PAIR_CORRELATION_LIMIT`): on a leaning session;
 on a standing one the placement's yaw is taken as given, its error goes into
 the yaw offset, and the summary says so. Holding the yaw offset at a carpet
 calibration's value (``fixed``) also lets ``place_yaw`` be estimated.
@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from calibrate.assess.uncertainty import PAIR_CORRELATION_LIMIT, Uncertainty, offset_uncertainty
+from calibrate.assess.uncertainty import Uncertainty, offset_uncertainty
 from calibrate.exceptions import CalibrationError
 from calibrate.results import DEFAULT_PLAUSIBILITY_DEG
 from calibrate.session.binding import BoundDataset, bind, robot_for_dataset
@@ -60,6 +60,7 @@ from calibrate.solve.offset_selection import (
     with_held,
     without_absent_cameras,
 )
+from calibrate.solve.problem import PAIR_CORRELATION_LIMIT
 from calibrate.solve.solvers import (
     GLOBAL_FRAMES,
     STEP_TOLERANCE,
@@ -140,7 +141,7 @@ class FieldFit:
 def _yaw_degenerate(problem: FieldProblem, x: np.ndarray) -> list[str]:
     """Estimated offsets that cannot be told apart from place_yaw at x: design
     correlation (of (J^T J)^-1, as :mod:`calibrate.assess.uncertainty` reports it) at or
-    beyond :data:`calibrate.assess.uncertainty.PAIR_CORRELATION_LIMIT`."""
+    beyond :data:`calibrate.solve.problem.PAIR_CORRELATION_LIMIT`."""
     if "place_yaw" not in problem.offsets:
         return []
     jac = problem.jacobian(x)

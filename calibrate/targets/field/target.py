@@ -142,6 +142,7 @@ class FieldTarget:
         "field.yaml", "line_points.csv",
     )  # fmt: skip
     calibration_outputs = ("calibration.yaml", "calibrated.urdf", "report.md", "figures")
+    calibrate_options = "field"
 
     # -- its part of a dataset -----------------------------------------------------------
     def read_layout(self, root: Path, mapping: Mapping[str, Any]) -> Any:

@@ -9,12 +9,12 @@ it is imported the first time it is asked for, so listing the names (the
 from __future__ import annotations
 
 import importlib
-from typing import TYPE_CHECKING
+from typing import Any
 
 from calibrate.exceptions import CalibrationError
 
-if TYPE_CHECKING:
-    from calibrate.targets.base import Target
+#: A target object (:class:`calibrate.targets.base.Target`; the registry knows none of them).
+Target = Any
 
 #: name -> "module:attribute" of the target object
 TARGETS: dict[str, str] = {
