@@ -24,6 +24,8 @@ from calibrate.targets.field.solve import FieldSettings
 from robot_description.model import RobotModel
 
 field_selfcheck = importlib.import_module("calibrate.targets.field.selfcheck")
+#: where the field's run takes its self-check from
+field_run = importlib.import_module("calibrate.targets.field.run")
 PLACEMENT_ERROR = (0.03, -0.02, math.radians(2.5))
 
 
@@ -124,7 +126,7 @@ def test_strict_on_a_field_dataset(tmp_path, capsys, monkeypatch) -> None:
     # a failing check (a limit no fit meets): written, then exit 2 with the one line on stderr
     original = field_selfcheck.field_self_check
     monkeypatch.setattr(
-        field_selfcheck, "field_self_check", lambda r, **kw: original(r, limit=1e-6, **kw)
+        field_run, "field_self_check", lambda r, **kw: original(r, limit=1e-6, **kw)
     )
     assert main(["calibrate", str(data), "--out", str(tmp_path / "b"), "--strict",
                  "--no-report"]) == 2  # fmt: skip
