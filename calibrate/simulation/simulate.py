@@ -1109,7 +1109,7 @@ def _render_and_detect(
     import sys
     import time
 
-    from calibrate.targets.carpet.detect import Progress
+    from robot_description.plumbing.progress import Progress
 
     workers = min(len(os.sched_getaffinity(0)), 8)
     start = time.perf_counter()

@@ -13,6 +13,7 @@ from robot_description.plumbing.files import (
     refuse_inputs,
     same_file,
 )
+from robot_description.plumbing.progress import Progress
 from robot_description.plumbing.safe_yaml import parse_yaml, read_yaml, yaml_error_message
 from robot_description.plumbing.signals import deferred_signals
 from robot_description.plumbing.text import TextDecodeError, decode_text, read_text
@@ -21,6 +22,7 @@ from robot_description.plumbing.values import finite_number, shown_value, yaml_n
 __all__ = [
     "IpmcalError",
     "OutputError",
+    "Progress",
     "TextDecodeError",
     "atomic_path",
     "atomic_write_bytes",

@@ -20,9 +20,9 @@ from calibrate.session.rosbag.pairing import pair_stamps
 from calibrate.session.rosbag.samples import BagSamples
 from calibrate.session.rosbag.series import SampleStream
 from calibrate.session.rosbag.stamps import NS, format_stamp, stamp_ns
-from calibrate.targets.carpet.detect import Progress
 from ipm.camera import CameraModel
 from robot_description.plumbing.files import atomic_write_bytes
+from robot_description.plumbing.progress import Progress
 
 
 @dataclass

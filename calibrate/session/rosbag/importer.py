@@ -43,12 +43,13 @@ from calibrate.session.rosbag.topics import (
     topic_list,
 )
 from calibrate.session.writer import write_dataset
-from calibrate.targets.carpet.detect import Progress, detect_dataset
+from calibrate.targets.carpet.detect import detect_dataset
 from calibrate.targets.carpet.layout import Carpet, default_carpet, load_carpet
 from estimation.imu_log import ImuSamples
 from ipm.camera import CameraModel
 from robot_description.model import RobotModel
 from robot_description.plumbing.files import atomic_write_text
+from robot_description.plumbing.progress import Progress
 from robot_description.urdf import BUNDLED_ROBOTS
 
 #: Default largest distance [s] from an image to the samples around it.
