@@ -207,6 +207,7 @@ def test_the_field_lives_in_its_own_folder() -> None:
 
 def test_targets_are_peers() -> None:
     """No target imports another target's modules."""
+
     def target_of(module: str) -> str | None:
         parts = module.split(".")
         is_target = parts[:2] == ["calibrate", "targets"] and len(parts) > 3
@@ -235,3 +236,17 @@ def test_nothing_outside_the_targets_asks_which_target() -> None:
             if any(name in ("carpet", "field") for name in names):
                 asks.append(f"{module}:{node.lineno}: {ast.unparse(node)}")
     assert asks == []
+
+
+def test_the_session_imports_no_target() -> None:
+    """The session's modules name their target through the registry only: the target
+    reads and writes its part of a dataset, a bag import is given its point layout."""
+    allowed = "calibrate.targets.registry"
+    bad = sorted(
+        (module, imported)
+        for module, targets in import_graph().items()
+        if module == "calibrate.session" or module.startswith("calibrate.session.")
+        for imported in targets
+        if imported.startswith("calibrate.targets") and imported != allowed
+    )
+    assert bad == []

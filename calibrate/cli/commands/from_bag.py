@@ -16,7 +16,9 @@ from calibrate.exceptions import DatasetError
 
 if TYPE_CHECKING:
     from calibrate.session.dataset import Placement
+    from calibrate.session.rosbag.importer import BagImportSettings
     from calibrate.session.rosbag.report import BagImport
+    from calibrate.targets.carpet.detect import DetectionReport
 
 HELP = "read a ROS 2 bag (sqlite3 or MCAP) into a dataset, then detect the markers"
 
@@ -120,7 +122,7 @@ def parse_placement(text: str) -> Placement:
     return Placement(*values)
 
 
-def _mapping(result: BagImport) -> dict[str, Any]:
+def _mapping(result: BagImport, detection: DetectionReport | None) -> dict[str, Any]:
     """``--json``: the import as plain types."""
     import numpy as np
 
@@ -147,7 +149,7 @@ def _mapping(result: BagImport) -> dict[str, Any]:
         "dropped_samples": dict(result.dropped_samples),
         "ignored_joints": list(result.ignored_joints),
         "joint_samples": result.joint_samples,
-        "detection": None if result.detection is None else result.detection.to_mapping(),
+        "detection": None if detection is None else detection.to_mapping(),
     }
 
 
@@ -158,11 +160,47 @@ BAG_OUTPUTS = (
 )  # fmt: skip
 
 
+def _import_settings(
+    args: argparse.Namespace, placement: Placement | None, progress: bool
+) -> BagImportSettings:
+    """The import's settings from the command line, into a fresh output folder."""
+    from calibrate.session.rosbag.importer import BagImportSettings
+    from calibrate.session.rosbag.topics import BagTopics, parse_bag_camera
+
+    camera_file, cameras = None, None
+    given = args.camera or []
+    if len(given) == 1 and given[0].count(":") != 2:
+        camera_file = given[0]  # one camera: its intrinsics file
+    elif given:
+        cameras = [parse_bag_camera(text) for text in given]
+    return BagImportSettings(
+        topics=BagTopics(
+            image=args.image_topic,
+            camera_info=args.camera_info_topic,
+            joints=args.joint_topic,
+            imu=args.imu_topic,
+        ),
+        robot=args.robot,
+        config=args.config,
+        camera=camera_file,
+        cameras=tuple(cameras or ()),
+        orientation=args.orientation,
+        max_pairing_gap=args.max_pairing_gap,
+        placement=placement,
+        skip_unpaired=args.skip_unpaired,
+        ignore_unknown_joints=args.ignore_unknown_joints,
+        overwrite=True,  # the fresh folder is empty; --force was checked on DATASET_DIR
+        progress=progress,
+        joint_stream=args.joint_stream,
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from calibrate.session.rosbag.importer import BagImportSettings, check_out_dir, import_bag
-    from calibrate.session.rosbag.topics import BagTopics, parse_bag_camera
+    from calibrate.session.rosbag.importer import check_out_dir, check_settings, import_bag
+    from calibrate.targets.carpet.detect import detect_dataset
+    from calibrate.targets.carpet.layout import default_carpet, load_carpet
     from robot_description.plumbing.files import output_folder
 
     start = time.perf_counter()
@@ -170,51 +208,27 @@ def run(args: argparse.Namespace) -> int:
     # a progress line on a terminal only; -v logs the counts and timings instead
     progress = sys.stderr.isatty()
     check_out_dir(Path(args.out), args.force)  # a non-empty DATASET_DIR needs --force
-    camera_file, cameras = None, None
-    given = args.camera or []
-    if len(given) == 1 and given[0].count(":") != 2:
-        camera_file = given[0]  # one camera: its intrinsics file
-    elif given:
-        cameras = [parse_bag_camera(text) for text in given]
+    settings = _import_settings(args, placement, progress)
+    detection = None
     # the dataset (and its detections) go to a fresh folder that replaces DATASET_DIR at the
     # end: a failed or interrupted import leaves the previous dataset whole, a rerun leaves
     # no image of the previous one (the folder is a sibling: relative paths stay right)
     with output_folder(args.out, BAG_OUTPUTS) as folder:
-        result = import_bag(
-            args.bag,
-            folder,
-            BagImportSettings(
-                topics=BagTopics(
-                    image=args.image_topic,
-                    camera_info=args.camera_info_topic,
-                    joints=args.joint_topic,
-                    imu=args.imu_topic,
-                ),
-                robot=args.robot,
-                config=args.config,
-                carpet=args.carpet,
-                camera=camera_file,
-                cameras=tuple(cameras or ()),
-                orientation=args.orientation,
-                max_pairing_gap=args.max_pairing_gap,
-                placement=placement,
-                skip_unpaired=args.skip_unpaired,
-                ignore_unknown_joints=args.ignore_unknown_joints,
-                detect=args.detect,
-                workers=args.workers,
-                overwrite=True,  # the fresh folder is empty; --force was checked on DATASET_DIR
-                progress=progress,
-                joint_stream=args.joint_stream,
-            ),
-        )
+        check_settings(settings)  # contradicting options are refused before the carpet is read
+        layout = default_carpet() if args.carpet is None else load_carpet(args.carpet)
+        result = import_bag(args.bag, folder, layout, settings)
+        if args.detect:
+            _, detection = detect_dataset(folder, workers=args.workers, progress=progress)
     result = dataclasses.replace(result, dataset_dir=Path(args.out))
     log.info(
         "%s: %d frames from %d images (%.1f s)",
         args.out, result.frames, result.images, time.perf_counter() - start,
     )  # fmt: skip
     if args.json:
-        print_json(_mapping(result))
+        print_json(_mapping(result, detection))
         return 0
     print(result.summary())
+    if detection is not None:
+        print(detection.summary())
     print(f"wrote {args.out}; next: ipmcal calibrate {args.out} --out CALIBRATION_DIR")
     return 0

@@ -5,6 +5,7 @@ from calibrate.session.rosbag.importer import (
     METADATA_KEY,
     BagImportSettings,
     check_out_dir,
+    check_settings,
     import_bag,
 )
 from calibrate.session.rosbag.messages import (
@@ -51,6 +52,7 @@ __all__ = [
     "PairingReport",
     "camera_from_info",
     "check_out_dir",
+    "check_settings",
     "decode_compressed",
     "format_stamp",
     "image_to_grey",

@@ -1,17 +1,17 @@
 """``import_bag``: one recording of the robot on the carpet (a ROS 2 bag) -> a dataset
-with its images, then the markers detected.
+with its images, of the target's point layout the caller gives (no detections yet:
+the caller's target detects them in the written dataset).
 
 The steps: the settings checked; the bag opened and a topic chosen for each
 role; the small topics read (joints, IMU, CameraInfo, URDF) and checked
 against the robot; every image paired and written; frames.csv, imu.csv and
-joints.csv made from the samples; the dataset written; the markers detected.
+joints.csv made from the samples; the dataset written.
 A failed import into a new or empty directory removes what it wrote.
 """
 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import math
 import os
 from collections.abc import Sequence
@@ -22,7 +22,7 @@ from typing import Any, TextIO
 from rosbags.rosbag2 import Reader
 
 from calibrate.exceptions import BagError, BagTopicError, DatasetError
-from calibrate.session.dataset import Dataset, Detections, FrameTable, Placement
+from calibrate.session.dataset import Dataset, Detections, FrameTable, Placement, PointLayout
 from calibrate.session.rosbag.bag_file import open_bag, topic_types
 from calibrate.session.rosbag.frames import frame_table, joint_stream_of
 from calibrate.session.rosbag.images import ImageWriteSettings, KeptImages, write_images
@@ -43,8 +43,6 @@ from calibrate.session.rosbag.topics import (
     topic_list,
 )
 from calibrate.session.writer import write_dataset
-from calibrate.targets.carpet.detect import detect_dataset
-from calibrate.targets.carpet.layout import Carpet, default_carpet, load_carpet
 from estimation.imu_log import ImuSamples
 from ipm.camera import CameraModel
 from robot_description.model import RobotModel
@@ -69,7 +67,6 @@ class BagImportSettings:
         robot: URDF path or bundled name; None: the bag's /robot_description
             (std_msgs/String), written as robot.urdf.
         config: robot config file (robot-config v1).
-        carpet: carpet layout (file or Carpet; default the paper's carpet).
         camera: intrinsics (camera_info YAML / OpenCV file, or CameraModel)
             instead of a CameraInfo topic.
         cameras: several cameras (a dataset v2 with ``cameras:`` and a ``camera``
@@ -87,8 +84,6 @@ class BagImportSettings:
         joint_stream: also write the JointState samples as joints.csv (a dataset
             v2: calibration then estimates the camera's time offset); frames.csv
             keeps the joints paired at each image's stamp either way.
-        detect: run marker detection (writes detections.csv) after writing.
-        workers: detection processes.
         overwrite: write into a non-empty output directory.
         progress: progress lines on ``stream`` (default stderr).
         stream: where the progress lines go.
@@ -97,7 +92,6 @@ class BagImportSettings:
     topics: BagTopics = field(default_factory=BagTopics)
     robot: str | os.PathLike[str] | None = None
     config: str | os.PathLike[str] | None = None
-    carpet: str | os.PathLike[str] | Carpet | None = None
     camera: str | os.PathLike[str] | CameraModel | None = None
     cameras: tuple[BagCamera, ...] = ()
     orientation: str = "auto"
@@ -106,8 +100,6 @@ class BagImportSettings:
     skip_unpaired: bool = False
     ignore_unknown_joints: bool = False
     joint_stream: bool = True
-    detect: bool = True
-    workers: int = 1
     overwrite: bool = False
     progress: bool = False
     stream: TextIO | None = None
@@ -116,26 +108,29 @@ class BagImportSettings:
 def import_bag(
     bag: str | os.PathLike[str],
     out_dir: str | os.PathLike[str],
+    layout: PointLayout,
     settings: BagImportSettings | None = None,
 ) -> BagImport:
-    """Write the dataset of a ROS 2 bag into ``out_dir``, then detect the markers.
+    """Write the dataset of a ROS 2 bag into ``out_dir``, with an empty detections.csv.
 
     Args:
         bag: rosbag2 directory (metadata.yaml + .db3 or .mcap), or one .db3 / .mcap file.
         out_dir: dataset directory to write (new or empty, unless ``settings.overwrite``).
+        layout: the points the robot looked at (the carpet's markers, e.g. the
+            paper's carpet ``default_carpet()``), written as the dataset's layout.
         settings: what to read and how (default :class:`BagImportSettings`).
 
     Raises:
         BagReadError, BagTopicError, BagMessageTypeError, BagMessageError,
         BagJointError, BagPairingError: what is wrong in the bag, named.
-        DatasetError: a non-empty ``out_dir``. DetectionError: from detection.
+        BagError: settings that contradict each other (:func:`check_settings`).
+        DatasetError: a non-empty ``out_dir``.
     """
     settings = settings or BagImportSettings()
     bag, out = Path(bag), Path(out_dir)
-    _check_settings(settings)
+    check_settings(settings)
     created = not out.exists()
     fresh = check_out_dir(out, settings.overwrite)
-    carpet = _carpet(settings.carpet)
     camera = _camera_file(settings.camera)
     model = RobotModel.load(settings.robot, settings.config) if settings.robot is not None else None
     written: list[Path] = []
@@ -148,13 +143,13 @@ def import_bag(
             float(settings.max_pairing_gap),
             contents.cameras_of if settings.cameras else None,
         )
-        dataset = _dataset(bag, out, settings, carpet, contents, frames, imu_samples)
+        dataset = _dataset(bag, out, settings, layout, contents, frames, imu_samples)
         write_dataset(dataset, out)
     except BaseException:
         if fresh:  # no half dataset; an overwritten one keeps what it had
             _remove_written(out, written, created)
         raise
-    result = BagImport(
+    return BagImport(
         dataset_dir=out,
         bag=bag,
         topics=contents.topics,
@@ -167,12 +162,6 @@ def import_bag(
         ignored_joints=contents.samples.ignored,
         joint_samples=0 if dataset.joint_stream is None else len(dataset.joint_stream),
     )
-    if settings.detect:
-        _, detection = detect_dataset(
-            out, workers=settings.workers, progress=settings.progress, stream=settings.stream
-        )
-        result = dataclasses.replace(result, detection=detection)
-    return result
 
 
 def check_out_dir(out: Path, overwrite: bool) -> bool:
@@ -191,8 +180,8 @@ def check_out_dir(out: Path, overwrite: bool) -> bool:
 # ---------------------------------------------------------------------------- settings
 
 
-def _check_settings(settings: BagImportSettings) -> None:
-    """The options that contradict each other or are out of range, refused."""
+def check_settings(settings: BagImportSettings) -> None:
+    """The options that contradict each other or are out of range, refused (BagError)."""
     topics = settings.topics
     if settings.orientation not in ORIENTATION_MODES:
         raise BagError(
@@ -218,12 +207,6 @@ def _check_settings(settings: BagImportSettings) -> None:
         twice = sorted({n for n in names if names.count(n) > 1})
         if twice:
             raise BagError(f"--camera: camera(s) {twice} given more than once")
-
-
-def _carpet(carpet: str | os.PathLike[str] | Carpet | None) -> Carpet:
-    if isinstance(carpet, Carpet):
-        return carpet
-    return default_carpet() if carpet is None else load_carpet(carpet)
 
 
 def _camera_file(camera: str | os.PathLike[str] | CameraModel | None) -> CameraModel | None:
@@ -448,7 +431,7 @@ def _dataset(
     bag: Path,
     out: Path,
     settings: BagImportSettings,
-    carpet: Carpet,
+    layout: PointLayout,
     contents: _BagContents,
     frames: FrameTable,
     imu_samples: ImuSamples | None,
@@ -462,7 +445,7 @@ def _dataset(
             None if settings.config is None else _dataset_reference(Path(settings.config), out)
         ),
         camera=samples.camera,
-        carpet=carpet,
+        carpet=layout,
         placement=settings.placement or Placement(),
         orientation="frames" if samples.mode == "field" else "imu",
         frames=frames,

@@ -1,5 +1,5 @@
 """What an import did, for the terminal and ``--json``: the pairing errors, the
-topics, frames and samples written, the detection."""
+topics, frames and samples written."""
 
 from __future__ import annotations
 
@@ -7,8 +7,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
-from calibrate.targets.carpet.detect import DetectionReport
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,7 +45,7 @@ class PairingReport:
 
 @dataclass(frozen=True, eq=False)
 class BagImport:
-    """What ``import_bag`` did: topics used, frames written, pairing errors, detection."""
+    """What ``import_bag`` did: topics used, frames written, pairing errors."""
 
     dataset_dir: Path
     bag: Path
@@ -59,7 +57,6 @@ class BagImport:
     pairing: PairingReport
     dropped_samples: dict[str, int]
     ignored_joints: tuple[str, ...]
-    detection: DetectionReport | None = None
     #: samples written to joints.csv (0: no joint stream, a version-1 dataset)
     joint_samples: int = 0
 
@@ -87,6 +84,4 @@ class BagImport:
             )
         if self.ignored_joints:
             lines.append("ignored JointState names: " + ", ".join(self.ignored_joints))
-        if self.detection is not None:
-            lines.append(self.detection.summary())
         return "\n".join(lines)

@@ -174,6 +174,7 @@ def test_a_bag_with_latency_gives_the_direct_numbers(robot, tmp_path: Path) -> N
     are put in (detection from rendered images is tests/calibrate/session/rosbag/'s)."""
     from calibrate.session.rosbag.importer import BagImportSettings, import_bag
     from calibrate.session.writer import write_detections
+    from calibrate.targets.carpet.layout import default_carpet
     from tests.calibrate.session.rosbag.bags import EPOCH_NS, NS, Recording, write_bag
 
     settings = SimulationSettings(
@@ -200,7 +201,7 @@ def test_a_bag_with_latency_gives_the_direct_numbers(robot, tmp_path: Path) -> N
         compressed=True,
     )
     bag = write_bag(tmp_path / "bag", recording, storage="mcap")
-    done = import_bag(bag, tmp_path / "ds", BagImportSettings(robot="kidsize", detect=False))
+    done = import_bag(bag, tmp_path / "ds", default_carpet(), BagImportSettings(robot="kidsize"))
     assert done.orientation == "ekf" and done.joint_samples == len(stream)
     assert f"joints.csv: {len(stream)} joint states" in done.summary()
     write_detections(data.detections, tmp_path / "ds" / "detections.csv")
@@ -214,7 +215,10 @@ def test_a_bag_with_latency_gives_the_direct_numbers(robot, tmp_path: Path) -> N
         assert abs(math.degrees(via_bag.result.offsets[name] - value)) < 1e-4, name
     # without the stream the bag gives a version-1 dataset: nothing to estimate
     import_bag(
-        bag, tmp_path / "v1", BagImportSettings(robot="kidsize", detect=False, joint_stream=False)
+        bag,
+        tmp_path / "v1",
+        default_carpet(),
+        BagImportSettings(robot="kidsize", joint_stream=False),
     )
     assert load_dataset(tmp_path / "v1", require_detections=False).joint_stream is None
 

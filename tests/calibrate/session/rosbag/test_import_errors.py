@@ -18,7 +18,10 @@ from calibrate.exceptions import (
 )
 from calibrate.session.rosbag.importer import BagImportSettings, import_bag
 from calibrate.session.rosbag.topics import BagCamera, BagTopics
+from calibrate.targets.carpet.layout import default_carpet
 from tests.calibrate.session.rosbag.bags import imu_msg, small_recording, write_bag
+
+CARPET = default_carpet()
 
 
 def test_missing_topic_lists_the_topics_in_the_bag(tmp_path) -> None:
@@ -27,7 +30,10 @@ def test_missing_topic_lists_the_topics_in_the_bag(tmp_path) -> None:
         BagTopicError, match="no topic '/imu' .*--imu-topic.*/imu/data .sensor_msgs/msg/Imu."
     ) as error:
         import_bag(
-            bag, tmp_path / "ds", BagImportSettings(robot="kidsize", topics=BagTopics(imu="/imu"))
+            bag,
+            tmp_path / "ds",
+            CARPET,
+            BagImportSettings(robot="kidsize", topics=BagTopics(imu="/imu")),
         )
     assert "/joint_states (sensor_msgs/msg/JointState)" in str(error.value)
     assert not (tmp_path / "ds").exists()
@@ -45,7 +51,7 @@ def test_missing_topic_lists_the_topics_in_the_bag(tmp_path) -> None:
     with pytest.raises(
         BagTopicError, match="several sensor_msgs/msg/Imu topics .*/imu2, /other.*--imu-topic"
     ):
-        import_bag(bag2, tmp_path / "ds", BagImportSettings(robot="kidsize"))
+        import_bag(bag2, tmp_path / "ds", CARPET, BagImportSettings(robot="kidsize"))
 
 
 def test_wrong_message_type_is_named(tmp_path) -> None:
@@ -58,6 +64,7 @@ def test_wrong_message_type_is_named(tmp_path) -> None:
         import_bag(
             bag,
             tmp_path / "ds",
+            CARPET,
             BagImportSettings(robot="kidsize", topics=BagTopics(joints="imu/data")),
         )
 
@@ -70,7 +77,7 @@ def test_joint_states_from_another_clock(tmp_path) -> None:
         match=r"message 0 at stamp 1700000001\.000000000: no joint state of 'l_hip_yaw'.*"
         r"previous none, next 99.504 s.*cover 1700000100\.504000000 \.\.",
     ):
-        import_bag(bag, tmp_path / "ds", BagImportSettings(robot="kidsize"))
+        import_bag(bag, tmp_path / "ds", CARPET, BagImportSettings(robot="kidsize"))
     assert not (tmp_path / "ds").exists()  # nothing half-written: the new directory is gone
 
 
@@ -79,10 +86,13 @@ def test_joint_names_must_match_the_urdf(tmp_path) -> None:
     rec.joint_names = ["head_yaw" if n == "neck_yaw" else n for n in rec.joint_names]
     bag = write_bag(tmp_path / "bag", rec)
     with pytest.raises(BagJointError, match="'head_yaw' .close: .*neck_yaw"):
-        import_bag(bag, tmp_path / "ds", BagImportSettings(robot="kidsize"))
+        import_bag(bag, tmp_path / "ds", CARPET, BagImportSettings(robot="kidsize"))
     with pytest.raises(BagJointError, match="lack the URDF joint.s. neck_yaw "):
         import_bag(
-            bag, tmp_path / "ds", BagImportSettings(robot="kidsize", ignore_unknown_joints=True)
+            bag,
+            tmp_path / "ds",
+            CARPET,
+            BagImportSettings(robot="kidsize", ignore_unknown_joints=True),
         )
 
 
@@ -93,7 +103,10 @@ def test_image_and_camera_info_must_agree(tmp_path) -> None:
         BagMessageError, match="image is 64 x 40 px but the camera model is 64 x 48"
     ):
         import_bag(
-            write_bag(tmp_path / "bag", rec), tmp_path / "ds", BagImportSettings(robot="kidsize")
+            write_bag(tmp_path / "bag", rec),
+            tmp_path / "ds",
+            CARPET,
+            BagImportSettings(robot="kidsize"),
         )
 
 
@@ -102,7 +115,7 @@ def test_unstamped_and_duplicate_images(tmp_path) -> None:
     stamps[2] = stamps[1]
     bag = write_bag(tmp_path / "bag", small_recording(image_stamps=stamps))
     with pytest.raises(BagMessageError, match="message 2: same header stamp .* as message 1"):
-        import_bag(bag, tmp_path / "ds", BagImportSettings(robot="kidsize"))
+        import_bag(bag, tmp_path / "ds", CARPET, BagImportSettings(robot="kidsize"))
 
 
 def test_cli_error_is_one_line(tmp_path, capsys) -> None:
@@ -151,5 +164,5 @@ def test_contradicting_settings_are_refused_before_the_bag_is_read(
     tmp_path, settings: BagImportSettings, message: str
 ) -> None:
     with pytest.raises(BagError, match=message):
-        import_bag(tmp_path / "no-bag", tmp_path / "ds", settings)
+        import_bag(tmp_path / "no-bag", tmp_path / "ds", CARPET, settings)
     assert not (tmp_path / "ds").exists()

@@ -18,6 +18,7 @@ from calibrate.exceptions import (
 )
 from calibrate.session.reader import load_dataset
 from calibrate.session.rosbag.importer import BagImportSettings, import_bag
+from calibrate.targets.carpet.layout import default_carpet
 from robot_description.urdf import bundled_path
 from tests.calibrate.session.rosbag.bags import (
     EPOCH_NS,
@@ -30,11 +31,13 @@ from tests.calibrate.session.rosbag.bags import (
     write_bag,
 )
 
+CARPET = default_carpet()
+
 
 def test_joints_interpolated_and_orientation_slerped_exactly(tmp_path) -> None:
     rec = small_recording()
     bag = write_bag(tmp_path / "bag", rec, storage="mcap")
-    result = import_bag(bag, tmp_path / "ds", BagImportSettings(robot="kidsize", detect=False))
+    result = import_bag(bag, tmp_path / "ds", CARPET, BagImportSettings(robot="kidsize"))
     assert result.orientation == "field"
     dataset = load_dataset(tmp_path / "ds", require_detections=False)
     origin = yaml.safe_load((tmp_path / "ds" / "dataset.yaml").read_text())["ros2_bag"][
@@ -59,7 +62,8 @@ def test_orientation_auto_uses_ekf_without_orientation_field(tmp_path) -> None:
     result = import_bag(
         write_bag(tmp_path / "bag", rec),
         tmp_path / "ds",
-        BagImportSettings(robot="kidsize", detect=False),
+        CARPET,
+        BagImportSettings(robot="kidsize"),
     )
     assert result.orientation == "ekf"
     dataset = load_dataset(tmp_path / "ds", require_detections=False)
@@ -70,7 +74,8 @@ def test_orientation_auto_uses_ekf_without_orientation_field(tmp_path) -> None:
         import_bag(
             tmp_path / "bag",
             tmp_path / "ds2",
-            BagImportSettings(robot="kidsize", orientation="field", detect=False),
+            CARPET,
+            BagImportSettings(robot="kidsize", orientation="field"),
         )
 
 
@@ -78,12 +83,13 @@ def test_filter_start_up_without_orientation(tmp_path) -> None:
     """A robot filter that publishes no orientation for its first 20 messages."""
     rec = small_recording(imu_without_orientation=20)
     bag = write_bag(tmp_path / "bag", rec)
-    auto = import_bag(bag, tmp_path / "auto", BagImportSettings(robot="kidsize", detect=False))
+    auto = import_bag(bag, tmp_path / "auto", CARPET, BagImportSettings(robot="kidsize"))
     assert auto.orientation == "ekf"
     field_ = import_bag(
         bag,
         tmp_path / "field",
-        BagImportSettings(robot="kidsize", orientation="field", detect=False),
+        CARPET,
+        BagImportSettings(robot="kidsize", orientation="field"),
     )
     assert field_.orientation == "field"
     assert field_.dropped_samples["Imu messages without an orientation"] == 20
@@ -99,11 +105,12 @@ def test_camera_file_instead_of_camera_info(tmp_path) -> None:
     rec.topics["info"] = None
     bag = write_bag(tmp_path / "bag", rec)
     with pytest.raises(BagTopicError, match="no sensor_msgs/msg/CameraInfo topic"):
-        import_bag(bag, tmp_path / "ds", BagImportSettings(robot="kidsize", detect=False))
+        import_bag(bag, tmp_path / "ds", CARPET, BagImportSettings(robot="kidsize"))
     import_bag(
         bag,
         tmp_path / "ds",
-        BagImportSettings(robot="kidsize", camera=small_camera(), detect=False),
+        CARPET,
+        BagImportSettings(robot="kidsize", camera=small_camera()),
     )
     assert load_dataset(tmp_path / "ds", require_detections=False).camera == small_camera()
 
@@ -117,10 +124,10 @@ def test_skip_unpaired_counts_what_it_leaves_out(tmp_path) -> None:
     with pytest.raises(
         BagPairingError, match=r"message 4 at stamp 1700000001\.400000000.*next none"
     ):
-        import_bag(bag, tmp_path / "ds", BagImportSettings(robot="kidsize", detect=False))
+        import_bag(bag, tmp_path / "ds", CARPET, BagImportSettings(robot="kidsize"))
     assert not (tmp_path / "ds").exists()  # the 4 images written before are removed again
     result = import_bag(
-        bag, tmp_path / "ds2", BagImportSettings(robot="kidsize", detect=False, skip_unpaired=True)
+        bag, tmp_path / "ds2", CARPET, BagImportSettings(robot="kidsize", skip_unpaired=True)
     )
     assert (result.images, result.frames) == (8, 4)
     assert sum(result.pairing.left_out.values()) == 4
@@ -133,7 +140,7 @@ def test_robot_from_robot_description_topic(tmp_path) -> None:
     rec = small_recording()
     bag = write_bag(tmp_path / "bag", rec)
     with pytest.raises(BagTopicError, match="no robot given and no /robot_description"):
-        import_bag(bag, tmp_path / "ds")
+        import_bag(bag, tmp_path / "ds", CARPET)
     urdf = bundled_path("kidsize").read_text()
     rec.extra = [
         (
@@ -147,7 +154,8 @@ def test_robot_from_robot_description_topic(tmp_path) -> None:
     import_bag(
         bag2,
         tmp_path / "ds2",
-        BagImportSettings(config=bundled_path("kidsize").with_suffix(".yaml"), detect=False),
+        CARPET,
+        BagImportSettings(config=bundled_path("kidsize").with_suffix(".yaml")),
     )
     assert (tmp_path / "ds2" / "robot.urdf").read_text() == urdf
     dataset = load_dataset(tmp_path / "ds2", require_detections=False)
@@ -160,12 +168,14 @@ def test_output_and_bag_paths(tmp_path) -> None:
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "notes.txt").write_text("mine")
     with pytest.raises(DatasetError, match="not empty"):
-        import_bag(bag, tmp_path / "full", BagImportSettings(robot="kidsize"))
+        import_bag(bag, tmp_path / "full", CARPET, BagImportSettings(robot="kidsize"))
     with pytest.raises(BagReadError, match="no such bag"):
-        import_bag(tmp_path / "nope", tmp_path / "ds", BagImportSettings(robot="kidsize"))
+        import_bag(tmp_path / "nope", tmp_path / "ds", CARPET, BagImportSettings(robot="kidsize"))
     (tmp_path / "junk.mcap").write_bytes(b"not a bag")
     with pytest.raises(BagReadError, match="cannot open the bag"):
-        import_bag(tmp_path / "junk.mcap", tmp_path / "ds", BagImportSettings(robot="kidsize"))
+        import_bag(
+            tmp_path / "junk.mcap", tmp_path / "ds", CARPET, BagImportSettings(robot="kidsize")
+        )
     db3 = next(bag.glob("*.db3"))  # a bare storage file is a bag too
-    import_bag(db3, tmp_path / "ds", BagImportSettings(robot="kidsize", detect=False))
+    import_bag(db3, tmp_path / "ds", CARPET, BagImportSettings(robot="kidsize"))
     assert {p: p.read_bytes() for p in bag.iterdir()} == before  # the bag is never modified

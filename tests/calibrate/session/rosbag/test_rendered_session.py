@@ -16,6 +16,8 @@ from calibrate.pipeline import calibrate_dataset
 from calibrate.session.reader import load_dataset
 from calibrate.session.rosbag.importer import BagImportSettings, import_bag
 from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
+from calibrate.targets.carpet.detect import detect_dataset
+from calibrate.targets.carpet.layout import default_carpet
 from estimation.ekf import estimate_orientation
 from robot_description.offsets import read_offsets
 from tests.calibrate.session.rosbag.bags import (
@@ -28,6 +30,8 @@ from tests.calibrate.session.rosbag.bags import (
 )
 
 MATCH_DEG = 0.05
+
+CARPET = default_carpet()
 
 
 @cache
@@ -79,12 +83,13 @@ def assert_offsets_match(found: dict[str, float], direct: dict[str, float]) -> N
 def test_sqlite3_raw_images_ekf_matches_direct_path(tmp_path) -> None:
     sim, direct = session()
     bag = write_bag(tmp_path / "bag", session_recording(compressed=False, field_orientation=False))
-    result = import_bag(bag, tmp_path / "ds", BagImportSettings(robot="kidsize"))
+    result = import_bag(bag, tmp_path / "ds", CARPET, BagImportSettings(robot="kidsize"))
     assert result.orientation == "ekf"  # orientation_covariance[0] = -1 in every message
     assert (result.images, result.frames) == (90, 90)
     # joints 100 Hz, 3 ms after the 10 Hz images: the nearest joint state is 3 ms away
     np.testing.assert_allclose(result.pairing.joint_gap, 0.003, atol=1e-6)
     np.testing.assert_allclose(result.pairing.imu_gap, 0.0, atol=1e-6)
+    detect_dataset(tmp_path / "ds")
     dataset = load_dataset(tmp_path / "ds")
     assert dataset.orientation == "imu" and dataset.imu is not None
     np.testing.assert_allclose(dataset.frames.stamps, sim.dataset.frames.stamps, atol=1e-9)
