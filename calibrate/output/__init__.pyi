@@ -13,16 +13,29 @@ from calibrate.output.compare import (
     joint_change,
     offset_changes,
 )
-from calibrate.output.report import Report, report_markdown, write_report
+from calibrate.output.report import (
+    Report,
+    ReportAnalysis,
+    ReportOptions,
+    report_analysis,
+    report_markdown,
+    write_report,
+)
+from calibrate.output.report_figures import FigureData, build_figures, camera_figures
 from calibrate.output.summary import camera_table, joint_and_alone_lines, summary_table
 
 __all__ = [
     "LIMIT_SE",
     "CompareError",
+    "FigureData",
     "History",
     "JointChange",
     "OffsetChange",
     "Report",
+    "ReportAnalysis",
+    "ReportOptions",
+    "build_figures",
+    "camera_figures",
     "camera_table",
     "compare_calibrations",
     "drift_figure",
@@ -30,6 +43,7 @@ __all__ = [
     "joint_and_alone_lines",
     "joint_change",
     "offset_changes",
+    "report_analysis",
     "report_markdown",
     "summary_table",
     "write_report",

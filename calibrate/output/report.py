@@ -1,29 +1,26 @@
-"""The calibration report: ``report.md`` plus PNG figures like the paper's (Figs. 5-9).
+"""The calibration report: ``report.md`` and its PNG figures like the paper's (Figs. 5-9).
 
-:func:`write_report` takes a :class:`~calibrate.pipeline.CalibrationRun`, computes
-the held-out validation, the offsets' uncertainty and the misplaced-marker
-test, draws the figures into ``<out>/figures/`` and writes ``<out>/report.md``
-(summary numbers first). The figures are drawn by :mod:`calibrate.output.figures`
-from the arrays this module takes out of the run; docs/report.md explains
-every number and figure.
+:func:`write_report` takes a :class:`~calibrate.pipeline.CalibrationRun` and
+goes in steps: :func:`report_analysis` (the self-check with the held-out
+validation, the offsets' uncertainty and the misplaced-marker test; the errors
+per band), :func:`~calibrate.output.report_figures.build_figures` (the figures,
+saved into ``<out>/figures/``) and :func:`report_markdown` (``<out>/report.md``,
+summary numbers first: one function per section, each returning its lines).
+docs/report.md explains every number and figure.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from calibrate.assess.selfcheck import HOLDOUT, HOLDOUT_FRACTION, SelfCheck, self_check
 from calibrate.assess.uncertainty import Uncertainty
 from calibrate.assess.validation import (
-    DISTANCE_EDGES_M,
     SPLITS,
     Band,
     HeldOutValidation,
@@ -31,28 +28,20 @@ from calibrate.assess.validation import (
     error_by_bearing,
     error_by_distance,
     held_out_validation,
-    misplaced_markers,
-    robot_polar,
 )
 from calibrate.exceptions import CalibrationError
-from calibrate.output.figures import (
-    FAR_SPREADS,
-    View,
-    all_detections_figure,
-    coverage_figure,
-    error_vs_distance_figure,
-    outlier_figure,
-    positions_figure,
-    residual_arrows_figure,
-    residual_vs_velocity_figure,
-    zoom_markers,
+from calibrate.output.report_figures import (
+    FALSE_DETECTION_SPREADS,
+    FigureData,
+    OutlierExamples,
+    build_figures,
+    camera_figures,
+    outlier_examples,
 )
 from calibrate.results import CalibrationRun
-from calibrate.solve.latency import DIRECTION_MIN_RAD, DIRECTION_Z
+from calibrate.solve.latency import DIRECTION_MIN_RAD, DIRECTION_Z, TimeOffset
 from robot_description.plumbing.files import atomic_path, atomic_write_text
 
-#: A removed detection this many final spreads from its marker's kept mean is a false detection.
-FALSE_DETECTION_SPREADS = FAR_SPREADS
 #: Held-out RMS / training RMS up to which the fit counts as predicting unseen data.
 GENERALISATION_LIMIT = 1.5
 FIGURE_DIR = "figures"
@@ -60,55 +49,43 @@ REPORT_FILE = "report.md"
 
 
 @dataclass(frozen=True)
-class FigureData:
-    """A drawn figure: file name, caption, the Figure and the plotted arrays per layer."""
+class ReportAnalysis:
+    """What the report computes from a run beyond the run's own numbers.
 
-    name: str
-    file: str
-    caption: str
-    figure: Figure
-    layers: dict[str, Any] = field(default_factory=dict)
-
-
-# ----------------------------------------------------------------------------- analysis
-@dataclass(frozen=True)
-class OutlierExamples:
-    """Marker ids for the paper's Figs. 6 (with false detections) and 7 (without); None if absent."""
-
-    with_false: int | None
-    without_false: int | None
-
-
-def outlier_examples(run: CalibrationRun) -> OutlierExamples:
-    """Pick the two example markers (rule in docs/report.md).
-
-    A removed detection is a false detection when it lies more than
-    ``FALSE_DETECTION_SPREADS`` final spreads from its marker's kept mean.
-    Fig. 6: among markers with false detections, the fewest of them (ties:
-    most detections). Fig. 7: among markers without false detections, one
-    with removed detections (the lost tails) if any; ties: most detections.
+    ``selfcheck``: the self-check, with the offsets' uncertainty, the held-out
+    validation (None: no held-out fit) and the misplaced-marker test it used;
+    ``by_distance`` / ``by_bearing``: the inliers' errors per band before and
+    after; ``examples``: the markers of Figs. 6 and 7.
     """
-    p = run.problem
-    out = p.outliers
-    candidate = ~p.no_ground
-    points = p.points_at_outlier_x[:, :2]
-    best_with: tuple[int, int, int] | None = None
-    best_without: tuple[bool, int, int] | None = None
-    for marker_id, mean in out.means.items():
-        sel = candidate & (p.marker_ids_all == marker_id)
-        n = int(sel.sum())
-        removed = sel & (out.removed_in_pass > 0)
-        limit = FALSE_DETECTION_SPREADS * max(out.spreads[marker_id], 1e-9)
-        far = int((np.linalg.norm(points[removed] - mean, axis=1) > limit).sum())
-        if far and (best_with is None or (far, -n) < (best_with[0], -best_with[1])):
-            best_with = (far, n, marker_id)
-        key = (bool(removed.any()), n, marker_id)
-        if not far and (best_without is None or key[:2] > best_without[:2]):
-            best_without = key
-    return OutlierExamples(
-        with_false=None if best_with is None else best_with[2],
-        without_false=None if best_without is None else best_without[2],
-    )
+
+    selfcheck: SelfCheck
+    by_distance: list[Band]
+    by_bearing: list[Band]
+    examples: OutlierExamples
+
+    @property
+    def uncertainty(self) -> Uncertainty:
+        return self.selfcheck.uncertainty
+
+    @property
+    def validation(self) -> HeldOutValidation | None:
+        return self.selfcheck.validation
+
+    @property
+    def misplaced(self) -> MisplacedMarkers:
+        return self.selfcheck.misplaced
+
+
+@dataclass(frozen=True)
+class ReportOptions:
+    """What report.md shows besides the run and its analysis.
+
+    ``truth``: true offsets [rad] (simulations) for a comparison column;
+    ``source``: where the calibration came from (a dataset path), named in the summary.
+    """
+
+    truth: dict[str, float] | None = None
+    source: str | None = None
 
 
 @dataclass(frozen=True)
@@ -128,118 +105,51 @@ class Report:
     selfcheck: SelfCheck | None = None
 
 
-def _marker_figure(
-    run: CalibrationRun, marker_id: int, name: str, file: str, caption: str
-) -> FigureData:
-    p = run.problem
-    sel = ~p.no_ground & (p.marker_ids_all == marker_id)
-    removed = (p.outliers.removed_in_pass > 0)[sel]
-    where = "rule at x = 0" if not np.any(p.outlier_x) else "rule at the first solution"
-    carpet = run.bound.dataset.carpet
-    truth = carpet.positions[carpet.index_of([marker_id])[0]]
-    fig, layers = outlier_figure(p.points_at_outlier_x[sel, :2], removed, truth, marker_id, where)
-    layers["marker_id"] = marker_id
-    return FigureData(name, file, caption, fig, layers)
+# ----------------------------------------------------------------------------- analysis
+def report_analysis(
+    run: CalibrationRun, holdout: str | None = HOLDOUT, fraction: float = HOLDOUT_FRACTION
+) -> ReportAnalysis:
+    """The self-check (held out by ``holdout`` / ``fraction``), the error bands and the
+    example markers of ``run``."""
+    if holdout is not None and holdout not in SPLITS:
+        raise CalibrationError(f"report: holdout must be one of {SPLITS} or None, got {holdout!r}")
+    check = _self_check(run, holdout, fraction)
+    by_distance, by_bearing = _error_bands(run)
+    # several cameras: the outlier rule groups by camera and marker, so Figs. 6 and 7
+    # (one marker's cluster) are drawn per camera, with every other figure
+    examples = OutlierExamples(None, None) if run.cameras else outlier_examples(run)
+    return ReportAnalysis(check, by_distance, by_bearing, examples)
 
 
-def build_figures(
-    run: CalibrationRun, misplaced: MisplacedMarkers, examples: OutlierExamples
-) -> dict[str, FigureData]:
-    """All report figures (not yet saved)."""
-    p = run.problem
-    carpet = run.bound.dataset.carpet
-    placement = run.bound.dataset.placement
-    truth = carpet.positions
-    zero = np.zeros(len(p.offsets))
-    x = run.result.x
-    figures: dict[str, FigureData] = {}
-
-    all0, valid0 = p.ground_points(zero, inliers_only=False)
-    inl0, v0 = p.ground_points(zero)
-    inlx, vx = p.ground_points(x)
-    view = View.around(carpet, inl0[v0, :2])  # Figs. 5, 8, 9 alike: the inliers before calibration
-    fig, layers = all_detections_figure(all0[valid0, :2], truth, carpet, view)
-    figures["fig5"] = FigureData(
-        "fig5", "fig5_before_calibration.png",
-        "Fig. 5: every detection's calculated position at x = 0, false ones included: "
-        "(a) as dots, (b) counted per cell. Clusters off their circles: the offsets to calibrate.",
-        fig, layers,
-    )  # fmt: skip
-
-    if examples.with_false is not None:
-        figures["fig6"] = _marker_figure(
-            run, examples.with_false, "fig6", "fig6_outliers_false_detection.png",
-            "Fig. 6: outlier removal for a marker with false detections: the far red points "
-            "(a) are false detections, the red ones at the cluster's edge (b) its cut tails.",
-        )  # fmt: skip
-    if examples.without_false is not None:
-        figures["fig7"] = _marker_figure(
-            run, examples.without_false, "fig7", "fig7_outliers_no_false_detection.png",
-            "Fig. 7: outlier removal for a marker without false detections: only the tails of "
-            "its cluster go; (b) the core, where the mean lies.",
-        )  # fmt: skip
-
-    marker_ids = p.marker_ids_all[p.inlier_index]
-    distance_of = dict(
-        zip(carpet.ids.tolist(), robot_polar(truth, placement)[0].tolist(), strict=True)
-    )
-    zoom = zoom_markers([marker_ids[v0], marker_ids[vx]], distance_of)
-    for name, file, pts, valid, title, caption in (
-        ("fig8", "fig8_after_outlier_removal.png", inl0, v0,
-         "After outlier removal, before calibration (x = 0): the inliers",
-         "Fig. 8: the inliers at x = 0; close-ups A-D in mm from the true position."),
-        ("fig9", "fig9_after_calibration.png", inlx, vx,
-         "After calibration (x = x*): the inliers",
-         "Fig. 9: the inliers at the calibrated offsets; close-ups A-D (same markers as Fig. 8) "
-         "in mm from the true position: the remaining error."),
-    ):  # fmt: skip
-        fig, layers = positions_figure(
-            pts[valid, :2], marker_ids[valid], truth, carpet, view, zoom, title
+def _self_check(run: CalibrationRun, holdout: str | None, fraction: float) -> SelfCheck:
+    """The run's own self-check when the held-out split is the default one (computed
+    once), else one with this split's held-out fit (``holdout`` None: without)."""
+    if (holdout, fraction) == (HOLDOUT, HOLDOUT_FRACTION):
+        return run.selfcheck
+    held = (
+        None
+        if holdout is None
+        else held_out_validation(
+            run.problem,
+            split=holdout,
+            fraction=fraction,
+            method="lm",
+            loss=run.loss,
+            fit_rule=run.fitted.rule,
         )
-        figures[name] = FigureData(name, file, caption, fig, layers)
-
-    tested = misplaced.markers
-    fig, layers = residual_arrows_figure(
-        np.array([m.position for m in tested]).reshape(-1, 2),
-        np.array([m.mean for m in tested]).reshape(-1, 2),
-        np.array([m.flagged for m in tested], bool),
-        carpet,
     )
-    layers["marker_ids"] = np.array([m.marker_id for m in tested], int)
-    figures["arrows"] = FigureData(
-        "arrows", "residual_arrows.png",
-        "Mean residual p_hat - p of each marker after calibration, drawn from its true position "
-        "and magnified (factor in the title, key arrow in mm); misplaced markers red.",
-        fig, layers,
-    )  # fmt: skip
+    return self_check(run, validation=held, holdout=None)
 
-    distance, _ = robot_polar(p.targets, placement)
-    fig, layers = error_vs_distance_figure(
-        distance,
-        np.linalg.norm(p.ground_errors(zero), axis=1),
-        np.linalg.norm(p.ground_errors(x), axis=1),
-        DISTANCE_EDGES_M,
+
+def _error_bands(run: CalibrationRun) -> tuple[list[Band], list[Band]]:
+    """The inliers' errors before (x = 0) and after, per distance band and per bearing band."""
+    p = run.problem
+    placement = run.bound.dataset.placement
+    before, after = p.ground_errors(np.zeros(len(p.offsets))), p.ground_errors(run.result.x)
+    return (
+        error_by_distance(p.targets, before, after, placement),
+        error_by_bearing(p.targets, before, after, placement),
     )
-    figures["distance"] = FigureData(
-        "distance", "error_vs_distance.png",
-        "Ground error of each inlier detection vs its marker's distance from the feet, before "
-        "(grey) and after (blue) calibration; lines: RMS per distance band.",
-        fig, layers,
-    )  # fmt: skip
-
-    counts = np.zeros(len(carpet.markers), int)
-    rows = carpet.index_of(p.marker_ids_all[p.inlier])
-    np.add.at(counts, rows, 1)
-    fig, layers = coverage_figure(carpet, counts)
-    figures["coverage"] = FigureData(
-        "coverage", "coverage.png",
-        "Coverage of the carpet: inlier detections per marker; red x: never detected.",
-        fig, layers,
-    )  # fmt: skip
-    latency = latency_figure(run)
-    if latency is not None:
-        figures["latency"] = latency
-    return figures
 
 
 # ----------------------------------------------------------------------------- markdown
@@ -254,6 +164,307 @@ def _deg(value: float, digits: int = 4) -> str:
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
     return lines + ["| " + " | ".join(r) + " |" for r in rows]
+
+
+def _sentence(text: str) -> str:
+    """``text`` capitalised, with a full stop."""
+    return f"{text[0].upper()}{text[1:]}."
+
+
+def report_markdown(
+    run: CalibrationRun,
+    analysis: ReportAnalysis,
+    figures: dict[str, FigureData],
+    per_camera: dict[str, dict[str, FigureData]] | None = None,
+    options: ReportOptions = ReportOptions(),
+) -> str:
+    """The text of report.md: the summary numbers first, then the details and the figures;
+    a run with several cameras ends with the Cameras section and each camera's figures
+    ``per_camera``. Each section's lines end with a blank one."""
+    sections = (
+        _summary(run, analysis, options.source),
+        _offsets_section(run, analysis.uncertainty, options.truth),
+        _warnings_section(analysis.uncertainty),
+        _misplaced_section(analysis.misplaced),
+        *_band_sections(analysis),
+        _held_out_section(run, analysis.validation),
+        latency_markdown(run),
+        _figures_section(run, figures),
+        cameras_markdown(run, per_camera or {}) if run.cameras else [],
+    )
+    return "\n".join(line for section in sections for line in section)
+
+
+def _summary(run: CalibrationRun, analysis: ReportAnalysis, source: str | None) -> list[str]:
+    """The title, the numbers before and after, the fit, the checks and what more data would give."""
+    return [
+        "# Calibration report",
+        "",
+        *_summary_table(run, analysis.validation),
+        "",
+        *_fit_lines(run),
+        "",
+        "Checks:",
+        "",
+        *(f"- [{'x' if ok else ' '}] {text}" for ok, text in _checks(run, analysis)),
+        "",
+        _sentence(analysis.uncertainty.frames_needed().message),
+        *(["", f"Source: {source}"] if source else []),
+        "",
+        f"Written {datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')}.",
+        "",
+    ]
+
+
+def _summary_table(run: CalibrationRun, validation: HeldOutValidation | None) -> list[str]:
+    """J, its reduction and the errors before (x = 0) and after; the held-out RMS."""
+    b, a = run.before, run.after
+    rows = [
+        ["J [m^2]", f"{b['J']:.4f}", f"{a['J']:.4f}"],
+        ["J reduction", "", f"{run.reduction_percent:.2f} %"],
+        ["J / detection [m^2]", f"{b['J_per_detection']:.6f}", f"{a['J_per_detection']:.6f}"],
+        ["RMS error [cm]", _cm(b["rms_m"]), _cm(a["rms_m"])],
+        ["mean error [cm]", _cm(b["mean_error_m"]), _cm(a["mean_error_m"])],
+    ]
+    if validation is not None:
+        rows.append(
+            [
+                f"held-out {validation.split} RMS [cm] ({validation.after.count} detections)",
+                _cm(validation.before.rms_m),
+                _cm(validation.after.rms_m),
+            ]
+        )
+    return _table(["", "before (x = 0)", "after"], rows)
+
+
+def _fit_lines(run: CalibrationRun) -> list[str]:
+    """The detections used, the solver and the residual; the notes on the input."""
+    p, r = run.problem, run.result
+    lines = [
+        f"Detections: {run.detections_text}. Method {r.method}, {r.iterations} iterations, "
+        f"residual {p.residual_kind}."
+    ]
+    if p.bound.notes:
+        lines += ["", "Input notes:", "", *(f"- {note}" for note in p.bound.notes)]
+    return lines
+
+
+def _checks(run: CalibrationRun, analysis: ReportAnalysis) -> list[tuple[bool, str]]:
+    """(passed, text) of each check: generalisation, plausibility, observability,
+    misplaced markers and the self-check."""
+    checks = []
+    validation = analysis.validation
+    if validation is not None:
+        ratio = validation.generalisation_ratio
+        checks.append(
+            (
+                ratio <= GENERALISATION_LIMIT,
+                f"held-out RMS / training RMS = {ratio:.2f} (<= {GENERALISATION_LIMIT:g}: the fit "
+                "predicts detections it has not seen)",
+            )
+        )
+    checks.append(
+        (not run.implausible, f"offsets plausible (all within {run.plausibility_limit_deg:g} deg)"
+         if not run.implausible else f"implausible offsets: {', '.join(run.implausible)}")
+    )  # fmt: skip
+    warnings = analysis.uncertainty.warnings
+    checks.append(
+        (not warnings, "every offset determined by the data" if not warnings
+         else f"{len(warnings)} observability warning(s), see below")
+    )  # fmt: skip
+    flagged = analysis.misplaced.flagged
+    checks.append(
+        (not flagged, "no misplaced markers" if not flagged
+         else f"misplaced marker(s): {', '.join(str(m.marker_id) for m in flagged)}")
+    )  # fmt: skip
+    checks.append((analysis.selfcheck.passed, analysis.selfcheck.message))
+    return checks
+
+
+def _offsets_section(
+    run: CalibrationRun, uncertainty: Uncertainty, truth: dict[str, float] | None
+) -> list[str]:
+    """The offsets with their standard errors (and ``truth``), how the set was chosen,
+    how the standard errors were estimated, their correlation and the conditioning."""
+    offsets = run.problem.offsets
+    return [
+        "## Offsets",
+        "",
+        *_offsets_table(run, uncertainty, truth),
+        *_chosen_offsets(run),
+        "",
+        _standard_errors_line(uncertainty),
+        "",
+        "Correlation of the estimates:",
+        "",
+        *_table(
+            [""] + list(offsets),
+            [
+                [n] + [f"{v:+.2f}" for v in uncertainty.correlation[i]]
+                for i, n in enumerate(offsets)
+            ],
+        ),
+        "",
+        "Singular values of the column-normalised Jacobian: "
+        + ", ".join(f"{s:.3f}" for s in uncertainty.singular_values)
+        + f" (condition {uncertainty.condition:.3g}).",
+        "",
+    ]
+
+
+def _offsets_table(
+    run: CalibrationRun, uncertainty: Uncertainty, truth: dict[str, float] | None
+) -> list[str]:
+    """Each offset's value, standard error, degrees of freedom and naive standard error
+    [deg]; with ``truth`` [rad], the true value and the error in standard errors."""
+    x, se = run.result.x, uncertainty.standard_errors
+    header = ["offset", "value [deg]", "standard error [deg]", "dof", "naive s.e. [deg]"]
+    if truth:
+        header += ["true [deg]", "error / s.e."]
+    rows = []
+    for i, name in enumerate(run.problem.offsets):
+        row = [
+            name,
+            _deg(x[i]),
+            _deg(se[i]),
+            _dof(uncertainty, i),
+            _deg(uncertainty.naive_standard_errors[i]),
+        ]
+        if truth:
+            t = truth.get(name)
+            row += (
+                ["-", "-"]
+                if t is None
+                else [_deg(t), f"{(x[i] - t) / se[i]:+.2f}" if se[i] > 0 else "-"]
+            )
+        rows.append(row)
+    return _table(header, rows)
+
+
+def _dof(uncertainty: Uncertainty, i: int) -> str:
+    dof = uncertainty.degrees_of_freedom
+    if dof is None or uncertainty.estimator != "frames" or not math.isfinite(dof[i]):
+        return "-"
+    return f"{dof[i]:.0f}"
+
+
+def _chosen_offsets(run: CalibrationRun) -> list[str]:
+    """A robot without a neck: why each offset of the set was chosen on this data."""
+    prefix = "offsets: "
+    chosen = [
+        n[len(prefix) :] for n in run.problem.bound.robot.config.notes if n.startswith(prefix)
+    ]
+    if not chosen:
+        return []
+    return [
+        "",
+        "Offset set chosen on this data (docs/robot-config.md):",
+        "",
+        *(f"- {note}" for note in chosen),
+    ]
+
+
+def _standard_errors_line(uncertainty: Uncertainty) -> str:
+    """How the standard errors were estimated: the estimator, the fit's loss, the clusters."""
+    unit = "m" if uncertainty.residual_kind == "ground" else "px"
+    fit = (
+        "least squares"
+        if uncertainty.loss == "linear"
+        else f"{uncertainty.loss} loss, scale {uncertainty.scale:.4g} {unit} (the fit's IRLS "
+        "weights in the sandwich), over every detection with a ground point, as the fit"
+    )
+    clusters = (
+        f"time blocks of {uncertainty.block_seconds:g} s (the EKF's orientation errors are "
+        "correlated over seconds)"
+        if uncertainty.block_seconds > 0
+        else "robot states (frames)"
+    )
+    estimator = (
+        f"sandwich clustered by {clusters} (CR3, leave one cluster out), each s.e. widened "
+        "so that +-3 s.e. is the 99.73 % interval of a t distribution with the dof shown"
+        if uncertainty.estimator == "frames"
+        else "naive"
+    )
+    return (
+        f"Standard errors: {estimator}; {fit}; over {uncertainty.n_frames} "
+        f"{'time blocks' if uncertainty.block_seconds > 0 else 'frames'}, "
+        f"{uncertainty.n_residuals} residuals "
+        f"(residual s.d. {math.sqrt(uncertainty.residual_variance):.4g} {unit})."
+    )
+
+
+def _warnings_section(uncertainty: Uncertainty) -> list[str]:
+    """The observability warnings with their advice."""
+    if uncertainty.warnings:
+        items = [f"- **{w.message}.** Advice: {w.advice}." for w in uncertainty.warnings]
+    else:
+        items = ["None: the data tell every offset apart."]
+    return ["## Warnings", "", *items, ""]
+
+
+def _misplaced_section(misplaced: MisplacedMarkers) -> list[str]:
+    """The markers whose mean residual stands out from their neighbours', and the test."""
+    flagged = misplaced.flagged
+    lines = ["## Misplaced markers", ""]
+    if flagged:
+        lines += _table(
+            ["marker", "layout x, y [m]", "detected at x, y [m]", "off by [cm]", "z", "detections"],
+            [
+                [
+                    str(m.marker_id),
+                    f"{m.position[0]:.3f}, {m.position[1]:.3f}",
+                    f"{m.apparent_position[0]:.3f}, {m.apparent_position[1]:.3f}",
+                    f"{100 * float(np.linalg.norm(m.offset)):.1f}",
+                    f"{m.z:.0f}",
+                    str(m.n),
+                ]
+                for m in flagged
+            ],
+        )
+        lines += ["", "Check the print and the placement of these markers (or fix carpet.yaml)."]
+    else:
+        lines += ["None."]
+    return lines + [
+        "",
+        f"Test: the mean residual of each marker with >= {misplaced.min_detections} detections, minus "
+        f"the median of its {misplaced.neighbours} nearest neighbours' means, flagged when >= "
+        f"{100 * misplaced.min_offset_m:g} cm and >= {misplaced.z_limit:g} standard errors "
+        f"({len(misplaced.markers)} markers tested, {len(misplaced.untested)} with too few detections).",
+        "",
+    ]
+
+
+def _band_sections(analysis: ReportAnalysis) -> list[list[str]]:
+    """The errors per distance band and per bearing band (and the held-out ones)."""
+    validation = analysis.validation
+    held_header = ["held-out n", "held-out RMS before", "held-out RMS after"] if validation else []
+    sections = []
+    for title, bands, held in (
+        (
+            "Error by distance from the feet centre",
+            analysis.by_distance,
+            validation.by_distance if validation else None,
+        ),
+        (
+            "Error by bearing (+ left)",
+            analysis.by_bearing,
+            validation.by_bearing if validation else None,
+        ),
+    ):
+        sections.append(
+            [
+                f"## {title}",
+                "",
+                "All inlier detections (and the held-out ones); errors [cm].",
+                "",
+                *_table(
+                    ["band", "detections", "RMS before", "RMS after", "95 % after"] + held_header,
+                    _band_rows(bands, held),
+                ),
+                "",
+            ]
+        )
+    return sections
 
 
 def _band_rows(bands: list[Band], held: list[Band] | None) -> list[list[str]]:
@@ -277,238 +488,39 @@ def _band_rows(bands: list[Band], held: list[Band] | None) -> list[list[str]]:
     return rows
 
 
-def _dof(uncertainty: Uncertainty, i: int) -> str:
-    dof = uncertainty.degrees_of_freedom
-    if dof is None or uncertainty.estimator != "frames" or not math.isfinite(dof[i]):
-        return "-"
-    return f"{dof[i]:.0f}"
-
-
-def report_markdown(
-    run: CalibrationRun,
-    uncertainty: Uncertainty,
-    validation: HeldOutValidation | None,
-    misplaced: MisplacedMarkers,
-    by_distance: list[Band],
-    by_bearing: list[Band],
-    figures: dict[str, FigureData],
-    *,
-    truth: dict[str, float] | None = None,
-    source: str | None = None,
-    selfcheck: SelfCheck | None = None,
-) -> str:
-    """The text of report.md: the summary numbers first, then the details and the figures."""
-    b, a, p, r = run.before, run.after, run.problem, run.result
-    lines = ["# Calibration report", ""]
-    lines += _table(
-        ["", "before (x = 0)", "after"],
-        [
-            ["J [m^2]", f"{b['J']:.4f}", f"{a['J']:.4f}"],
-            ["J reduction", "", f"{run.reduction_percent:.2f} %"],
-            ["J / detection [m^2]", f"{b['J_per_detection']:.6f}", f"{a['J_per_detection']:.6f}"],
-            ["RMS error [cm]", _cm(b["rms_m"]), _cm(a["rms_m"])],
-            ["mean error [cm]", _cm(b["mean_error_m"]), _cm(a["mean_error_m"])],
-        ]
-        + (
-            [
-                [
-                    f"held-out {validation.split} RMS [cm] ({validation.after.count} detections)",
-                    _cm(validation.before.rms_m),
-                    _cm(validation.after.rms_m),
-                ]
-            ]
-            if validation is not None
-            else []
-        ),
-    )
-    lines += [
+def _held_out_section(run: CalibrationRun, validation: HeldOutValidation | None) -> list[str]:
+    """The fit without the held-out share against the full fit, and the errors of both."""
+    if validation is None:
+        return []
+    return [
+        "## Held-out validation",
         "",
-        f"Detections: {run.detections_text}. Method {r.method}, {r.iterations} iterations, "
-        f"residual {p.residual_kind}.",
-        *(["", "Input notes:", ""] + [f"- {note}" for note in p.bound.notes] if p.bound.notes else []),
+        f"Split by {validation.split}: {len(validation.held_out)} {validation.split} held out "
+        f"({validation.n_total} detections, {validation.n_removed} removed as outliers or "
+        "missing the ground); fitted without them:",
         "",
-        "Checks:",
-        "",
-    ]
-    checks = []
-    if validation is not None:
-        ratio = validation.generalisation_ratio
-        checks.append(
-            (
-                ratio <= GENERALISATION_LIMIT,
-                f"held-out RMS / training RMS = {ratio:.2f} (<= {GENERALISATION_LIMIT:g}: the fit "
-                "predicts detections it has not seen)",
-            )
-        )
-    checks.append(
-        (not run.implausible, f"offsets plausible (all within {run.plausibility_limit_deg:g} deg)"
-         if not run.implausible else f"implausible offsets: {', '.join(run.implausible)}")
-    )  # fmt: skip
-    checks.append(
-        (not uncertainty.warnings, "every offset determined by the data" if not uncertainty.warnings
-         else f"{len(uncertainty.warnings)} observability warning(s), see below")
-    )  # fmt: skip
-    flagged = misplaced.flagged
-    checks.append(
-        (not flagged, "no misplaced markers" if not flagged
-         else f"misplaced marker(s): {', '.join(str(m.marker_id) for m in flagged)}")
-    )  # fmt: skip
-    if selfcheck is not None:
-        checks.append((selfcheck.passed, selfcheck.message))
-    lines += [f"- [{'x' if ok else ' '}] {text}" for ok, text in checks]
-    needed = uncertainty.frames_needed().message
-    lines += ["", f"{needed[0].upper()}{needed[1:]}."]
-    if source:
-        lines += ["", f"Source: {source}"]
-    lines += ["", f"Written {datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')}.", ""]
-
-    lines += ["## Offsets", ""]
-    se = uncertainty.standard_errors
-    header = ["offset", "value [deg]", "standard error [deg]", "dof", "naive s.e. [deg]"]
-    if truth:
-        header += ["true [deg]", "error / s.e."]
-    rows = []
-    for i, name in enumerate(p.offsets):
-        row = [
-            name,
-            _deg(r.x[i]),
-            _deg(se[i]),
-            _dof(uncertainty, i),
-            _deg(uncertainty.naive_standard_errors[i]),
-        ]
-        if truth:
-            t = truth.get(name)
-            row += (
-                ["-", "-"]
-                if t is None
-                else [_deg(t), f"{(r.x[i] - t) / se[i]:+.2f}" if se[i] > 0 else "-"]
-            )
-        rows.append(row)
-    lines += _table(header, rows)
-    chosen = [
-        n[len("offsets: ") :] for n in p.bound.robot.config.notes if n.startswith("offsets: ")
-    ]
-    if chosen:  # a robot without a neck: the set was chosen on this data
-        lines += ["", "Offset set chosen on this data (docs/robot-config.md):", ""]
-        lines += [f"- {note}" for note in chosen]
-    unit = "m" if uncertainty.residual_kind == "ground" else "px"
-    fit = (
-        "least squares"
-        if uncertainty.loss == "linear"
-        else f"{uncertainty.loss} loss, scale {uncertainty.scale:.4g} {unit} (the fit's IRLS "
-        "weights in the sandwich), over every detection with a ground point, as the fit"
-    )
-    clusters = (
-        f"time blocks of {uncertainty.block_seconds:g} s (the EKF's orientation errors are "
-        "correlated over seconds)"
-        if uncertainty.block_seconds > 0
-        else "robot states (frames)"
-    )
-    estimator = (
-        f"sandwich clustered by {clusters} (CR3, leave one cluster out), each s.e. widened "
-        "so that +-3 s.e. is the 99.73 % interval of a t distribution with the dof shown"
-        if uncertainty.estimator == "frames"
-        else "naive"
-    )
-    lines += [
-        "",
-        f"Standard errors: {estimator}; {fit}; over {uncertainty.n_frames} "
-        f"{'time blocks' if uncertainty.block_seconds > 0 else 'frames'}, "
-        f"{uncertainty.n_residuals} residuals "
-        f"(residual s.d. {math.sqrt(uncertainty.residual_variance):.4g} {unit}).",
-        "",
-        "Correlation of the estimates:",
-        "",
-    ]
-    corr = uncertainty.correlation
-    lines += _table(
-        [""] + list(p.offsets),
-        [[n] + [f"{v:+.2f}" for v in corr[i]] for i, n in enumerate(p.offsets)],
-    )
-    lines += [
-        "",
-        "Singular values of the column-normalised Jacobian: "
-        + ", ".join(f"{s:.3f}" for s in uncertainty.singular_values)
-        + f" (condition {uncertainty.condition:.3g}).",
-        "",
-        "## Warnings",
-        "",
-    ]
-    if uncertainty.warnings:
-        for w in uncertainty.warnings:
-            lines += [f"- **{w.message}.** Advice: {w.advice}."]
-    else:
-        lines += ["None: the data tell every offset apart."]
-    lines += ["", "## Misplaced markers", ""]
-    if flagged:
-        lines += _table(
-            ["marker", "layout x, y [m]", "detected at x, y [m]", "off by [cm]", "z", "detections"],
-            [
-                [
-                    str(m.marker_id),
-                    f"{m.position[0]:.3f}, {m.position[1]:.3f}",
-                    f"{m.apparent_position[0]:.3f}, {m.apparent_position[1]:.3f}",
-                    f"{100 * float(np.linalg.norm(m.offset)):.1f}",
-                    f"{m.z:.0f}",
-                    str(m.n),
-                ]
-                for m in flagged
-            ],
-        )
-        lines += ["", "Check the print and the placement of these markers (or fix carpet.yaml)."]
-    else:
-        lines += ["None."]
-    lines += [
-        "",
-        f"Test: the mean residual of each marker with >= {misplaced.min_detections} detections, minus "
-        f"the median of its {misplaced.neighbours} nearest neighbours' means, flagged when >= "
-        f"{100 * misplaced.min_offset_m:g} cm and >= {misplaced.z_limit:g} standard errors "
-        f"({len(misplaced.markers)} markers tested, {len(misplaced.untested)} with too few detections).",
-        "",
-    ]
-    held_header = ["held-out n", "held-out RMS before", "held-out RMS after"] if validation else []
-    for title, bands, held in (
-        (
-            "Error by distance from the feet centre",
-            by_distance,
-            validation.by_distance if validation else None,
-        ),
-        ("Error by bearing (+ left)", by_bearing, validation.by_bearing if validation else None),
-    ):
-        lines += [
-            f"## {title}",
-            "",
-            "All inlier detections (and the held-out ones); errors [cm].",
-            "",
-        ]
-        lines += _table(
-            ["band", "detections", "RMS before", "RMS after", "95 % after"] + held_header,
-            _band_rows(bands, held),
-        )
-        lines.append("")
-    if validation is not None:
-        lines += [
-            "## Held-out validation",
-            "",
-            f"Split by {validation.split}: {len(validation.held_out)} {validation.split} held out "
-            f"({validation.n_total} detections, {validation.n_removed} removed as outliers or "
-            "missing the ground); fitted without them:",
-            "",
-        ]
-        lines += _table(
+        *_table(
             ["offset", "fit without held-out [deg]", "full fit [deg]"],
-            [[n, _deg(validation.x_train[i]), _deg(r.x[i])] for i, n in enumerate(p.offsets)],
-        )
+            [
+                [n, _deg(validation.x_train[i]), _deg(run.result.x[i])]
+                for i, n in enumerate(run.problem.offsets)
+            ],
+        ),
+        "",
+        f"Training RMS {_cm(validation.train.rms_m)} cm; held-out RMS {_cm(validation.after.rms_m)} cm "
+        f"after, {_cm(validation.before.rms_m)} cm before; held-out 95 % {_cm(validation.after.p95_m)} cm.",
+        "",
+    ]
+
+
+def _figures_section(run: CalibrationRun, figures: dict[str, FigureData]) -> list[str]:
+    """The figures with their captions, and why Fig. 6 or 7 is left out."""
+    lines = ["## Figures", ""]
+    if run.cameras:  # several cameras: one marker's cluster is per camera
         lines += [
-            "",
-            f"Training RMS {_cm(validation.train.rms_m)} cm; held-out RMS {_cm(validation.after.rms_m)} cm "
-            f"after, {_cm(validation.before.rms_m)} cm before; held-out 95 % {_cm(validation.after.p95_m)} cm.",
+            "Figs. 6 and 7 (one marker's outlier removal) are drawn per camera: see Cameras.",
             "",
         ]
-    lines += latency_markdown(run)
-    lines += ["## Figures", ""]
-    if run.cameras:  # several cameras: one marker's cluster is per camera
-        lines += ["Figs. 6 and 7 (one marker's outlier removal) are drawn per camera: see Cameras.", ""]
     elif "fig6" not in figures:
         lines += [
             "Fig. 6 is left out: no marker has a removed detection farther than "
@@ -517,117 +529,18 @@ def report_markdown(
         ]
     if "fig7" not in figures and not run.cameras:
         lines += ["Fig. 7 is left out: every marker has false detections.", ""]
+    return lines + _figure_links(figures)
+
+
+def _figure_links(figures: dict[str, FigureData]) -> list[str]:
+    """Each figure's image link and caption."""
+    lines = []
     for fig in figures.values():
         lines += [f"![{fig.name}]({FIGURE_DIR}/{fig.file})", "", fig.caption, ""]
-    return "\n".join(lines)
-
-
-def write_report(
-    run: CalibrationRun,
-    out_dir: str | Path,
-    *,
-    holdout: str | None = "markers",
-    fraction: float = 0.2,
-    truth: dict[str, float] | None = None,
-    source: str | None = None,
-    dpi: int = 100,
-) -> Report:
-    """Analyse ``run``, draw the figures into ``out_dir/figures`` and write ``out_dir/report.md``.
-
-    ``holdout``: ``"markers"``, ``"poses"`` or None (no held-out fit);
-    ``truth``: optional true offsets [rad] (simulations) for a comparison column.
-    """
-    if holdout is not None and holdout not in SPLITS:
-        raise CalibrationError(f"report: holdout must be one of {SPLITS} or None, got {holdout!r}")
-    out = Path(out_dir)
-    p, x = run.problem, run.result.x
-    # the run's own self-check when the held-out split is the default one (computed once)
-    if (holdout, fraction) == (HOLDOUT, HOLDOUT_FRACTION):
-        check = run.selfcheck
-    else:
-        held = (
-            None
-            if holdout is None
-            else held_out_validation(
-                p,
-                split=holdout,
-                fraction=fraction,
-                method="lm",
-                loss=run.loss,
-                fit_rule=run.fitted.rule,
-            )
-        )
-        check = self_check(run, validation=held, holdout=None)
-    uncertainty, validation, misplaced = check.uncertainty, check.validation, check.misplaced
-    placement = run.bound.dataset.placement
-    zero = np.zeros(len(p.offsets))
-    before, after = p.ground_errors(zero), p.ground_errors(x)
-    by_distance = error_by_distance(p.targets, before, after, placement)
-    by_bearing = error_by_bearing(p.targets, before, after, placement)
-    several = bool(run.cameras)
-    # several cameras: the outlier rule groups by camera and marker, so Figs. 6 and 7
-    # (one marker's cluster) are drawn per camera, with every other figure
-    examples = OutlierExamples(None, None) if several else outlier_examples(run)
-    figures = build_figures(run, misplaced, examples)
-    per_camera = camera_figures(run) if several else {}
-    for fig in [*figures.values(), *(f for c in per_camera.values() for f in c.values())]:
-        with atomic_path(out / FIGURE_DIR / fig.file) as tmp:
-            fig.figure.savefig(tmp, dpi=dpi, format="png")
-    text = report_markdown(
-        run, uncertainty, validation, misplaced, by_distance, by_bearing, figures,
-        truth=truth, source=source, selfcheck=check,
-    )  # fmt: skip
-    if several:
-        text += "\n" + "\n".join(cameras_markdown(run, per_camera))
-        figures = {**figures, **{f"{c}/{k}": f for c, d in per_camera.items() for k, f in d.items()}}
-    markdown = out / REPORT_FILE
-    atomic_write_text(markdown, text)
-    return Report(
-        directory=out,
-        markdown=markdown,
-        text=text,
-        figures=figures,
-        uncertainty=uncertainty,
-        validation=validation,
-        misplaced=misplaced,
-        by_distance=by_distance,
-        by_bearing=by_bearing,
-        examples=examples,
-        selfcheck=check,
-    )
+    return lines
 
 
 # ----------------------------------------------------------------------------- several cameras
-def camera_view_run(run: CalibrationRun, camera: int) -> CalibrationRun:
-    """``run`` seen through one camera: its frames' problem (same inliers, same x)."""
-    view = run.problem.camera_view(camera)
-    zero = np.zeros(len(view.offsets))
-    return dataclasses.replace(
-        run, bound=view.bound, problem=view, before=view.statistics(zero),
-        after=view.statistics(run.result.x),
-    )  # fmt: skip
-
-
-def camera_figures(run: CalibrationRun) -> dict[str, dict[str, FigureData]]:
-    """Camera name -> the report's figures of that camera's detections (files
-    ``<camera>_<figure>.png``, captions led by the camera's name)."""
-    result: dict[str, dict[str, FigureData]] = {}
-    for index in run.problem.cameras_present():
-        name = run.problem.camera_names[index]
-        view = camera_view_run(run, index)
-        misplaced = misplaced_markers(view.problem, view.result.x)
-        figures = build_figures(view, misplaced, outlier_examples(view))
-        result[name] = {
-            key: dataclasses.replace(
-                fig, name=f"{name} {fig.name}", file=f"{name}_{fig.file}",
-                caption=f"Camera {name}: {fig.caption}",
-            )  # fmt: skip
-            for key, fig in figures.items()
-            if key != "latency"  # one time offset for the robot: drawn once
-        }
-    return result
-
-
 def cameras_markdown(run: CalibrationRun, figures: dict[str, dict[str, FigureData]]) -> list[str]:
     """report.md's section on several cameras: each camera's numbers at the joint
     solution, its calibration alone, and its figures."""
@@ -639,8 +552,24 @@ def cameras_markdown(run: CalibrationRun, figures: dict[str, dict[str, FigureDat
         "solution (RMS [cm]), and each camera calibrated alone on its own inliers (the shared "
         "offsets and its mount offsets; calibrate/assess/cameras.py):",
         "",
+        *_cameras_table(run),
+        "",
+        *_cameras_offsets_table(run),
+        "",
     ]
-    lines += _table(
+    for r in run.cameras:
+        lines += [f"{r.name}: {note}" for note in r.notes]
+    for name, figs in figures.items():
+        lines += ["", f"### Camera {name}", ""]
+        if "fig6" not in figs:
+            lines += [f"Fig. 6 is left out for {name}: no false detections found.", ""]
+        lines += _figure_links(figs)
+    return lines
+
+
+def _cameras_table(run: CalibrationRun) -> list[str]:
+    """Each camera's frames, detections used and RMS before and after at the joint solution."""
+    return _table(
         ["camera", "frames", "detections used", "RMS before", "RMS after"],
         [
             [r.name, str(r.frames), f"{r.detections_used} of {r.detections_total}",
@@ -648,6 +577,11 @@ def cameras_markdown(run: CalibrationRun, figures: dict[str, dict[str, FigureDat
             for r in run.cameras
         ],
     )  # fmt: skip
+
+
+def _cameras_offsets_table(run: CalibrationRun) -> list[str]:
+    """Each offset [deg] of the joint solve and of each camera calibrated alone, with the
+    standard errors ("-" where a camera alone has no such offset)."""
     se = run.selfcheck.uncertainty.standard_errors
     header = ["offset", "joint [deg]", "s.e."]
     for r in run.cameras:
@@ -662,88 +596,106 @@ def cameras_markdown(run: CalibrationRun, figures: dict[str, dict[str, FigureDat
             else:
                 row += ["-", ""]
         rows.append(row)
-    lines += ["", *_table(header, rows), ""]
-    for r in run.cameras:
-        lines += [f"{r.name}: {note}" for note in r.notes]
-    for name, figs in figures.items():
-        lines += ["", f"### Camera {name}", ""]
-        if "fig6" not in figs:
-            lines += [f"Fig. 6 is left out for {name}: no false detections found.", ""]
-        for fig in figs.values():
-            lines += [f"![{fig.name}]({FIGURE_DIR}/{fig.file})", "", fig.caption, ""]
-    return lines
+    return _table(header, rows)
 
 
 # ----------------------------------------------------------------------------- camera latency
-def latency_figure(run: CalibrationRun) -> FigureData | None:
-    """The residual-vs-velocity figure; None when no joint velocity is known, and
-    without a joint stream unless the residuals correlate with the sweep direction."""
-    latency = run.time_offset
-    if latency is None or (latency.before is None and latency.after is None):
-        return None
-    if run.bound.dataset.joint_stream is None and latency.direction_message() is None:
-        return None
-    series = []
-    if latency.before is latency.after or latency.before is None:
-        series.append(("calibration", latency.after))
-    else:
-        series += [("before", latency.before), ("after", latency.after)]
-    sweep = latency.after or latency.before
-    fig, layers = residual_vs_velocity_figure(
-        sweep.joint,  # type: ignore[union-attr]
-        [(label, s.velocity, s.apparent) for label, s in series if s is not None],
-    )
-    source = sweep.source  # type: ignore[union-attr]
-    caption = (
-        "Each frame's apparent error of the sweep joint (the joint value that best explains "
-        f"its residuals) vs the joint's velocity ({source}); a slope is a camera latency"
-        + (
-            ": before (grey) with the time offset at its start, after (blue) at the estimate."
-            if latency.estimated
-            else "."
-        )
-    )
-    return FigureData("latency", "latency_residual_vs_velocity.png", caption, fig, layers)
-
-
 def latency_markdown(run: CalibrationRun) -> list[str]:
-    """The report's "Camera latency" section."""
+    """The report's "Camera latency" section (none without a time offset)."""
     latency = run.time_offset
     if latency is None:
         return []
-    lines = ["## Camera latency", "", f"{latency.message[0].upper()}{latency.message[1:]}."]
-    if latency.estimated and latency.offsets_at_start is not None:
-        lines += [
-            "",
-            f"Offsets with the time offset fixed at {1000 * latency.start:+.1f} ms, and what "
-            "estimating it changed:",
-            "",
-        ]
-        lines += _table(
+    return [
+        "## Camera latency",
+        "",
+        _sentence(latency.message),
+        *_latency_changes(run, latency),
+        "",
+        _sweep_direction_line(latency),
+        "",
+    ]
+
+
+def _latency_changes(run: CalibrationRun, latency: TimeOffset) -> list[str]:
+    """An estimated time offset: the offsets [deg] at its start value and what estimating it changed."""
+    if not latency.estimated or latency.offsets_at_start is None:
+        return []
+    start = latency.offsets_at_start
+    return [
+        "",
+        f"Offsets with the time offset fixed at {1000 * latency.start:+.1f} ms, and what "
+        "estimating it changed:",
+        "",
+        *_table(
             ["offset", f"at {1000 * latency.start:+.1f} ms [deg]", "final [deg]", "change [deg]"],
             [
-                [
-                    name,
-                    _deg(latency.offsets_at_start[name]),
-                    _deg(value),
-                    f"{math.degrees(value - latency.offsets_at_start[name]):+.4f}",
-                ]
+                [name, _deg(start[name]), _deg(value), f"{math.degrees(value - start[name]):+.4f}"]
                 for name, value in run.result.offsets.items()
-                if name in latency.offsets_at_start
+                if name in start
             ],
-        )
+        ),
+    ]
+
+
+def _sweep_direction_line(latency: TimeOffset) -> str:
+    """Whether the residuals depend on the sweep direction (a latency left in the data)."""
     warning = latency.direction_message()
     check = latency.direction_after
     if warning:
-        lines += ["", f"**{warning}.**"]
-    elif check is not None:
-        lines += [
-            "",
+        return f"**{warning}.**"
+    if check is not None:
+        return (
             f"The residuals do not depend on the sweep direction: frames turning '{check.joint}' "
             f"one way and the other differ by {math.degrees(check.difference):+.4f} deg "
             f"({check.z:.1f} s.e.; flagged above {DIRECTION_Z:g} s.e. and "
-            f"{math.degrees(DIRECTION_MIN_RAD):g} deg).",
-        ]
-    else:
-        lines += ["", "Too few frames sweep in both directions to test the residuals for latency."]
-    return lines + [""]
+            f"{math.degrees(DIRECTION_MIN_RAD):g} deg)."
+        )
+    return "Too few frames sweep in both directions to test the residuals for latency."
+
+
+# ----------------------------------------------------------------------------- writing
+def write_report(
+    run: CalibrationRun,
+    out_dir: str | Path,
+    *,
+    holdout: str | None = HOLDOUT,
+    fraction: float = HOLDOUT_FRACTION,
+    truth: dict[str, float] | None = None,
+    source: str | None = None,
+    dpi: int = 100,
+) -> Report:
+    """Analyse ``run``, draw the figures into ``out_dir/figures`` and write ``out_dir/report.md``.
+
+    ``holdout``: ``"markers"``, ``"poses"`` or None (no held-out fit);
+    ``truth``: optional true offsets [rad] (simulations) for a comparison column.
+    """
+    out = Path(out_dir)
+    analysis = report_analysis(run, holdout, fraction)
+    figures = build_figures(run, analysis.misplaced, analysis.examples)
+    per_camera = camera_figures(run) if run.cameras else {}
+    _save_figures(
+        [*figures.values(), *(f for c in per_camera.values() for f in c.values())], out, dpi
+    )
+    text = report_markdown(run, analysis, figures, per_camera, ReportOptions(truth, source))
+    markdown = out / REPORT_FILE
+    atomic_write_text(markdown, text)
+    return Report(
+        directory=out,
+        markdown=markdown,
+        text=text,
+        figures={**figures, **{f"{c}/{k}": f for c, d in per_camera.items() for k, f in d.items()}},
+        uncertainty=analysis.uncertainty,
+        validation=analysis.validation,
+        misplaced=analysis.misplaced,
+        by_distance=analysis.by_distance,
+        by_bearing=analysis.by_bearing,
+        examples=analysis.examples,
+        selfcheck=analysis.selfcheck,
+    )
+
+
+def _save_figures(figures: list[FigureData], out: Path, dpi: int) -> None:
+    """Each figure as ``out/figures/<file>`` (PNG at ``dpi``), written atomically."""
+    for fig in figures:
+        with atomic_path(out / FIGURE_DIR / fig.file) as tmp:
+            fig.figure.savefig(tmp, dpi=dpi, format="png")

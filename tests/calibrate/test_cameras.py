@@ -645,7 +645,8 @@ def test_report_per_camera() -> None:
     (The figures are built, not saved: saving them is the report's own tests' work.)"""
     import matplotlib.pyplot as plt
 
-    from calibrate.output.report import camera_figures, cameras_markdown
+    from calibrate.output.report import cameras_markdown
+    from calibrate.output.report_figures import camera_figures
 
     simulation = small_session(n_frames=20, seed=10, false_positive_rate=0.05)
     run = _run(simulation.dataset)

@@ -18,7 +18,7 @@ from matplotlib.text import Text
 from matplotlib.transforms import Bbox
 
 from calibrate.assess.selfcheck import self_check
-from calibrate.output.report import FigureData, build_figures, outlier_examples
+from calibrate.output.report_figures import FigureData, build_figures, outlier_examples
 from calibrate.pipeline import calibrate_dataset
 from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
 from robot_description.model import RobotModel

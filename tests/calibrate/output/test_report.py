@@ -14,11 +14,8 @@ from matplotlib.figure import Figure
 
 from calibrate.cli.program import main
 from calibrate.output.figures import View, draw_coverage
-from calibrate.output.report import (
-    FALSE_DETECTION_SPREADS,
-    outlier_examples,
-    write_report,
-)
+from calibrate.output.report import write_report
+from calibrate.output.report_figures import FALSE_DETECTION_SPREADS, outlier_examples
 from calibrate.pipeline import calibrate_dataset
 from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
 from calibrate.targets.carpet.layout import Carpet

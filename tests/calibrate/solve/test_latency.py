@@ -10,7 +10,8 @@ import pytest
 import yaml
 
 from calibrate.cli.program import main
-from calibrate.output.report import latency_figure, latency_markdown
+from calibrate.output.report import latency_markdown
+from calibrate.output.report_figures import latency_figure
 from calibrate.pipeline import CalibrationSettings, calibrate_dataset
 from calibrate.session.binding import bind
 from calibrate.session.reader import load_dataset
