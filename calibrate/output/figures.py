@@ -390,14 +390,7 @@ def draw_error_vs_distance(
             distance, np.maximum(1000 * errors, ERROR_FLOOR_MM), s=2, c=colour, alpha=0.3, lw=0,
             label=f"{label}: one detection", rasterized=True,
         )  # fmt: skip
-    far = max(float(distance.max()) if len(distance) else edges[-2], edges[-2]) + 0.1
-    ends = np.array([min(e, far) for e in edges])
-    filled = np.isfinite(rms_before)  # empty bands are not drawn
-    for rms, colour, label in ((rms_before, BLACK, "before"), (rms_after, RED, "after")):
-        ax.hlines(
-            1000 * rms[filled], ends[:-1][filled], ends[1:][filled], colors=colour, lw=2,
-            label=f"{label}: RMS per band",
-        )  # fmt: skip
+    _band_lines(ax, distance, edges, rms_before, rms_after)
     ax.set_yscale("log")
     ax.yaxis.set_major_locator(LogLocator(base=10))
     ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
@@ -412,6 +405,26 @@ def draw_error_vs_distance(
         "rms_after": rms_after,
         "edges": np.asarray(edges, float),
     }
+
+
+def _band_lines(
+    ax: Axes,
+    distance: np.ndarray,
+    edges: tuple[float, ...],
+    rms_before: np.ndarray,
+    rms_after: np.ndarray,
+) -> None:
+    """The (B,) RMS per distance band [m], before and after, as horizontal lines in mm over
+    each band (``edges`` [m]); the open last band ends past the farthest ``distance`` (N,)
+    [m], and empty bands are not drawn."""
+    far = max(float(distance.max()) if len(distance) else edges[-2], edges[-2]) + 0.1
+    ends = np.array([min(e, far) for e in edges])
+    filled = np.isfinite(rms_before)
+    for rms, colour, label in ((rms_before, BLACK, "before"), (rms_after, RED, "after")):
+        ax.hlines(
+            1000 * rms[filled], ends[:-1][filled], ends[1:][filled], colors=colour, lw=2,
+            label=f"{label}: RMS per band",
+        )  # fmt: skip
 
 
 def draw_coverage(ax: Axes, carpet: Carpet, counts: np.ndarray) -> dict[str, Any]:
@@ -498,20 +511,7 @@ def outlier_figure(
     points = np.asarray(points, float).reshape(-1, 2)
     removed = np.asarray(removed, bool)
     truth = np.asarray(truth, float).reshape(2)
-    kept = points[~removed] if (~removed).any() else points
-    centre = kept.mean(axis=0)
-    spread = max(float(np.sqrt(np.mean(np.sum((kept - centre) ** 2, axis=1)))), 1e-4)
-    far = np.linalg.norm(points - centre, axis=1) > FAR_SPREADS * spread
-    rel = _rel_mm(points, truth)
-    if far.any():
-        near = np.vstack([rel[~far], _rel_mm(points.mean(axis=0), truth)])
-        box = (near.min(axis=0), near.max(axis=0))
-        zoom = f"(b) zoom on the cluster ({int((removed & ~far).sum())} tail detections removed)"
-    else:
-        c = _rel_mm(centre, truth)[0]
-        half = CORE_SPREADS * spread * 1000.0
-        box = (c - half, c + half)
-        zoom = f"(b) zoom on the core: ±{CORE_SPREADS:g} × the spread ({1000 * spread:.1f} mm)"
+    far, box, zoom = _cluster_zoom(points, removed, truth)
     fig = new_figure((10, 4.8))
     axes = fig.subplots(1, 2)
     n_far = int((removed & far).sum())
@@ -527,6 +527,32 @@ def outlier_figure(
         f"detections removed ({where})"
     )
     return fig, layers
+
+
+def _cluster_zoom(
+    points: np.ndarray, removed: np.ndarray, truth: np.ndarray
+) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray], str]:
+    """Where Fig. 6 / 7 (b) zooms for one marker's detections (N, 2) [m], ``removed`` (N,).
+
+    Returns the (N,) far ones (> ``FAR_SPREADS`` spreads from the kept mean: false
+    detections), the (dy, dx) [mm] corners lo, hi from ``truth`` (2,) [m] and the
+    panel's title: the cluster and its cut tails when some are far, else the core
+    (+- ``CORE_SPREADS`` spreads around the kept mean).
+    """
+    kept = points[~removed] if (~removed).any() else points
+    centre = kept.mean(axis=0)
+    spread = max(float(np.sqrt(np.mean(np.sum((kept - centre) ** 2, axis=1)))), 1e-4)
+    far = np.linalg.norm(points - centre, axis=1) > FAR_SPREADS * spread
+    if far.any():
+        near = np.vstack([_rel_mm(points, truth)[~far], _rel_mm(points.mean(axis=0), truth)])
+        box = (near.min(axis=0), near.max(axis=0))
+        title = f"(b) zoom on the cluster ({int((removed & ~far).sum())} tail detections removed)"
+    else:
+        c = _rel_mm(centre, truth)[0]
+        half = CORE_SPREADS * spread * 1000.0
+        box = (c - half, c + half)
+        title = f"(b) zoom on the core: ±{CORE_SPREADS:g} × the spread ({1000 * spread:.1f} mm)"
+    return far, box, title
 
 
 def zoom_markers(
@@ -636,9 +662,7 @@ def draw_residual_vs_velocity(
         dots, line = colours.get(label, (BLUE, RED))
         v, a = np.degrees(np.asarray(velocity, float)), np.degrees(np.asarray(apparent, float))
         slope = float(v @ a / (v @ v)) if v @ v > 0 else 0.0  # [deg / (deg/s)] = [s]
-        ax.scatter(
-            v, a, s=5, c=dots, alpha=0.5, lw=0, label=f"{label}: one frame", rasterized=True
-        )
+        ax.scatter(v, a, s=5, c=dots, alpha=0.5, lw=0, label=f"{label}: one frame", rasterized=True)
         ends = np.array([v.min(), v.max()]) if len(v) else np.zeros(2)
         ax.plot(ends, slope * ends, c=line, lw=2, label=f"{label}: slope {1000 * slope:+.1f} ms")
         layers[label] = np.column_stack([v, a])
