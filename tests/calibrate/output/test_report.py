@@ -97,6 +97,24 @@ def test_report_opens_with_the_summary_numbers(report) -> None:
     assert not list(report.directory.rglob(".*tmp*"))  # atomic writes leave nothing behind
 
 
+def test_report_sections_in_order_each_after_a_blank_line(report) -> None:
+    lines = report.text.splitlines()
+    headers = [line for line in lines if line.startswith("## ")]
+    latency = ["## Camera latency"] if moved_run().time_offset is not None else []
+    assert headers == [
+        "## Offsets",
+        "## Warnings",
+        "## Misplaced markers",
+        "## Error by distance from the feet centre",
+        "## Error by bearing (+ left)",
+        "## Held-out validation",
+        *latency,
+        "## Figures",
+    ]
+    assert all(lines[lines.index(h) - 1] == "" and lines[lines.index(h) + 1] == "" for h in headers)
+    assert report.text.endswith(".\n") and not report.text.endswith("\n\n")
+
+
 def test_fig5_all_detections_before_calibration_at_two_alphas(report) -> None:
     p = moved_run().problem
     points, valid = p.ground_points(np.zeros(5), inliers_only=False)
