@@ -14,11 +14,8 @@ from matplotlib.figure import Figure
 
 from calibrate.cli.program import main
 from calibrate.output.figures import View, draw_coverage
-from calibrate.output.report import (
-    FALSE_DETECTION_SPREADS,
-    outlier_examples,
-    write_report,
-)
+from calibrate.output.report import write_report
+from calibrate.output.report_figures import FALSE_DETECTION_SPREADS, outlier_examples
 from calibrate.pipeline import calibrate_dataset
 from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
 from calibrate.targets.carpet.layout import Carpet
@@ -98,6 +95,24 @@ def test_report_opens_with_the_summary_numbers(report) -> None:
         w_in, h_in = fig.figure.get_size_inches()
         assert (width, height) == (round(100 * w_in), round(100 * h_in))
     assert not list(report.directory.rglob(".*tmp*"))  # atomic writes leave nothing behind
+
+
+def test_report_sections_in_order_each_after_a_blank_line(report) -> None:
+    lines = report.text.splitlines()
+    headers = [line for line in lines if line.startswith("## ")]
+    latency = ["## Camera latency"] if moved_run().time_offset is not None else []
+    assert headers == [
+        "## Offsets",
+        "## Warnings",
+        "## Misplaced markers",
+        "## Error by distance from the feet centre",
+        "## Error by bearing (+ left)",
+        "## Held-out validation",
+        *latency,
+        "## Figures",
+    ]
+    assert all(lines[lines.index(h) - 1] == "" and lines[lines.index(h) + 1] == "" for h in headers)
+    assert report.text.endswith(".\n") and not report.text.endswith("\n\n")
 
 
 def test_fig5_all_detections_before_calibration_at_two_alphas(report) -> None:
