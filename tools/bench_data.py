@@ -30,9 +30,10 @@ from benchlib import write_section  # noqa: E402
 from calibrate.session.dataset import Dataset, Detections, FrameTable, Placement  # noqa: E402
 from calibrate.session.reader import load_dataset  # noqa: E402
 from calibrate.session.writer import write_dataset  # noqa: E402
+from calibrate.simulation.imaging import ray_grid  # noqa: E402
 from calibrate.targets.carpet.detect import detect_markers  # noqa: E402
 from calibrate.targets.carpet.layout import default_carpet  # noqa: E402
-from calibrate.targets.carpet.render import look_pose, ray_grid, render_frame  # noqa: E402
+from calibrate.targets.carpet.render import look_pose, render_frame  # noqa: E402
 from ipm.camera import CameraModel  # noqa: E402
 
 SECTION = "data"

@@ -69,6 +69,7 @@ from calibrate.session.dataset import (
 )
 from calibrate.session.joint_stream import JointStream
 from calibrate.session.writer import write_dataset
+from calibrate.simulation.imaging import Exposure
 from calibrate.targets.carpet.layout import Carpet, default_carpet, marker_bits, marker_corners
 from estimation.imu_sim import ImuSpec, mounted, simulate_imu, standing_sway
 from ipm.camera import CameraModel
@@ -1089,13 +1090,13 @@ def _render_one(args: tuple) -> tuple[np.ndarray, object]:
 
     carpet, camera, R, t, seed = args
     rng = np.random.default_rng(seed)
-    image = render_frame(
-        carpet, camera, R, t, rng,
+    exposure = Exposure(
         blur_sigma_px=float(rng.uniform(0.3, 0.8)),
         noise_std=float(rng.uniform(1.0, 3.0)),
         brightness=float(rng.uniform(0.8, 1.15)),
         contrast=float(rng.uniform(0.85, 1.1)),
-    )  # fmt: skip
+    )
+    image = render_frame(carpet, camera, R, t, rng, exposure)
     return image, detect_markers(image, carpet)
 
 

@@ -7,7 +7,9 @@ same geometry as the PDF). Supersampling anti-aliases; then Gaussian blur
 (optics), brightness / contrast and sensor noise. Rays that do not hit the
 ground in front of the camera (above the horizon) get ``background``.
 
-The per-camera ray grid is cached (only the pose changes between frames).
+The per-camera ray grid (:func:`calibrate.simulation.imaging.ray_grid`) is cached
+(only the pose changes between frames); the exposure is
+:func:`calibrate.simulation.imaging.expose`.
 The ray-plane intersection is inline float32 arithmetic, about 4x faster than
 ``ipm.ground.rays_to_ground`` on 1.2 M rays; tests/calibrate/targets/carpet/test_render.py checks it
 against ``ipm.ground.pixels_to_ground`` pixel by pixel.
@@ -17,11 +19,13 @@ from __future__ import annotations
 
 import functools
 import math
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from calibrate.exceptions import RenderError
+from calibrate.simulation.imaging import Exposure, expose, ray_grid
 from calibrate.targets.carpet.layout import Carpet
 from calibrate.targets.carpet.pdf import rasterize_carpet
 from ipm.camera import CameraModel
@@ -30,6 +34,8 @@ WHITE = 235.0  # carpet [grey level]
 BLACK = 22.0  # marker modules [grey level]
 FLOOR = 110.0  # green-ish grey floor around the carpet, as grey [grey level]
 BACKGROUND = 70.0  # above the horizon [grey level]
+#: A carpet image's exposure by default.
+CARPET_EXPOSURE = Exposure()
 
 
 @functools.lru_cache(maxsize=4)
@@ -47,27 +53,6 @@ def default_texel(carpet: Carpet) -> float:
         return 0.002
     module = float(carpet.sizes.min()) / (carpet.bits + 2)
     return min(0.002, module / 6.0)
-
-
-@functools.lru_cache(maxsize=4)
-def ray_grid(camera: CameraModel, supersample: int) -> tuple[np.ndarray, np.ndarray]:
-    """(H*s, W*s) float32 normalized ray coordinates (x/z, y/z) of every sub-pixel centre.
-
-    Sub-pixel (i, j) of pixel (u, v) sits at u + (j + 0.5) / s - 0.5 (OpenCV
-    pixel centres), so averaging s x s blocks gives the pixel's value. NaN where
-    the pixel has no ray (outside the distortion's valid domain).
-    """
-    s = supersample
-    u = (np.arange(camera.width * s) + 0.5) / s - 0.5
-    v = (np.arange(camera.height * s) + 0.5) / s - 0.5
-    uu, vv = np.meshgrid(u, v)
-    normalized = camera.undistort(np.column_stack([uu.ravel(), vv.ravel()]))
-    shape = (camera.height * s, camera.width * s)
-    rx = normalized[:, 0].reshape(shape).astype(np.float32)
-    ry = normalized[:, 1].reshape(shape).astype(np.float32)
-    rx.setflags(write=False)
-    ry.setflags(write=False)
-    return rx, ry
 
 
 def look_pose(
@@ -90,21 +75,27 @@ def look_pose(
     return R_world_camera @ R_camera_rolled, np.array([x, y, height], dtype=float)
 
 
+@dataclass(frozen=True)
+class CarpetScene:
+    """What lies around the carpet and how finely it is drawn.
+
+    ``background``: grey level above the horizon; ``floor``: the floor around the
+    carpet; ``texel``: texture resolution [m] (None: ``default_texel(carpet)``).
+    """
+
+    background: float = BACKGROUND
+    floor: float = FLOOR
+    texel: float | None = None
+
+
 def render_frame(
     carpet: Carpet,
     camera: CameraModel,
     R_world_camera: np.ndarray,
     t_world_camera: np.ndarray,
     rng: np.random.Generator,
-    *,
-    supersample: int = 2,
-    blur_sigma_px: float = 0.5,
-    noise_std: float = 2.0,
-    brightness: float = 1.0,
-    contrast: float = 1.0,
-    background: float = BACKGROUND,
-    floor: float = FLOOR,
-    texel: float | None = None,
+    exposure: Exposure = CARPET_EXPOSURE,
+    scene: CarpetScene = CarpetScene(),
 ) -> np.ndarray:
     """(H, W) uint8 grey image of ``carpet`` seen by ``camera`` at the given pose.
 
@@ -112,13 +103,29 @@ def render_frame(
         R_world_camera: (3, 3) rotation, optical camera frame -> world.
         t_world_camera: (3,) camera centre in the world (carpet) frame [m], above the ground.
         rng: noise source.
-        supersample: sub-pixels per pixel side (anti-aliasing).
-        blur_sigma_px: Gaussian blur sigma [px] (0: none).
-        noise_std: sensor noise standard deviation [grey levels].
-        brightness: gain on the grey levels; ``contrast`` scales about mid-grey (128).
-        background: grey level above the horizon; ``floor``: the floor around the carpet.
-        texel: texture resolution [m] (default: ``default_texel(carpet)``).
+        exposure: supersampling, blur, noise, brightness and contrast (a grey image has
+            no colour cast).
+        scene: the background, the floor and the texture resolution.
     """
+    R, t = _checked_pose(R_world_camera, t_world_camera)
+    supersample = exposure.supersample
+    if not isinstance(supersample, int) or supersample < 1:
+        raise RenderError(f"render_frame: supersample must be an integer >= 1, got {supersample}")
+    if tuple(exposure.cast) != (1.0, 1.0, 1.0):
+        raise RenderError(f"render_frame: a grey image has no colour cast, got {exposure.cast}")
+    texel = default_texel(carpet) if scene.texel is None else float(scene.texel)
+    if not (math.isfinite(texel) and texel > 0):
+        raise RenderError(f"render_frame: texel must be positive [m], got {texel}")
+    image = _ground_image(carpet, camera, R, t, supersample, texel, scene)
+    if supersample > 1:
+        image = cv2.resize(image, (camera.width, camera.height), interpolation=cv2.INTER_AREA)
+    return expose(image, exposure, rng)
+
+
+def _checked_pose(
+    R_world_camera: np.ndarray, t_world_camera: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The pose as float arrays, refused unless a rotation and a centre above the ground."""
     R = np.asarray(R_world_camera, dtype=float)
     t = np.asarray(t_world_camera, dtype=float).reshape(-1)
     if R.shape != (3, 3) or t.shape != (3,) or not (np.isfinite(R).all() and np.isfinite(t).all()):
@@ -130,11 +137,21 @@ def render_frame(
         raise RenderError("render_frame: R_world_camera is not a rotation matrix")
     if t[2] <= 0:
         raise RenderError(f"render_frame: camera height {t[2]} m must be above the ground (> 0)")
-    if not isinstance(supersample, int) or supersample < 1:
-        raise RenderError(f"render_frame: supersample must be an integer >= 1, got {supersample}")
-    texel = default_texel(carpet) if texel is None else float(texel)
-    if not (math.isfinite(texel) and texel > 0):
-        raise RenderError(f"render_frame: texel must be positive [m], got {texel}")
+    return R, t
+
+
+def _ground_image(
+    carpet: Carpet,
+    camera: CameraModel,
+    R: np.ndarray,
+    t: np.ndarray,
+    supersample: int,
+    texel: float,
+    scene: CarpetScene,
+) -> np.ndarray:
+    """(H*s, W*s) float32 grey levels of the ground along every sub-pixel's ray: the
+    carpet's texture where the ray meets it, the floor around it, the background above
+    the horizon."""
     texture = carpet_texture(carpet, texel)
     rx, ry = ray_grid(camera, supersample)
 
@@ -161,16 +178,7 @@ def render_frame(
         map_row,
         interpolation=cv2.INTER_LINEAR,
         borderMode=cv2.BORDER_CONSTANT,
-        borderValue=float(floor),
+        borderValue=float(scene.floor),
     )
-    image[~hit] = float(background)
-    if supersample > 1:
-        image = cv2.resize(image, (camera.width, camera.height), interpolation=cv2.INTER_AREA)
-    if blur_sigma_px > 0:
-        image = cv2.GaussianBlur(image, (0, 0), blur_sigma_px)
-    image = (image - 128.0) * np.float32(contrast) + 128.0
-    image *= np.float32(brightness)
-    if noise_std > 0:
-        image += rng.standard_normal(image.shape, dtype=np.float32) * np.float32(noise_std)
-    np.clip(image, 0.0, 255.0, out=image)
-    return (image + 0.5).astype(np.uint8)
+    image[~hit] = float(scene.background)
+    return image

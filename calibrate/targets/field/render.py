@@ -1,9 +1,10 @@
 """Render the field as the robot's camera sees it (colour), with distractors.
 
-The same ray casting as the carpet's :mod:`calibrate.targets.carpet.render` (its per-camera
-ray grid, exact camera model, supersampling, blur, noise): each (sub-)pixel's
-ray meets the ground, which is looked up in a colour texture of the field
-(grass with mowing stripes and texel noise, white lines). On top, per frame,
+The same ray casting as the carpet's :mod:`calibrate.targets.carpet.render` (the
+per-camera ray grid and the exposure of :mod:`calibrate.simulation.imaging`: exact
+camera model, supersampling, blur, noise): each (sub-)pixel's ray meets the ground,
+which is looked up in a colour texture of the field (grass with mowing stripes and
+texel noise, white lines). On top, per frame,
 things a line detector must not take for lines:
 
 - a ball (white with black patches) lying on the field;
@@ -25,7 +26,7 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from calibrate.targets.carpet.render import ray_grid
+from calibrate.simulation.imaging import Exposure, expose, ray_grid
 from calibrate.targets.field.model import FieldModel
 from ipm.camera import CameraModel
 from ipm.ground import ground_to_pixels
@@ -36,6 +37,8 @@ TEXEL_M = 0.005
 GRASS_BGR = (40.0, 125.0, 45.0)
 LINE_BGR = (225.0, 230.0, 230.0)
 BACKGROUND_BGR = (120.0, 110.0, 105.0)  # above the horizon and off the carpet: a hall
+#: A field image's exposure by default.
+FIELD_EXPOSURE = Exposure(blur_sigma_px=0.6, noise_std=3.0)
 
 
 @functools.lru_cache(maxsize=2)
@@ -147,22 +150,31 @@ def render_field_frame(
     R_world_camera: np.ndarray,
     t_world_camera: np.ndarray,
     rng: np.random.Generator,
+    exposure: Exposure = FIELD_EXPOSURE,
     *,
     objects: list | None = None,
-    supersample: int = 2,
-    blur_sigma_px: float = 0.6,
-    noise_std: float = 3.0,
-    brightness: float = 1.0,
-    contrast: float = 1.0,
-    cast: tuple[float, float, float] = (1.0, 1.0, 1.0),
 ) -> np.ndarray:
     """(H, W, 3) uint8 BGR image of ``field`` (and ``objects``, see :func:`distractors`)
     seen from the pose (``R_world_camera`` (3, 3) optical -> field, ``t_world_camera`` (3,) [m]).
 
-    ``brightness`` a gain, ``contrast`` about mid-grey, ``cast`` a per-channel gain (B, G, R).
+    ``exposure``: supersampling, blur, noise, brightness (a gain), contrast (about
+    mid-grey) and cast (a per-channel gain, B, G, R).
     """
     R = np.asarray(R_world_camera, dtype=float)
     t = np.asarray(t_world_camera, dtype=float).reshape(3)
+    image = _ground_image(field, camera, R, t, exposure.supersample)
+    if exposure.supersample > 1:
+        image = cv2.resize(image, (camera.width, camera.height), interpolation=cv2.INTER_AREA)
+    for points, colour, kind in objects or ():
+        _draw_object(image, camera, R, t, points, colour, kind, rng)
+    return expose(image, exposure, rng)
+
+
+def _ground_image(
+    field: FieldModel, camera: CameraModel, R: np.ndarray, t: np.ndarray, supersample: int
+) -> np.ndarray:
+    """(H*s, W*s, 3) float32 BGR of the ground along every sub-pixel's ray: the field's
+    texture where the ray meets it, the hall beyond it and above the horizon."""
     texture = field_texture(field)
     x_max, y_max = field.extent
     rx, ry = ray_grid(camera, supersample)
@@ -179,41 +191,42 @@ def render_field_frame(
         map_row = (np.float32(x_max) - gx) * inv - np.float32(0.5)
     map_col[~hit] = -1e6
     map_row[~hit] = -1e6
-    image = cv2.remap(
+    return cv2.remap(
         texture, map_col, map_row, interpolation=cv2.INTER_LINEAR,
         borderMode=cv2.BORDER_CONSTANT, borderValue=BACKGROUND_BGR,
     )  # fmt: skip
-    if supersample > 1:
-        image = cv2.resize(image, (camera.width, camera.height), interpolation=cv2.INTER_AREA)
-    for points, colour, kind in objects or ():
-        pixels, valid = ground_to_pixels(
-            camera, R[None], t[None], points, np.zeros(len(points), int)
-        )
-        if valid.sum() < 3:
-            continue
-        hull = np.round(cv2.convexHull(pixels[valid].astype(np.float32)) * 16).astype(np.int32)
-        shade = np.array(colour, np.float32) * np.float32(rng.uniform(0.85, 1.0))
-        cv2.fillConvexPoly(image, hull, tuple(float(c) for c in shade), cv2.LINE_AA, 4)
-        if kind == "ball":  # black patches
-            centre = pixels[valid].mean(axis=0)
-            size = float(np.ptp(pixels[valid][:, 0])) / 2
-            for _ in range(3):
-                spot = centre + rng.normal(0.0, size / 3, 2)
-                cv2.circle(
-                    image,
-                    (int(spot[0]), int(spot[1])),
-                    max(1, int(size / 4)),
-                    (25.0, 25.0, 25.0),
-                    -1,
-                )
-    if blur_sigma_px > 0:
-        image = cv2.GaussianBlur(image, (0, 0), blur_sigma_px)
-    image = (image - 128.0) * np.float32(contrast) + 128.0
-    image *= np.float32(brightness) * np.asarray(cast, np.float32)
-    if noise_std > 0:
-        image += rng.standard_normal(image.shape, dtype=np.float32) * np.float32(noise_std)
-    np.clip(image, 0.0, 255.0, out=image)
-    return (image + 0.5).astype(np.uint8)
+
+
+def _draw_object(
+    image: np.ndarray,
+    camera: CameraModel,
+    R: np.ndarray,
+    t: np.ndarray,
+    points: np.ndarray,
+    colour: tuple[float, float, float],
+    kind: str,
+    rng: np.random.Generator,
+) -> None:
+    """Draw a standing object (surface ``points`` (M, 3) [m]) into ``image`` in place: its
+    projected silhouette in a shade of ``colour``, a ball with black patches."""
+    pixels, valid = ground_to_pixels(camera, R[None], t[None], points, np.zeros(len(points), int))
+    if valid.sum() < 3:
+        return
+    hull = np.round(cv2.convexHull(pixels[valid].astype(np.float32)) * 16).astype(np.int32)
+    shade = np.array(colour, np.float32) * np.float32(rng.uniform(0.85, 1.0))
+    cv2.fillConvexPoly(image, hull, tuple(float(c) for c in shade), cv2.LINE_AA, 4)
+    if kind == "ball":  # black patches
+        centre = pixels[valid].mean(axis=0)
+        size = float(np.ptp(pixels[valid][:, 0])) / 2
+        for _ in range(3):
+            spot = centre + rng.normal(0.0, size / 3, 2)
+            cv2.circle(
+                image,
+                (int(spot[0]), int(spot[1])),
+                max(1, int(size / 4)),
+                (25.0, 25.0, 25.0),
+                -1,
+            )
 
 
 def render_session(
@@ -242,12 +255,20 @@ def render_session(
                 poses.R_world_camera[f],
                 poses.t_world_camera[f],
                 rng,
+                _frame_exposure(rng),
                 objects=objects,
-                blur_sigma_px=float(rng.uniform(0.4, 0.9)),
-                noise_std=float(rng.uniform(1.5, 4.0)),
-                brightness=float(rng.uniform(0.7, 1.25)),
-                contrast=float(rng.uniform(0.8, 1.15)),
-                cast=tuple(float(v) for v in rng.uniform(0.92, 1.08, 3)),
-            )  # fmt: skip
+            )
         )
     return images
+
+
+def _frame_exposure(rng: np.random.Generator) -> Exposure:
+    """A frame's exposure drawn from ``rng``: blur 0.4..0.9 px, noise 1.5..4 grey levels,
+    brightness 0.7..1.25, contrast 0.8..1.15, colour cast +-8 %."""
+    return Exposure(
+        blur_sigma_px=float(rng.uniform(0.4, 0.9)),
+        noise_std=float(rng.uniform(1.5, 4.0)),
+        brightness=float(rng.uniform(0.7, 1.25)),
+        contrast=float(rng.uniform(0.8, 1.15)),
+        cast=tuple(float(v) for v in rng.uniform(0.92, 1.08, 3)),
+    )

@@ -10,13 +10,14 @@ import pytest
 from scipy.ndimage import map_coordinates
 
 from calibrate.exceptions import RenderError
+from calibrate.simulation.imaging import Exposure
 from calibrate.targets.carpet.layout import default_carpet
 from calibrate.targets.carpet.render import (
     FLOOR,
+    CarpetScene,
     carpet_texture,
     default_texel,
     look_pose,
-    ray_grid,
     render_frame,
 )
 from ipm.camera import CameraModel
@@ -25,7 +26,7 @@ from ipm.ground import pixels_to_ground
 K = np.array([[500.0, 0.0, 320.0], [0.0, 500.0, 240.0], [0.0, 0.0, 1.0]])
 DISTORTED = CameraModel(640, 480, K, "plumb_bob", np.array([-0.25, 0.07, 0.0005, -0.0005, -0.01]))
 PINHOLE = CameraModel(640, 480, K, "plumb_bob", np.zeros(5))
-CLEAN = {"supersample": 1, "blur_sigma_px": 0.0, "noise_std": 0.0}
+CLEAN = Exposure(supersample=1, blur_sigma_px=0.0, noise_std=0.0)
 
 
 def texture_to_world(carpet, texel: float) -> np.ndarray:
@@ -44,7 +45,7 @@ def test_pinhole_render_equals_a_homography_warp_of_the_texture() -> None:
     texel = default_texel(carpet)
     R_world_camera, t_world_camera = look_pose(0.45, math.radians(40), math.radians(15))
     image = render_frame(
-        carpet, PINHOLE, R_world_camera, t_world_camera, np.random.default_rng(0), **CLEAN
+        carpet, PINHOLE, R_world_camera, t_world_camera, np.random.default_rng(0), CLEAN
     )
     # Ground plane (x, y, 1) -> camera: R^T (p - t) with p = (x, y, 0).
     R_camera_world = R_world_camera.T
@@ -70,7 +71,7 @@ def test_distorted_render_matches_ipm_ground_per_pixel() -> None:
     texel = default_texel(carpet)
     R_world_camera, t_world_camera = look_pose(0.47, math.radians(35), math.radians(-30))
     image = render_frame(
-        carpet, DISTORTED, R_world_camera, t_world_camera, np.random.default_rng(0), **CLEAN
+        carpet, DISTORTED, R_world_camera, t_world_camera, np.random.default_rng(0), CLEAN
     )
     rng = np.random.default_rng(5)
     pixels = np.column_stack([rng.integers(0, 640, 4000), rng.integers(0, 480, 4000)]).astype(float)
@@ -99,8 +100,8 @@ def test_sky_floor_and_carpet_levels() -> None:
         R_world_camera,
         t_world_camera,
         np.random.default_rng(0),
-        background=17.0,
-        **CLEAN,
+        CLEAN,
+        CarpetScene(background=17.0),
     )
     # The horizon is 500 tan(3 deg) = 26 px above the centre row.
     horizon = 240 - 500 * math.tan(math.radians(3))
@@ -113,41 +114,36 @@ def test_sky_floor_and_carpet_levels() -> None:
 def test_supersampling_blur_noise_and_brightness() -> None:
     carpet = default_carpet()
     pose = look_pose(0.45, math.radians(45), 0.0)
-    base = render_frame(carpet, DISTORTED, *pose, np.random.default_rng(1), noise_std=0.0)
-    same = render_frame(carpet, DISTORTED, *pose, np.random.default_rng(1), noise_std=0.0)
+    base = render_frame(carpet, DISTORTED, *pose, np.random.default_rng(1), Exposure(noise_std=0.0))
+    same = render_frame(carpet, DISTORTED, *pose, np.random.default_rng(1), Exposure(noise_std=0.0))
     np.testing.assert_array_equal(base, same)
-    noisy_a = render_frame(carpet, DISTORTED, *pose, np.random.default_rng(2), noise_std=4.0)
-    noisy_b = render_frame(carpet, DISTORTED, *pose, np.random.default_rng(3), noise_std=4.0)
+    noisy_a = render_frame(
+        carpet, DISTORTED, *pose, np.random.default_rng(2), Exposure(noise_std=4.0)
+    )
+    noisy_b = render_frame(
+        carpet, DISTORTED, *pose, np.random.default_rng(3), Exposure(noise_std=4.0)
+    )
     difference = noisy_a.astype(float) - noisy_b.astype(float)
     assert difference.std() == pytest.approx(4.0 * math.sqrt(2), rel=0.1)
     dark = render_frame(
-        carpet, DISTORTED, *pose, np.random.default_rng(1), noise_std=0.0, brightness=0.5
+        carpet, DISTORTED, *pose, np.random.default_rng(1), Exposure(noise_std=0.0, brightness=0.5)
     )
     bright = base > 200
     assert np.abs(dark[bright] - base[bright] * 0.5).max() <= 1.0
     flat = render_frame(
-        carpet, DISTORTED, *pose, np.random.default_rng(1), noise_std=0.0, contrast=0.0
+        carpet, DISTORTED, *pose, np.random.default_rng(1), Exposure(noise_std=0.0, contrast=0.0)
     )
     assert (flat == 128).all()
     sharp = render_frame(
-        carpet, DISTORTED, *pose, np.random.default_rng(1), noise_std=0, blur_sigma_px=0
+        carpet, DISTORTED, *pose, np.random.default_rng(1), Exposure(noise_std=0, blur_sigma_px=0)
     )
     blurred = render_frame(
-        carpet, DISTORTED, *pose, np.random.default_rng(1), noise_std=0, blur_sigma_px=2
+        carpet, DISTORTED, *pose, np.random.default_rng(1), Exposure(noise_std=0, blur_sigma_px=2)
     )
     assert (
         np.abs(np.diff(blurred.astype(float), axis=1)).mean()
         < np.abs(np.diff(sharp.astype(float), axis=1)).mean()
     )
-
-
-def test_ray_grid_is_cached_and_consistent() -> None:
-    rx, ry = ray_grid(DISTORTED, 2)
-    assert ray_grid(DISTORTED, 2)[0] is rx
-    assert rx.shape == (960, 1280)
-    # Sub-pixel (1, 1) of pixel (0, 0) sits at (0.25, 0.25).
-    expected = DISTORTED.undistort(np.array([[0.25, 0.25]]))[0]
-    np.testing.assert_allclose([rx[1, 1], ry[1, 1]], expected, rtol=1e-6)
 
 
 def test_look_pose_is_a_proper_optical_frame() -> None:
@@ -167,12 +163,17 @@ def test_look_pose_is_a_proper_optical_frame() -> None:
         (np.eye(3), [0, 0, -0.1], {}, "must be above the ground"),
         (np.eye(3), [0, 0, 0.45], {"supersample": 0}, "supersample must be an integer >= 1"),
         (np.eye(3), [0, 0, 0.45], {"texel": -1.0}, "texel must be positive"),
+        (np.eye(3), [0, 0, 0.45], {"cast": (1.0, 0.9, 1.0)}, "a grey image has no colour cast"),
         (np.eye(2), [0, 0, 0.45], {}, r"expected finite R_world_camera \(3, 3\)"),
     ],
 )
 def test_bad_parameters(R, t, kwargs: dict, message: str) -> None:
+    exposure = Exposure(**{k: v for k, v in kwargs.items() if k in Exposure.__dataclass_fields__})
+    scene = CarpetScene(
+        **{k: v for k, v in kwargs.items() if k not in Exposure.__dataclass_fields__}
+    )
     with pytest.raises(RenderError, match=message):
         rotation, position = np.array(R, float), np.array(t, float)
         render_frame(
-            default_carpet(), PINHOLE, rotation, position, np.random.default_rng(0), **kwargs
+            default_carpet(), PINHOLE, rotation, position, np.random.default_rng(0), exposure, scene
         )
