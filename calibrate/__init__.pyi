@@ -15,7 +15,9 @@ from calibrate.session.binding import BoundDataset, bind, robot_for_dataset
 from calibrate.session.dataset import Dataset, Detections, FrameTable, Placement
 from calibrate.session.reader import load_dataset
 from calibrate.session.writer import write_dataset
-from calibrate.simulation.simulate import Simulation, SimulationSettings, paper_truth, simulate
+from calibrate.simulation.session import Simulation
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import paper_truth
 from calibrate.solve.outliers import OutlierResult, OutlierRule, remove_outliers
 from calibrate.solve.points import CalibrationProblem
 from calibrate.solve.solvers import METHODS, SolverResult
@@ -26,6 +28,7 @@ from calibrate.targets.carpet.layout import (
     load_carpet,
     write_carpet,
 )
+from calibrate.targets.carpet.simulator import simulate
 
 __all__ = [
     "METHODS",

@@ -36,14 +36,12 @@ import numpy as np  # noqa: E402
 from calibrate.cli.program import main as ipmcal  # noqa: E402
 from calibrate.pipeline import CalibrationSettings, calibrate_dataset  # noqa: E402
 from calibrate.session.binding import bind  # noqa: E402
-from calibrate.simulation.simulate import (  # noqa: E402
-    SimulationSettings,
-    paper_truth,
-    simulate,
-    write_simulation,
-)
+from calibrate.simulation.settings import SimulationSettings  # noqa: E402
+from calibrate.simulation.truth import paper_truth  # noqa: E402
+from calibrate.simulation.writer import write_simulation  # noqa: E402
 from calibrate.solve.points import CalibrationProblem  # noqa: E402
 from calibrate.solve.solvers import solve  # noqa: E402
+from calibrate.targets.carpet.simulator import simulate  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
 FRAMES_PER_10K = 10_000 / 37.7  # the kidsize sweep sees ~37.7 markers per frame

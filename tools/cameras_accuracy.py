@@ -69,7 +69,8 @@ def export_error(model, offsets: dict[str, float]) -> float:  # noqa: ANN001
 
 def run_one(name: str, states: int, seed: int) -> None:
     from calibrate.pipeline import CalibrationSettings, calibrate_dataset
-    from calibrate.simulation.simulate import SimulationSettings, default_camera, simulate
+    from calibrate.simulation.settings import SimulationSettings, default_camera
+    from calibrate.targets.carpet.simulator import simulate
     from robot_description.model import RobotModel
 
     urdf, config, torso_roll = ROBOTS[name]

@@ -33,8 +33,10 @@ from calibrate.pipeline import (
     calibrate_dataset,  # noqa: E402
 )
 from calibrate.results import calibration_from_mapping  # noqa: E402
-from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
+from calibrate.simulation.settings import SimulationSettings  # noqa: E402
+from calibrate.simulation.truth import paper_truth  # noqa: E402
 from calibrate.solve.outliers import OutlierRule  # noqa: E402
+from calibrate.targets.carpet.simulator import simulate  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
 DOF: dict[str, np.ndarray] = {}  # seed label -> (K,) degrees of freedom of its s.e.

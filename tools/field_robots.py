@@ -43,14 +43,11 @@ sys.path.insert(0, str(REPO))
 from benchlib import ROBOT_FILES  # noqa: E402
 
 from calibrate.session.binding import bind  # noqa: E402
-from calibrate.simulation.simulate import (  # noqa: E402
-    SimulationSettings,
-    default_camera,
-    paper_truth,
-    simulate,
-)
+from calibrate.simulation.settings import SimulationSettings, default_camera  # noqa: E402
+from calibrate.simulation.truth import paper_truth  # noqa: E402
 from calibrate.solve.outliers import OutlierRule  # noqa: E402
 from calibrate.solve.points import CalibrationProblem  # noqa: E402
+from calibrate.targets.carpet.simulator import simulate  # noqa: E402
 from calibrate.targets.field.defaults import FIELD_FRAMES, FIELD_LEAN_DEG  # noqa: E402
 from calibrate.targets.field.model import load_field  # noqa: E402
 from calibrate.targets.field.run import calibrate_field  # noqa: E402

@@ -23,7 +23,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from calibrate.simulation.simulate import SimulationSettings, paper_truth  # noqa: E402
+from calibrate.simulation.settings import SimulationSettings  # noqa: E402
+from calibrate.simulation.truth import paper_truth  # noqa: E402
 from calibrate.targets.field.defaults import FIELD_LEAN_DEG  # noqa: E402
 from calibrate.targets.field.model import load_field  # noqa: E402
 from calibrate.targets.field.run import calibrate_field  # noqa: E402

@@ -31,7 +31,9 @@ from calibrate.pipeline import (
     CalibrationSettings,
     calibrate_dataset,  # noqa: E402
 )
-from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
+from calibrate.simulation.settings import SimulationSettings  # noqa: E402
+from calibrate.simulation.truth import paper_truth  # noqa: E402
+from calibrate.targets.carpet.simulator import simulate  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
 #: (name, frames, frame interval [s]): the sweep crosses 6 rows of +-72 deg in the session.

@@ -30,7 +30,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from calibrate.assess.selfcheck import run_uncertainty  # noqa: E402
 from calibrate.output.plan import make_plan  # noqa: E402
 from calibrate.pipeline import calibrate_dataset  # noqa: E402
-from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
+from calibrate.simulation.settings import SimulationSettings  # noqa: E402
+from calibrate.simulation.truth import paper_truth  # noqa: E402
+from calibrate.targets.carpet.simulator import simulate  # noqa: E402
 from calibrate.targets.carpet.target import demo_settings  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 from tools.compare_seeds import ROBOTS  # noqa: E402

@@ -43,8 +43,10 @@ from calibrate.pipeline import (
     calibrate_dataset,  # noqa: E402
 )
 from calibrate.results import CalibrationRun
-from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
+from calibrate.simulation.settings import SimulationSettings  # noqa: E402
+from calibrate.simulation.truth import paper_truth  # noqa: E402
 from calibrate.solve.outliers import OutlierRule, remove_outliers  # noqa: E402
+from calibrate.targets.carpet.simulator import simulate  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
 #: robot key -> (URDF, robot config); third-party URDFs from ../shared/urdf
@@ -201,7 +203,7 @@ def run_scenario(
     )
     cameras = None
     if len(robot.camera_names) > 1:  # every camera sees the carpet: the default model each
-        from calibrate.simulation.simulate import default_camera
+        from calibrate.simulation.settings import default_camera
 
         cameras = {name: default_camera() for name in robot.camera_names}
     sim = simulate(

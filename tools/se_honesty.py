@@ -48,7 +48,9 @@ from calibrate.pipeline import (
     CalibrationSettings,
     calibrate_dataset,  # noqa: E402
 )
-from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate  # noqa: E402
+from calibrate.simulation.settings import SimulationSettings  # noqa: E402
+from calibrate.simulation.truth import paper_truth  # noqa: E402
+from calibrate.targets.carpet.simulator import simulate  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
 ROBOTS = {k: ROBOT_FILES[k] for k in ("kidsize", "op3", "wolfgang")}

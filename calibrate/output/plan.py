@@ -3,7 +3,7 @@
 ``plan_trajectory`` lays out a head (or, on a robot without a neck, waist)
 trajectory for one carpet placement:
 
-- the joints that point the camera (:func:`calibrate.simulation.simulate.sweep_joints`:
+- the joints that point the camera (:func:`calibrate.simulation.joints.sweep_joints`:
   a yaw and a pitch joint; the other joints on the way stand still);
 - rows of constant depression of the optical axis below the horizon,
   ``rows`` levels between the nearest and the farthest at which the camera
@@ -19,7 +19,7 @@ trajectory for one carpet placement:
   spends more frames near the ends and starts and stops each row smoothly.
 
 ``predict`` simulates sessions along the plan (the simulator's noise model:
-calibrate/simulation/simulate.py) and calibrates each as ``ipmcal calibrate`` does; the
+calibrate/simulation/) and calibrates each as ``ipmcal calibrate`` does; the
 predicted standard error of each offset is the root mean square of the
 standard errors reported (calibrate/assess/uncertainty.py) over ``seeds`` sessions.
 The standard errors scale as 1/sqrt(frames) at a fixed shape, which is how
@@ -122,7 +122,7 @@ def _velocity_limit(robot: RobotModel, name: str) -> float:
 
 def stance(robot: RobotModel) -> dict[str, float]:
     """The standing pose the simulator uses [rad] (0 for joints it does not name)."""
-    from calibrate.simulation.simulate import STANCES
+    from calibrate.simulation.joints import STANCES
 
     values = STANCES.get(robot.tree.name, {})
     return {
@@ -141,18 +141,19 @@ def _visible_counts(
     min_side_px: float = 12.0,
 ) -> np.ndarray:
     """(F,) markers the camera sees fully (quad inside the image, side >= min_side_px)."""
-    from calibrate.simulation.simulate import _feet_level_quaternions, _project_markers
+    from calibrate.simulation.sweep import feet_level_quaternions
+    from calibrate.targets.carpet.simulator import project_markers
 
-    quats = _feet_level_quaternions(robot, joints)
+    quats = feet_level_quaternions(robot, joints)
     poses = robot.camera_poses(joints, quats, (placement.x, placement.y, placement.yaw))
-    rows, _, _, _ = _project_markers(carpet, camera, poses, min_side_px)
+    rows = project_markers(carpet, camera, poses, min_side_px).frame_rows
     return np.bincount(rows, minlength=len(quats))
 
 
 def _depressions(robot: RobotModel, joints: Mapping[str, np.ndarray]) -> np.ndarray:
-    from calibrate.simulation.simulate import _depression
+    from calibrate.simulation.sweep import camera_depression
 
-    return _depression(robot, joints)
+    return camera_depression(robot, joints)
 
 
 @dataclass(frozen=True)
@@ -177,7 +178,7 @@ def layout_rows(
     max_yaw: float = MAX_YAW,
 ) -> Layout:
     """Rows of constant depression that see the carpet, and each row's yaw range."""
-    from calibrate.simulation.simulate import sweep_joints
+    from calibrate.simulation.joints import sweep_joints
 
     if rows < 1:
         raise PlanError(f"plan: --rows must be >= 1, got {rows}")
@@ -385,7 +386,9 @@ def predict(
     """
     from calibrate.assess.selfcheck import run_uncertainty
     from calibrate.pipeline import calibrate_dataset
-    from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
+    from calibrate.simulation.settings import SimulationSettings
+    from calibrate.simulation.truth import paper_truth
+    from calibrate.targets.carpet.simulator import simulate
 
     n = frames_of(trajectory.duration, frame_rate)
     errors, detections, offsets = [], [], None
@@ -577,7 +580,7 @@ def make_plan(
     within :data:`AUTO_DURATION`, :data:`AUTO_MARGIN` more frames than just enough)
     predicted to meet 3 s.e. <= 0.02 deg; at the longest (the demo's sweep) the plan
     says whether it meets it. ``joint_stream``: see :func:`predict`."""
-    from calibrate.simulation.simulate import default_camera
+    from calibrate.simulation.settings import default_camera
     from calibrate.targets.carpet.layout import default_carpet
 
     if not frame_rate > 0 or not math.isfinite(frame_rate):

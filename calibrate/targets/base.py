@@ -29,7 +29,7 @@ if TYPE_CHECKING:
     from calibrate.exceptions import ImplausibleResultError
     from calibrate.session.dataset import Dataset
     from calibrate.session.target import DatasetTarget
-    from calibrate.simulation.simulate import SimulationSettings
+    from calibrate.simulation.settings import SimulationSettings
     from robot_description.model import RobotModel
 
 

@@ -18,7 +18,8 @@ import yaml
 from calibrate.exceptions import DatasetError
 from calibrate.session.reader import load_dataset
 from calibrate.session.writer import write_dataset
-from calibrate.simulation.simulate import SimulationSettings, default_camera, simulate
+from calibrate.simulation.settings import SimulationSettings, default_camera
+from calibrate.targets.carpet.simulator import simulate
 from ipm.camera import CameraModel
 from robot_description.config import load_config, resolve_config
 from robot_description.exceptions import RobotConfigError
@@ -385,7 +386,7 @@ def test_version_1_and_one_camera_version_2_agree(tmp_path) -> None:
     """A one-camera dataset written as version 2 (cameras: {camera: ...}, a camera
     column) calibrates exactly as the same data in version 1."""
     model = RobotModel.load("kidsize")
-    from calibrate.simulation.simulate import paper_truth
+    from calibrate.simulation.truth import paper_truth
 
     dataset = simulate(model, paper_truth(model.offsets), SimulationSettings(n_frames=60)).dataset
     write_dataset(dataset, tmp_path / "v1")
@@ -460,7 +461,7 @@ def test_detect_per_camera_folder(tmp_path) -> None:
     """A rendered two-camera dataset keeps each camera's images in images/<camera>/;
     ipmcal detect finds the same markers in them as the simulator's detector did."""
     from calibrate.cli.program import main
-    from calibrate.simulation.simulate import write_simulation
+    from calibrate.simulation.writer import write_simulation
 
     simulation = rendered_session()
     write_simulation(simulation, tmp_path / "d")

@@ -12,10 +12,12 @@ import pytest
 from calibrate.exceptions import CalibrationError, DatasetError, ObservabilityError
 from calibrate.pipeline import CalibrationSettings, calibrate_dataset
 from calibrate.session.binding import bind
-from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import paper_truth
 from calibrate.solve.outliers import OutlierRule
 from calibrate.solve.points import CalibrationProblem
 from calibrate.solve.solvers import solve
+from calibrate.targets.carpet.simulator import simulate
 from robot_description.model import RobotModel
 from tests.conftest import roll_mount_urdf
 

@@ -99,12 +99,12 @@ def test_every_command_has_its_arguments_when_chosen(capsys) -> None:
 
 
 def test_package_reexports_are_lazy_and_complete() -> None:
-    import calibrate.simulation.simulate  # noqa: F401 - the submodule first
+    import calibrate.targets.carpet.simulator  # noqa: F401 - the submodule first
     from calibrate import simulate
 
     # the function, as with the eager re-export, even after importing the submodule
     assert callable(simulate)
-    assert simulate is sys.modules["calibrate.simulation.simulate"].simulate
+    assert simulate is sys.modules["calibrate.targets.carpet.simulator"].simulate
     for package in ("calibrate", "robot_description", "ipm", "estimation"):
         module = importlib.import_module(package)
         for name in module.__all__:

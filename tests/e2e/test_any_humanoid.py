@@ -20,9 +20,12 @@ from calibrate.cli.program import main
 from calibrate.output.summary import summary_table
 from calibrate.pipeline import CalibrationSettings, calibrate_dataset
 from calibrate.session.binding import bind
-from calibrate.simulation.simulate import SimulationSettings, random_truth, simulate, sweep_joints
+from calibrate.simulation.joints import sweep_joints
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import random_truth
 from calibrate.solve.offset_selection import select_offsets
 from calibrate.solve.points import CalibrationProblem
+from calibrate.targets.carpet.simulator import simulate
 from robot_description.config import detect_config, load_config
 from robot_description.exceptions import OffsetError
 from robot_description.export import calibrated_urdf_text

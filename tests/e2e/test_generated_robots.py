@@ -17,7 +17,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from calibrate.pipeline import CalibrationSettings, calibrate_dataset
-from calibrate.simulation.simulate import SimulationSettings, random_truth, simulate, sweep_joints
+from calibrate.simulation.joints import sweep_joints
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import random_truth
+from calibrate.targets.carpet.simulator import simulate
 from robot_description.config import load_config
 from robot_description.export import calibrated_urdf_text
 from robot_description.model import RobotModel

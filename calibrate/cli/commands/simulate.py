@@ -19,7 +19,7 @@ log = logging.getLogger(__name__)
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from calibrate import registry
-    from calibrate.simulation.simulate import FALSE_KINDS
+    from calibrate.simulation.false_detections import FALSE_KINDS
     from robot_description.offsets import parse_offset_list
 
     targets = [registry.get(name) for name in registry.names()]
@@ -197,7 +197,7 @@ def check_out(args: argparse.Namespace, files: tuple[str, ...]) -> None:
 def _cameras(text: str | None, robot):  # noqa: ANN001, ANN202
     """``--cameras top,bottom`` -> {name: intrinsics} (None: a one-camera robot's v1 dataset)."""
     from calibrate.exceptions import CalibrationError
-    from calibrate.simulation.simulate import default_camera
+    from calibrate.simulation.settings import default_camera
 
     if text is None:
         if not robot.config.multi_camera:
@@ -220,7 +220,8 @@ def run(args: argparse.Namespace) -> int:
 
     from calibrate import registry
     from calibrate.exceptions import CalibrationError
-    from calibrate.simulation.simulate import SimulationSettings, paper_truth, random_truth
+    from calibrate.simulation.settings import SimulationSettings
+    from calibrate.simulation.truth import paper_truth, random_truth
     from calibrate.targets.base import SimulationRequest
     from robot_description.model import RobotModel
     from robot_description.offsets import read_offsets

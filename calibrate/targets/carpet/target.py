@@ -30,7 +30,7 @@ DEMO_FRAMES, FAST_FRAMES = 400, 1600
 
 def demo_settings(frames: int | None = None, fast: bool = False, seed: int = 7):  # noqa: ANN201
     """The demo's SimulationSettings (its sweep lasts ``n_frames * frame_interval`` seconds)."""
-    from calibrate.simulation.simulate import SimulationSettings
+    from calibrate.simulation.settings import SimulationSettings
 
     return SimulationSettings(
         n_frames=frames or (FAST_FRAMES if fast else DEMO_FRAMES),
@@ -86,7 +86,8 @@ class CarpetTarget(PointTarget):
 
     # -- the steps ---------------------------------------------------------------------
     def simulate(self, request: SimulationRequest) -> Outcome:
-        from calibrate.simulation.simulate import simulate, write_simulation
+        from calibrate.simulation.writer import write_simulation
+        from calibrate.targets.carpet.simulator import simulate
 
         start = time.perf_counter()
         settings = request.settings
@@ -155,7 +156,9 @@ class CarpetTarget(PointTarget):
         from calibrate.pipeline import CalibrationSettings, calibrate_dataset
         from calibrate.results import write_results
         from calibrate.session.reader import load_dataset
-        from calibrate.simulation.simulate import paper_truth, simulate, write_simulation
+        from calibrate.simulation.truth import paper_truth
+        from calibrate.simulation.writer import write_simulation
+        from calibrate.targets.carpet.simulator import simulate
         from robot_description.model import RobotModel
         from robot_description.plumbing.files import output_folder
 

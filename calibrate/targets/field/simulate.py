@@ -1,7 +1,7 @@
 """Simulated field sessions: the robot placed on the field, sweeping its neck.
 
-The robot, its true offsets, the neck sweep, IMU and encoders are those of
-:func:`calibrate.simulation.simulate.simulate` (the carpet simulator), run with the
+The robot, its true offsets, the neck sweep, IMU and encoders are the simulation
+room's (:func:`calibrate.simulation.recording.record_session`), run with the
 robot's *true* placement: the nominal one (``placement``, e.g. the penalty
 mark) plus a small error ``placement_error`` (dx, dy [m], dyaw [rad]) that the
 dataset does not know. What the robot records of the field:
@@ -25,7 +25,10 @@ from pathlib import Path
 import numpy as np
 
 from calibrate.session.dataset import Dataset, Detections, Placement
-from calibrate.simulation.simulate import SimulationSettings, _write_simulation, simulate
+from calibrate.simulation.assembly import lean_metadata, simulated_dataset
+from calibrate.simulation.recording import record_session
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.writer import write_simulated_dataset
 from calibrate.targets.field.defaults import FIELD_FRAMES, FIELD_LEAN_DEG
 from calibrate.targets.field.model import FieldModel
 from calibrate.targets.field.placement import named_placement
@@ -168,7 +171,7 @@ def simulate_field(
     crossings and marks of the projected (unrendered) points; ``trajectory``: the
     neck's (``ipmcal plan``), and ``cameras`` (several cameras: name -> intrinsics, a
     version-2 dataset, one image per camera and robot state), as for
-    :func:`calibrate.simulation.simulate.simulate`.
+    :func:`calibrate.simulation.recording.record_session`.
 
     A robot whose offset set is chosen on the data (``offsets: auto``) gets it
     chosen on this field session, as its calibration will
@@ -208,18 +211,35 @@ def simulate_field(
         nominal.y + placement_error[1],
         nominal.yaw + placement_error[2],
     )
-    carpet_session = simulate(
+    recording = record_session(
         robot,
         truth,
         dataclasses.replace(settings, placement=true_placement, render=False),
+        np.random.default_rng(settings.seed),
         camera=camera,
+        cameras=cameras,
+        trajectory=trajectory,
+    )
+    metadata = {
+        "target": "field",
+        "field": field_reference,
+        "simulated": {
+            "seed": settings.seed,
+            "render": settings.render,
+            "placement": placement,
+            **lean_metadata(settings),
+        },
+    }
+    base = simulated_dataset(
+        recording,
+        carpet=None,
+        placement=nominal,
+        detections=Detections.empty(),
+        metadata=metadata,
         robot_reference=robot_reference,
         robot_config_reference=robot_config_reference,
-        cameras=cameras,
-        **({} if trajectory is None else {"trajectory": trajectory}),
     )
-    base = carpet_session.dataset
-    poses = carpet_session.true_poses
+    poses = recording.true_poses
     # each camera sees the field through its own intrinsics (frame rows: state-major)
     frame_cameras = base.frame_cameras()
     views = [
@@ -250,32 +270,11 @@ def simulate_field(
         if not features:
             keep = points.kinds == "line"
             points = LinePoints(points.frame_ids[keep], points.pixels[keep], points.kinds[keep])
-    metadata = {
-        "target": "field",
-        "field": field_reference,
-        "simulated": {
-            "seed": settings.seed,
-            "render": settings.render,
-            "placement": placement,
-            **(
-                {}
-                if settings.lean_sweep_deg is None
-                else {"lean_deg": [float(v) for v in settings.lean_sweep_deg]}
-            ),
-        },
-    }
-    dataset = dataclasses.replace(
-        base,
-        carpet=None,
-        placement=nominal,
-        detections=Detections.empty(),
-        metadata=metadata,
-    )
     return FieldSimulation(
-        dataset=dataset,
+        dataset=base,
         field=field,
         points=points,
-        truth=carpet_session.truth,
+        truth=recording.truth,
         placement_truth=true_placement,
         placement_error=tuple(float(v) for v in placement_error),
         true_poses=poses,
@@ -291,16 +290,11 @@ FIELD_SIMULATION_FILES = (
 def write_field_simulation(simulation: FieldSimulation, out_dir: str | Path) -> Path:
     """Write the field dataset (dataset.yaml, frames.csv, field.yaml, line_points.csv,
     images) and ``truth.yaml`` (offsets and the placement truth) into a fresh ``out_dir``."""
-    from calibrate.simulation.simulate import Simulation
     from calibrate.targets.field.model import write_field
 
     out = Path(out_dir)
     with output_folder(out, FIELD_SIMULATION_FILES) as folder:
-        carpetless = Simulation(
-            simulation.dataset, simulation.truth, simulation.true_poses, simulation.images,
-            0, np.zeros(0, bool), np.zeros(0, dtype="<U4"),
-        )  # fmt: skip
-        _write_simulation(carpetless, folder)
+        write_simulated_dataset(folder, simulation.dataset, simulation.images, simulation.truth)
         write_field(simulation.field, folder / FIELD_FILE)
         write_line_points(simulation.points, folder / LINE_POINTS_FILE)
         dx, dy, dyaw = simulation.placement_error

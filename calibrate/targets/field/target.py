@@ -323,7 +323,8 @@ class FieldTarget:
     def demo(self, options: argparse.Namespace, say: Callable[[str], None]) -> Outcome:
         import numpy as np
 
-        from calibrate.simulation.simulate import SimulationSettings, paper_truth
+        from calibrate.simulation.settings import SimulationSettings
+        from calibrate.simulation.truth import paper_truth
         from calibrate.targets.field.detect import detect_field_dataset
         from calibrate.targets.field.model import load_field
         from calibrate.targets.field.render import render_session

@@ -14,11 +14,12 @@ from calibrate.assess.selfcheck import LIMIT_SE, self_check
 from calibrate.cli.program import main
 from calibrate.output.summary import summary_table
 from calibrate.pipeline import CalibrationSettings, calibrate_dataset
-from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import paper_truth
 from calibrate.targets.carpet.layout import Carpet
+from calibrate.targets.carpet.simulator import simulate
 from robot_description.model import RobotModel
 
-simulate_module = importlib.import_module("calibrate.simulation.simulate")
 selfcheck_module = importlib.import_module("calibrate.assess.selfcheck")
 HAS_KINDS = "false_kind" in SimulationSettings.__dataclass_fields__
 #: 20 % false detections: wrong ids where the simulator has them (else its random ones)

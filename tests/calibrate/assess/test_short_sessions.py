@@ -20,17 +20,20 @@ import pytest
 from calibrate.assess.selfcheck import run_uncertainty
 from calibrate.assess.uncertainty import FramesNeeded, Uncertainty
 from calibrate.pipeline import calibrate_dataset
-from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
+from calibrate.simulation.false_detections import FALSE_KINDS
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import paper_truth
+from calibrate.targets.carpet.simulator import simulate
 from robot_description.model import RobotModel
 
-# the module, not the function calibrate/__init__ may re-export under the same name
-simulate_module = importlib.import_module("calibrate.simulation.simulate")
+# the module that looks the neck sweep up (both the per-frame and the continuous joints)
+motion_module = importlib.import_module("calibrate.simulation.motion")
 
 SEEDS = range(50)
 N_FRAMES = 40
 FALSE_RATE = 0.2
 #: the simulator's kinds of false detection
-KINDS = simulate_module.FALSE_KINDS
+KINDS = FALSE_KINDS
 
 
 @cache
@@ -75,7 +78,7 @@ def test_40_frame_standard_errors_cover_the_truth(kind) -> None:
 
 def repeated_sweep(block: int):  # noqa: ANN201
     """A patch of the simulator's neck sweep: its ``block``-frame sweep, repeated."""
-    sweep = simulate_module.neck_sweep
+    sweep = motion_module.neck_sweep
 
     def repeated(robot, n_frames, rng, stance, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
         assert n_frames % block == 0
@@ -94,7 +97,7 @@ def repeated_sweep(block: int):  # noqa: ANN201
             return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
         return tuple(np.concatenate(c) for c in zip(*parts, strict=True))
 
-    return mock.patch.object(simulate_module, "neck_sweep", repeated)
+    return mock.patch.object(motion_module, "neck_sweep", repeated)
 
 
 def test_frames_needed_follows_the_measured_scaling() -> None:

@@ -15,14 +15,16 @@ from scipy import stats
 from calibrate.assess.uncertainty import offset_uncertainty
 from calibrate.exceptions import CalibrationError
 from calibrate.session.binding import bind
-from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import paper_truth
 from calibrate.solve.points import CalibrationProblem
 from calibrate.solve.solvers import solve
+from calibrate.targets.carpet.simulator import simulate
 from robot_description.model import RobotModel
 from tests.conftest import roll_mount_urdf
 
-# the module, not the function calibrate/__init__ may re-export under the same name
-simulate_module = importlib.import_module("calibrate.simulation.simulate")
+# the module that looks the neck sweep up (both the per-frame and the continuous joints)
+motion_module = importlib.import_module("calibrate.simulation.motion")
 
 
 @cache
@@ -38,7 +40,7 @@ def solved(n_frames: int, seed: int, fixed_yaw: float | None = None):  # noqa: A
     if fixed_yaw is None:
         sim = simulate(robot, paper_truth(robot.offsets), settings)
     else:
-        sweep = simulate_module.neck_sweep
+        sweep = motion_module.neck_sweep
 
         def fixed(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
             out = sweep(*args, **kwargs)
@@ -50,7 +52,7 @@ def solved(n_frames: int, seed: int, fixed_yaw: float | None = None):  # noqa: A
             _, pitch = out
             return np.full(len(pitch), fixed_yaw), pitch
 
-        with mock.patch.object(simulate_module, "neck_sweep", fixed):
+        with mock.patch.object(motion_module, "neck_sweep", fixed):
             sim = simulate(robot, paper_truth(robot.offsets), settings)
         assert np.ptp(sim.dataset.frames.joints["neck_yaw"]) < 0.02  # encoder noise only
     problem = CalibrationProblem.build(bind(sim.dataset, robot))

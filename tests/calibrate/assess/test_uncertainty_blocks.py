@@ -24,7 +24,9 @@ from calibrate.assess.uncertainty import (
 )
 from calibrate.exceptions import CalibrationError
 from calibrate.pipeline import calibrate_dataset
-from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import paper_truth
+from calibrate.targets.carpet.simulator import simulate
 from robot_description.model import RobotModel
 
 

@@ -23,8 +23,10 @@ from calibrate.assess.validation import (
 from calibrate.exceptions import CalibrationError
 from calibrate.pipeline import calibrate_dataset
 from calibrate.session.dataset import Placement
-from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import paper_truth
 from calibrate.targets.carpet.layout import Carpet
+from calibrate.targets.carpet.simulator import simulate
 from robot_description.model import RobotModel
 
 MOVED_ID = 37

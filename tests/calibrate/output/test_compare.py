@@ -19,7 +19,9 @@ from calibrate.output.compare import (
 )
 from calibrate.pipeline import calibrate_dataset
 from calibrate.results import calibration_from_mapping
-from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import paper_truth
+from calibrate.targets.carpet.simulator import simulate
 from robot_description.model import RobotModel
 
 OFFSETS = ("torso_roll", "neck_yaw")

@@ -20,7 +20,9 @@ from matplotlib.transforms import Bbox
 from calibrate.assess.selfcheck import self_check
 from calibrate.output.report_figures import FigureData, build_figures, outlier_examples
 from calibrate.pipeline import calibrate_dataset
-from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import paper_truth
+from calibrate.targets.carpet.simulator import simulate
 from robot_description.model import RobotModel
 from tests.conftest import REPO
 

@@ -25,8 +25,11 @@ from calibrate.output.plan import (
 )
 from calibrate.session.dataset import Placement
 from calibrate.session.reader import load_dataset
-from calibrate.simulation.simulate import PAPER_TRUTH_DEG, default_camera, neck_sweep
+from calibrate.simulation.settings import default_camera
+from calibrate.simulation.sweep import feet_level_quaternions, neck_sweep
+from calibrate.simulation.truth import PAPER_TRUTH_DEG
 from calibrate.targets.carpet.layout import default_carpet
+from calibrate.targets.carpet.simulator import project_markers
 from robot_description.model import RobotModel
 from tests.conftest import THIRD_PARTY
 
@@ -66,10 +69,8 @@ def test_trajectory_within_limits_covers_carpet_short(spec, tmp_path) -> None:
     joints.update(trajectory(t))
     counts = _visible_counts(robot, carpet, camera, Placement(), joints)
     assert counts.min() >= 5
-    from calibrate.simulation.simulate import _feet_level_quaternions, _project_markers
-
-    poses = robot.camera_poses(joints, _feet_level_quaternions(robot, joints))
-    _, ids, _, _ = _project_markers(carpet, camera, poses, 12.0)
+    poses = robot.camera_poses(joints, feet_level_quaternions(robot, joints))
+    ids = project_markers(carpet, camera, poses, 12.0).ids
     assert len(set(ids.tolist())) >= 0.9 * len(carpet.markers)
     # ordered to be short: less joint travel than the demo's sweep (its rows x its yaw span)
     frames = 401

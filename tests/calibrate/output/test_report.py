@@ -17,8 +17,10 @@ from calibrate.output.figures import View, draw_coverage
 from calibrate.output.report import write_report
 from calibrate.output.report_figures import FALSE_DETECTION_SPREADS, outlier_examples
 from calibrate.pipeline import calibrate_dataset
-from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import paper_truth
 from calibrate.targets.carpet.layout import Carpet
+from calibrate.targets.carpet.simulator import simulate
 from robot_description.model import RobotModel
 from robot_description.offsets import write_offsets
 

@@ -9,13 +9,10 @@ import numpy as np
 import pytest
 
 from calibrate.session.reader import load_dataset
-from calibrate.simulation.simulate import (
-    SimulationSettings,
-    default_camera,
-    paper_truth,
-    simulate,
-    write_simulation,
-)
+from calibrate.simulation.settings import SimulationSettings, default_camera
+from calibrate.simulation.truth import paper_truth
+from calibrate.simulation.writer import write_simulation
+from calibrate.targets.carpet.simulator import simulate
 from ipm import GroundMapper, RayMissesGroundError
 from robot_description.model import RobotModel
 from robot_description.offsets import read_offsets, write_offsets

@@ -12,13 +12,11 @@ import pytest
 from calibrate.cli.program import main
 from calibrate.exceptions import CalibrationError
 from calibrate.session.reader import load_dataset
-from calibrate.simulation.simulate import (
-    FALSE_KINDS,
-    Simulation,
-    SimulationSettings,
-    paper_truth,
-    simulate,
-)
+from calibrate.simulation.false_detections import FALSE_KINDS
+from calibrate.simulation.session import Simulation
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import paper_truth
+from calibrate.targets.carpet.simulator import simulate
 from ipm.ground import ground_to_pixels, pixels_to_ground
 from robot_description.model import RobotModel
 

@@ -5,9 +5,11 @@ from __future__ import annotations
 import pytest
 
 from calibrate.session.binding import bind
-from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import paper_truth
 from calibrate.solve.outliers import OutlierRule
 from calibrate.solve.points import CalibrationProblem
+from calibrate.targets.carpet.simulator import simulate
 from calibrate.targets.field.model import load_field
 from calibrate.targets.field.problem import FieldProblem
 from calibrate.targets.field.session import FieldSession

@@ -16,9 +16,11 @@ from calibrate.pipeline import CalibrationSettings, calibrate_dataset
 from calibrate.session.binding import bind
 from calibrate.session.reader import load_dataset
 from calibrate.session.writer import write_dataset
-from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import paper_truth
 from calibrate.solve.latency import time_offset_problem
 from calibrate.solve.points import CalibrationProblem
+from calibrate.targets.carpet.simulator import simulate
 from robot_description.model import RobotModel
 
 LATENCY = 0.025

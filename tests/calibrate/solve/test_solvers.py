@@ -31,16 +31,13 @@ from calibrate.exceptions import CalibrationError
 from calibrate.pipeline import CalibrationSettings, calibrate_dataset
 from calibrate.results import CalibrationRun
 from calibrate.session.binding import bind
-from calibrate.simulation.simulate import (
-    SimulationSettings,
-    paper_truth,
-    random_truth,
-    simulate,
-    write_simulation,
-)
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import paper_truth, random_truth
+from calibrate.simulation.writer import write_simulation
 from calibrate.solve.outliers import OutlierRule, remove_outliers
 from calibrate.solve.points import CalibrationProblem
 from calibrate.solve.solvers import TUNING, _Groups, data_scale, global_start, noise_sigma, solve
+from calibrate.targets.carpet.simulator import simulate
 from robot_description.model import RobotModel
 
 DEG = math.pi / 180

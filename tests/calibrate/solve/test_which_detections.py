@@ -17,7 +17,9 @@ from calibrate.assess.selfcheck import run_loss, run_uncertainty
 from calibrate.assess.uncertainty import offset_uncertainty
 from calibrate.exceptions import CalibrationError
 from calibrate.pipeline import CalibrationSettings, calibrate_dataset
-from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import paper_truth
+from calibrate.targets.carpet.simulator import simulate
 from robot_description.model import RobotModel
 
 

@@ -10,7 +10,7 @@ from calibrate.exceptions import (
     BagMessageError,
 )
 from calibrate.session.rosbag.messages import camera_from_info, decode_compressed, image_to_grey
-from calibrate.simulation.simulate import default_camera
+from calibrate.simulation.settings import default_camera
 from tests.calibrate.session.rosbag.bags import compressed_msg, image_msg, info_msg
 
 

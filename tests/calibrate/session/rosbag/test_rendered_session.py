@@ -15,9 +15,11 @@ from calibrate.cli.program import main
 from calibrate.pipeline import calibrate_dataset
 from calibrate.session.reader import load_dataset
 from calibrate.session.rosbag.importer import BagImportSettings, import_bag
-from calibrate.simulation.simulate import SimulationSettings, paper_truth, simulate
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import paper_truth
 from calibrate.targets.carpet.detect import detect_dataset
 from calibrate.targets.carpet.layout import default_carpet
+from calibrate.targets.carpet.simulator import simulate
 from estimation.ekf import estimate_orientation
 from robot_description.offsets import read_offsets
 from tests.calibrate.session.rosbag.bags import (

@@ -11,7 +11,8 @@ import pytest
 import yaml
 
 from calibrate.cli.program import main
-from calibrate.simulation.simulate import SimulationSettings, default_camera, paper_truth
+from calibrate.simulation.settings import SimulationSettings, default_camera
+from calibrate.simulation.truth import paper_truth
 from calibrate.targets.field.model import load_field
 from calibrate.targets.field.run import calibrate_field
 from calibrate.targets.field.session import FieldSession, load_field_session

@@ -14,7 +14,8 @@ import yaml
 from calibrate.cli.program import main
 from calibrate.exceptions import DatasetError
 from calibrate.session.binding import bind
-from calibrate.simulation.simulate import SimulationSettings, paper_truth
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import paper_truth
 from calibrate.targets.field.model import (
     FieldError,
     FieldModel,
@@ -256,7 +257,7 @@ def test_rendered_line_points_lie_on_the_lines(kidsize, field) -> None:
 
 def test_crossings_are_found_where_the_lines_meet() -> None:
     """An L and a T seen from 0.5 m: their kinds, and positions within 1 cm on the ground."""
-    from calibrate.simulation.simulate import default_camera
+    from calibrate.simulation.settings import default_camera
     from calibrate.targets.carpet.render import look_pose
     from calibrate.targets.field.crossings import frame_crossings
     from ipm.ground import ground_to_pixels

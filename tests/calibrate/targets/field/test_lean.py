@@ -14,7 +14,10 @@ from scipy.spatial.transform import Rotation
 
 from calibrate.cli.program import main
 from calibrate.session.binding import bind
-from calibrate.simulation.simulate import SimulationSettings, lean_joints, paper_truth, simulate
+from calibrate.simulation.lean import lean_joints
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import paper_truth
+from calibrate.targets.carpet.simulator import simulate
 from calibrate.targets.field.model import load_field
 from calibrate.targets.field.problem import FieldProblem
 from calibrate.targets.field.run import calibrate_field

@@ -13,7 +13,8 @@ import pytest
 import yaml
 
 from calibrate.cli.program import main
-from calibrate.simulation.simulate import SimulationSettings, paper_truth
+from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import paper_truth
 from calibrate.targets.field.defaults import FIELD_LEAN_DEG
 from calibrate.targets.field.model import load_field
 from calibrate.targets.field.run import calibrate_field, summary_table

@@ -1,0 +1,105 @@
+"""Simulated sessions shared by every target: robot motion, IMU and joint streams,
+projection of known ground points, false detections, the dataset and its writer."""
+
+from calibrate.simulation.assembly import frame_table, lean_metadata, simulated_dataset
+from calibrate.simulation.false_detections import FALSE_KINDS, add_false_detections
+from calibrate.simulation.imaging import Exposure, expose, ray_grid
+from calibrate.simulation.imu import imu_track, record_imu
+from calibrate.simulation.joints import (
+    STANCES,
+    joint_limits,
+    sweep_joints,
+    torso_axis,
+    waist_joints,
+)
+from calibrate.simulation.lean import LEAN_PERIODS_S, add_lean, lean_angles, lean_joints
+from calibrate.simulation.motion import (
+    JointTrajectory,
+    StreamJoints,
+    continuous_joints,
+    exposure_stamps,
+    frame_joints,
+    session_joints,
+)
+from calibrate.simulation.projection import (
+    KnownPoints,
+    project_known_points,
+    project_points,
+    sightings_of,
+    with_pixel_noise,
+)
+from calibrate.simulation.recording import RobotRecording, record_session
+from calibrate.simulation.session import Simulation
+from calibrate.simulation.settings import LEAN_LIMIT_DEG, SimulationSettings, default_camera
+from calibrate.simulation.sightings import TRUE_KIND, Sightings, detections_of, merge_sightings
+from calibrate.simulation.sweep import camera_depression, feet_level_quaternions, neck_sweep
+from calibrate.simulation.torso import feet_to_torso_track, lean_torso_track, torso_track
+from calibrate.simulation.truth import (
+    PAPER_TRUTH_DEG,
+    TRUTH_FILE,
+    paper_truth,
+    random_truth,
+    read_truth,
+    read_truth_mapping,
+    truth_path,
+)
+from calibrate.simulation.writer import SIMULATION_FILES, write_simulated_dataset, write_simulation
+
+__all__ = [
+    "FALSE_KINDS",
+    "LEAN_LIMIT_DEG",
+    "LEAN_PERIODS_S",
+    "PAPER_TRUTH_DEG",
+    "SIMULATION_FILES",
+    "STANCES",
+    "TRUE_KIND",
+    "TRUTH_FILE",
+    "Exposure",
+    "JointTrajectory",
+    "KnownPoints",
+    "RobotRecording",
+    "Sightings",
+    "Simulation",
+    "SimulationSettings",
+    "StreamJoints",
+    "add_false_detections",
+    "add_lean",
+    "camera_depression",
+    "continuous_joints",
+    "default_camera",
+    "detections_of",
+    "expose",
+    "exposure_stamps",
+    "feet_level_quaternions",
+    "feet_to_torso_track",
+    "frame_joints",
+    "frame_table",
+    "imu_track",
+    "joint_limits",
+    "lean_angles",
+    "lean_joints",
+    "lean_metadata",
+    "lean_torso_track",
+    "merge_sightings",
+    "neck_sweep",
+    "paper_truth",
+    "project_known_points",
+    "project_points",
+    "random_truth",
+    "ray_grid",
+    "read_truth",
+    "read_truth_mapping",
+    "record_imu",
+    "record_session",
+    "session_joints",
+    "sightings_of",
+    "simulated_dataset",
+    "sweep_joints",
+    "torso_axis",
+    "torso_track",
+    "truth_path",
+    "waist_joints",
+    "with_pixel_noise",
+    "write_simulated_dataset",
+    "write_simulation",
+]
