@@ -52,7 +52,7 @@ from calibrate.targets.field.defaults import FIELD_FRAMES, FIELD_LEAN_DEG  # noq
 from calibrate.targets.field.model import load_field  # noqa: E402
 from calibrate.targets.field.run import calibrate_field  # noqa: E402
 from calibrate.targets.field.session import FieldSession  # noqa: E402
-from calibrate.targets.field.simulate import simulate_field  # noqa: E402
+from calibrate.targets.field.simulate import FieldSimulationOptions, simulate_field  # noqa: E402
 from calibrate.targets.field.solve import FieldSettings  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
@@ -65,7 +65,9 @@ def held_out_ratio(
     """RMS ground error of a projected carpet session at ``found`` over that at ``truth``."""
     sim = simulate(
         robot, truth, SimulationSettings(n_frames=600, seed=1000 + seed),
-        robot_reference=str(urdf), robot_config_reference=str(config), cameras=cameras,
+        FieldSimulationOptions(
+            robot_reference=str(urdf), robot_config_reference=str(config), cameras=cameras
+        ),
     )  # fmt: skip
     problem = CalibrationProblem(bind(sim.dataset, robot), rule=OutlierRule(passes=0))
     x_true = np.array([truth.get(n, 0.0) for n in problem.offsets])
@@ -94,7 +96,9 @@ def one(
     simulation = simulate_field(
         robot, paper_truth(robot.offsets), field,
         SimulationSettings(n_frames=frames, seed=seed, render=render, lean_sweep_deg=lean),
-        robot_reference=str(urdf), robot_config_reference=str(config), cameras=cameras,
+        FieldSimulationOptions(
+            robot_reference=str(urdf), robot_config_reference=str(config), cameras=cameras
+        ),
     )  # fmt: skip
     simulated = time.perf_counter() - start
     session = FieldSession(simulation.dataset, field, simulation.points)

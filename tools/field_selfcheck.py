@@ -30,7 +30,7 @@ from calibrate.targets.field.model import load_field  # noqa: E402
 from calibrate.targets.field.run import calibrate_field  # noqa: E402
 from calibrate.targets.field.selfcheck import field_self_check  # noqa: E402
 from calibrate.targets.field.session import FieldSession, LinePoints  # noqa: E402
-from calibrate.targets.field.simulate import simulate_field
+from calibrate.targets.field.simulate import FieldSimulationOptions, simulate_field
 from robot_description.model import RobotModel  # noqa: E402
 
 
@@ -49,7 +49,10 @@ def main() -> None:
     truth = paper_truth(robot.offsets)
     for seed in seeds(args.seeds):
         settings = SimulationSettings(n_frames=args.frames, seed=seed, lean_sweep_deg=FIELD_LEAN_DEG)
-        sim = simulate_field(robot, truth, field, settings, placement_error=(0.03, -0.02, math.radians(2.5)))
+        sim = simulate_field(
+            robot, truth, field, settings,
+            FieldSimulationOptions(placement_error=(0.03, -0.02, math.radians(2.5))),
+        )  # fmt: skip
         points = sim.points
         if args.false:
             rng = np.random.default_rng(seed)

@@ -70,7 +70,7 @@ from calibrate.targets.field.defaults import FIELD_FRAMES, FIELD_LEAN_DEG  # noq
 from calibrate.targets.field.model import load_field  # noqa: E402
 from calibrate.targets.field.run import calibrate_field  # noqa: E402
 from calibrate.targets.field.session import FieldSession  # noqa: E402
-from calibrate.targets.field.simulate import simulate_field  # noqa: E402
+from calibrate.targets.field.simulate import FieldSimulationOptions, simulate_field  # noqa: E402
 from calibrate.targets.field.solve import FieldSettings  # noqa: E402
 from robot_description.model import RobotModel  # noqa: E402
 
@@ -118,7 +118,7 @@ def yaw_sweep(field, frames: int, seeds: list[int]) -> int:  # noqa: ANN001
         for yaw in (0.0, 1.0, 3.0):
             sim = simulate_field(
                 robot, truth, field, SimulationSettings(n_frames=frames, seed=seed),
-                placement_error=(0.02, -0.02, math.radians(yaw)),
+                FieldSimulationOptions(placement_error=(0.02, -0.02, math.radians(yaw))),
             )  # fmt: skip
             run = calibrate_field(FieldSession(sim.dataset, field, sim.points))
             errors = " | ".join(
@@ -155,7 +155,9 @@ def fields(frames: int, seeds: list[int], max_range: float | None = None) -> int
                 settings = SimulationSettings(
                     n_frames=frames, seed=seed, lean_sweep_deg=FIELD_LEAN_DEG
                 )
-                sim = simulate_field(robot, truth, field, settings, placement=placement)
+                sim = simulate_field(
+                    robot, truth, field, settings, FieldSimulationOptions(placement=placement)
+                )
                 run = calibrate_field(FieldSession(sim.dataset, field, sim.points))
                 error, which = worst(run.offsets, truth)
                 dx, dy, dyaw = sim.placement_error
@@ -289,7 +291,9 @@ def main() -> int:
             sessions = [row for row, keep in zip(sessions, wanted, strict=True) if keep]
             for label, settings in sessions:
                 begin = time.perf_counter()
-                sim = simulate_field(robot, truth, field, settings, **ref)
+                sim = simulate_field(
+                    robot, truth, field, settings, FieldSimulationOptions(**ref)
+                )
                 session = FieldSession(sim.dataset, field, sim.points)
                 dx, dy, dyaw = sim.placement_error
                 run = calibrate_field(session)

@@ -21,23 +21,29 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from calibrate.session.dataset import Dataset, Detections, Placement
 from calibrate.simulation.assembly import lean_metadata, simulated_dataset
+from calibrate.simulation.motion import JointTrajectory
 from calibrate.simulation.recording import record_session
 from calibrate.simulation.settings import SimulationSettings
 from calibrate.simulation.writer import write_simulated_dataset
 from calibrate.targets.field.defaults import FIELD_FRAMES, FIELD_LEAN_DEG
-from calibrate.targets.field.model import FieldModel
+from calibrate.targets.field.detect import detect_line_points
+from calibrate.targets.field.model import FieldModel, write_field
 from calibrate.targets.field.placement import named_placement
+from calibrate.targets.field.render import render_session
 from calibrate.targets.field.session import (
     FIELD_FILE,
     LINE_POINTS_FILE,
+    FieldSession,
     LinePoints,
     write_line_points,
 )
+from calibrate.targets.field.solve import choose_on_session
 from ipm.camera import CameraModel
 from ipm.ground import ground_to_pixels
 from robot_description.model import CameraPoses, RobotModel
@@ -144,142 +150,176 @@ def _merged(parts: list[LinePoints]) -> LinePoints:
     )
 
 
+@dataclass(frozen=True)
+class FieldSimulationOptions:
+    """How a field session is set up, beside its :class:`SimulationSettings`.
+
+    Attributes:
+        placement: a named placement (:mod:`calibrate.targets.field.placement`).
+        placement_error: (dx, dy [m], dyaw [rad]) of the true placement from it; None:
+            drawn within :data:`PLACEMENT_ERROR` from the settings' seed.
+        field_reference: what dataset.yaml names as the field.
+        camera: the intrinsics of a one-camera session (default: the simulator's).
+        robot_reference, robot_config_reference: what dataset.yaml names as the robot
+            (a bundled name or a URDF path) and its config.
+        features: keep the crossings and marks of the projected (unrendered) points.
+        trajectory: the neck's (``ipmcal plan``) instead of the built-in sweep.
+        cameras: several cameras: name -> intrinsics (a version-2 dataset, one image
+            per camera and robot state).
+    """
+
+    placement: str = "penalty_mark"
+    placement_error: tuple[float, float, float] | None = None
+    field_reference: str = FIELD_FILE
+    camera: CameraModel | None = None
+    robot_reference: str = "kidsize"
+    robot_config_reference: str | None = None
+    features: bool = True
+    trajectory: JointTrajectory | None = None
+    cameras: Mapping[str, CameraModel] | None = None
+
+
 def simulate_field(
     robot: RobotModel,
     truth: Mapping[str, float],
     field: FieldModel,
     settings: SimulationSettings | None = None,
-    *,
-    placement: str = "penalty_mark",
-    placement_error: tuple[float, float, float] | None = None,
-    field_reference: str = FIELD_FILE,
-    camera: CameraModel | None = None,
-    robot_reference: str = "kidsize",
-    robot_config_reference: str | None = None,
-    features: bool = True,
-    trajectory: object | None = None,
-    cameras: Mapping[str, CameraModel] | None = None,
+    options: FieldSimulationOptions | None = None,
 ) -> FieldSimulation:
     """Simulate a field session of ``robot`` with true offsets ``truth`` [rad].
 
-    ``placement``: a named placement (:mod:`calibrate.targets.field.placement`);
-    ``placement_error``: (dx, dy [m], dyaw [rad]) of the truth from it (default:
-    drawn within :data:`PLACEMENT_ERROR` from the settings' seed). ``settings`` default:
-    :data:`FIELD_FRAMES` frames with the lean protocol (:data:`FIELD_LEAN_DEG`), which
-    makes a yaw offset separable from the placement's yaw. ``settings.render``
-    renders images and detects the line points in them. ``features``: keep the
-    crossings and marks of the projected (unrendered) points; ``trajectory``: the
-    neck's (``ipmcal plan``), and ``cameras`` (several cameras: name -> intrinsics, a
-    version-2 dataset, one image per camera and robot state), as for
-    :func:`calibrate.simulation.recording.record_session`.
+    ``settings`` default: :data:`FIELD_FRAMES` frames with the lean protocol
+    (:data:`FIELD_LEAN_DEG`), which makes a yaw offset separable from the
+    placement's yaw. ``settings.render`` renders images and detects the line
+    points in them. ``options``: the placement, its error, the cameras and what
+    dataset.yaml names (:class:`FieldSimulationOptions`).
 
     A robot whose offset set is chosen on the data (``offsets: auto``) gets it
     chosen on this field session, as its calibration will
-    (:func:`calibrate.targets.field.run.choose_on_session`): a first, unrendered session
+    (:func:`calibrate.targets.field.solve.choose_on_session`): a first, unrendered session
     of every candidate decides the set, then the session is simulated with the
     truth of that set.
     """
     settings = settings or SimulationSettings(n_frames=FIELD_FRAMES, lean_sweep_deg=FIELD_LEAN_DEG)
-    common = {
-        "placement": placement, "placement_error": placement_error,
-        "field_reference": field_reference, "camera": camera,
-        "robot_reference": robot_reference, "robot_config_reference": robot_config_reference,
-        "features": features, "trajectory": trajectory, "cameras": cameras,
-    }  # fmt: skip
+    options = options or FieldSimulationOptions()
     if robot.config.offsets_auto:
-        from calibrate.targets.field.session import FieldSession
-        from calibrate.targets.field.solve import choose_on_session
-
-        every = RobotModel(dataclasses.replace(robot.config, offsets_auto=False), robot.offsets)
-        probe = simulate_field(
-            every, truth, field, dataclasses.replace(settings, render=False), **common
-        )
-        probe_session = FieldSession(probe.dataset, field, probe.points)
-        robot = choose_on_session(probe_session, robot)[0]
-        truth = {k: v for k, v in truth.items() if k in robot.offsets}
-    nominal = named_placement(field, placement)
+        robot, truth = _offset_set_of_this_session(robot, truth, field, settings, options)
+    nominal = named_placement(field, options.placement)
     rng = np.random.default_rng(settings.seed + 7919)
-    if placement_error is None:
-        ex, ey, eyaw = PLACEMENT_ERROR
-        placement_error = (
-            float(rng.uniform(-ex, ex)),
-            float(rng.uniform(-ey, ey)),
-            math.radians(float(rng.uniform(-eyaw, eyaw))),
-        )
-    true_placement = Placement(
-        nominal.x + placement_error[0],
-        nominal.y + placement_error[1],
-        nominal.yaw + placement_error[2],
-    )
+    error = options.placement_error
+    if error is None:
+        error = _drawn_placement_error(rng)
+    true_placement = Placement(nominal.x + error[0], nominal.y + error[1], nominal.yaw + error[2])
     recording = record_session(
         robot,
         truth,
         dataclasses.replace(settings, placement=true_placement, render=False),
         np.random.default_rng(settings.seed),
-        camera=camera,
-        cameras=cameras,
-        trajectory=trajectory,
+        camera=options.camera,
+        cameras=options.cameras,
+        trajectory=options.trajectory,
     )
-    metadata = {
-        "target": "field",
-        "field": field_reference,
-        "simulated": {
-            "seed": settings.seed,
-            "render": settings.render,
-            "placement": placement,
-            **lean_metadata(settings),
-        },
-    }
-    base = simulated_dataset(
+    dataset = simulated_dataset(
         recording,
         carpet=None,
         placement=nominal,
         detections=Detections.empty(),
-        metadata=metadata,
-        robot_reference=robot_reference,
-        robot_config_reference=robot_config_reference,
+        metadata=_metadata(settings, options),
+        robot_reference=options.robot_reference,
+        robot_config_reference=options.robot_config_reference,
     )
-    poses = recording.true_poses
-    # each camera sees the field through its own intrinsics (frame rows: state-major)
-    frame_cameras = base.frame_cameras()
-    views = [
-        (model, np.flatnonzero(frame_cameras == name))
-        for name, model in base.camera_models.items()
-    ]
-    images = None
-    if settings.render:
-        from calibrate.targets.field.detect import detect_line_points
-        from calibrate.targets.field.render import render_session
-
-        models = [base.camera_models[name] for name in frame_cameras]
-        images = render_session(field, models, poses, rng)
-        points = _merged(
-            [
-                detect_line_points([images[r] for r in rows], base.frames.frame_ids[rows], model)
-                for model, rows in views
-            ]
-        )
-    else:
-        parts = []
-        for model, rows in views:
-            view = CameraPoses(poses.R_world_camera[rows], poses.t_world_camera[rows])
-            seen = project_field(field, model, view, rng, settings.noise_px)
-            ids = base.frames.frame_ids[rows][seen.frame_ids]
-            parts.append(dataclasses.replace(seen, frame_ids=ids))
-        points = _merged(parts)
-        if not features:
-            keep = points.kinds == "line"
-            points = LinePoints(points.frame_ids[keep], points.pixels[keep], points.kinds[keep])
+    points, images = _line_points(field, dataset, recording.true_poses, settings, options, rng)
     return FieldSimulation(
-        dataset=base,
+        dataset=dataset,
         field=field,
         points=points,
         truth=recording.truth,
         placement_truth=true_placement,
-        placement_error=tuple(float(v) for v in placement_error),
-        true_poses=poses,
+        placement_error=tuple(float(v) for v in error),
+        true_poses=recording.true_poses,
         images=images,
     )
+
+
+def _offset_set_of_this_session(
+    robot: RobotModel,
+    truth: Mapping[str, float],
+    field: FieldModel,
+    settings: SimulationSettings,
+    options: FieldSimulationOptions,
+) -> tuple[RobotModel, dict[str, float]]:
+    """The offset set chosen on an unrendered session of every candidate, and the
+    truth of that set."""
+    every = RobotModel(dataclasses.replace(robot.config, offsets_auto=False), robot.offsets)
+    probe = simulate_field(
+        every, truth, field, dataclasses.replace(settings, render=False), options
+    )
+    probe_session = FieldSession(probe.dataset, field, probe.points)
+    robot = choose_on_session(probe_session, robot)[0]
+    return robot, {k: v for k, v in truth.items() if k in robot.offsets}
+
+
+def _drawn_placement_error(rng: np.random.Generator) -> tuple[float, float, float]:
+    """(dx, dy [m], dyaw [rad]) drawn uniformly within :data:`PLACEMENT_ERROR`."""
+    ex, ey, eyaw = PLACEMENT_ERROR
+    return (
+        float(rng.uniform(-ex, ex)),
+        float(rng.uniform(-ey, ey)),
+        math.radians(float(rng.uniform(-eyaw, eyaw))),
+    )
+
+
+def _metadata(settings: SimulationSettings, options: FieldSimulationOptions) -> dict[str, Any]:
+    """dataset.yaml's ``target``, ``field`` and ``simulated`` entries of a field session."""
+    return {
+        "target": "field",
+        "field": options.field_reference,
+        "simulated": {
+            "seed": settings.seed,
+            "render": settings.render,
+            "placement": options.placement,
+            **lean_metadata(settings),
+        },
+    }
+
+
+def _line_points(
+    field: FieldModel,
+    dataset: Dataset,
+    poses: CameraPoses,
+    settings: SimulationSettings,
+    options: FieldSimulationOptions,
+    rng: np.random.Generator,
+) -> tuple[LinePoints, list[np.ndarray] | None]:
+    """What the cameras record of the field at the true ``poses``: line points found in
+    rendered images (and the images), or projected ones (and None)."""
+    # each camera sees the field through its own intrinsics (frame rows: state-major)
+    frame_cameras = dataset.frame_cameras()
+    views = [
+        (model, np.flatnonzero(frame_cameras == name))
+        for name, model in dataset.camera_models.items()
+    ]
+    if settings.render:
+        models = [dataset.camera_models[name] for name in frame_cameras]
+        images = render_session(field, models, poses, rng)
+        points = _merged(
+            [
+                detect_line_points([images[r] for r in rows], dataset.frames.frame_ids[rows], model)
+                for model, rows in views
+            ]
+        )
+        return points, images
+    parts = []
+    for model, rows in views:
+        view = CameraPoses(poses.R_world_camera[rows], poses.t_world_camera[rows])
+        seen = project_field(field, model, view, rng, settings.noise_px)
+        ids = dataset.frames.frame_ids[rows][seen.frame_ids]
+        parts.append(dataclasses.replace(seen, frame_ids=ids))
+    points = _merged(parts)
+    if not options.features:
+        keep = points.kinds == "line"
+        points = LinePoints(points.frame_ids[keep], points.pixels[keep], points.kinds[keep])
+    return points, None
 
 
 FIELD_SIMULATION_FILES = (
@@ -290,26 +330,22 @@ FIELD_SIMULATION_FILES = (
 def write_field_simulation(simulation: FieldSimulation, out_dir: str | Path) -> Path:
     """Write the field dataset (dataset.yaml, frames.csv, field.yaml, line_points.csv,
     images) and ``truth.yaml`` (offsets and the placement truth) into a fresh ``out_dir``."""
-    from calibrate.targets.field.model import write_field
-
     out = Path(out_dir)
+    dx, dy, dyaw = simulation.placement_error
+    placement = simulation.placement_truth
     with output_folder(out, FIELD_SIMULATION_FILES) as folder:
-        write_simulated_dataset(folder, simulation.dataset, simulation.images, simulation.truth)
-        write_field(simulation.field, folder / FIELD_FILE)
-        write_line_points(simulation.points, folder / LINE_POINTS_FILE)
-        dx, dy, dyaw = simulation.placement_error
-        truth = {**simulation.truth}
-        from robot_description.offsets import write_offsets
-
-        write_offsets(
-            folder / "truth.yaml",
-            truth,
-            note="simulation truth; not part of the dataset",
+        write_simulated_dataset(
+            folder,
+            simulation.dataset,
+            simulation.images,
+            simulation.truth,
             placement_truth={
-                "x": simulation.placement_truth.x,
-                "y": simulation.placement_truth.y,
-                "yaw_deg": math.degrees(simulation.placement_truth.yaw),
+                "x": placement.x,
+                "y": placement.y,
+                "yaw_deg": math.degrees(placement.yaw),
             },
             placement_error={"place_x": dx, "place_y": dy, "place_yaw_deg": math.degrees(dyaw)},
         )
+        write_field(simulation.field, folder / FIELD_FILE)
+        write_line_points(simulation.points, folder / LINE_POINTS_FILE)
     return out

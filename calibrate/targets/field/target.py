@@ -210,7 +210,11 @@ class FieldTarget:
     # -- the steps ---------------------------------------------------------------------
     def simulate(self, request: SimulationRequest) -> Outcome:
         from calibrate.targets.field.model import load_field
-        from calibrate.targets.field.simulate import simulate_field, write_field_simulation
+        from calibrate.targets.field.simulate import (
+            FieldSimulationOptions,
+            simulate_field,
+            write_field_simulation,
+        )
 
         settings, options = request.settings, request.options
         if settings.false_positive_rate > 0:
@@ -220,11 +224,7 @@ class FieldTarget:
             )
         start = time.perf_counter()
         field = load_field(options.field)
-        simulation = simulate_field(
-            request.robot,
-            request.truth,
-            field,
-            settings,
+        setup = FieldSimulationOptions(
             placement=options.placement,
             placement_error=placement_error(options.placement_error),
             robot_reference=request.robot_reference,
@@ -232,6 +232,7 @@ class FieldTarget:
             trajectory=request.trajectory,
             cameras=request.cameras,
         )
+        simulation = simulate_field(request.robot, request.truth, field, settings, setup)
         write_field_simulation(simulation, request.out)
         log.info("wrote %s (%.1f s)", request.out, time.perf_counter() - start)
         dx, dy, dyaw = simulation.placement_error

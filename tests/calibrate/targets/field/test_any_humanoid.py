@@ -16,7 +16,7 @@ from calibrate.simulation.truth import paper_truth
 from calibrate.targets.field.model import load_field
 from calibrate.targets.field.run import calibrate_field
 from calibrate.targets.field.session import FieldSession, load_field_session
-from calibrate.targets.field.simulate import simulate_field
+from calibrate.targets.field.simulate import FieldSimulationOptions, simulate_field
 from calibrate.targets.field.solve import FieldSettings
 from robot_description.model import RobotModel
 from tests.conftest import EXAMPLES, THIRD_PARTY
@@ -71,10 +71,12 @@ def test_two_cameras_on_the_field_calibrate_jointly(tmp_path: Path) -> None:
         paper_truth(robot.offsets),
         field,
         SimulationSettings(n_frames=40, seed=2),
-        placement_error=(0.012, -0.008, 0.0),  # neck_yaw then takes no placement yaw
-        cameras={"top": default_camera(), "bottom": default_camera()},
-        robot_reference=str(TWO_URDF),
-        robot_config_reference=str(TWO_CONFIG),
+        FieldSimulationOptions(
+            placement_error=(0.012, -0.008, 0.0),  # neck_yaw then takes no placement yaw
+            cameras={"top": default_camera(), "bottom": default_camera()},
+            robot_reference=str(TWO_URDF),
+            robot_config_reference=str(TWO_CONFIG),
+        ),
     )
     dataset = simulation.dataset
     assert dataset.version == 2 and dataset.camera_names == ("top", "bottom")

@@ -26,7 +26,7 @@ from calibrate.targets.field.model import (
 from calibrate.targets.field.problem import FieldProblem
 from calibrate.targets.field.run import calibrate_field
 from calibrate.targets.field.session import FieldSession, load_field_session, read_line_points
-from calibrate.targets.field.simulate import simulate_field
+from calibrate.targets.field.simulate import FieldSimulationOptions, simulate_field
 from calibrate.targets.field.solve import FieldSettings
 from ipm.camera import CameraModel
 from ipm.ground import pixels_to_ground
@@ -193,7 +193,7 @@ def test_lines_parallel_to_the_heading_get_the_observability_warning(kidsize) ->
     truth = paper_truth(kidsize.offsets)
     sim = simulate_field(
         kidsize, truth, stripes, SimulationSettings(n_frames=40, seed=2),
-        placement="centre", placement_error=(0.0, 0.0, 0.0),
+        FieldSimulationOptions(placement="centre", placement_error=(0.0, 0.0, 0.0)),
     )  # fmt: skip
     run = calibrate_field(FieldSession(sim.dataset, stripes, sim.points))
     (warning,) = [w for w in run.uncertainty.warnings if "place_x" in w.offsets]
@@ -240,8 +240,9 @@ def test_rendered_line_points_lie_on_the_lines(kidsize, field) -> None:
     )
     truth = paper_truth(kidsize.offsets)
     sim = simulate_field(
-        kidsize, truth, field, SimulationSettings(n_frames=6, seed=3, render=True), camera=camera
-    )
+        kidsize, truth, field, SimulationSettings(n_frames=6, seed=3, render=True),
+        FieldSimulationOptions(camera=camera),
+    )  # fmt: skip
     assert len(sim.images) == 6 and sim.images[0].shape == (240, 320, 3)
     points = sim.points
     assert len(points) > 200

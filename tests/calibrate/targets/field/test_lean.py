@@ -22,7 +22,7 @@ from calibrate.targets.field.model import load_field
 from calibrate.targets.field.problem import FieldProblem
 from calibrate.targets.field.run import calibrate_field
 from calibrate.targets.field.session import FieldSession, load_field_session
-from calibrate.targets.field.simulate import simulate_field
+from calibrate.targets.field.simulate import FieldSimulationOptions, simulate_field
 from calibrate.targets.field.solve import _yaw_degenerate
 from robot_description.model import RobotModel
 from tests.conftest import THIRD_PARTY
@@ -85,7 +85,7 @@ def _session(robot: RobotModel, lean, frames: int, seed: int):  # noqa: ANN001, 
     settings = SimulationSettings(n_frames=frames, seed=seed, lean_sweep_deg=lean)
     sim = simulate_field(
         robot, paper_truth(robot.offsets), field, settings,
-        placement_error=(0.03, -0.02, math.radians(2.5)),
+        FieldSimulationOptions(placement_error=(0.03, -0.02, math.radians(2.5))),
     )  # fmt: skip
     return sim, FieldSession(sim.dataset, field, sim.points)
 

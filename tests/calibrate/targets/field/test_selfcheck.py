@@ -20,7 +20,7 @@ from calibrate.targets.field.model import load_field
 from calibrate.targets.field.run import calibrate_field, summary_table
 from calibrate.targets.field.selfcheck import field_self_check
 from calibrate.targets.field.session import FieldSession, LinePoints
-from calibrate.targets.field.simulate import simulate_field
+from calibrate.targets.field.simulate import FieldSimulationOptions, simulate_field
 from calibrate.targets.field.solve import FieldSettings
 from robot_description.model import RobotModel
 
@@ -36,8 +36,9 @@ def simulation(frames: int, seed: int):  # noqa: ANN201
     settings = SimulationSettings(n_frames=frames, seed=seed, lean_sweep_deg=FIELD_LEAN_DEG)
     field = load_field("kidsize")
     return simulate_field(
-        robot, paper_truth(robot.offsets), field, settings, placement_error=PLACEMENT_ERROR
-    )
+        robot, paper_truth(robot.offsets), field, settings,
+        FieldSimulationOptions(placement_error=PLACEMENT_ERROR),
+    )  # fmt: skip
 
 
 @cache
