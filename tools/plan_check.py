@@ -19,6 +19,7 @@ reading per frame (``--per-frame-joints``).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -28,7 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from calibrate.assess.selfcheck import run_uncertainty  # noqa: E402
-from calibrate.output.plan import make_plan  # noqa: E402
+from calibrate.output.plan import PlanSettings, PredictionSettings, make_plan  # noqa: E402
 from calibrate.pipeline import calibrate_dataset  # noqa: E402
 from calibrate.simulation.settings import SimulationSettings  # noqa: E402
 from calibrate.simulation.truth import paper_truth  # noqa: E402
@@ -78,7 +79,8 @@ def main() -> int:
         start = time.perf_counter()
         urdf, config = ROBOTS[name]
         robot = RobotModel.load(urdf, config)
-        plan = make_plan(robot, robot_reference=urdf, config_reference=config)
+        references = PredictionSettings(robot_reference=urdf, config_reference=config)
+        plan = make_plan(robot, PlanSettings(prediction=references))
         predicted = np.degrees(plan.prediction.standard_errors)
         truth = paper_truth(robot.offsets)
         frames = plan.prediction.frames
@@ -104,7 +106,8 @@ def main() -> int:
             )
             for n, p in ((frames, plan), (DEMO.n_frames, None))
         )
-        short = make_plan(robot, joint_stream=False, robot_reference=urdf, config_reference=config)
+        per_frame = dataclasses.replace(references, joint_stream=False)
+        short = make_plan(robot, PlanSettings(prediction=per_frame))
         print(
             f"| {name} | {plan.trajectory.duration:.0f} | {frames} "
             f"| {DEMO.n_frames * DEMO.frame_interval:g} ({DEMO.n_frames} frames) "

@@ -29,6 +29,7 @@ The standard errors scale as 1/sqrt(frames) at a fixed shape, which is how
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
 from collections.abc import Mapping
@@ -37,12 +38,23 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
+from calibrate.assess.selfcheck import run_uncertainty
 from calibrate.exceptions import CalibrationError
+from calibrate.pipeline import calibrate_dataset
 from calibrate.session.dataset import Placement
-from calibrate.targets.carpet.layout import Carpet
+from calibrate.simulation.joints import STANCES, sweep_joints
+from calibrate.simulation.settings import SimulationSettings, default_camera
+from calibrate.simulation.sweep import camera_depression, feet_level_quaternions
+from calibrate.simulation.truth import paper_truth
+from calibrate.targets.carpet.layout import Carpet, default_carpet
+from calibrate.targets.carpet.simulator import project_markers, simulate
 from ipm.camera import CameraModel
 from robot_description.model import RobotModel
+from robot_description.plumbing.errors import close_names
+from robot_description.plumbing.files import atomic_write_text, output_folder
+from robot_description.plumbing.text import read_text
 
 #: The longest default plan [s]: the default ``ipmcal demo`` sweep (400 frames at 10 Hz,
 #: calibrate/cli/commands/demo.py ``demo_settings``); the automatic duration never exceeds it.
@@ -122,8 +134,6 @@ def _velocity_limit(robot: RobotModel, name: str) -> float:
 
 def stance(robot: RobotModel) -> dict[str, float]:
     """The standing pose the simulator uses [rad] (0 for joints it does not name)."""
-    from calibrate.simulation.joints import STANCES
-
     values = STANCES.get(robot.tree.name, {})
     return {
         name: float(values.get(name, 0.0))
@@ -141,19 +151,10 @@ def _visible_counts(
     min_side_px: float = 12.0,
 ) -> np.ndarray:
     """(F,) markers the camera sees fully (quad inside the image, side >= min_side_px)."""
-    from calibrate.simulation.sweep import feet_level_quaternions
-    from calibrate.targets.carpet.simulator import project_markers
-
     quats = feet_level_quaternions(robot, joints)
     poses = robot.camera_poses(joints, quats, (placement.x, placement.y, placement.yaw))
     rows = project_markers(carpet, camera, poses, min_side_px).frame_rows
     return np.bincount(rows, minlength=len(quats))
-
-
-def _depressions(robot: RobotModel, joints: Mapping[str, np.ndarray]) -> np.ndarray:
-    from calibrate.simulation.sweep import camera_depression
-
-    return camera_depression(robot, joints)
 
 
 @dataclass(frozen=True)
@@ -178,8 +179,6 @@ def layout_rows(
     max_yaw: float = MAX_YAW,
 ) -> Layout:
     """Rows of constant depression that see the carpet, and each row's yaw range."""
-    from calibrate.simulation.joints import sweep_joints
-
     if rows < 1:
         raise PlanError(f"plan: --rows must be >= 1, got {rows}")
     yaw_name, pitch_name, _ = sweep_joints(robot)
@@ -197,7 +196,7 @@ def layout_rows(
         return joints
 
     ahead = pose(np.zeros(len(pitch_grid)), pitch_grid)
-    depression = _depressions(robot, ahead)
+    depression = camera_depression(robot, ahead)
     seen = _visible_counts(robot, carpet, camera, placement, ahead)
     usable = (
         (depression >= DEPRESSION_RANGE[0])
@@ -365,45 +364,44 @@ def assumptions(frame_rate: float, joint_stream: bool) -> list[str]:
     return lines
 
 
-def predict(
-    robot: RobotModel,
-    trajectory: Trajectory,
-    *,
-    frame_rate: float = DEFAULT_FRAME_RATE,
-    joint_stream: bool = True,
-    camera: CameraModel | None = None,
-    carpet: Carpet | None = None,
-    placement: Placement | None = None,
-    seeds: tuple[int, ...] = (0, 1),
-    robot_reference: str = "kidsize",
-    config_reference: str | None = None,
-) -> Prediction:
-    """Simulate a session along ``trajectory`` per seed, calibrate it, collect the s.e.
+@dataclass(frozen=True)
+class PredictionSettings:
+    """How the sessions a prediction simulates along a plan are recorded.
 
-    ``joint_stream``: the sessions record the joints as a 200 Hz stream (dataset
-    version 2; calibrate then also estimates the time offset), else one reading
-    per frame (version 1), whose encoder error is twice a stream sample's.
+    Attributes:
+        frame_rate: frames per second [Hz] the prediction counts.
+        joint_stream: the joints recorded as a 200 Hz stream (dataset version 2;
+            calibrate then also estimates the time offset), else one reading per
+            frame (version 1), whose encoder error is twice a stream sample's.
+        camera, carpet, placement: the intrinsics (default: the simulator's camera),
+            the carpet (default: the paper's) and where the robot stands.
+        seeds: one simulated session per seed.
+        robot_reference, config_reference: what the sessions name as the robot and its config.
     """
-    from calibrate.assess.selfcheck import run_uncertainty
-    from calibrate.pipeline import calibrate_dataset
-    from calibrate.simulation.settings import SimulationSettings
-    from calibrate.simulation.truth import paper_truth
-    from calibrate.targets.carpet.simulator import simulate
 
-    n = frames_of(trajectory.duration, frame_rate)
+    frame_rate: float = DEFAULT_FRAME_RATE
+    joint_stream: bool = True
+    camera: CameraModel | None = None
+    carpet: Carpet | None = None
+    placement: Placement | None = None
+    seeds: tuple[int, ...] = (0, 1)
+    robot_reference: str = "kidsize"
+    config_reference: str | None = None
+
+
+def predict(
+    robot: RobotModel, trajectory: Trajectory, settings: PredictionSettings | None = None
+) -> Prediction:
+    """Simulate a session along ``trajectory`` per seed, calibrate it, collect the s.e."""
+    settings = settings or PredictionSettings()
+    n = frames_of(trajectory.duration, settings.frame_rate)
     errors, detections, offsets = [], [], None
-    for seed in seeds:
-        settings = SimulationSettings(
-            n_frames=n,
-            frame_interval=1.0 / frame_rate,
-            seed=seed,
-            placement=placement or Placement(),
-            latency=0.0 if joint_stream else None,
-        )
+    for seed in settings.seeds:
         simulation = simulate(
-            robot, paper_truth(robot.offsets), settings,
-            camera=camera, carpet=carpet, trajectory=trajectory,
-            robot_reference=robot_reference, robot_config_reference=config_reference,
+            robot, paper_truth(robot.offsets), _session_settings(settings, n, seed),
+            camera=settings.camera, carpet=settings.carpet, trajectory=trajectory,
+            robot_reference=settings.robot_reference,
+            robot_config_reference=settings.config_reference,
         )  # fmt: skip
         run = calibrate_dataset(simulation.dataset)
         if offsets is None:
@@ -423,7 +421,18 @@ def predict(
         highest=se.max(axis=0),
         frames=n,
         detections=float(np.mean(detections)),
-        seeds=tuple(seeds),
+        seeds=tuple(settings.seeds),
+    )
+
+
+def _session_settings(settings: PredictionSettings, n_frames: int, seed: int) -> SimulationSettings:
+    """The simulator's settings of one predicted session: ``n_frames`` at the frame rate."""
+    return SimulationSettings(
+        n_frames=n_frames,
+        frame_interval=1.0 / settings.frame_rate,
+        seed=seed,
+        placement=settings.placement or Placement(),
+        latency=0.0 if settings.joint_stream else None,
     )
 
 
@@ -561,57 +570,79 @@ AUTO_DURATION = (20.0, DEFAULT_DURATION)
 AUTO_MARGIN = 1.1
 
 
-def make_plan(
-    robot: RobotModel,
-    *,
-    duration: float | None = None,
-    frame_rate: float = DEFAULT_FRAME_RATE,
-    joint_stream: bool = True,
-    rows: int = DEFAULT_ROWS,
-    min_markers: int = MIN_MARKERS,
-    camera: CameraModel | None = None,
-    carpet: Carpet | None = None,
-    placement: Placement | None = None,
-    seeds: tuple[int, ...] = (0, 1),
-    robot_reference: str = "kidsize",
-    config_reference: str | None = None,
-) -> Plan:
+@dataclass(frozen=True)
+class PlanSettings:
+    """What plan to make: its ``duration`` [s] (None: the shortest predicted to meet the
+    target, see :func:`make_plan`), its ``rows`` and ``min_markers`` (see
+    :func:`layout_rows`), and how the prediction records its sessions."""
+
+    duration: float | None = None
+    rows: int = DEFAULT_ROWS
+    min_markers: int = MIN_MARKERS
+    prediction: PredictionSettings = PredictionSettings()
+
+
+def make_plan(robot: RobotModel, settings: PlanSettings | None = None) -> Plan:
     """Lay out, time and predict a plan. ``duration`` None: the shortest (10 s steps,
     within :data:`AUTO_DURATION`, :data:`AUTO_MARGIN` more frames than just enough)
     predicted to meet 3 s.e. <= 0.02 deg; at the longest (the demo's sweep) the plan
-    says whether it meets it. ``joint_stream``: see :func:`predict`."""
-    from calibrate.simulation.settings import default_camera
-    from calibrate.targets.carpet.layout import default_carpet
+    says whether it meets it. ``joint_stream``: see :class:`PredictionSettings`."""
+    settings = settings or PlanSettings()
+    _check_plan_settings(settings)
+    given = settings.prediction
+    options = dataclasses.replace(
+        given,
+        camera=given.camera or default_camera(),
+        carpet=given.carpet or default_carpet(),
+        placement=given.placement or Placement(),
+    )
+    layout = layout_rows(
+        robot, options.carpet, options.camera, options.placement,
+        rows=settings.rows, min_markers=settings.min_markers,
+    )  # fmt: skip
+    probe = DEFAULT_DURATION if settings.duration is None else settings.duration
+    trajectory = plan_trajectory(layout, probe)
+    prediction = predict(robot, trajectory, options)
+    if settings.duration is None:
+        trajectory, prediction = _automatic_duration(robot, layout, trajectory, prediction, options)
+    check_speeds(robot, trajectory)
+    return Plan(
+        layout, trajectory, prediction, options.frame_rate, robot.tree.name, options.camera,
+        options.joint_stream,
+    )  # fmt: skip
 
+
+def _check_plan_settings(settings: PlanSettings) -> None:
+    """Refuse a frame rate or a duration that is not a positive number."""
+    frame_rate, duration = settings.prediction.frame_rate, settings.duration
     if not frame_rate > 0 or not math.isfinite(frame_rate):
         raise PlanError(f"plan: --frame-rate must be > 0 Hz, got {frame_rate}")
     if duration is not None and (not duration > 0 or not math.isfinite(duration)):
         raise PlanError(f"plan: --duration must be > 0 s, got {duration}")
-    camera = camera or default_camera()
-    carpet = carpet or default_carpet()
-    placement = placement or Placement()
-    layout = layout_rows(robot, carpet, camera, placement, rows=rows, min_markers=min_markers)
-    options = dict(
-        frame_rate=frame_rate, joint_stream=joint_stream, camera=camera, carpet=carpet, placement=placement, seeds=seeds,
-        robot_reference=robot_reference, config_reference=config_reference,
-    )  # fmt: skip
-    probe = DEFAULT_DURATION if duration is None else duration
-    trajectory = plan_trajectory(layout, probe)
-    prediction = predict(robot, trajectory, **options)
-    if duration is None:
-        for _ in range(6):  # s.e. ~ 1/sqrt(frames): scale to the target, predict again
-            needed = AUTO_MARGIN * (prediction.frames_for_target() - 1) / frame_rate
-            chosen = float(np.clip(10.0 * math.ceil(needed / 10.0), *AUTO_DURATION))
-            if not prediction.met and chosen <= trajectory.duration:
-                chosen = min(trajectory.duration + 10.0, AUTO_DURATION[1])  # noisy: a step on
-            if math.isclose(chosen, trajectory.duration) or (
-                prediction.met and chosen > trajectory.duration
-            ):
-                break  # converged, at the cap, or met already (the margin only adds time)
-            trajectory = plan_trajectory(layout, chosen)
-            prediction = predict(robot, trajectory, **options)
-    check_speeds(robot, trajectory)
-    return Plan(layout, trajectory, prediction, frame_rate, robot.tree.name, camera, joint_stream)
+
+
+def _automatic_duration(
+    robot: RobotModel,
+    layout: Layout,
+    trajectory: Trajectory,
+    prediction: Prediction,
+    options: PredictionSettings,
+) -> tuple[Trajectory, Prediction]:
+    """The plan's duration scaled to the target (s.e. ~ 1/sqrt(frames)) and predicted
+    again, a few times: the trajectory and its prediction."""
+    frame_rate = options.frame_rate
+    for _ in range(6):  # s.e. ~ 1/sqrt(frames): scale to the target, predict again
+        needed = AUTO_MARGIN * (prediction.frames_for_target() - 1) / frame_rate
+        chosen = float(np.clip(10.0 * math.ceil(needed / 10.0), *AUTO_DURATION))
+        if not prediction.met and chosen <= trajectory.duration:
+            chosen = min(trajectory.duration + 10.0, AUTO_DURATION[1])  # noisy: a step on
+        if math.isclose(chosen, trajectory.duration) or (
+            prediction.met and chosen > trajectory.duration
+        ):
+            break  # converged, at the cap, or met already (the margin only adds time)
+        trajectory = plan_trajectory(layout, chosen)
+        prediction = predict(robot, trajectory, options)
+    return trajectory, prediction
 
 
 #: What ``ipmcal plan`` writes into its ``--out`` folder (replaced all at once).
@@ -653,10 +684,6 @@ def joint_trajectory_mapping(trajectory: Trajectory) -> dict[str, Any]:
 
 def write_plan(plan: Plan, out_dir: str | Path) -> dict[str, Path]:
     """Write waypoints.csv, trajectory.yaml and plan.yaml into a fresh ``out_dir``."""
-    import yaml
-
-    from robot_description.plumbing.files import atomic_write_text, output_folder
-
     out = Path(out_dir)
     with output_folder(out, PLAN_FILES) as folder:
         atomic_write_text(folder / "waypoints.csv", waypoints_csv(plan.trajectory))
@@ -675,8 +702,6 @@ def read_waypoints(path: str | Path, robot: RobotModel | None = None) -> Traject
     Times must start at 0 or later and increase; angles finite [rad]; with
     ``robot``, every column must name one of its movable joints.
     """
-    from robot_description.plumbing.text import read_text
-
     path = Path(path)
     text = read_text(path, PlanError)
     rows = list(csv.reader(io.StringIO(text)))
@@ -687,8 +712,6 @@ def read_waypoints(path: str | Path, robot: RobotModel | None = None) -> Traject
         movable = set(stance(robot))
         for name in joints:
             if name not in movable:
-                from robot_description.plumbing.errors import close_names
-
                 raise PlanError(
                     f"{path}: line 1: column '{name}' is not a movable joint of "
                     f"{robot.tree.name}; close names: {', '.join(close_names(name, movable))}"

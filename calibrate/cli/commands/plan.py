@@ -74,7 +74,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from calibrate.output.plan import PLAN_FILES, PlanError, make_plan, write_plan
+    from calibrate.output.plan import (
+        PLAN_FILES,
+        PlanError,
+        PlanSettings,
+        PredictionSettings,
+        make_plan,
+        write_plan,
+    )
     from calibrate.targets.carpet.layout import load_carpet
     from ipm.camera import CameraModel
     from robot_description.model import RobotModel
@@ -88,18 +95,23 @@ def run(args: argparse.Namespace) -> int:
     robot = RobotModel.load(args.robot, args.config)
     carpet = load_carpet(args.carpet) if args.carpet else None
     camera = CameraModel.from_file(args.camera) if args.camera else None
-    plan = make_plan(
-        robot,
-        duration=args.duration,
+    prediction = PredictionSettings(
         frame_rate=args.frame_rate,
         joint_stream=not args.per_frame_joints,
-        rows=args.rows,
-        min_markers=args.min_markers,
         carpet=carpet,
         camera=camera,
         seeds=tuple(range(args.sessions)),
         robot_reference=str(args.robot),
         config_reference=args.config,
+    )
+    plan = make_plan(
+        robot,
+        PlanSettings(
+            duration=args.duration,
+            rows=args.rows,
+            min_markers=args.min_markers,
+            prediction=prediction,
+        ),
     )
     written = write_plan(plan, args.out)
     log.info("planned and predicted in %.1f s", time.perf_counter() - start)
