@@ -212,13 +212,27 @@ def tile_rectangles_pt(carpet: Carpet, tile: Tile) -> np.ndarray:
 
 
 def _draw_tile(pdf: pdf_canvas.Canvas, carpet: Carpet, tile: Tile) -> None:
-    mm = PT_PER_MM
-    width, height = tile.page_mm
-    ox, oy = tile.origin_mm
-    content_w = (tile.y_max - tile.y_min) * 1000.0
-    content_h = (tile.x_max - tile.x_min) * 1000.0
+    """Draw one sheet: the carpet's edges, its content (cells, labels, the origin mark),
+    and where the margin has room, the crop marks, the overlap ticks and the captions."""
+    _draw_carpet_edges(pdf, carpet, tile)
+    _draw_content(pdf, carpet, tile)
+    if tile.margin_mm < 6.0:
+        return  # no room for marks (a single plotter sheet)
+    _draw_crop_marks(pdf, tile)
+    _draw_overlap_ticks(pdf, tile)
+    _draw_captions(pdf, carpet, tile)
 
-    # Carpet outline where the tile reaches the carpet edge.
+
+def _content_mm(tile: Tile) -> tuple[float, float]:
+    """(width, height) [mm] of the tile's share of the carpet on the page."""
+    return (tile.y_max - tile.y_min) * 1000.0, (tile.x_max - tile.x_min) * 1000.0
+
+
+def _draw_carpet_edges(pdf: pdf_canvas.Canvas, carpet: Carpet, tile: Tile) -> None:
+    """The carpet's outline where the tile reaches the carpet's edge."""
+    mm = PT_PER_MM
+    ox, oy = tile.origin_mm
+    content_w, content_h = _content_mm(tile)
     pdf.setStrokeGray(0.6)
     pdf.setLineWidth(0.3)
     eps = 1e-9
@@ -231,6 +245,13 @@ def _draw_tile(pdf: pdf_canvas.Canvas, carpet: Carpet, tile: Tile) -> None:
     if tile.y_min <= -carpet.width / 2 + eps:
         pdf.line((ox + content_w) * mm, oy * mm, (ox + content_w) * mm, (oy + content_h) * mm)
 
+
+def _draw_content(pdf: pdf_canvas.Canvas, carpet: Carpet, tile: Tile) -> None:
+    """The marker cells, the id labels and the origin mark, clipped to the tile's content
+    (the graphics state is restored after)."""
+    mm = PT_PER_MM
+    ox, oy = tile.origin_mm
+    content_w, content_h = _content_mm(tile)
     pdf.saveState()
     path = pdf.beginPath()
     path.rect(ox * mm, oy * mm, content_w * mm, content_h * mm)
@@ -251,7 +272,7 @@ def _draw_tile(pdf: pdf_canvas.Canvas, carpet: Carpet, tile: Tile) -> None:
         # Helvetica cap height is about 0.72 of the font size.
         pdf.setFont("Helvetica", item.height * 1000.0 / 0.72 * mm)
         pdf.drawCentredString(float(px) * mm, float(py) * mm, item.text)
-    if tile.x_min <= eps and tile.y_min <= 0.0 <= tile.y_max:
+    if tile.x_min <= 1e-9 and tile.y_min <= 0.0 <= tile.y_max:
         sx, sy = tile.to_page_mm(0.0, 0.0)
         pdf.setStrokeGray(0)
         pdf.setLineWidth(0.5)
@@ -259,11 +280,19 @@ def _draw_tile(pdf: pdf_canvas.Canvas, carpet: Carpet, tile: Tile) -> None:
         pdf.line(sx * mm, sy * mm, sx * mm, (sy + 8) * mm)
     pdf.restoreState()
 
-    if tile.margin_mm < 6.0:
-        return  # no room for marks (a single plotter sheet)
+
+#: Gap between the content's corner and its crop marks [mm].
+CROP_GAP_MM = 1.5
+
+
+def _draw_crop_marks(pdf: pdf_canvas.Canvas, tile: Tile) -> None:
+    """Crop marks at the content's four corners, pointing away from it."""
+    mm = PT_PER_MM
+    ox, oy = tile.origin_mm
+    content_w, content_h = _content_mm(tile)
     pdf.setStrokeGray(0)
     pdf.setLineWidth(0.25)
-    gap, length = 1.5, min(8.0, tile.margin_mm - 2.0)
+    gap, length = CROP_GAP_MM, min(8.0, tile.margin_mm - 2.0)
     for cx in (ox, ox + content_w):
         for cy in (oy, oy + content_h):
             sign_x = -1 if cx == ox else 1
@@ -274,7 +303,15 @@ def _draw_tile(pdf: pdf_canvas.Canvas, carpet: Carpet, tile: Tile) -> None:
             pdf.line(
                 cx * mm, (cy + sign_y * gap) * mm, cx * mm, (cy + sign_y * (gap + length)) * mm
             )
-    # Ticks where the neighbours' content edges lie (the overlap), for alignment.
+
+
+def _draw_overlap_ticks(pdf: pdf_canvas.Canvas, tile: Tile) -> None:
+    """Ticks in the margin where the neighbours' content edges lie (the overlap), for
+    alignment."""
+    mm = PT_PER_MM
+    ox, oy = tile.origin_mm
+    content_w, content_h = _content_mm(tile)
+    gap = CROP_GAP_MM
     pdf.setStrokeGray(0.3)
     tick = min(4.0, tile.margin_mm - 2.0)
     x_ticks = []
@@ -296,6 +333,14 @@ def _draw_tile(pdf: pdf_canvas.Canvas, carpet: Carpet, tile: Tile) -> None:
             x0, x1 = x_edge + sign * gap, x_edge + sign * (gap + tick)
             pdf.line(x0 * mm, y_tick * mm, x1 * mm, y_tick * mm)
 
+
+def _draw_captions(pdf: pdf_canvas.Canvas, carpet: Carpet, tile: Tile) -> None:
+    """The sheet's label and print note at the top, a scale bar and the trimming note at
+    the bottom."""
+    mm = PT_PER_MM
+    width, height = tile.page_mm
+    ox, _ = tile.origin_mm
+    content_w, _ = _content_mm(tile)
     pdf.setFillGray(0)
     font = min(7.0, tile.margin_mm * 0.45)
     _text_pair(
