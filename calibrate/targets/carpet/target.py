@@ -48,10 +48,12 @@ class CarpetTarget(PointTarget):
     summary = "the marker carpet"
     default_frames = 600
     default_lean_deg = None
-    simulation_files = (
-        "dataset.yaml", "frames.csv", "detections.csv", "carpet.yaml", "imu.csv", "joints.csv",
-        "truth.yaml", "images",
-    )  # fmt: skip
+
+    @property
+    def simulation_files(self) -> tuple[str, ...]:
+        from calibrate.simulation.writer import SIMULATION_FILES
+
+        return SIMULATION_FILES
 
     # -- its part of a dataset -----------------------------------------------------------
     def read_layout(self, root: Path, mapping: Mapping[str, Any]) -> Any:

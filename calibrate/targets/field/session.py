@@ -134,21 +134,6 @@ class FieldSession:
         return self.dataset.frames.row_of(self.points.frame_ids)
 
 
-def is_field_dataset(path: str | os.PathLike[str]) -> bool:
-    """Whether the dataset at ``path`` says ``target: field`` (False when unreadable)."""
-    from robot_description.plumbing.safe_yaml import read_yaml
-
-    path = Path(path)
-    yaml_path = path if path.suffix in (".yaml", ".yml") else path / DATASET_FILE
-    if not yaml_path.is_file():
-        return False
-    try:
-        mapping = read_yaml(yaml_path, DatasetError, DATASET_FILE)
-    except DatasetError:
-        return False
-    return isinstance(mapping, dict) and mapping.get("target") == "field"
-
-
 def load_field_session(
     path: str | os.PathLike[str], *, require_points: bool = True, check_images: bool = True
 ) -> FieldSession:

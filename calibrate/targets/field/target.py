@@ -137,10 +137,12 @@ class FieldTarget:
     summary = "a soccer field's lines"
     default_frames = FIELD_FRAMES
     default_lean_deg = FIELD_LEAN_DEG
-    simulation_files = (
-        "dataset.yaml", "frames.csv", "imu.csv", "joints.csv", "truth.yaml", "images",
-        "field.yaml", "line_points.csv",
-    )  # fmt: skip
+
+    @property
+    def simulation_files(self) -> tuple[str, ...]:
+        from calibrate.targets.field.simulate import FIELD_SIMULATION_FILES
+
+        return FIELD_SIMULATION_FILES
     calibration_outputs = ("calibration.yaml", "calibrated.urdf", "report.md", "figures")
     calibrate_options = "field"
 
