@@ -414,11 +414,60 @@ def estimate_time_offset(
     MIN_PROFILE_RISE noise variances when it moves that much either way) the
     problem and result are returned unchanged and the message says so.
     """
-    bound = problem.bound
-    start = bound.time_offset
+    start = problem.bound.time_offset
     before = sweep_residuals(problem, result.x)
-    fixed = dict(result.offsets)
-    x = np.r_[result.x, start]
+    joint = _joint_time_offset_solve(problem, result, rule, refine, options)
+    determined = None
+    if joint.result is not None and joint.problem is not problem:
+        determined = _determined(joint, method, options)
+    if determined is None or min(determined.rise) < MIN_PROFILE_RISE:
+        latency = _undetermined_time_offset(start, result, joint, determined, before)
+        return problem, result, latency
+    current, final, se = joint.problem, determined.final, determined.se
+    value = current.bound.time_offset
+    message = (
+        f"time offset {1000 * value:+.2f} +- {1000 * se:.2f} ms estimated with the offsets "
+        f"(image stamps {'late' if value < 0 else 'early'} by {1000 * abs(value):.1f} ms)"
+    )
+    log.info("%s", message)
+    latency = TimeOffset(
+        value, True, message, standard_error=float(se), start=start,
+        offsets_at_start=dict(result.offsets), iterations=joint.iterations, before=before,
+        after=sweep_residuals(current, final.x), joint=determined.uncertainty,
+    )  # fmt: skip
+    total = dataclasses.replace(
+        final,
+        iterations=result.iterations + joint.iterations + final.iterations,
+        evaluations=result.evaluations + final.evaluations,
+        seconds=result.seconds + final.seconds,
+        x0=result.x0,
+        global_stage=result.global_stage,
+    )
+    return current, total, latency
+
+
+@dataclass(frozen=True)
+class _JointSolve:
+    """The joint (offsets, time offset) solve: its last result (None: it failed), the
+    problem rebound at its estimate, its iterations and its solution (K + 1,)."""
+
+    result: SolverResult | None
+    problem: CalibrationProblem
+    iterations: int
+    x: np.ndarray
+
+
+def _joint_time_offset_solve(
+    problem: CalibrationProblem,
+    result: SolverResult,
+    rule: OutlierRule,
+    refine: bool,
+    options: dict[str, Any],
+) -> _JointSolve:
+    """LM on (x, time offset); the problem rebound at the estimate with the rule applied
+    again; once more when the inliers moved."""
+    bound = problem.bound
+    x = np.r_[result.x, bound.time_offset]
     iterations = 0
     current = problem
     joint = None
@@ -444,60 +493,66 @@ def estimate_time_offset(
         current = rebuilt
         if same:
             break
-    se, rise, final, joint_uncertainty = math.inf, (0.0, 0.0), None, None
-    if joint is not None and current is not problem:
-        # the offsets at the estimate (the inliers may have changed), then: is it determined?
-        final = solve(current, method, x0=x[:-1], warm_start=True, **options)
-        extended = time_offset_problem(current)
-        x = np.r_[final.x, current.bound.time_offset]
-        try:
-            joint_uncertainty = reported_uncertainty(
-                extended, x, loss=final.loss, scale=final.f_scale
-            )
-            se = joint_uncertainty.standard_errors[-1]
-        except (CalibrationError, np.linalg.LinAlgError) as error:
-            log.info("time offset: no standard error: %s", error)
-        if math.isfinite(se) and se <= MAX_TIME_OFFSET_SE:
-            rise = profile_rise(
-                extended, x, MAX_TIME_OFFSET_SE, loss=final.loss, f_scale=final.f_scale
-            )
-    if final is None or min(rise) < MIN_PROFILE_RISE:
-        why = (
-            f"standard error {'inf' if not math.isfinite(se) else f'{1000 * se:.1f} ms'}"
-            if not se <= MAX_TIME_OFFSET_SE
-            else f"moving it {1000 * MAX_TIME_OFFSET_SE:g} ms from {1000 * x[-1]:+.1f} ms "
-            f"changes the fit by {min(rise):.1f} noise variances only"
-        )
-        message = (
-            f"latency could not be estimated: this session does not determine the time "
-            f"offset ({why}); the joints hardly move while images are taken (a "
-            f"stop-and-go recording?); record a continuous sweep. The time offset is "
-            f"fixed at {1000 * start:+.1f} ms"
-        )
-        return problem, result, TimeOffset(
-            start, False, message, start=start, offsets_at_start=fixed,
-            iterations=iterations, before=before, after=before,
-        )  # fmt: skip
-    value = current.bound.time_offset
+    return _JointSolve(joint, current, iterations, x)
+
+
+@dataclass(frozen=True)
+class _Determined:
+    """The offsets at the estimate and whether the data determines the time offset: its
+    standard error [s], the fit's rise [noise variances] when it moves
+    MAX_TIME_OFFSET_SE either way, the joint uncertainty, the solution (K + 1,)."""
+
+    final: SolverResult
+    se: float
+    rise: tuple[float, float]
+    uncertainty: Any
+    x: np.ndarray
+
+
+def _determined(joint: _JointSolve, method: str, options: dict[str, Any]) -> _Determined:
+    """The offsets at the estimate (the inliers may have changed), then: is it determined?"""
+    current = joint.problem
+    final = solve(current, method, x0=joint.x[:-1], warm_start=True, **options)
+    extended = time_offset_problem(current)
+    x = np.r_[final.x, current.bound.time_offset]
+    se, rise, uncertainty = math.inf, (0.0, 0.0), None
+    try:
+        uncertainty = reported_uncertainty(extended, x, loss=final.loss, scale=final.f_scale)
+        se = uncertainty.standard_errors[-1]
+    except (CalibrationError, np.linalg.LinAlgError) as error:
+        log.info("time offset: no standard error: %s", error)
+    if math.isfinite(se) and se <= MAX_TIME_OFFSET_SE:
+        rise = profile_rise(extended, x, MAX_TIME_OFFSET_SE, loss=final.loss, f_scale=final.f_scale)
+    return _Determined(final, se, rise, uncertainty, x)
+
+
+def _undetermined_time_offset(
+    start: float,
+    result: SolverResult,
+    joint: _JointSolve,
+    determined: _Determined | None,
+    before: Any,
+) -> TimeOffset:
+    """The time offset this session does not determine, held at its start, and why."""
+    se = math.inf if determined is None else determined.se
+    rise = (0.0, 0.0) if determined is None else determined.rise
+    x = joint.x if determined is None else determined.x
+    why = (
+        f"standard error {'inf' if not math.isfinite(se) else f'{1000 * se:.1f} ms'}"
+        if not se <= MAX_TIME_OFFSET_SE
+        else f"moving it {1000 * MAX_TIME_OFFSET_SE:g} ms from {1000 * x[-1]:+.1f} ms "
+        f"changes the fit by {min(rise):.1f} noise variances only"
+    )
     message = (
-        f"time offset {1000 * value:+.2f} +- {1000 * se:.2f} ms estimated with the offsets "
-        f"(image stamps {'late' if value < 0 else 'early'} by {1000 * abs(value):.1f} ms)"
+        f"latency could not be estimated: this session does not determine the time "
+        f"offset ({why}); the joints hardly move while images are taken (a "
+        f"stop-and-go recording?); record a continuous sweep. The time offset is "
+        f"fixed at {1000 * start:+.1f} ms"
     )
-    log.info("%s", message)
-    latency = TimeOffset(
-        value, True, message, standard_error=float(se), start=start, offsets_at_start=fixed,
-        iterations=iterations, before=before, after=sweep_residuals(current, final.x),
-        joint=joint_uncertainty,
+    return TimeOffset(
+        start, False, message, start=start, offsets_at_start=dict(result.offsets),
+        iterations=joint.iterations, before=before, after=before,
     )  # fmt: skip
-    total = dataclasses.replace(
-        final,
-        iterations=result.iterations + iterations + final.iterations,
-        evaluations=result.evaluations + final.evaluations,
-        seconds=result.seconds + final.seconds,
-        x0=result.x0,
-        global_stage=result.global_stage,
-    )
-    return current, total, latency
 
 
 # ----------------------------------------------------------------------------- assess stages

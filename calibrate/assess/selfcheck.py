@@ -361,52 +361,107 @@ def self_check(
     held-out comparison).
     """
     p, x = run.problem, run.result.x
-    loss, scale = run_loss(run)
+    loss, _ = run_loss(run)
     if uncertainty is None:  # as calibrate reports them (with the time offset's share)
         uncertainty = run_uncertainty(run)
     if misplaced is None:
         misplaced = misplaced_markers(p, x)
     if validation is None and holdout is not None:
-        try:
-            validation = held_out_validation(
-                p,
-                split=holdout,
-                fraction=fraction,
-                method="lm",
-                loss=run.loss,
-                fit_rule=run.fitted.rule,
-            )
-        except CalibrationError as error:  # e.g. too few markers to hold some out
-            log.warning("self-check without the held-out fit: %s", error)
+        validation = _held_out(run, holdout, fraction)
     # detections the robust fit ignores: the linear fit is made without a few of them
     far = _ignored(run, x) if loss != "linear" else None
     leave_out = far if far is not None and far.mean() <= MAX_IGNORED_SHARE else None
     x_other, other_loss = other_fit(run, leave_out)
     se = uncertainty.standard_errors
-    se_other = se
-    if loss == "linear":  # the yardstick is the robust fit's s.e., the smaller on bad data
-        scale_other = float(solvers.data_scale(p.residuals(x_other), other_loss))
-        se_other = offset_uncertainty(
-            p, x_other, loss=other_loss, scale=scale_other
-        ).standard_errors
-    z_other = z_scores(x_other - x, se_other)
+    z_other = z_scores(x_other - x, _other_standard_errors(run, loss, x_other, other_loss, se))
     x_held = None if validation is None else validation.x_train
     z_held = None if x_held is None else z_scores(x_held - x, se)
-
     # ... and whether they are on flagged markers
     ignored_mask = _ignored(run, x_other) if far is None else far
     ids = p.marker_ids_all[p.inlier_index]
     flagged = tuple(m.marker_id for m in misplaced.flagged)
     ignored_elsewhere = int(np.sum(ignored_mask & ~np.isin(ids, flagged)))
     ignored = int(ignored_mask.sum())
+    causes = _causes(
+        np.abs(z_other) > limit,
+        np.zeros(len(x), bool) if z_held is None else np.abs(z_held) > limit,
+        misplaced,
+        flagged,
+        ignored,
+        ignored_elsewhere,
+        leave_out is not None,
+        uncertainty.n_frames,
+    )
+    return SelfCheck(
+        offsets=p.offsets,
+        x=np.asarray(x, float).copy(),
+        loss=loss,
+        x_other=x_other,
+        other_loss=other_loss,
+        x_held_out=x_held,
+        standard_errors=se,
+        z_other=z_other,
+        z_held_out=z_held,
+        limit=limit,
+        causes=tuple(causes),
+        misplaced_ids=flagged,
+        ignored=ignored,
+        n_frames=uncertainty.n_frames,
+        left_out=0 if leave_out is None else int(leave_out.sum()),
+        left_out_misplaced=0
+        if leave_out is None
+        else int(np.sum(leave_out & np.isin(ids, flagged))),
+        uncertainty=uncertainty,
+        validation=validation,
+        misplaced=misplaced,
+    )
 
-    other_bad = np.abs(z_other) > limit
-    held_bad = np.zeros(len(x), bool) if z_held is None else np.abs(z_held) > limit
+
+def _held_out(run: PointFit, holdout: str, fraction: float) -> HeldOutValidation | None:
+    """The fit without the held-out share (None, warned, when the data cannot spare it)."""
+    try:
+        return held_out_validation(
+            run.problem,
+            split=holdout,
+            fraction=fraction,
+            method="lm",
+            loss=run.loss,
+            fit_rule=run.fitted.rule,
+        )
+    except CalibrationError as error:  # e.g. too few markers to hold some out
+        log.warning("self-check without the held-out fit: %s", error)
+        return None
+
+
+def _other_standard_errors(
+    run: PointFit, loss: str, x_other: np.ndarray, other_loss: str, se: np.ndarray
+) -> np.ndarray:
+    """The yardstick of the other fit: the run's s.e. (its ``loss``); for a linear run the
+    robust refit's, the smaller on bad data."""
+    if loss != "linear":
+        return se
+    p = run.problem
+    scale_other = float(solvers.data_scale(p.residuals(x_other), other_loss))
+    return offset_uncertainty(p, x_other, loss=other_loss, scale=scale_other).standard_errors
+
+
+def _causes(
+    other_bad: np.ndarray,
+    held_bad: np.ndarray,
+    misplaced: MisplacedMarkers,
+    flagged: tuple[int, ...],
+    ignored: int,
+    ignored_elsewhere: int,
+    left_out: bool,
+    n_frames: int,
+) -> list[str]:
+    """The likely causes of a disagreement (none when the fits agree); ``left_out``:
+    the linear fit was made without the detections the robust fit ignores."""
     misread = misplaced.misread
     causes: list[str] = []
     if other_bad.any() or held_bad.any():
         evidence = []
-        if ignored_elsewhere and leave_out is not None:
+        if ignored_elsewhere and left_out:
             # those far off are not what pulls the linear fit: nearer ones of the same kind are
             evidence.append(
                 f"{ignored_elsewhere} detections > {FAR_SIGMAS:g} sigma off, left out of the "
@@ -437,32 +492,10 @@ def self_check(
             causes.append(false)
         if not causes:
             causes.append(
-                f"too little data ({uncertainty.n_frames} frames: the fit hangs on a few "
+                f"too little data ({n_frames} frames: the fit hangs on a few "
                 "of them; record more)"
             )
-    return SelfCheck(
-        offsets=p.offsets,
-        x=np.asarray(x, float).copy(),
-        loss=loss,
-        x_other=x_other,
-        other_loss=other_loss,
-        x_held_out=x_held,
-        standard_errors=se,
-        z_other=z_other,
-        z_held_out=z_held,
-        limit=limit,
-        causes=tuple(causes),
-        misplaced_ids=flagged,
-        ignored=ignored,
-        n_frames=uncertainty.n_frames,
-        left_out=0 if leave_out is None else int(leave_out.sum()),
-        left_out_misplaced=0
-        if leave_out is None
-        else int(np.sum(leave_out & np.isin(ids, flagged))),
-        uncertainty=uncertainty,
-        validation=validation,
-        misplaced=misplaced,
-    )
+    return causes
 
 
 def _ignored(run: PointFit, x_robust: np.ndarray) -> np.ndarray:

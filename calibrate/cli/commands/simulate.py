@@ -19,10 +19,20 @@ log = logging.getLogger(__name__)
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from calibrate import registry
-    from calibrate.simulation.false_detections import FALSE_KINDS
-    from robot_description.offsets import parse_offset_list
 
     targets = [registry.get(name) for name in registry.names()]
+    _robot_and_truth(parser)
+    _sweep(parser, targets)
+    _images(parser)
+    _streams(parser, targets)
+    _target(parser, targets)
+    _output(parser)
+    _target_groups(parser, targets)
+
+
+def _robot_and_truth(parser: argparse.ArgumentParser) -> None:
+    """The robot, the output folder, the true offsets and the offset set."""
+    from robot_description.offsets import parse_offset_list
 
     add_robot_arguments(parser, required=False)
     parser.add_argument("--out", required=True, help="dataset directory to write")
@@ -37,6 +47,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="offset set (default: the robot config's)",
     )
+
+
+def _sweep(parser: argparse.ArgumentParser, targets: list) -> None:  # noqa: ANN001
+    """How many images, how fast, along which head trajectory."""
     parser.add_argument(
         "--frames",
         type=int,
@@ -57,6 +71,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="WAYPOINTS_CSV",
         help="follow a plan's waypoints.csv (ipmcal plan) instead of the built-in neck sweep",
     )
+
+
+def _images(parser: argparse.ArgumentParser) -> None:
+    """Rendered or projected detections, their noise and the false ones."""
+    from calibrate.simulation.false_detections import FALSE_KINDS
+
     parser.add_argument(
         "--render",
         action=argparse.BooleanOptionalAction,
@@ -82,6 +102,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         # no argparse choices: a bad kind is one CalibrationError line, exit 2
         help=f"kind of false detection: {'|'.join(FALSE_KINDS)} (default random)",
     )
+
+
+def _streams(parser: argparse.ArgumentParser, targets: list) -> None:  # noqa: ANN001
+    """The orientation, the joint stream and latency, the cameras, the lean, the seed."""
     parser.add_argument(
         "--orientation",
         choices=("frames", "imu"),
@@ -116,12 +140,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="BOW_DEG,SIDE_DEG",
         help="the lean protocol: the torso bows forward 0..BOW and leans +-SIDE sideways at "
         "the hips (or waist), feet flat, while the neck sweeps; 0 for none (default: "
-        + ", ".join(
-            f"{_lean_text(t.default_lean_deg)} on the {t.name}" for t in targets
-        )
+        + ", ".join(f"{_lean_text(t.default_lean_deg)} on the {t.name}" for t in targets)
         + "; on the field it tells neck_yaw from the placement's yaw)",
     )
     parser.add_argument("--seed", type=int, default=0)
+
+
+def _target(parser: argparse.ArgumentParser, targets: list) -> None:  # noqa: ANN001
+    from calibrate import registry
+
     parser.add_argument(
         "--target",
         choices=[t.name for t in targets],
@@ -130,12 +157,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         + ", ".join(f"{t.summary} ({t.name})" for t in targets)
         + "; --render renders it",
     )
+
+
+def _output(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--force",
         action="store_true",
         help="replace the dataset already in --out (its files and images; others are kept)",
     )
     add_json_argument(parser, "the dataset written, its counts and the truth [deg]")
+
+
+def _target_groups(parser: argparse.ArgumentParser, targets: list) -> None:  # noqa: ANN001
+    """Each target's own options, in a group of their own."""
     for target in targets:
         target.add_simulate_arguments(
             parser.add_argument_group(f"{target.name} sessions (--target {target.name})")
