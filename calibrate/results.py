@@ -31,7 +31,7 @@ from calibrate.assess.uncertainty import covariance_deg2, untrimmed
 from calibrate.exceptions import CalibrationError, ImplausibleResultError
 from calibrate.session.binding import BoundDataset, bind
 from calibrate.session.reader import load_dataset
-from calibrate.solve.fit import PointFit
+from calibrate.solve.fit import ESTIMATORS, PointFit
 from calibrate.solve.latency import TimeOffset, shown_sweeps
 from calibrate.solve.outliers import OutlierRule
 from calibrate.solve.points import CalibrationProblem
@@ -507,11 +507,15 @@ def read_run(mapping: dict[str, Any], path: Path) -> SavedRun:
             path, used, problem.n_detections,
         )  # fmt: skip
     result = _saved_result(mapping, path, problem, {n: offsets[n] for n in names}, x, loss)
+    estimator = mapping.get("estimator", "least-squares")
+    if estimator not in ESTIMATORS:
+        raise CalibrationError(f"{path}: key 'estimator' must be one of {ESTIMATORS}")
     fit = PointFit(
         bound=bound,
         problem=problem,
         result=result,
         loss=loss,
+        estimator=estimator,
         time_offset=_saved_latency(mapping, path, problem, x),
         # a robust fit over every detection (older files: on the rule's inliers)
         fit_problem=None if mapping["outlier_rule"].get("in_fit", True) else untrimmed(problem, x),

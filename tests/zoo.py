@@ -1,4 +1,4 @@
-"""A robot zoo: seeded random humanoid trees with their robot configs (issue #12).
+"""A robot zoo: seeded random humanoid trees with their robot configs.
 
 ``generate_robot(seed)`` returns the URDF text, the robot-config mapping and a
 description of the features drawn:

@@ -121,7 +121,7 @@ def estimators(residual: str) -> list[tuple[str, dict]]:
     fixed = 0.05 if residual == "ground" else 2.0
     unit = "m" if residual == "ground" else "px"
     rows = [("default", dict(extra)), ("--paper", {"paper": True})]
-    # the default until 2026-12-15: the robust fit on the outlier rule's inliers
+    # the robust fit on the outlier rule's inliers
     rows += [("outlier rule in the fit (before)", {"rule_in_fit": True, **extra})]
     rows += [(f"--loss {loss}", {"loss": loss, **extra}) for loss in LOSSES]
     rows += [

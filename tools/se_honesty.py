@@ -3,8 +3,7 @@
 For each seed, a simulated session (paper-like truth, fresh noise) is
 calibrated two ways: the default (a robust fit over every detection with a
 ground point) and with the outlier rule in the fit (``rule_in_fit=True``: the
-robust fit on the paper's 2-sigma rule's inliers, the default before
-2026-12-15). Each fit's standard errors are computed as calibrate reports them
+robust fit on the paper's 2-sigma rule's inliers). Each fit's standard errors are computed as calibrate reports them
 (:func:`calibrate.assess.selfcheck.run_uncertainty`: time blocks of
 ``EKF_BLOCK_SECONDS`` with ``--orientation imu``, robot states otherwise);
 ``--blocks 0,1,2``: also the default fit's with those time blocks [s] (0: one

@@ -1,4 +1,4 @@
-"""Several cameras (issue #14): robot config v2, dataset v2, the model, one joint solve.
+"""Several cameras: robot config v2, dataset v2, the model, one joint solve.
 
 The robot is ``examples/robots/kidsize_two_cameras.urdf``: the bundled kid-size
 robot plus a second camera on the head, 4 cm lower and pitched 40 deg down.

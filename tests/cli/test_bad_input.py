@@ -1,4 +1,4 @@
-"""Issue #13, inputs: bad input gives ONE clear line naming what and where, exit code 2.
+"""Bad input gives ONE clear line naming what and where, exit code 2.
 
 Every case runs the real command line (``calibrate.cli.program.main``) on a copy of a
 small simulated dataset (or the bundled robot's files) broken in one way, and

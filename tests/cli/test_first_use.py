@@ -1,4 +1,4 @@
-"""Issue #13, a new user's rough edges: --version, fast start-up, Ctrl-C, logs, --json, apply, paths."""
+"""A new user's first steps: --version, fast start-up, Ctrl-C, logs, --json, apply, paths."""
 
 from __future__ import annotations
 

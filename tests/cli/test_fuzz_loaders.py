@@ -57,7 +57,7 @@ TOKENS = [
     b"!!float ", b"!!int ", b"!!timestamp ", b"!!bool ", b"!!float abc", b"!!int 0x",
     b"!!timestamp 2001-13-45", b"!!bool maybe", b"!!str ", b"!!null ", b"!!set ", b"!!omap ",
 ]  # fmt: skip
-#: Typed YAML values (issue #17): tags whose constructors raise ValueError / KeyError /
+#: Typed YAML values: tags whose constructors raise ValueError / KeyError /
 #: OverflowError on these texts, and texts they accept.
 TAGS = [b"!!float", b"!!int", b"!!timestamp", b"!!bool", b"!!str", b"!!null", b"!!binary",
         b"!!seq", b"!!map", b"!!set", b"!!omap", b"!!pairs", b"!!merge", b"!!value"]  # fmt: skip

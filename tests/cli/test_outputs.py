@@ -1,4 +1,4 @@
-"""Issue #13, the output half: file modes, outputs that would replace inputs, ``--out``
+"""Outputs: file modes, outputs that would replace inputs, ``--out``
 errors, stale results, and interrupts (SIGINT, SIGTERM) at every step of a write.
 
 The guarantees are described in docs/reliability.md ("Outputs").

@@ -1,4 +1,5 @@
-"""Issue #17, the second list: wrong answers with exit code 0, and errors that name nothing.
+"""Inputs that must not give a wrong answer with exit code 0, and errors that must name
+what and where.
 
 Each case runs the real command line (``calibrate.cli.program.main``) on a copy of the
 small simulated datasets of tests/cli/test_bad_input.py, broken in one way.
@@ -348,7 +349,7 @@ CASES = [
 
 
 @pytest.mark.parametrize("case", CASES)
-def test_second_list_gives_one_line_and_exit_2(
+def test_each_case_gives_one_line_and_exit_2(
     case: Case, root: Path, capsys: pytest.CaptureFixture
 ) -> None:
     argv, pattern = case(root)

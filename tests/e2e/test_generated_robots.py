@@ -1,4 +1,4 @@
-"""The robot zoo (issue #12): simulate -> calibrate and export on 24 generated humanoids.
+"""The robot zoo: simulate -> calibrate and export on 24 generated humanoids.
 
 Each robot of :mod:`tests.zoo` is simulated with a random truth within +-3 deg
 on its default offset set (the paper's five with a named neck yaw and pitch,
