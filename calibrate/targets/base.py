@@ -71,19 +71,34 @@ class Session(Protocol):
     def dataset(self) -> Dataset: ...
 
 
-class Calibrated(Protocol):
-    """A target's calibration of a session, ready to be written and shown."""
+@dataclass(frozen=True, eq=False)
+class Calibrated:
+    """A target's calibration of a session, ready to be written and shown.
+
+    ``record``: the target's result record (``to_mapping(dataset_path)`` is
+    calibration.yaml's content, ``selfcheck`` its self-check; what
+    :func:`calibrate.results.write_results` writes); ``dataset_path``: the
+    dataset it names; ``report``: writes the report into a folder and returns
+    report.md's path; ``summary``: the plain-text summary ``ipmcal calibrate`` prints.
+    """
+
+    record: Any
+    dataset_path: str
+    report: Callable[[Path], Path]
+    summary: Callable[[], str]
 
     @property
     def mapping(self) -> dict[str, Any]:
         """calibration.yaml's content (also ``--json``)."""
-        ...
+        return self.record.to_mapping(self.dataset_path)
 
     @property
-    def selfcheck_passed(self) -> bool: ...
+    def selfcheck_passed(self) -> bool:
+        return bool(self.record.selfcheck.passed)
 
     @property
-    def selfcheck_message(self) -> str: ...
+    def selfcheck_message(self) -> str:
+        return str(self.record.selfcheck.message)
 
     def write(
         self, folder: Path, *, accept_implausible: bool, shown_dir: Path, report: bool
@@ -92,11 +107,23 @@ class Calibrated(Protocol):
         ``report``, the report, into ``folder`` (which becomes ``shown_dir``): the files
         written, and the refusal of an implausible result (raised by the command once
         the folder is in place: an implausible result is when the report is most needed)."""
-        ...
+        from calibrate.exceptions import ImplausibleResultError
+        from calibrate.results import write_results
 
-    def summary(self) -> str:
-        """The plain-text summary ``ipmcal calibrate`` prints."""
-        ...
+        implausible: ImplausibleResultError | None = None
+        try:
+            written = write_results(
+                self.record,
+                folder,
+                accept_implausible=accept_implausible,
+                dataset_path=self.dataset_path,
+                shown_dir=shown_dir,
+            )
+        except ImplausibleResultError as error:
+            implausible, written = error, {}
+        if report:
+            written["report"] = self.report(folder)
+        return written, implausible
 
 
 class Target(Protocol):

@@ -12,6 +12,7 @@ calibration.
 from __future__ import annotations
 
 import argparse
+import functools
 import logging
 import math
 import time
@@ -19,8 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from calibrate.exceptions import ImplausibleResultError
-from calibrate.targets.base import Outcome
+from calibrate.targets.base import Calibrated, Outcome
 
 log = logging.getLogger(__name__)
 
@@ -39,62 +39,6 @@ class PointSession:
     are part of the dataset."""
 
     dataset: Any  # calibrate.session.dataset.Dataset
-
-
-@dataclass(frozen=True)
-class PointCalibration:
-    """A point target's calibration (:class:`~calibrate.targets.base.Calibrated`)."""
-
-    run: Any  # calibrate.results.CalibrationRun
-    dataset_path: str
-    started: float
-
-    @property
-    def mapping(self) -> dict[str, Any]:
-        return self.run.to_mapping(self.dataset_path)
-
-    @property
-    def selfcheck_passed(self) -> bool:
-        return self.run.selfcheck.passed
-
-    @property
-    def selfcheck_message(self) -> str:
-        return self.run.selfcheck.message
-
-    def write(
-        self, folder: Path, *, accept_implausible: bool, shown_dir: Path, report: bool
-    ) -> tuple[dict[str, Path], ImplausibleResultError | None]:
-        from calibrate.output.report import write_report
-        from calibrate.results import write_results
-        from calibrate.simulation.truth import read_truth
-
-        implausible: ImplausibleResultError | None = None
-        try:
-            written = write_results(
-                self.run,
-                folder,
-                accept_implausible=accept_implausible,
-                dataset_path=self.dataset_path,
-                shown_dir=shown_dir,
-            )
-        except ImplausibleResultError as error:
-            implausible, written = error, {}
-        if report:  # an implausible result is when the report is most needed
-            truth = read_truth(self.run.bound.dataset.root)
-            written["report"] = write_report(
-                self.run, folder, truth=truth, source=self.dataset_path
-            ).markdown
-        log.info(
-            "wrote %s (%.1f s in all)",
-            ", ".join(str(shown_dir / p.relative_to(folder)) for p in written.values()),
-            time.perf_counter() - self.started,
-        )  # fmt: skip
-        return written, implausible
-
-    def summary(self) -> str:
-        from calibrate.output.summary import summary_table
-
-        return summary_table(self.run)
 
 
 class PointTarget:
@@ -171,11 +115,10 @@ class PointTarget:
         )  # fmt: skip
         return PointSession(dataset)
 
-    def calibrate(self, session: Any, options: argparse.Namespace) -> PointCalibration:
+    def calibrate(self, session: Any, options: argparse.Namespace) -> Calibrated:
         from calibrate.pipeline import CalibrationSettings, calibrate_dataset
         from calibrate.solve.outliers import OutlierRule
 
-        start = time.perf_counter()
         dataset = session.dataset
         passes = 1 if options.paper and options.outlier_passes is None else options.outlier_passes
         sigmas = 2.0 if options.outlier_sigmas is None else options.outlier_sigmas
@@ -198,7 +141,13 @@ class PointTarget:
         )
         run = calibrate_dataset(dataset, settings)
         _log_run(run, len(dataset.detections))
-        return PointCalibration(run, str(Path(options.dataset).resolve()), start)
+        dataset_path = str(Path(options.dataset).resolve())
+        return Calibrated(
+            run,
+            dataset_path,
+            report=functools.partial(_write_report, run, source=dataset_path),
+            summary=functools.partial(summary_table, run),
+        )
 
     def report(
         self, calibration_dir: Path, mapping: dict[str, Any], options: argparse.Namespace
@@ -258,3 +207,19 @@ def _log_run(run: Any, total: int) -> None:
         "offsets [deg]: %s",
         ", ".join(f"{k} {math.degrees(v):+.4f}" for k, v in result.offsets.items()),
     )
+
+
+def _write_report(run: Any, folder: Path, *, source: str) -> Path:
+    """report.md and figures/ of a point target's run (with a simulation's truth beside)."""
+    from calibrate.output.report import write_report
+    from calibrate.simulation.truth import read_truth
+
+    truth = read_truth(run.bound.dataset.root)
+    return write_report(run, folder, truth=truth, source=source).markdown
+
+
+def summary_table(run: Any) -> str:
+    """The summary of a point target's run (:func:`calibrate.output.summary.summary_table`)."""
+    from calibrate.output.summary import summary_table as table
+
+    return table(run)

@@ -148,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
                 report=args.report,
             )  # fmt: skip
             written = {key: out / path.relative_to(folder) for key, path in written.items()}
+        log.info("wrote %s", ", ".join(str(p) for p in written.values()))
         if implausible is not None:
             raise implausible
     finally:

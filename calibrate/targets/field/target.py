@@ -11,16 +11,16 @@ rebuild a field calibration: ``ipmcal calibrate`` writes its report.
 from __future__ import annotations
 
 import argparse
+import functools
 import logging
 import math
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from calibrate.exceptions import CalibrationError, ImplausibleResultError
-from calibrate.targets.base import Outcome, SimulationRequest
+from calibrate.exceptions import CalibrationError
+from calibrate.targets.base import Calibrated, Outcome, SimulationRequest
 from calibrate.targets.field.defaults import FIELD_FRAMES, FIELD_LEAN_DEG
 
 log = logging.getLogger(__name__)
@@ -75,59 +75,6 @@ def truth_of(
 def in_degrees(offsets: dict[str, float]) -> dict[str, float]:
     """Offsets [rad] -> {name: degrees} for JSON."""
     return {name: math.degrees(float(value)) for name, value in offsets.items()}
-
-
-@dataclass(frozen=True)
-class FieldCalibration:
-    """A field dataset's calibration (:class:`~calibrate.targets.base.Calibrated`)."""
-
-    run: Any  # calibrate.targets.field.run.FieldRun
-    dataset_path: str
-    started: float
-
-    @property
-    def mapping(self) -> dict[str, Any]:
-        return self.run.to_mapping(self.dataset_path)
-
-    @property
-    def selfcheck_passed(self) -> bool:
-        return self.run.selfcheck.passed
-
-    @property
-    def selfcheck_message(self) -> str:
-        return self.run.selfcheck.message
-
-    def write(
-        self, folder: Path, *, accept_implausible: bool, shown_dir: Path, report: bool
-    ) -> tuple[dict[str, Path], ImplausibleResultError | None]:
-        from calibrate.targets.field.report import write_field_report
-        from calibrate.targets.field.run import write_field_results
-
-        implausible: ImplausibleResultError | None = None
-        try:
-            written = write_field_results(
-                self.run,
-                folder,
-                dataset_path=self.dataset_path,
-                accept_implausible=accept_implausible,
-                shown_dir=shown_dir,
-            )
-        except ImplausibleResultError as error:
-            implausible, written = error, {}
-        if report:
-            truth, place_truth = truth_of(self.run.session.dataset.root)
-            written["report"] = write_field_report(
-                self.run, folder, truth=truth, placement_truth=place_truth,
-                source=self.dataset_path,
-            )  # fmt: skip
-        log.info("field calibration in %.1f s", time.perf_counter() - self.started)
-        return written, implausible
-
-    def summary(self) -> str:
-        from calibrate.targets.field.run import summary_table
-
-        truth, place_truth = truth_of(self.run.session.dataset.root)
-        return summary_table(self.run, truth, place_truth)
 
 
 class FieldTarget:
@@ -281,7 +228,7 @@ class FieldTarget:
 
         return load_field_session(dataset_dir)
 
-    def calibrate(self, session: Any, options: argparse.Namespace) -> FieldCalibration:
+    def calibrate(self, session: Any, options: argparse.Namespace) -> Calibrated:
         from calibrate.targets.field.run import calibrate_field
         from calibrate.targets.field.solve import FieldSettings
         from robot_description.offsets import read_offsets
@@ -291,7 +238,6 @@ class FieldTarget:
                 f"{options.dataset}: a field dataset (target: field) is calibrated by the "
                 f"field's staged LM; --method {options.method} applies to carpet datasets only"
             )
-        start = time.perf_counter()
         fixed = read_offsets(options.fix_offsets) if options.fix_offsets else None
         if fixed is not None:  # only the offsets the robot has (a calibration.yaml has them all)
             fixed = {k: v for k, v in fixed.items() if not options.fix_only or k in options.fix_only}
@@ -310,7 +256,13 @@ class FieldTarget:
                 time_offset=0.0 if options.time_offset is None else options.time_offset,
             ),
         )
-        return FieldCalibration(run, str(Path(options.dataset).resolve()), start)
+        dataset_path = str(Path(options.dataset).resolve())
+        return Calibrated(
+            run,
+            dataset_path,
+            report=functools.partial(_write_report, run, source=dataset_path),
+            summary=functools.partial(_summary, run),
+        )
 
     def report(
         self, calibration_dir: Path, mapping: dict[str, Any], options: argparse.Namespace
@@ -394,6 +346,24 @@ class FieldTarget:
             f"\nwrote {', '.join(str(p) for p in paths.values())} ({seconds:.1f} s in all)",
         )
         return Outcome(lines, mapping)
+
+
+
+def _write_report(run: Any, folder: Path, *, source: str) -> Path:
+    """report.md and figures/ of a field run (with a simulation's truths beside)."""
+    from calibrate.targets.field.report import write_field_report
+
+    truth, place_truth = truth_of(run.session.dataset.root)
+    return write_field_report(
+        run, folder, truth=truth, placement_truth=place_truth, source=source
+    )
+
+
+def _summary(run: Any) -> str:
+    from calibrate.targets.field.run import summary_table
+
+    truth, place_truth = truth_of(run.session.dataset.root)
+    return summary_table(run, truth, place_truth)
 
 
 FIELD = FieldTarget()
