@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from calibrate.assess.cameras import camera_results
+from calibrate.assess.model_choice import choose_model
 from calibrate.assess.residual_agreement import ResidualCheck, residual_check
 from calibrate.assess.selfcheck import self_check
 from calibrate.assess.uncertainty import reported_uncertainty
@@ -42,6 +43,7 @@ from calibrate.results import (
 )
 from calibrate.session.binding import bind
 from calibrate.session.dataset import Dataset
+from calibrate.solve.candidates import MODELS, Candidate, ModelChoice, mount_candidates
 from calibrate.solve.fit import PointFit
 from calibrate.solve.latency import (
     MAX_TIME_OFFSET_SE,
@@ -63,6 +65,8 @@ from calibrate.solve.solvers import (
     resolve_loss,
     solve,
 )
+from robot_description.model import RobotModel
+from robot_description.plumbing.errors import IpmcalError
 
 log = logging.getLogger(__name__)
 
@@ -124,6 +128,12 @@ class CalibrationSettings:
 
     ``plausibility_limit_deg``: offsets beyond it are implausible (no calibrated
     URDF unless accepted).
+
+    ``model``: ``auto`` (default; ``paper`` with ``paper``) tries the candidates
+    beyond the offset set (the camera's mount yaw and pitch, ...) and adds those the
+    data both determines and needs (:mod:`calibrate.assess.model_choice`); ``paper``
+    keeps the set. An explicit ``offsets``, a robot config that lists its offsets, and
+    held offsets (``fixed``) keep the set too.
     """
 
     method: str | None = None
@@ -142,6 +152,7 @@ class CalibrationSettings:
     time_offset: float | None = None
     fixed: Mapping[str, float] | None = None
     rule_in_fit: bool | None = None
+    model: str | None = None
 
 
 @dataclass(frozen=True)
@@ -157,6 +168,8 @@ class _Plan:
     refine: bool
     global_stage: bool
     estimator: str
+    #: try the model's candidates (``model`` auto)
+    choose_model: bool
 
     @property
     def late_rule(self) -> bool:
@@ -199,6 +212,10 @@ def fit_dataset(dataset: Dataset, settings: CalibrationSettings | None = None) -
         np.zeros(len(problem.offsets)) if settings.x0 is None else np.asarray(settings.x0, float)
     )
     problem, result = _solve(problem, start, plan, settings.f_scale)
+    choice = None
+    if plan.choose_model and settings.offsets is None and not settings.fixed:
+        problem, result, choice = _choose_model(problem, result, plan)
+        bound = problem.bound
     options = {**plan.options, "f_scale": settings.f_scale}
     if settings.time_offset is None and dataset.joint_stream is not None and not settings.paper:
         problem, result, latency = estimate_time_offset(
@@ -223,6 +240,7 @@ def fit_dataset(dataset: Dataset, settings: CalibrationSettings | None = None) -
         estimator=plan.estimator,
         time_offset=latency,
         fit_problem=None if fit_problem is problem else fit_problem,
+        model_choice=choice,
     )
 
 
@@ -286,7 +304,18 @@ def _plan(settings: CalibrationSettings) -> _Plan:
         refine=True if refine is None else refine,
         global_stage=True if global_stage is None else global_stage,
         estimator=estimator,
+        choose_model=_model_kind(settings) == "auto",
     )
+
+
+def _model_kind(settings: CalibrationSettings) -> str:
+    """``auto`` or ``paper``: the setting, or its default (``paper`` with ``paper``)."""
+    model = settings.model
+    if model is None:
+        return "paper" if settings.paper else "auto"
+    if model not in MODELS:
+        raise CalibrationError(f"--model: expected one of {', '.join(MODELS)}, got {model!r}")
+    return model
 
 
 def _check_paper(settings: CalibrationSettings) -> None:
@@ -307,6 +336,7 @@ def _check_paper(settings: CalibrationSettings) -> None:
             (f"residual {s.residual}", s.residual != "ground"),
             ("a start other than x = 0", s.x0 is not None and bool(np.any(np.asarray(s.x0)))),
             ("a fit over every detection (rule_in_fit False)", s.rule_in_fit is False),
+            ("--model auto", s.model == "auto"),
         )
         if bad
     ]
@@ -358,6 +388,54 @@ def _solve(
         global_stage=stage,
     )
     return problem, result
+
+
+def _choose_model(
+    problem: CalibrationProblem, result: SolverResult, plan: _Plan
+) -> tuple[CalibrationProblem, SolverResult, ModelChoice | None]:
+    """The candidates the data shows, added to the model (:mod:`calibrate.assess.model_choice`)
+    when the robot's offset set is the default one; the fit of the chosen model."""
+    robot = problem.bound.robot
+    if robot.config.offsets_listed or robot.config.offsets_auto:
+        return problem, result, None  # the user's set, or one chosen on the data already
+    has_neck = robot.config.neck_yaw_joint is not None and robot.config.neck_pitch_joint is not None
+    candidates = mount_candidates(robot.offsets, robot.camera_names, has_neck)
+    if not candidates:
+        return problem, result, None
+    chosen, fit, choice = choose_model(
+        problem, result, candidates, _extended_by_offsets, method=plan.method
+    )
+    if chosen is problem:
+        return problem, result, choice
+    fit = dataclasses.replace(
+        fit,
+        iterations=result.iterations + fit.iterations,
+        evaluations=result.evaluations + fit.evaluations,
+        seconds=result.seconds + fit.seconds,
+        x0=np.r_[result.x0, np.zeros(len(fit.x) - len(result.x0))],
+        global_stage=result.global_stage,
+    )
+    return chosen, fit, choice  # type: ignore[return-value]
+
+
+def _extended_by_offsets(problem: CalibrationProblem, candidate: Candidate) -> CalibrationProblem:
+    """``problem`` with the candidate's offsets added to the robot's model (zero at the
+    current fit): the same detections, the same rule at the same point."""
+    bound = problem.bound
+    robot = bound.robot
+    try:
+        model = RobotModel(robot.config, offsets=(*robot.offsets, *candidate.parameters))
+    except IpmcalError as error:
+        raise CalibrationError(str(error)) from None
+    rebound = bind(
+        bound.dataset, model, bound.time_offset, track=bound.track, held=bound.held
+    )
+    return CalibrationProblem.build(
+        rebound,
+        rule=problem.rule,
+        residual=problem.residual_kind,
+        outlier_x=np.r_[problem.outlier_x, np.zeros(len(candidate.parameters))],
+    )
 
 
 def _statistics_problem(

@@ -177,6 +177,7 @@ class CalibrationRun(PointFit):
             "plausible": not self.implausible,
             "plausibility_limit_deg": self.plausibility_limit_deg,
             "self_check": self.selfcheck.to_mapping(),
+            "model": None if self.model_choice is None else self.model_choice.to_mapping(),
         }
         latency = self.time_offset
         extra["time_offset_s"] = self.bound.time_offset

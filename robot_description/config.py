@@ -93,6 +93,9 @@ class RobotConfig:
     #: ``offsets`` are candidates: calibration keeps the ones the data can tell
     #: apart (the default of a robot without a neck, or ``offsets: auto``).
     offsets_auto: bool = False
+    #: the config lists its offsets (``offsets: [...]``): the set is the user's, and the
+    #: calibration adds no candidate the data shows (calibrate.assess.model_choice)
+    offsets_listed: bool = False
     fixed_joints: Mapping[str, float] = field(default_factory=dict)
     source: str = "<detected>"
     notes: tuple[str, ...] = ()
@@ -208,6 +211,7 @@ def config_from_mapping(mapping: Mapping[str, Any], source: str, base_dir: Path)
         neck_pitch_joint=neck_pitch,
         offsets=offsets,
         offsets_auto=auto,
+        offsets_listed=offsets_setting != AUTO,
         fixed_joints=fixed_joints,
         source=source,
     )

@@ -292,6 +292,7 @@ def _offsets_section(
         "",
         *_offsets_table(run, uncertainty, truth),
         *_chosen_offsets(run),
+        *_model_choice(run),
         "",
         _standard_errors_line(uncertainty),
         "",
@@ -346,6 +347,20 @@ def _dof(uncertainty: Uncertainty, i: int) -> str:
     if dof is None or uncertainty.estimator != "frames" or not math.isfinite(dof[i]):
         return "-"
     return f"{dof[i]:.0f}"
+
+
+def _model_choice(run: CalibrationRun) -> list[str]:
+    """The candidates beyond the robot's offset set: which the data showed, which not, why."""
+    choice = run.model_choice
+    if choice is None or not choice.decisions:
+        return []
+    return [
+        "",
+        "The model, chosen on this data (a candidate is added when the data determines it "
+        f"and needs it: Wald p < {choice.level:g}; docs/calibration.md):",
+        "",
+        *(f"- {line.removeprefix('model: ')}" for line in choice.lines()),
+    ]
 
 
 def _chosen_offsets(run: CalibrationRun) -> list[str]:

@@ -65,6 +65,8 @@ def summary_table(run: CalibrationRun, truth: dict[str, float] | None = None) ->
             lines.append(warning)
     # the offset set chosen on this data (a robot without a neck): what was left out, and why
     lines += [note for note in run.bound.robot.config.notes if note.startswith("offsets: ")]
+    if run.model_choice is not None:  # the candidates beyond the offset set, decided on the data
+        lines += run.model_choice.lines()
     # how sure, and does the fit agree with itself (calibrate/assess/selfcheck.py)
     lines += ["", run.selfcheck.uncertainty.frames_needed().message, run.selfcheck.message]
     lines += camera_table(run.cameras, run)

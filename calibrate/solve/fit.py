@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from calibrate.session.binding import BoundDataset
+from calibrate.solve.candidates import ModelChoice
 from calibrate.solve.latency import TimeOffset
 from calibrate.solve.points import CalibrationProblem
 from calibrate.solve.solvers import SolverResult
@@ -40,6 +41,8 @@ class PointFit:
     estimator: str = "least-squares"
     time_offset: TimeOffset | None = None
     fit_problem: CalibrationProblem | None = None
+    #: the candidates beyond the robot's offset set tried on this data, and those added
+    model_choice: ModelChoice | None = None
 
     @property
     def fitted(self) -> CalibrationProblem:

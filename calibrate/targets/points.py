@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from calibrate.solve.candidates import MODELS
 from calibrate.targets.base import Calibrated, Outcome
 
 log = logging.getLogger(__name__)
@@ -95,6 +96,14 @@ class PointTarget:
             "(default on; --no-refine: the paper's procedure)",
         )
         group.add_argument(
+            "--model",
+            choices=MODELS,
+            default=None,
+            help="auto (default): add the candidates beyond the offset set (the camera's mount "
+            "yaw and pitch, ...) that the data determines and needs; paper: the offset set as "
+            "it is (--paper implies it)",
+        )
+        group.add_argument(
             "--rule-in-fit",
             action="store_true",
             default=None,
@@ -138,6 +147,7 @@ class PointTarget:
             time_offset=options.time_offset,
             fixed=options.held,
             rule_in_fit=options.rule_in_fit,
+            model=options.model,
         )
         run = calibrate_dataset(dataset, settings)
         _log_run(run, len(dataset.detections))

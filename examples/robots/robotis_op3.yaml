@@ -11,4 +11,3 @@ sole_frames: [l_ank_roll_link, r_ank_roll_link]
 sole_offset: [0.0, 0.0, -0.0305]
 neck_yaw_joint: head_pan
 neck_pitch_joint: head_tilt
-offsets: [torso_roll, torso_pitch, neck_roll, neck_pitch, neck_yaw]

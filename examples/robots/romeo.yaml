@@ -17,4 +17,3 @@ camera_convention: body
 sole_frames: [l_sole, r_sole]
 neck_yaw_joint: NeckYaw
 neck_pitch_joint: NeckPitch
-offsets: [torso_roll, torso_pitch, neck_roll, neck_pitch, neck_yaw]

@@ -10,4 +10,3 @@ camera_convention: optical
 sole_frames: [l_sole, r_sole]
 neck_yaw_joint: HeadPan
 neck_pitch_joint: HeadTilt
-offsets: [torso_roll, torso_pitch, neck_roll, neck_pitch, neck_yaw]

@@ -9,5 +9,4 @@ sole_frames: [l_sole, r_sole]
 sole_offset: [0.0, 0.0, 0.0]
 neck_yaw_joint: neck_yaw
 neck_pitch_joint: neck_pitch
-offsets: [torso_roll, torso_pitch, neck_roll, neck_pitch, neck_yaw]
 fixed_joints: {}
