@@ -212,19 +212,34 @@ def fit_dataset(dataset: Dataset, settings: CalibrationSettings | None = None) -
         np.zeros(len(problem.offsets)) if settings.x0 is None else np.asarray(settings.x0, float)
     )
     problem, result = _solve(problem, start, plan, settings.f_scale)
-    choice = None
-    if plan.choose_model and settings.offsets is None and not settings.fixed:
-        problem, result, choice = _choose_model(problem, result, plan)
-        bound = problem.bound
     options = {**plan.options, "f_scale": settings.f_scale}
-    if settings.time_offset is None and dataset.joint_stream is not None and not settings.paper:
-        problem, result, latency = estimate_time_offset(
+    estimates_latency = (
+        settings.time_offset is None and dataset.joint_stream is not None and not settings.paper
+    )
+
+    def with_time_offset(
+        problem: CalibrationProblem, result: SolverResult
+    ) -> tuple[CalibrationProblem, SolverResult, TimeOffset]:
+        if not estimates_latency:
+            return (
+                problem,
+                result,
+                _fixed_time_offset(problem, result, start_offset, settings.paper),
+            )
+        return estimate_time_offset(
             problem, result, rule=plan.fit_rule, refine=plan.refine, method=plan.method,
             options=options,
         )  # fmt: skip
-        bound = problem.bound
-    else:
-        latency = _fixed_time_offset(problem, result, start_offset, settings.paper)
+
+    # The time offset first: a late stamp on a sweep looks like a mount yaw.
+    problem, result, latency = with_time_offset(problem, result)
+    choice = None
+    if plan.choose_model and settings.offsets is None and not settings.fixed:
+        chosen, result, choice = _choose_model(problem, result, plan)
+        if chosen is not problem and estimates_latency:  # again with the chosen model
+            chosen, result, latency = with_time_offset(chosen, result)
+        problem = chosen
+    bound = problem.bound
     fit_problem = problem
     if not plan.rule_in_fit:
         problem, latency = _statistics_problem(fit_problem, result, plan, latency)
@@ -428,7 +443,7 @@ def _extended_by_offsets(problem: CalibrationProblem, candidate: Candidate) -> C
     except IpmcalError as error:
         raise CalibrationError(str(error)) from None
     rebound = bind(
-        bound.dataset, model, bound.time_offset, track=bound.track, held=bound.held
+        bound.dataset, model, bound.time_offset, track=bound.track, held=bound.held, rebinding=True
     )
     return CalibrationProblem.build(
         rebound,
@@ -558,7 +573,14 @@ def _joint_time_offset_solve(
             break
         iterations += joint.iterations
         x = joint.x
-        rebound = bind(bound.dataset, bound.robot, float(x[-1]), track=bound.track, held=bound.held)
+        rebound = bind(
+            bound.dataset,
+            bound.robot,
+            float(x[-1]),
+            track=bound.track,
+            held=bound.held,
+            rebinding=True,
+        )
         outlier_x = x[:-1] if refine else current.outlier_x
         try:
             rebuilt = CalibrationProblem.build(

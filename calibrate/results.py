@@ -31,6 +31,7 @@ from calibrate.assess.uncertainty import covariance_deg2, untrimmed
 from calibrate.exceptions import CalibrationError, ImplausibleResultError
 from calibrate.session.binding import BoundDataset, bind
 from calibrate.session.reader import load_dataset
+from calibrate.solve.candidates import ModelChoice, model_choice_from_mapping
 from calibrate.solve.fit import ESTIMATORS, PointFit
 from calibrate.solve.latency import TimeOffset, shown_sweeps
 from calibrate.solve.outliers import OutlierRule
@@ -520,9 +521,17 @@ def read_run(mapping: dict[str, Any], path: Path) -> SavedRun:
         time_offset=_saved_latency(mapping, path, problem, x),
         # a robust fit over every detection (older files: on the rule's inliers)
         fit_problem=None if mapping["outlier_rule"].get("in_fit", True) else untrimmed(problem, x),
+        model_choice=_saved_model_choice(mapping, path),
     )
     limit = float(mapping.get("plausibility_limit_deg", DEFAULT_PLAUSIBILITY_DEG))
     return SavedRun(fit, limit, dataset_path)
+
+
+def _saved_model_choice(mapping: dict[str, Any], path: Path) -> ModelChoice | None:
+    try:
+        return model_choice_from_mapping(mapping.get("model"), f"{path}: key 'model'")
+    except ValueError as error:
+        raise CalibrationError(str(error)) from None
 
 
 def _saved_robot(

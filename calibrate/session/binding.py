@@ -305,16 +305,19 @@ def bind(
     time_offset: float = 0.0,
     track: OrientationTrack | None = None,
     held: Mapping[str, float] | None = None,
+    rebinding: bool = False,
 ) -> BoundDataset:
     """Check the dataset's joints against the robot and build the pose function.
 
     ``time_offset`` [s]: joints of the dataset's joint stream and the EKF
     orientation are taken at each frame's ``stamp + time_offset``;
     ``track``: the EKF track of this dataset when already computed.
-    ``held``: offsets held at these values [rad] (not estimated).
+    ``held``: offsets held at these values [rad] (not estimated);
+    ``rebinding``: a dataset bound before (another time offset, another offset
+    set): its notes were logged then.
     """
     dataset.require_joints(robot.joint_names, robot.config.fixed_joints)
-    rebinding = track is not None  # at another time offset: the notes were logged before
+    rebinding = rebinding or track is not None
     quaternions, track = frame_orientations(dataset, time_offset, track)
     joints = {k: v for k, v in dataset.frame_joints(time_offset).items() if k in robot.joint_names}
     notes = tuple(
@@ -331,7 +334,9 @@ def bind(
     placement = dataset.placement
     cameras = camera_index(dataset, robot)
     poses = hold(
-        robot.pose_function(joints, quaternions, (placement.x, placement.y, placement.yaw), cameras),
+        robot.pose_function(
+            joints, quaternions, (placement.x, placement.y, placement.yaw), cameras
+        ),
         robot,
         held,
     )

@@ -59,6 +59,7 @@ class Decision:
             "added": self.added,
             "reason": self.reason,
             "p_value": self.p_value,
+            "wald": self.wald,
         }
 
 
@@ -95,7 +96,37 @@ class ModelChoice:
         }
 
 
-def mount_candidates(offsets: Sequence[str], cameras: Sequence[str], has_neck: bool) -> list[Candidate]:
+def model_choice_from_mapping(mapping: Any, where: str) -> ModelChoice | None:
+    """calibration.yaml's ``model:`` (:meth:`ModelChoice.to_mapping`) read back; None when
+    the file has none. ``where`` names the key in errors (ValueError, one line)."""
+    if mapping is None:
+        return None
+    try:
+        decisions = []
+        for label, item in mapping["decisions"].items():
+            candidate = Candidate(str(label), tuple(str(p) for p in item["parameters"]))
+            p_value, wald = item.get("p_value"), item.get("wald")
+            decisions.append(
+                Decision(
+                    candidate,
+                    bool(item["added"]),
+                    str(item["reason"]),
+                    None if p_value is None else float(p_value),
+                    None if wald is None else float(wald),
+                )
+            )
+        by_parameters = {d.candidate.parameters: d.candidate for d in decisions}
+        added = tuple(by_parameters[tuple(str(p) for p in a)] for a in mapping["added"])
+        return ModelChoice(
+            tuple(str(b) for b in mapping["base"]), added, tuple(decisions), float(mapping["level"])
+        )
+    except (KeyError, TypeError, ValueError, AttributeError) as error:
+        raise ValueError(f"{where}: not a model choice ({type(error).__name__}: {error})") from None
+
+
+def mount_candidates(
+    offsets: Sequence[str], cameras: Sequence[str], has_neck: bool
+) -> list[Candidate]:
     """The camera-mount rotations a robot's model may still gain: for a robot with a neck,
     the first camera's mount yaw and pitch (a mount yaw turns the camera after the neck's
     pitch joint, a neck-yaw zero before it: they differ as soon as the neck pitches; the

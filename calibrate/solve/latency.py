@@ -451,7 +451,14 @@ def shown_sweeps(
         return after, after
     bound = problem.bound
     first = CalibrationProblem.build(
-        bind(bound.dataset, bound.robot, float(latency.start), track=bound.track, held=bound.held),
+        bind(
+            bound.dataset,
+            bound.robot,
+            float(latency.start),
+            track=bound.track,
+            held=bound.held,
+            rebinding=True,
+        ),
         rule=problem.rule,
         residual=problem.residual_kind,
         outlier_x=problem.outlier_x,

@@ -272,7 +272,7 @@ YAML_ERRORS: dict[str, Case] = {
     ),
     "robot-tab-indent": _yaml_case(
         "robot.yaml", "fixed_joints:\n\tneck_yaw: 0.1\n", "append",
-        r"robot.yaml: not valid YAML at line 15, column 1: .*tab",
+        r"robot.yaml: not valid YAML at line 14, column 1: .*tab",
     ),
     "dataset-malformed": _yaml_case(
         "dataset.yaml", "placement: {x: 0\n", "append",
@@ -295,7 +295,7 @@ YAML_ERRORS: dict[str, Case] = {
         r"offsets.yaml: not valid YAML at line 2, column 1",
     ),
     "duplicate-key": _yaml_case(
-        "robot.yaml", "camera_frame: head\n", "append", r"robot.yaml:14: duplicate key 'camera_frame'"
+        "robot.yaml", "camera_frame: head\n", "append", r"robot.yaml:13: duplicate key 'camera_frame'"
     ),
 }  # fmt: skip
 
@@ -439,14 +439,14 @@ ROBOT_CONFIGS: dict[str, Case] = {
     ),
     "unhashable-key": _config_case(
         lambda r: append(r / "robot.yaml", "? [a, b]\n: 1\n"),
-        r"robot.yaml:14: a list cannot be a mapping key",
+        r"robot.yaml:13: a list cannot be a mapping key",
     ),
     "offsets-empty": _config_case(
-        lambda r: replace(r / "robot.yaml", "offsets: [torso_roll, torso_pitch, neck_roll, neck_pitch, neck_yaw]", "offsets: []"),
+        lambda r: append(r / "robot.yaml", "offsets: []\n"),
         r"robot.yaml: key 'offsets' is empty; give at least one offset name or 'auto'",
     ),
     "offsets-unknown-name": _config_case(
-        lambda r: replace(r / "robot.yaml", "neck_roll,", "neck_rol,"),
+        lambda r: append(r / "robot.yaml", "offsets: [torso_roll, neck_rol, neck_pitch]\n"),
         r"robot.yaml: key 'offsets': unknown offset 'neck_rol'",
     ),
     "fixed-joints-nan": _config_case(

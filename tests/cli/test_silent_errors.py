@@ -326,7 +326,7 @@ MESSAGES: dict[str, Case] = {
     "urdfdom-names-the-element": _urdfdom_rejects,
     "robot-config-names-its-urdf": _config_urdf_of_its_own,
     "offsets-a-string": _config(
-        "offsets: [torso_roll, torso_pitch, neck_roll, neck_pitch, neck_yaw]", "offsets: torso_roll",
+        "fixed_joints: {}", "fixed_joints: {}\noffsets: torso_roll",
         r"robot.yaml: key 'offsets' must be a list of offset names or 'auto'",
     ),
     "offset-conflict-names-the-config": _offset_conflict,

@@ -111,7 +111,8 @@ def test_latency_estimated_with_the_offsets(session, estimated) -> None:
     # without estimating it, the latency moves the offsets and the check says so
     fixed = calibrate_dataset(session.dataset, CalibrationSettings(time_offset=0.0))
     assert not fixed.time_offset.estimated and fixed.bound.time_offset == 0.0
-    errors = [math.degrees(v - session.truth[k]) for k, v in fixed.result.offsets.items()]
+    # (the model choice may take a mount yaw for the skew; it is zero in the truth)
+    errors = [math.degrees(v - session.truth.get(k, 0.0)) for k, v in fixed.result.offsets.items()]
     assert max(map(abs, errors)) > 0.1, errors
     assert "correlate with the sweep direction" in fixed.time_offset.direction_message()
 

@@ -163,7 +163,8 @@ def test_image_residual_is_never_silently_worse(caplog) -> None:
     """Least squares on image residuals with 20 % wrong ids ends 24 deg off: it says so."""
     sim = session("wrong-id", 0.2)
     run = calibrate_dataset(sim.dataset, CalibrationSettings(residual="image", loss="linear"))
-    assert worst_deg(run.result.x, x_of(sim.truth)) > 1
+    five = run.result.x[: len(sim.truth)]  # the model choice may add a mount yaw after them
+    assert worst_deg(five, x_of(sim.truth)) > 1
     assert not run.residual_check.agree
     assert "disagrees with the ground residual fit" in caplog.text
     assert run.residual_check.message.startswith("WARNING")
