@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from calibrate.assess.adequacy import Adequacy, model_adequacy
 from calibrate.assess.uncertainty import (
     Uncertainty,
     offset_uncertainty,
@@ -178,6 +179,8 @@ class SelfCheck:
             flagged misplaced markers); n_frames: frames with detections.
         uncertainty, validation, misplaced: what the check used (the report
             shows the same objects).
+        adequacy: the structure left in the residuals (:mod:`calibrate.assess.adequacy`):
+            a model that does not fit the data fails the check however well its fits agree.
     """
 
     offsets: tuple[str, ...]
@@ -199,6 +202,12 @@ class SelfCheck:
     uncertainty: Uncertainty
     validation: HeldOutValidation | None
     misplaced: MisplacedMarkers
+    adequacy: Adequacy | None = None
+
+    @property
+    def misfit(self) -> bool:
+        """The model leaves structure in the residuals: it lacks one of the robot's errors."""
+        return self.adequacy is not None and not self.adequacy.adequate
 
     @property
     def other_disagrees(self) -> np.ndarray:
@@ -214,7 +223,8 @@ class SelfCheck:
 
     @property
     def passed(self) -> bool:
-        return not (self.other_disagrees.any() or self.held_out_disagrees.any())
+        agree = not (self.other_disagrees.any() or self.held_out_disagrees.any())
+        return agree and not self.misfit
 
     @property
     def failed_offsets(self) -> tuple[str, ...]:
@@ -229,6 +239,13 @@ class SelfCheck:
     def message(self) -> str:
         """One line: passed, or which offsets disagree, by how much, and the likely cause."""
         mine, other = self._fits()
+        agree = not (self.other_disagrees.any() or self.held_out_disagrees.any())
+        if agree and self.misfit:
+            return (
+                f"self-check FAILED: the model does not fit the data (its fits agree within "
+                f"{self.limit:g} s.e., but {self.adequacy.message.removeprefix('WARNING: ')}); "
+                "calibrate with the model chosen on the data (--model auto) or add the parameter"
+            )
         if self.passed:
             compared = f"the {other} fit" + (
                 f" (without the {self.left_out} detections > {FAR_SIGMAS:g} sigma off that the "
@@ -268,6 +285,7 @@ class SelfCheck:
             "ignored_detections": self.ignored,
             "left_out_of_the_other_fit": self.left_out,
             "misplaced_markers": list(self.misplaced_ids),
+            "model_adequacy": None if self.adequacy is None else self.adequacy.to_mapping(),
             f"{self.other_loss}_fit_deg": _deg_map(self.offsets, self.x_other),
             f"{self.other_loss}_minus_fit_se": se_map(self.offsets, self.z_other),
         }
@@ -382,6 +400,7 @@ def self_check(
     flagged = tuple(m.marker_id for m in misplaced.flagged)
     ignored_elsewhere = int(np.sum(ignored_mask & ~np.isin(ids, flagged)))
     ignored = int(ignored_mask.sum())
+    adequacy = model_adequacy(run)
     causes = _causes(
         np.abs(z_other) > limit,
         np.zeros(len(x), bool) if z_held is None else np.abs(z_held) > limit,
@@ -391,6 +410,7 @@ def self_check(
         ignored_elsewhere,
         leave_out is not None,
         uncertainty.n_frames,
+        adequacy,
     )
     return SelfCheck(
         offsets=p.offsets,
@@ -414,6 +434,7 @@ def self_check(
         uncertainty=uncertainty,
         validation=validation,
         misplaced=misplaced,
+        adequacy=adequacy,
     )
 
 
@@ -454,6 +475,7 @@ def _causes(
     ignored_elsewhere: int,
     left_out: bool,
     n_frames: int,
+    adequacy: Adequacy,
 ) -> list[str]:
     """The likely causes of a disagreement (none when the fits agree); ``left_out``:
     the linear fit was made without the detections the robust fit ignores."""
@@ -490,10 +512,10 @@ def _causes(
             causes.append(misplaced_text)
         if false and other_bad.any():
             causes.append(false)
+        causes += adequacy.causes  # structure left: a parameter the model lacks
         if not causes:
             causes.append(
-                f"too little data ({n_frames} frames: the fit hangs on a few "
-                "of them; record more)"
+                f"too little data ({n_frames} frames: the fit hangs on a few of them; record more)"
             )
     return causes
 

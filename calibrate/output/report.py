@@ -277,6 +277,9 @@ def _checks(run: CalibrationRun, analysis: ReportAnalysis) -> list[tuple[bool, s
         (not flagged, "no misplaced markers" if not flagged
          else f"misplaced marker(s): {', '.join(str(m.marker_id) for m in flagged)}")
     )  # fmt: skip
+    adequacy = analysis.selfcheck.adequacy
+    if adequacy is not None:  # structure left in the residuals names what the model lacks
+        checks.append((adequacy.adequate, adequacy.message.removeprefix("WARNING: ")))
     checks.append((analysis.selfcheck.passed, analysis.selfcheck.message))
     return checks
 
