@@ -2,7 +2,8 @@
 
 A model that lacks one of the robot's errors leaves a pattern in the residuals
 at its best fit, where a complete model leaves noise. On the outlier rule's
-inliers at the solution, the reprojection residuals [px] (the true marker
+inliers at the solution within :data:`GROSS_SIGMAS` robust sigmas (a false
+detection the rule keeps is no pattern of the model), the reprojection residuals [px] (the true marker
 centre projected minus the detected pixel) and the ground residuals [m] are
 tested for four patterns, each with its likely missing parameter:
 
@@ -36,6 +37,8 @@ LIMIT_SE = 5.0
 #: ... and at least this large [px] (radial, shift, neck pitch) or [cm] (distance).
 MIN_EFFECT_PX = 0.3
 MIN_EFFECT_CM = 0.3
+#: Detections beyond this many robust sigmas of the fit are left out of the patterns.
+GROSS_SIGMAS = 5.0
 #: The outer and inner radius bins: beyond and within these fractions of the largest radius.
 OUTER, INNER = 0.6, 0.3
 
@@ -121,6 +124,7 @@ def model_adequacy(fit: PointFit) -> Adequacy:
         else (problem.with_residual("ground").residuals(x).reshape(-1, 2))
     )
     valid = np.all(np.abs(image) < 1e3, axis=1) & np.all(np.abs(ground) < 5.0, axis=1)
+    valid &= _not_gross(image, valid)
     clusters = problem.pose_index if problem.state is None else problem.state
     patterns = [
         *_radial(problem, pixels, image, valid, clusters),
@@ -129,6 +133,21 @@ def model_adequacy(fit: PointFit) -> Adequacy:
         *_distance(problem, ground, valid, clusters),
     ]
     return Adequacy(tuple(patterns))
+
+
+def _not_gross(image: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """(N,) the detections within :data:`GROSS_SIGMAS` robust sigmas (1.4826 MAD per image
+    axis) of the fit: false detections the rule keeps (a wrong id near its true marker) are
+    no pattern of the model, and the robust fit gives them no weight either."""
+    keep = np.zeros(len(image), bool)
+    if valid.sum() < 10:
+        return keep
+    centre = np.median(image[valid], axis=0)
+    sigma = 1.4826 * np.median(np.abs(image[valid] - centre), axis=0)
+    keep[valid] = np.all(
+        np.abs(image[valid] - centre) <= GROSS_SIGMAS * np.maximum(sigma, 1e-9), axis=1
+    )
+    return keep
 
 
 def _clustered_mean(values: np.ndarray, clusters: np.ndarray) -> tuple[float, float]:
