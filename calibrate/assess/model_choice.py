@@ -35,7 +35,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
+from scipy.special import gammaincc
 
 from calibrate.assess.uncertainty import Uncertainty, reported_uncertainty
 from calibrate.exceptions import CalibrationError
@@ -169,7 +169,8 @@ def _wald(theta: np.ndarray, covariance: np.ndarray) -> tuple[float, float]:
         return math.inf, 0.0
     if not math.isfinite(wald) or wald < 0:
         return math.inf, 0.0
-    return wald, float(stats.chi2.sf(wald, len(theta)))
+    # the chi-square survival function (scipy.special: scipy.stats takes 1.5 s to import)
+    return wald, float(gammaincc(len(theta) / 2.0, wald / 2.0))
 
 
 def _p_text(p: float) -> str:
