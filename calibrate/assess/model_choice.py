@@ -19,6 +19,13 @@ is both
   chi-square distribution with as many degrees of freedom as the candidate
   has parameters, at the level :data:`LEVEL`.
 
+Each candidate is screened first at the current fit, without a refit: the data's
+geometry with it (the determinability above) and the score test
+(:func:`calibrate.assess.uncertainty.score_test`, asymptotically the same test as
+the Wald test of the refit); only a candidate with score p below
+:data:`~calibrate.solve.candidates.SCREEN_LEVEL`, a hundred times the level, is
+refitted and decided by the Wald test.
+
 Forward selection: every candidate is tried on the current model; the one with
 the smallest p-value below the level joins, the model is refitted, and the
 rest are tried again, until none is needed. Each decision is kept with its
@@ -37,9 +44,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import gammaincc
 
-from calibrate.assess.uncertainty import Uncertainty, reported_uncertainty
+from calibrate.assess.uncertainty import ScoreTest, Uncertainty, reported_uncertainty, score_test
 from calibrate.exceptions import CalibrationError
-from calibrate.solve.candidates import LEVEL, Candidate, Decision, ModelChoice
+from calibrate.solve.candidates import LEVEL, SCREEN_LEVEL, Candidate, Decision, ModelChoice
 from calibrate.solve.problem import PAIR_CORRELATION_LIMIT, WEAK_SINGULAR_VALUE, Problem
 from calibrate.solve.solvers import STEP_TOLERANCE, SolverResult, solve
 
@@ -115,6 +122,22 @@ def _trial(
     start = np.zeros(len(names))
     for i, name in enumerate(problem.offsets):
         start[names.index(name)] = result.x[i]
+    scale = None if result.loss == "linear" else result.f_scale
+    try:  # the screen at the current fit: most candidates are decided without a refit
+        screen = score_test(extended, start, new, loss=result.loss, scale=scale)
+    except (CalibrationError, np.linalg.LinAlgError) as error:
+        return _Trial(problem, None, None, Decision(candidate, False, f"its fit failed: {error}"))
+    why_not = _not_determinable(screen, names, new)
+    if why_not:
+        return _Trial(extended, None, None, Decision(candidate, False, why_not))
+    p_screen = _p_value(screen.statistic, len(new))
+    if p_screen >= SCREEN_LEVEL:
+        shown = candidate.shown(screen.estimate, screen.standard_errors)
+        reason = (
+            f"not needed: {shown} (one step from the current fit); score {screen.statistic:.1f} "
+            f"on {len(new)} (p {_p_text(p_screen)})"
+        )
+        return _Trial(extended, None, None, Decision(candidate, False, reason, p_screen))
     try:
         fit = solve(
             extended, method, x0=start, loss=result.loss, f_scale=None if result.scale_from_data
@@ -137,7 +160,9 @@ def _trial(
     return _Trial(extended, fit, uncertainty, Decision(candidate, False, reason, p_value, wald))
 
 
-def _not_determinable(uncertainty: Uncertainty, names: list[str], new: list[int]) -> str | None:
+def _not_determinable(
+    uncertainty: Uncertainty | ScoreTest, names: list[str], new: list[int]
+) -> str | None:
     """Why the data cannot determine the candidate's parameters ``new`` with the others
     (None: it can): a copy of another parameter, or a weak direction through them."""
     correlation = uncertainty.design_correlation
@@ -169,8 +194,14 @@ def _wald(theta: np.ndarray, covariance: np.ndarray) -> tuple[float, float]:
         return math.inf, 0.0
     if not math.isfinite(wald) or wald < 0:
         return math.inf, 0.0
-    # the chi-square survival function (scipy.special: scipy.stats takes 1.5 s to import)
-    return wald, float(gammaincc(len(theta) / 2.0, wald / 2.0))
+    return wald, _p_value(wald, len(theta))
+
+
+def _p_value(statistic: float, dof: int) -> float:
+    """The chi-square survival function (scipy.special: scipy.stats takes 1.5 s to import)."""
+    if not math.isfinite(statistic):
+        return 0.0
+    return float(gammaincc(dof / 2.0, max(statistic, 0.0) / 2.0))
 
 
 def _p_text(p: float) -> str:

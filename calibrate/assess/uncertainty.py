@@ -904,3 +904,77 @@ def observability_warnings(
                 )
             )
     return warnings
+
+
+@dataclass(frozen=True)
+class ScoreTest:
+    """The score (Lagrange multiplier) test of parameters fixed at zero, at a fit of the
+    others: ``statistic`` (chi-square with ``len(new)`` dof under zero), the one-step
+    ``estimate`` of the parameters [x units] and its clustered ``standard_errors``, and
+    the data's geometry with them (``design_correlation`` (K, K), ``singular_values``
+    (K,), ``weak_direction`` (K,): as :class:`Uncertainty`'s)."""
+
+    statistic: float
+    estimate: np.ndarray
+    standard_errors: np.ndarray
+    design_correlation: np.ndarray
+    singular_values: np.ndarray
+    weak_direction: np.ndarray
+
+
+def score_test(
+    problem: Problem,
+    x: np.ndarray,
+    new: list[int],
+    *,
+    loss: str,
+    scale: float | None,
+    block_seconds: float | None = None,
+) -> ScoreTest:
+    """Do the parameters ``new`` (indices into x, zero in ``x``) of ``problem`` move the
+    robust objective at ``x`` (the fit of the others) by more than noise? No refit: the
+    efficient score ``U = sum_i s_i`` with ``s_i = g_i,new - H_new,old H_old^-1 g_i,old``
+    (``g_i`` a detection's gradient of the robust objective, ``H`` its Gauss-Newton
+    Hessian with the loss's curvature), its
+    variance clustered as the reported covariance is (by robot state or time block),
+    ``statistic = U^T V^-1 U``; one-step estimate ``H_s^-1 U`` with ``H_s`` the Schur
+    complement. Asymptotically the Wald test of the refit: a cheap screen before it."""
+    x = np.asarray(x, dtype=float)
+    if loss != "linear" and problem.n_removed:
+        problem = untrimmed(problem, x)
+    scale = default_scale(problem.residual_kind) if scale is None else float(scale)
+    k = len(problem.offsets)
+    used = _used(problem, x)
+    jac = problem.jacobian(x).reshape(-1, 2, k)[used]  # (n, 2, K)
+    res = problem.residuals(x).reshape(-1, 2)[used]  # (n, 2)
+    block = resolve_block_seconds(problem, block_seconds)
+    _, cluster = np.unique(cluster_labels(problem, block)[used], return_inverse=True)
+    w, w2 = loss_derivatives(np.sum(res**2, axis=1) / scale**2, loss)
+    design = _design(jac.reshape(-1, k))
+    old = [i for i in range(k) if i not in new]
+    jr = np.einsum("nik,ni->nk", jac, res)
+    gradient = w[:, None] * jr  # (n, K): each detection's score
+    # the robust objective's Gauss-Newton Hessian with the loss's curvature (rho'')
+    hessian = np.einsum("n,nik,nil->kl", w, jac, jac) + (2.0 / scale**2) * np.einsum(
+        "n,nk,nl->kl", w2, jr, jr
+    )
+    projection = np.linalg.solve(hessian[np.ix_(old, old)], hessian[np.ix_(old, new)])  # (Ko, k)
+    efficient = gradient[:, new] - gradient[:, old] @ projection  # (n, k)
+    per_cluster = np.zeros((int(cluster.max()) + 1, len(new)))
+    np.add.at(per_cluster, cluster, efficient)
+    g = len(per_cluster)
+    variance = per_cluster.T @ per_cluster * g / max(g - 1, 1)
+    total = per_cluster.sum(axis=0)
+    schur = hessian[np.ix_(new, new)] - hessian[np.ix_(new, old)] @ projection
+    try:
+        statistic = float(total @ np.linalg.solve(variance, total))
+        inverse = np.linalg.inv(schur)
+    except np.linalg.LinAlgError:
+        statistic, inverse = math.inf, np.full((len(new), len(new)), np.inf)
+    # the objective is sum rho(r^2 / s^2) s^2 / 2: the step is -H^-1 grad, grad = J^T w r
+    estimate = -inverse @ total
+    spread = np.sqrt(np.abs(np.diag(inverse @ variance @ inverse)))
+    return ScoreTest(
+        statistic, estimate, spread, design.correlation, design.singular_values,
+        design.weak_direction,
+    )  # fmt: skip

@@ -17,6 +17,9 @@ MODELS = ("auto", "paper")
 #: a candidate on a session without its error joins in 1 of 10,000 tests when the
 #: standard errors are honest; they are somewhat small with many false detections).
 LEVEL = 1e-4
+#: A candidate whose score test at the current fit has p at or above this is not needed
+#: without a refit (the Wald test of the refit is the decision below it).
+SCREEN_LEVEL = 1e-2
 
 #: How an angle parameter is shown: degrees.
 DEGREES = ("deg", 180.0 / math.pi)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from calibrate.exceptions import CalibrationError
@@ -101,3 +102,25 @@ def test_the_first_cameras_mount_yaw_on_a_two_camera_robot() -> None:
     run = calibrate_dataset(sim.dataset)
     assert [c.parameters for c in run.model_choice.added] == [("top/camera_yaw",)]
     assert worst_error_deg(run, truth) < 0.05
+
+
+def test_the_score_screen_agrees_with_the_refit() -> None:
+    """The score test at the five-offset fit (no refit) against the refit with the
+    candidate: its one-step estimate and s.e. near the refit's, its statistic near Wald."""
+    from calibrate.assess.uncertainty import reported_uncertainty, score_test
+    from calibrate.pipeline import _extended_by_offsets
+    from calibrate.solve.candidates import Candidate
+    from calibrate.solve.solvers import solve
+
+    sim, truth = session({"camera_yaw": 0.3 * DEG}, frames=150, seed=6)
+    paper = calibrate_dataset(sim.dataset, CalibrationSettings(model="paper"))
+    problem = _extended_by_offsets(paper.fit_problem or paper.problem, Candidate("yaw", ("camera_yaw",)))
+    start = np.r_[paper.result.x, 0.0]
+    screen = score_test(problem, start, [5], loss=paper.result.loss, scale=paper.result.f_scale)
+    fit = solve(problem, "lm", x0=start, loss=paper.result.loss, f_scale=paper.result.f_scale)
+    refit = reported_uncertainty(problem, fit.x, loss=fit.loss, scale=fit.f_scale)
+    se = math.sqrt(refit.covariance[5, 5])
+    assert abs(screen.estimate[0] - fit.x[5]) < 0.2 * se
+    assert 0.7 < screen.standard_errors[0] / se < 1.3
+    assert 0.5 < screen.statistic / (fit.x[5] / se) ** 2 < 2.0
+    assert abs(fit.x[5] - truth["camera_yaw"]) < 3 * se
