@@ -14,6 +14,7 @@ from calibrate.simulation.joints import (
 )
 from calibrate.simulation.lean import LEAN_PERIODS_S, add_lean, lean_angles, lean_joints
 from calibrate.simulation.motion import (
+    ContinuousMotion,
     JointTrajectory,
     StreamJoints,
     continuous_joints,
@@ -29,10 +30,22 @@ from calibrate.simulation.projection import (
     with_pixel_noise,
 )
 from calibrate.simulation.recording import RobotRecording, record_session
+from calibrate.simulation.rolling_shutter import (
+    EXACT_TOLERANCE_PX,
+    ShutterPoses,
+    project_rolling,
+)
 from calibrate.simulation.session import Simulation
 from calibrate.simulation.settings import LEAN_LIMIT_DEG, SimulationSettings, default_camera
 from calibrate.simulation.sightings import TRUE_KIND, Sightings, detections_of, merge_sightings
-from calibrate.simulation.sweep import camera_depression, feet_level_quaternions, neck_sweep
+from calibrate.simulation.sweep import (
+    Serpentine,
+    SweepCurve,
+    camera_depression,
+    continuous_sweep,
+    feet_level_quaternions,
+    neck_sweep,
+)
 from calibrate.simulation.torso import feet_to_torso_track, lean_torso_track, torso_track
 from calibrate.simulation.truth import (
     PAPER_TRUTH_DEG,
@@ -46,6 +59,7 @@ from calibrate.simulation.truth import (
 from calibrate.simulation.writer import SIMULATION_FILES, write_simulated_dataset, write_simulation
 
 __all__ = [
+    "EXACT_TOLERANCE_PX",
     "FALSE_KINDS",
     "LEAN_LIMIT_DEG",
     "LEAN_PERIODS_S",
@@ -54,18 +68,23 @@ __all__ = [
     "STANCES",
     "TRUE_KIND",
     "TRUTH_FILE",
+    "ContinuousMotion",
     "Exposure",
     "JointTrajectory",
     "KnownPoints",
     "RobotRecording",
+    "Serpentine",
+    "ShutterPoses",
     "Sightings",
     "Simulation",
     "SimulationSettings",
     "StreamJoints",
+    "SweepCurve",
     "add_false_detections",
     "add_lean",
     "camera_depression",
     "continuous_joints",
+    "continuous_sweep",
     "default_camera",
     "detections_of",
     "expose",
@@ -85,6 +104,7 @@ __all__ = [
     "paper_truth",
     "project_known_points",
     "project_points",
+    "project_rolling",
     "random_truth",
     "ray_grid",
     "read_truth",

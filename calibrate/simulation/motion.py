@@ -17,7 +17,7 @@ import numpy as np
 from calibrate.simulation.joints import STANCES
 from calibrate.simulation.lean import add_lean
 from calibrate.simulation.settings import SimulationSettings
-from calibrate.simulation.sweep import neck_sweep
+from calibrate.simulation.sweep import SweepCurve, continuous_sweep, neck_sweep
 from robot_description.model import RobotModel
 
 #: A plan's joints: the (F,) times since the first frame [s] -> true angles [rad] by joint.
@@ -26,10 +26,12 @@ JointTrajectory = Callable[[np.ndarray], Mapping[str, np.ndarray]]
 
 @dataclass(frozen=True)
 class StreamJoints:
-    """The true joints on a joint stream's clock: ``stamps`` (M,) [s], ``joints`` (M,) [rad]."""
+    """The true joints on a joint stream's clock: ``stamps`` (M,) [s], ``joints`` (M,) [rad];
+    ``motion``: the same trajectory at any times (a rolling shutter's rows need them)."""
 
     stamps: np.ndarray
     joints: dict[str, np.ndarray]
+    motion: ContinuousMotion | None = None
 
 
 def exposure_stamps(settings: SimulationSettings, rng: np.random.Generator) -> np.ndarray:
@@ -106,29 +108,65 @@ def continuous_joints(
     back-and-forth sweep at constant speed; legs and arms at the stance with a
     per-session error; or ``trajectory``, a plan) sampled at the frames and at
     ``joint_rate`` from 1 s before the first exposure to 1 s after the last image
-    stamp (the grid at a random phase, so frames fall between samples).
+    stamp (the grid at a random phase, so frames fall between samples). The
+    stream's ``motion`` gives the same trajectory at any other time.
     """
     step = 1.0 / settings.joint_rate
     first = stamps[0] - 1.0 + rng.uniform(0.0, step)
     last = stamps[-1] + max(settings.latency or 0.0, 0.0) + 1.0
     stream_stamps = first + step * np.arange(int(math.ceil((last - first) / step)) + 1)
     times = np.concatenate([stamps, stream_stamps])
-    span = settings.frame_interval * settings.n_frames
     stance_values = STANCES.get(robot.tree.name, {})
-    stance = {
-        name: np.full(
-            len(times), stance_values.get(name, 0.0) + rng.normal(0.0, settings.joint_noise)
-        )
+    standing = {
+        name: stance_values.get(name, 0.0) + rng.normal(0.0, settings.joint_noise)
         for name in robot.joint_names
         if name not in robot.config.fixed_joints
     }
+    sweep = None
     if trajectory is None:
-        progress = (times - stamps[0]) / span
-        stance.update(neck_sweep(robot, settings.n_frames, rng, stance, progress, 0.0, cameras))
-    else:  # a plan: its joints at these times (held at its ends)
-        moved = trajectory(np.clip(times - stamps[0], 0.0, None))
-        stance.update({k: np.asarray(v, dtype=float) for k, v in moved.items()})
-    add_lean(robot, settings, stance, times - stamps[0])
+        at_start = {name: np.full(2, value) for name, value in standing.items()}
+        sweep = continuous_sweep(robot, settings.n_frames, rng, at_start, len(times), cameras)
+    motion = ContinuousMotion(robot, settings, float(stamps[0]), standing, trajectory, sweep)
+    sampled = motion(times)
     n = len(stamps)
-    frames = {k: v[:n] for k, v in stance.items()}
-    return frames, StreamJoints(stream_stamps, {k: v[n:] for k, v in stance.items()})
+    frames = {k: v[:n] for k, v in sampled.items()}
+    return frames, StreamJoints(stream_stamps, {k: v[n:] for k, v in sampled.items()}, motion)
+
+
+@dataclass(frozen=True)
+class ContinuousMotion:
+    """The true joints of a continuous session as a function of time: the joints
+    standing at ``standing`` (name -> [rad]), the neck sweep (or ``trajectory``, a
+    plan) over the session from ``start`` [s], the lean protocol's hips or waist.
+    ``sweep``: the neck sweep (None with a ``trajectory``)."""
+
+    robot: RobotModel
+    settings: SimulationSettings
+    start: float
+    standing: dict[str, float]
+    trajectory: JointTrajectory | None = None
+    sweep: SweepCurve | None = None
+
+    def __call__(self, times: np.ndarray) -> dict[str, np.ndarray]:
+        """Joint name -> (T,) true angle [rad] at ``times`` (T,) [s]."""
+        times = np.asarray(times, dtype=float)
+        stance = self._stance(len(times))
+        if self.trajectory is None:
+            assert self.sweep is not None
+            stance.update(self.sweep((times - self.start) / self._span, stance))
+        else:
+            stance.update(self._planned(times))
+        add_lean(self.robot, self.settings, stance, times - self.start)
+        return stance
+
+    @property
+    def _span(self) -> float:
+        return self.settings.frame_interval * self.settings.n_frames
+
+    def _stance(self, n: int) -> dict[str, np.ndarray]:
+        return {name: np.full(n, value) for name, value in self.standing.items()}
+
+    def _planned(self, times: np.ndarray) -> dict[str, np.ndarray]:
+        """A plan's joints at ``times`` (held at its ends)."""
+        moved = self.trajectory(np.clip(times - self.start, 0.0, None))  # type: ignore[misc]
+        return {k: np.asarray(v, dtype=float) for k, v in moved.items()}

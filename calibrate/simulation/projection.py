@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calibrate.exceptions import CalibrationError
+from calibrate.simulation.rolling_shutter import ShutterPoses, project_rolling
 from calibrate.simulation.sightings import Sightings
 from ipm.camera import CameraModel
 from ipm.ground import ground_to_pixels
@@ -66,8 +67,12 @@ def project_points(
     """Groups of ground points in every frame: ``ground`` (M, K, 2) (x, y) [m], z = 0.
 
     Returns (F, M, K, 2) raw pixels and (F, M) bool: every point of the group in
-    front of the camera and at least ``margin`` [px] inside the image.
+    front of the camera and at least ``margin`` [px] inside the image. Poses of a
+    rolling-shutter camera (:class:`~calibrate.simulation.rolling_shutter.ShutterPoses`)
+    see each point from the pose at its own row's time.
     """
+    if isinstance(poses, ShutterPoses) and poses.readout > 0.0:
+        return project_rolling(camera, poses, ground, margin)
     ground = np.asarray(ground, dtype=float)
     n_frames, (n_groups, per_group, _) = len(poses.t_world_camera), ground.shape
     points = np.concatenate([ground, np.zeros((n_groups, per_group, 1))], axis=-1).reshape(-1, 3)

@@ -32,13 +32,15 @@ from calibrate.exceptions import CalibrationError
 from calibrate.session.joint_stream import JointStream
 from calibrate.simulation.imu import imu_track, record_imu
 from calibrate.simulation.motion import (
+    ContinuousMotion,
     JointTrajectory,
     StreamJoints,
     exposure_stamps,
     session_joints,
 )
+from calibrate.simulation.rolling_shutter import ShutterPoses
 from calibrate.simulation.settings import SimulationSettings, default_camera
-from calibrate.simulation.torso import torso_track
+from calibrate.simulation.torso import Track, torso_track
 from estimation.imu_log import ImuSamples
 from ipm.camera import CameraModel
 from robot_description.model import CameraPoses, RobotModel
@@ -67,7 +69,9 @@ class RobotRecording:
         joint_stream: the joints at their own rate, or None.
         frame_quaternions: (F, 4) per-state IMU orientations (x, y, z, w), or None.
         imu: raw IMU samples, or None.
-        true_poses: (R,) true camera poses of the frame rows.
+        true_poses: (R,) true camera poses of the frame rows (at each frame's centre row;
+            with a rolling shutter :class:`~calibrate.simulation.rolling_shutter.ShutterPoses`,
+            which give the pose at any row's time).
     """
 
     robot: RobotModel
@@ -95,18 +99,19 @@ class RobotRecording:
         return np.arange(len(self.state), dtype=np.int64)
 
     def camera_views(self) -> list[tuple[CameraModel, np.ndarray, CameraPoses]]:
-        """Per recording camera: its intrinsics, its (R_k,) frame rows and their true poses."""
+        """Per recording camera: its intrinsics, its (R_k,) frame rows and their true poses
+        (:class:`~calibrate.simulation.rolling_shutter.ShutterPoses` with a rolling shutter)."""
         models = list(self.cameras.values()) if self.cameras is not None else [self.camera]
         views = []
         for k, model in enumerate(models):
             rows = np.flatnonzero(self.row_camera == k)
-            poses = (
-                self.true_poses
-                if len(models) == 1
-                else CameraPoses(
-                    self.true_poses.R_world_camera[rows], self.true_poses.t_world_camera[rows]
-                )
-            )
+            true = self.true_poses
+            if len(models) == 1:
+                poses = true
+            elif isinstance(true, ShutterPoses):
+                poses = true.of_frames(rows)
+            else:
+                poses = CameraPoses(true.R_world_camera[rows], true.t_world_camera[rows])
             views.append((model, rows, poses))
         return views
 
@@ -145,6 +150,13 @@ def record_session(
     state, row_camera, true_poses = _true_poses(
         robot, settings, names, cameras is not None, clean, clean_quaternions, x_true
     )
+    if settings.rolling_shutter and stream is not None and stream.motion is not None:
+        several = None if cameras is None else _camera_of_row(robot, names, row_camera)
+        pose_at = _PoseAtTime(robot, settings, stream.motion, imu, x_true, several)
+        true_poses = ShutterPoses(
+            true_poses.R_world_camera, true_poses.t_world_camera, stamps[state],
+            settings.rolling_shutter, pose_at,
+        )  # fmt: skip
     imu_samples, frame_quaternions = record_imu(settings, imu, clean_quaternions, duration, rng)
     return RobotRecording(
         robot=robot,
@@ -197,14 +209,24 @@ def _noise_free_readings(
 ) -> tuple[dict[str, np.ndarray], StreamJoints | None]:
     """What the encoders read without noise, per frame and on the stream: the true angle
     minus the offset of each joint with an offset."""
+    clean = _readings(robot, x_true, true_joints)
+    if stream is None:
+        return clean, None
+    return clean, StreamJoints(
+        stream.stamps, _readings(robot, x_true, stream.joints), stream.motion
+    )
+
+
+def _readings(
+    robot: RobotModel, x_true: np.ndarray, true_joints: Mapping[str, np.ndarray]
+) -> dict[str, np.ndarray]:
+    """What the encoders read without noise at the true angles ``true_joints``: the
+    angle minus the offset of each joint with an offset."""
     clean = dict(true_joints)
-    stream_joints = None if stream is None else dict(stream.joints)
     for site, value in zip(robot.sites, x_true, strict=True):
         if site.offset in ("neck_yaw", "neck_pitch") or site.offset.startswith(JOINT_PREFIX):
             clean[site.joint] = clean[site.joint] - value
-            if stream_joints is not None:
-                stream_joints[site.joint] = stream_joints[site.joint] - value
-    return clean, None if stream is None else StreamJoints(stream.stamps, stream_joints)
+    return clean
 
 
 def _encoder_readings(
@@ -246,7 +268,7 @@ def _true_poses(
     placement = settings.placement
     state = np.repeat(np.arange(n), len(names))
     row_camera = np.tile(np.arange(len(names)), n)
-    camera_of_row = np.array([robot.camera_names.index(c) for c in names])[row_camera]
+    camera_of_row = _camera_of_row(robot, names, row_camera)
     true_poses = robot.camera_poses(
         {k: v[state] for k, v in clean.items()},
         clean_quaternions[state],
@@ -255,3 +277,33 @@ def _true_poses(
         cameras=camera_of_row if several else None,
     )
     return state, row_camera, true_poses
+
+
+def _camera_of_row(robot: RobotModel, names: list[str], row_camera: np.ndarray) -> np.ndarray:
+    """(R,) index into ``robot.camera_names`` of each frame row's camera (``row_camera``
+    indexes ``names``)."""
+    return np.array([robot.camera_names.index(c) for c in names])[row_camera]
+
+
+@dataclass(frozen=True)
+class _PoseAtTime:
+    """The true camera pose of frame rows at any times: the continuous ``motion``'s joints
+    and the ``imu`` track there, through the augmented model at ``x_true``
+    (``cameras``: (R,) each row's camera, None: the robot's first)."""
+
+    robot: RobotModel
+    settings: SimulationSettings
+    motion: ContinuousMotion
+    imu: Track
+    x_true: np.ndarray
+    cameras: np.ndarray | None
+
+    def __call__(self, rows: np.ndarray, times: np.ndarray) -> CameraPoses:
+        placement = self.settings.placement
+        return self.robot.camera_poses(
+            _readings(self.robot, self.x_true, self.motion(times)),
+            self.imu(times).as_quat(),
+            (placement.x, placement.y, placement.yaw),
+            self.x_true,
+            cameras=None if self.cameras is None else self.cameras[rows],
+        )

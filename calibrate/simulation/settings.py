@@ -62,6 +62,11 @@ class SimulationSettings:
     #: late by this much (the dataset's true time offset is its negative)
     latency: float | None = None
     joint_rate: float = 200.0  # [Hz] of joints.csv
+    #: None: a global shutter. A number [s]: the camera's rolling-shutter readout time,
+    #: the delay from exposing the first image row to the last (continuous sweeps only:
+    #: ``latency`` set); each detection is seen from the pose at its own row's time
+    #: (:mod:`calibrate.simulation.rolling_shutter`)
+    rolling_shutter: float | None = None
 
     def __post_init__(self) -> None:
         if self.latency is not None and not abs(self.latency) < 1.0:  # also refuses NaN
@@ -70,6 +75,7 @@ class SimulationSettings:
             raise CalibrationError(
                 f"simulate: --joint-rate must be at least 10 Hz, got {self.joint_rate}"
             )
+        self._check_rolling_shutter()
         if self.n_frames < 1:
             raise CalibrationError(f"simulate: --frames must be >= 1, got {self.n_frames}")
         if self.orientation not in ("frames", "imu"):
@@ -94,3 +100,23 @@ class SimulationSettings:
                     f"simulate: --lean BOW,SIDE must be within 0..{LEAN_LIMIT_DEG:g} deg each, "
                     f"got {bow:g},{side:g}"
                 )
+
+    def _check_rolling_shutter(self) -> None:
+        readout = self.rolling_shutter
+        if readout is None:
+            return
+        if self.latency is None:
+            raise CalibrationError(
+                "simulate: --rolling-shutter needs a continuous sweep with a joint stream: "
+                "give --latency S too (0: a stream without latency)"
+            )
+        if not (math.isfinite(readout) and 0.0 <= readout <= self.frame_interval):
+            raise CalibrationError(
+                f"simulate: --rolling-shutter must be between 0 and the frame interval "
+                f"({self.frame_interval:g} s), got {readout}"
+            )
+        if self.render:
+            raise CalibrationError(
+                "simulate: --rolling-shutter is simulated on projected detections; --render "
+                "renders every row at once (drop one of them)"
+            )

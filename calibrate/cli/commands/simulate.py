@@ -105,7 +105,8 @@ def _images(parser: argparse.ArgumentParser) -> None:
 
 
 def _streams(parser: argparse.ArgumentParser, targets: list) -> None:  # noqa: ANN001
-    """The orientation, the joint stream and latency, the cameras, the lean, the seed."""
+    """The orientation, the joint stream, latency and rolling shutter, the cameras, the lean,
+    the seed."""
     parser.add_argument(
         "--orientation",
         choices=("frames", "imu"),
@@ -119,6 +120,15 @@ def _streams(parser: argparse.ArgumentParser, targets: list) -> None:  # noqa: A
         metavar="SECONDS",
         help="record a continuous back-and-forth sweep with a joint stream (joints.csv, "
         "dataset v2) and image stamps late by SECONDS (e.g. 0.025; 0: a stream, no latency)",
+    )
+    parser.add_argument(
+        "--rolling-shutter",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="a rolling-shutter camera reading its rows out over SECONDS (e.g. 0.03): each "
+        "detection is seen from the pose at its own row's time (with --latency: a continuous "
+        "sweep; projected detections, not --render)",
     )
     parser.add_argument(
         "--joint-rate",
@@ -287,6 +297,7 @@ def run(args: argparse.Namespace) -> int:
         orientation=args.orientation,
         seed=args.seed,
         latency=args.latency,
+        rolling_shutter=args.rolling_shutter,
         joint_rate=args.joint_rate,
         lean_sweep_deg=lean_setting(args.lean, target.default_lean_deg),
     )

@@ -158,6 +158,11 @@ def _metadata(settings: SimulationSettings, n_false: int) -> dict[str, Any]:
             "false_detections": n_false,
             "false_kind": settings.false_kind,
             **({} if settings.latency is None else {"latency_s": settings.latency}),
+            **(
+                {}
+                if settings.rolling_shutter is None
+                else {"rolling_shutter_s": settings.rolling_shutter}
+            ),
             **lean_metadata(settings),
         }
     }

@@ -171,6 +171,11 @@ class FieldTarget:
                 "--false-frac: false marker detections are a carpet session's; a rendered field "
                 "session has its own distractors (--target field --render)"
             )
+        if settings.rolling_shutter is not None:
+            raise CalibrationError(
+                "--rolling-shutter: simulated for point targets (--target carpet); the field's "
+                "line points are seen with every row at once"
+            )
         start = time.perf_counter()
         field = load_field(options.field)
         setup = FieldSimulationOptions(
