@@ -1,4 +1,5 @@
-"""The solve room: the Problem protocol, outlier rule, solvers, offset selection, latency."""
+"""The solve room: the Problem protocol, outlier rule, solvers, offset selection, latency,
+the rolling shutter."""
 
 from calibrate.solve.latency import (
     DIRECTION_MIN_RAD,
@@ -11,6 +12,7 @@ from calibrate.solve.latency import (
     SweepResiduals,
     TimeOffset,
     TimeOffsetPoseFunction,
+    camera_rate,
     frame_velocities,
     pose_rate,
     profile_rise,
@@ -38,6 +40,14 @@ from calibrate.solve.problem import (
     WEAK_SINGULAR_VALUE,
     PointProblem,
     Problem,
+)
+from calibrate.solve.rolling_shutter import (
+    READOUT,
+    RollingShutterPoseFunction,
+    RollingShutterProblem,
+    readout_names,
+    rolling_shutter_problem,
+    row_delay,
 )
 from calibrate.solve.selection import DetectionSubsets
 from calibrate.solve.solvers import (
@@ -77,6 +87,7 @@ __all__ = [
     "MISS_PENALTY_M",
     "PAIR_CORRELATION_LIMIT",
     "RAYLEIGH_MEDIAN",
+    "READOUT",
     "RESIDUALS",
     "WEAK_SINGULAR_VALUE",
     "ROBUST_LOSS",
@@ -94,10 +105,13 @@ __all__ = [
     "PointProblem",
     "Problem",
     "ProblemBuilder",
+    "RollingShutterPoseFunction",
+    "RollingShutterProblem",
     "SolverResult",
     "SweepResiduals",
     "TimeOffset",
     "TimeOffsetPoseFunction",
+    "camera_rate",
     "choose_on",
     "choose_with",
     "counted",
@@ -109,9 +123,12 @@ __all__ = [
     "noise_sigma",
     "pose_rate",
     "profile_rise",
+    "readout_names",
     "remove_outliers",
     "resolve_loss",
     "robust_sum",
+    "rolling_shutter_problem",
+    "row_delay",
     "select_offsets",
     "solve",
     "sweep_joint",

@@ -40,7 +40,12 @@ from calibrate.session.binding import (
 from calibrate.solve.points import CalibrationProblem
 from calibrate.solve.solvers import noise_sigma, robust_sum
 from robot_description.kinematics import camera_pose_chain
-from robot_description.model import CameraPoses, OffsetPoseFunction, quaternions_to_matrices
+from robot_description.model import (
+    CameraPoses,
+    OffsetPoseFunction,
+    RobotModel,
+    quaternions_to_matrices,
+)
 
 if TYPE_CHECKING:
     from calibrate.assess.uncertainty import Uncertainty
@@ -68,11 +73,30 @@ def pose_rate(
     orientations ``R_world_imu`` (F, 3, 3) and offsets ``x`` (K,) [rad], when the
     joints move at ``rates`` (name -> (F,) [rad/s or m/s]) and the IMU turns at the
     world angular velocity ``imu_rate`` (F, 3) [rad/s] (None: still)."""
-    robot, dataset = bound.robot, bound.dataset
-    n = len(dataset.frames)
+    placement = bound.dataset.placement
+    return camera_rate(
+        bound.robot, (placement.x, placement.y, placement.yaw), bound.frame_cameras,
+        joints, R_world_imu, x, rates, imu_rate,
+    )  # fmt: skip
+
+
+def camera_rate(
+    robot: RobotModel,
+    placement: tuple[float, float, float],
+    cameras: np.ndarray | None,
+    joints: dict[str, np.ndarray],
+    R_world_imu: np.ndarray,
+    x: np.ndarray,
+    rates: dict[str, np.ndarray],
+    imu_rate: np.ndarray | None = None,
+) -> np.ndarray:
+    """:func:`pose_rate` of any F camera poses: the robot placed at ``placement`` (x [m],
+    y [m], yaw [rad]), ``cameras`` (F,) each pose's camera (None: the first), the
+    joints, IMU orientations (F, 3, 3), offsets and rates as there. (F, 1, 6)."""
+    n = len(R_world_imu)
     q = robot.configuration(joints, x)
     kinematics, derivative = robot.torso_kinematics_rate(
-        q, robot.velocity_vector(rates, n), bound.frame_cameras
+        q, robot.velocity_vector(rates, n), cameras
     )
     if imu_rate is not None:
         # R_world_imu -> exp(w dt) R_world_imu moves R0 = R_world_imu R_imu_torso by w (world),
@@ -80,10 +104,7 @@ def pose_rate(
         R0 = R_world_imu @ np.swapaxes(kinematics.R_torso_imu, -1, -2)
         phi_imu = derivative.phi_imu - np.einsum("fji,fj->fi", R0, imu_rate)[:, None, :]
         derivative = dataclasses.replace(derivative, phi_imu=phi_imu)
-    placement = dataset.placement
-    _, _, jacobian = camera_pose_chain(
-        kinematics, R_world_imu, (placement.x, placement.y, placement.yaw), derivative
-    )
+    _, _, jacobian = camera_pose_chain(kinematics, R_world_imu, placement, derivative)
     assert jacobian is not None
     return jacobian
 
