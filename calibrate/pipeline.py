@@ -30,6 +30,7 @@ import numpy as np
 
 from calibrate.assess.cameras import camera_results
 from calibrate.assess.model_choice import choose_model
+from calibrate.assess.readout_choice import estimate_readout
 from calibrate.assess.residual_agreement import ResidualCheck, residual_check
 from calibrate.assess.selfcheck import self_check
 from calibrate.assess.uncertainty import reported_uncertainty
@@ -239,6 +240,12 @@ def fit_dataset(dataset: Dataset, settings: CalibrationSettings | None = None) -
         if chosen is not problem and estimates_latency:  # again with the chosen model
             chosen, result, latency = with_time_offset(chosen, result)
         problem = chosen
+    readout = None
+    if plan.choose_model and dataset.joint_stream is not None:  # the rows' exposure times
+        problem, result, latency, readout = estimate_readout(
+            problem, result, latency, rule=plan.fit_rule, refine=plan.refine,
+            method=plan.method, options=options,
+        )  # fmt: skip
     bound = problem.bound
     fit_problem = problem
     if not plan.rule_in_fit:
@@ -256,6 +263,7 @@ def fit_dataset(dataset: Dataset, settings: CalibrationSettings | None = None) -
         time_offset=latency,
         fit_problem=None if fit_problem is problem else fit_problem,
         model_choice=choice,
+        readout=readout,
     )
 
 

@@ -36,6 +36,7 @@ from calibrate.solve.fit import ESTIMATORS, PointFit
 from calibrate.solve.latency import TimeOffset, shown_sweeps
 from calibrate.solve.outliers import OutlierRule
 from calibrate.solve.points import CalibrationProblem
+from calibrate.solve.rolling_shutter import Readout, rolling_shutter_problem
 from calibrate.solve.solvers import LOSSES, SolverResult, robust_sum
 from robot_description.config import config_from_mapping
 from robot_description.export import export_calibrated_urdf
@@ -184,6 +185,8 @@ class CalibrationRun(PointFit):
         extra["time_offset_s"] = self.bound.time_offset
         extra["time_offset_se_s"] = None if latency is None else latency.standard_error
         extra["latency"] = None if latency is None else latency.to_mapping()
+        if self.readout is not None:  # a joint stream: the rolling shutter tried
+            extra["rolling_shutter"] = self.readout.to_mapping()
         if self.fixed:  # camera-only mode: these were held, the rest estimated
             extra["fixed_offsets_deg"] = {k: float(math.degrees(v)) for k, v in self.fixed.items()}
         if self.cameras:  # several cameras: each camera's numbers and its fit alone
@@ -502,6 +505,12 @@ def read_run(mapping: dict[str, Any], path: Path) -> SavedRun:
     time_offset = _saved_time_offset_s(mapping, path, dataset, dataset_path)
     bound = bind(dataset, robot, time_offset, held=held)
     problem = CalibrationProblem.build(bound, rule=rule, residual=residual, outlier_x=outlier_x)
+    readout = _saved_readout(mapping, path)
+    if readout is not None and readout.added:  # held at the saved readout, not re-estimated
+        problem = rolling_shutter_problem(
+            problem, readout.value, estimate_time_offset=False, estimate_readout=False,
+            shared=True,
+        ).with_outliers_at(outlier_x)
     used = mapping.get("detections_used")
     if used != problem.n_detections:
         log.warning(
@@ -522,9 +531,17 @@ def read_run(mapping: dict[str, Any], path: Path) -> SavedRun:
         # a robust fit over every detection (older files: on the rule's inliers)
         fit_problem=None if mapping["outlier_rule"].get("in_fit", True) else untrimmed(problem, x),
         model_choice=_saved_model_choice(mapping, path),
+        readout=readout,
     )
     limit = float(mapping.get("plausibility_limit_deg", DEFAULT_PLAUSIBILITY_DEG))
     return SavedRun(fit, limit, dataset_path)
+
+
+def _saved_readout(mapping: dict[str, Any], path: Path) -> Readout | None:
+    block = mapping.get("rolling_shutter")
+    if block is None:
+        return None
+    return Readout.from_mapping(block, f"{path}: key 'rolling_shutter'")
 
 
 def _saved_model_choice(mapping: dict[str, Any], path: Path) -> ModelChoice | None:

@@ -4,6 +4,7 @@ from calibrate.assess.cameras import (
     CameraResult,
     camera_results,
 )
+from calibrate.assess.readout_choice import estimate_readout
 from calibrate.assess.residual_agreement import RESIDUAL_CHECK_SE, ResidualCheck, residual_check
 from calibrate.assess.selfcheck import (
     CROSS_CHECK_LOSS,
@@ -76,6 +77,7 @@ from calibrate.assess.validation import (
 )
 
 __all__ = [
+    "estimate_readout",
     "RESIDUAL_CHECK_SE",
     "ResidualCheck",
     "residual_check",

@@ -115,9 +115,12 @@ def run_uncertainty(run: PointFit) -> Uncertainty:
     joint = latency.joint  # computed by the estimate; not kept in calibration.yaml
     if joint is None:  # a run rebuilt by ipmcal report
         from calibrate.solve.latency import time_offset_problem
+        from calibrate.solve.rolling_shutter import RollingShutterProblem
 
         joint = reported_uncertainty(
-            time_offset_problem(fitted),
+            fitted.with_time_offset()
+            if isinstance(fitted, RollingShutterProblem)
+            else time_offset_problem(fitted),
             np.r_[x, run.problem.bound.time_offset],
             loss=loss,
             scale=scale,

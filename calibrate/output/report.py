@@ -628,6 +628,7 @@ def latency_markdown(run: CalibrationRun) -> list[str]:
         "",
         _sentence(latency.message),
         *_latency_changes(run, latency),
+        *([] if run.readout is None else ["", _sentence(run.readout.message)]),
         "",
         _sweep_direction_line(latency),
         "",

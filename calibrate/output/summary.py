@@ -63,6 +63,8 @@ def summary_table(run: CalibrationRun, truth: dict[str, float] | None = None) ->
         warning = run.time_offset.direction_message()
         if warning:
             lines.append(warning)
+    if run.readout is not None:  # the rolling shutter (calibrate/assess/readout_choice.py)
+        lines.append(run.readout.message)
     # the offset set chosen on this data (a robot without a neck): what was left out, and why
     lines += [note for note in run.bound.robot.config.notes if note.startswith("offsets: ")]
     if run.model_choice is not None:  # the candidates beyond the offset set, decided on the data

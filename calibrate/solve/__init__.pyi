@@ -43,6 +43,7 @@ from calibrate.solve.problem import (
 )
 from calibrate.solve.rolling_shutter import (
     READOUT,
+    Readout,
     RollingShutterPoseFunction,
     RollingShutterProblem,
     readout_names,
@@ -105,6 +106,7 @@ __all__ = [
     "PointProblem",
     "Problem",
     "ProblemBuilder",
+    "Readout",
     "RollingShutterPoseFunction",
     "RollingShutterProblem",
     "SolverResult",

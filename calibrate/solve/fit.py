@@ -14,6 +14,7 @@ from calibrate.session.binding import BoundDataset
 from calibrate.solve.candidates import ModelChoice
 from calibrate.solve.latency import TimeOffset
 from calibrate.solve.points import CalibrationProblem
+from calibrate.solve.rolling_shutter import Readout
 from calibrate.solve.solvers import SolverResult
 
 #: What ``estimator`` in calibration.yaml says.
@@ -43,6 +44,8 @@ class PointFit:
     fit_problem: CalibrationProblem | None = None
     #: the candidates beyond the robot's offset set tried on this data, and those added
     model_choice: ModelChoice | None = None
+    #: the camera's rolling shutter tried on this data (a joint stream), and whether added
+    readout: Readout | None = None
 
     @property
     def fitted(self) -> CalibrationProblem:

@@ -39,8 +39,10 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -48,6 +50,7 @@ from scipy.spatial.transform import Rotation
 from calibrate.exceptions import CalibrationError
 from calibrate.session.binding import BoundDataset, HeldPoseFunction, hold
 from calibrate.solve.latency import TIME_OFFSET, camera_rate
+from calibrate.solve.outliers import OutlierRule
 from calibrate.solve.points import CalibrationProblem
 from estimation.orientation import frames_orientation_table
 from robot_description.kinematics import skew
@@ -74,6 +77,60 @@ def readout_names(camera_names: Sequence[str]) -> tuple[str, ...]:
     if len(camera_names) == 1:
         return (READOUT,)
     return tuple(f"{name}/{READOUT}" for name in camera_names)
+
+
+@dataclass(frozen=True)
+class Readout:
+    """What a calibration decided about the camera's rolling shutter.
+
+    ``value`` [s]: the readout time estimated with the offsets (at the run's time
+    offset); ``standard_error`` [s] (inf: not determinable) from the (offsets, time
+    offset, readout) design; ``added``: whether the model has it (the offsets then
+    fitted with each detection at its own row's time, the readout held at ``value``;
+    otherwise the global shutter, readout 0); ``reason``: why. ``estimated`` False:
+    read back from calibration.yaml, not estimated again.
+    """
+
+    value: float
+    standard_error: float
+    added: bool
+    reason: str
+    estimated: bool = True
+
+    @property
+    def message(self) -> str:
+        """The summary's line."""
+        if self.added:
+            return f"rolling shutter: readout time estimated with the offsets: {self.reason}"
+        return f"rolling shutter: readout time not added ({self.reason})"
+
+    def to_mapping(self) -> dict[str, Any]:
+        """calibration.yaml's ``rolling_shutter``."""
+        se = self.standard_error
+        return {
+            "readout_s": float(self.value),
+            "readout_se_s": float(se) if math.isfinite(se) else None,
+            "added": bool(self.added),
+            "reason": self.reason,
+        }
+
+    @classmethod
+    def from_mapping(cls, block: Any, where: str) -> Readout:
+        """The record of calibration.yaml's ``rolling_shutter`` ``block`` (``where``
+        names it in errors), marked as not estimated again."""
+        if not isinstance(block, dict):
+            raise CalibrationError(f"{where} must be a mapping")
+        value, se = block.get("readout_s"), block.get("readout_se_s")
+        numbers = [value] + ([] if se is None else [se])
+        if any(isinstance(v, bool) or not isinstance(v, int | float) for v in numbers):
+            raise CalibrationError(f"{where}: readout_s and readout_se_s must be numbers [s]")
+        added = block.get("added")
+        if not isinstance(added, bool):
+            raise CalibrationError(f"{where}: added must be true or false")
+        return cls(
+            float(value), math.inf if se is None else float(se), added,
+            str(block.get("reason", "")), estimated=False,
+        )  # fmt: skip
 
 
 # ------------------------------------------------------------------ SO(3)
@@ -151,7 +208,9 @@ class RollingShutterPoseFunction:
         readout_cameras: (C,) the robot cameras (indices into
             ``robot.camera_names``) with a readout parameter, in parameter order.
         time_offset: [s] the start (or held value) of the time offset.
-        readouts: (C,) [s] the starts (or held values) of the readouts.
+        readouts: (C,) [s] the starts (or held values) of the readouts ((1,) when
+            ``shared``).
+        shared: one readout for all the ``readout_cameras`` (cameras of one make).
     """
 
     def __init__(
@@ -166,6 +225,7 @@ class RollingShutterPoseFunction:
         readouts: Sequence[float],
         estimate_time_offset: bool = True,
         estimate_readout: bool = True,
+        shared: bool = False,
     ) -> None:
         stream = bound.dataset.joint_stream
         if stream is None:
@@ -177,23 +237,25 @@ class RollingShutterPoseFunction:
         self.frame_rows = np.asarray(frame_rows, dtype=int)
         self.detection_frames = np.asarray(detection_frames, dtype=int)
         self.readout_cameras = tuple(int(c) for c in readout_cameras)
+        self.shared = shared
+        n_readouts = min(1, len(self.readout_cameras)) if shared else len(self.readout_cameras)
         self.estimate_time_offset, self.estimate_readout = estimate_time_offset, estimate_readout
         self.time_offset, self.readouts = float(time_offset), np.asarray(readouts, dtype=float)
-        if self.readouts.shape != (len(self.readout_cameras),):
+        if self.readouts.shape != (n_readouts,):
             raise CalibrationError(
-                f"expected {len(self.readout_cameras)} readout time(s), got {self.readouts.tolist()}"
+                f"expected {n_readouts} readout time(s), got {self.readouts.tolist()}"
             )
         self.n_offsets = (
             len(bound.offsets)
             + int(estimate_time_offset)
-            + (len(self.readout_cameras) if estimate_readout else 0)
+            + (n_readouts if estimate_readout else 0)
         )
         self.n_frames = len(rows)
         frame_cameras = bound.camera_index[self.frame_rows]
         #: (F',) index into the readouts of each frame's camera (-1: no readout parameter)
         self._frame_slot = np.full(len(self.frame_rows), -1)
         for slot, camera in enumerate(self.readout_cameras):
-            self._frame_slot[frame_cameras == camera] = slot
+            self._frame_slot[frame_cameras == camera] = 0 if shared else slot
         models = bound.camera_models
         heights = np.array([models[c].height if models[c] else 1 for c in frame_cameras], float)
         #: (F',) the frames' first and last row's delay per second of readout
@@ -314,7 +376,7 @@ class RollingShutterPoseFunction:
                 columns_last.append(rate_last[:, None])
             if self.estimate_readout:
                 # the first row is exposed readout * first_per_readout from the centre's
-                for slot in range(len(self.readout_cameras)):
+                for slot in range(len(self.readouts)):
                     mine = (self._frame_slot == slot)[:, None]
                     columns_first.append(
                         (np.where(mine, self._first_per_readout[:, None], 0.0) * rate_first)[
@@ -418,15 +480,82 @@ class RollingShutterProblem(CalibrationProblem):
                 shutter.bound, rows, self.pose_index_all, self.pixels_all[:, 1],
                 shutter.readout_cameras, time_offset=shutter.time_offset,
                 readouts=shutter.readouts, estimate_time_offset=shutter.estimate_time_offset,
-                estimate_readout=shutter.estimate_readout,
+                estimate_readout=shutter.estimate_readout, shared=shutter.shared,
             ),
         )  # fmt: skip
 
+    def with_time_offset(self) -> RollingShutterProblem:
+        """The same problem (same inliers) over ``(x, time_offset)``: the time offset
+        estimated as well (the readouts held), as
+        :func:`calibrate.solve.latency.time_offset_problem` gives for a point problem."""
+        shutter = self.shutter
+        if self.extra:
+            raise CalibrationError(
+                f"with_time_offset: {list(self.extra)} are estimated already; hold them first"
+            )
+        view = copy.copy(self)
+        view.bound = dataclasses.replace(
+            self.bound,
+            poses=RollingShutterPoseFunction(
+                shutter.bound, shutter.frame_rows, shutter.detection_frames,
+                self.pixels_all[:, 1], shutter.readout_cameras, time_offset=shutter.time_offset,
+                readouts=shutter.readouts, estimate_time_offset=True, estimate_readout=False,
+                shared=shutter.shared,
+            ),
+        )  # fmt: skip
+        view.extra = (TIME_OFFSET,)
+        view.offsets = (*self.offsets, TIME_OFFSET)
+        view.outlier_x = np.r_[self.outlier_x, shutter.time_offset]
+        return view
+
+    def rebuilt(
+        self, bound: BoundDataset, *, rule: OutlierRule | None = None
+    ) -> CalibrationProblem:
+        """The same kind of problem on ``bound`` (another bound dataset of the same robot,
+        whose poses are this problem's per detection): the point problem built there,
+        its detections seen through the same rolling shutter (same parameters)."""
+        shutter = self.shutter
+        frames = dataclasses.replace(bound, poses=shutter.bound.poses)
+        base = CalibrationProblem.build(
+            frames, rule=self.rule if rule is None else rule, residual=self.residual_kind,
+            height=self.height,
+        )  # fmt: skip
+        readout: float | dict[str, float] = float(shutter.readouts[0])
+        if not shutter.shared:
+            names = [self.camera_names[c] for c in shutter.readout_cameras]
+            readout = dict(zip(names, shutter.readouts.tolist(), strict=True))
+        return rolling_shutter_problem(
+            base, readout, time_offset=shutter.time_offset,
+            estimate_time_offset=shutter.estimate_time_offset,
+            estimate_readout=shutter.estimate_readout, shared=shutter.shared,
+        )  # fmt: skip
+
     def holding(self, held: Mapping[str, float]) -> CalibrationProblem:
-        raise CalibrationError(
-            "hold the offsets before adding the rolling shutter: "
-            "rolling_shutter_problem(problem.holding(...))"
-        )
+        """The same problem (same inliers) with the offsets ``held`` (name -> [rad]) held
+        as well; the time offset and readouts stay as they are (estimated or held)."""
+        shutter = self.shutter
+        unknown = sorted(set(held) - set(self.bound.offsets))
+        if unknown:
+            raise CalibrationError(
+                f"holding: {unknown} are not offsets of this problem (the time offset and "
+                "the readout are held with rolling_shutter_problem)"
+            )
+        inner = shutter.bound
+        merged = {**(inner.held or {}), **{k: float(v) for k, v in held.items()}}
+        base = inner.poses.poses if isinstance(inner.poses, HeldPoseFunction) else inner.poses
+        inner = dataclasses.replace(inner, poses=hold(base, inner.robot, merged), held=merged)
+        poses = RollingShutterPoseFunction(
+            inner, shutter.frame_rows, shutter.detection_frames, self.pixels_all[:, 1],
+            shutter.readout_cameras, time_offset=shutter.time_offset, readouts=shutter.readouts,
+            estimate_time_offset=shutter.estimate_time_offset,
+            estimate_readout=shutter.estimate_readout, shared=shutter.shared,
+        )  # fmt: skip
+        view = copy.copy(self)
+        view.bound = dataclasses.replace(self.bound, poses=poses, held=merged)  # type: ignore[arg-type]
+        keep = [i for i, n in enumerate(self.offsets) if n not in merged]
+        view.offsets = (*view.bound.offsets, *self.extra)
+        view.outlier_x = self.outlier_x[keep]
+        return view
 
 
 def rolling_shutter_problem(
@@ -436,6 +565,7 @@ def rolling_shutter_problem(
     time_offset: float | None = None,
     estimate_time_offset: bool = True,
     estimate_readout: bool = True,
+    shared: bool = False,
 ) -> RollingShutterProblem:
     """``problem`` (its inliers, residual kind, rule) with every detection seen from the
     camera pose at its own row's time, over ``x' = (x, time_offset, readouts)``.
@@ -446,7 +576,8 @@ def rolling_shutter_problem(
     False hold them: with both False the problem is over x alone (the offsets at a
     known time offset and readout). The estimated ones are appended to ``offsets``
     (:data:`~calibrate.solve.latency.TIME_OFFSET`, then :func:`readout_names` of the
-    cameras with detections) and to ``outlier_x``. The dataset needs a joint stream.
+    cameras with detections; with ``shared`` one :data:`READOUT` for all of them) and
+    to ``outlier_x``. The dataset needs a joint stream.
     ``problem`` must be a whole problem (not a frame subset) whose poses are the
     bound offset pose function.
     """
@@ -461,22 +592,25 @@ def rolling_shutter_problem(
     cameras = problem.cameras_present()
     names = [problem.camera_names[c] for c in cameras]
     if isinstance(readout, Mapping):
+        if shared:
+            raise CalibrationError("rolling_shutter_problem: a shared readout is one number")
         missing = [n for n in names if n not in readout]
         if missing:
             raise CalibrationError(f"rolling_shutter_problem: no readout time for {missing}")
         starts = [float(readout[n]) for n in names]
     else:
-        starts = [float(readout)] * len(cameras)
+        starts = [float(readout)] * (1 if shared else len(cameras))
     start_time = bound.time_offset if time_offset is None else float(time_offset)
     poses = RollingShutterPoseFunction(
         bound, np.arange(len(bound.dataset.frames)), problem.pose_index_all,
         problem.pixels_all[:, 1], cameras, time_offset=start_time, readouts=starts,
         estimate_time_offset=estimate_time_offset, estimate_readout=estimate_readout,
+        shared=shared,
     )  # fmt: skip
     extended = RollingShutterProblem.of(copy.copy(problem))
     extended.bound = dataclasses.replace(bound, poses=poses)  # type: ignore[arg-type]
     extra = ((TIME_OFFSET,) if estimate_time_offset else ()) + (
-        readout_names(names) if estimate_readout else ()
+        ((READOUT,) if shared else readout_names(names)) if estimate_readout else ()
     )
     extended.extra = extra
     extended.offsets = (*problem.offsets, *extra)
