@@ -105,8 +105,9 @@ def session(robot):  # noqa: ANN201
 
 
 def test_readout_and_time_offset_recovered(robot, session) -> None:
-    """The joint estimate: the readout within 3 s.e., the time offset within 1 ms, the
-    offsets within 0.02 deg; the global-shutter model instead moves the offsets."""
+    """The joint estimate: the readout within 3 s.e. (it runs about 2 % low on the
+    simulator's noise, about 3 s.e.: docs/calibration.md), the time offset within 1 ms,
+    the offsets within 0.02 deg; the global-shutter model instead moves the offsets."""
     from calibrate.assess.uncertainty import reported_uncertainty
 
     base = CalibrationProblem.build(bind(session.dataset, robot, 0.0))
