@@ -30,7 +30,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from scipy import stats
+from scipy.special import gammaincc
 
 from calibrate.assess.uncertainty import Uncertainty, reported_uncertainty
 from calibrate.exceptions import CalibrationError
@@ -86,7 +86,7 @@ def estimate_readout(
     if why_not:
         return problem, result, latency, Readout(value, se, False, f"not determinable: {why_not}")
     wald = (value / se) ** 2
-    p_value = float(stats.chi2.sf(wald, 1))
+    p_value = float(gammaincc(0.5, wald / 2.0))  # the chi-square survival function, 1 dof
     p_text = "< 1e-12" if p_value < 1e-12 else f"{p_value:.2g}"
     shown = f"{1000 * value:+.2f} +- {1000 * se:.2f} ms"
     if not p_value < level:
