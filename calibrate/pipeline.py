@@ -19,6 +19,7 @@ everything. :func:`rebuild_run` assesses a saved calibration again (``ipmcal rep
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import math
 from collections.abc import Mapping
@@ -58,6 +59,7 @@ from calibrate.solve.latency import (
 from calibrate.solve.offset_selection import model_for_dataset, with_held, without_absent_cameras
 from calibrate.solve.outliers import OutlierRule
 from calibrate.solve.points import CalibrationProblem
+from calibrate.solve.rolling_shutter import rolling_shutter_problem
 from calibrate.solve.solvers import (
     STEP_TOLERANCE,
     GlobalStart,
@@ -234,18 +236,20 @@ def fit_dataset(dataset: Dataset, settings: CalibrationSettings | None = None) -
 
     # The time offset first: a late stamp on a sweep looks like a mount yaw.
     problem, result, latency = with_time_offset(problem, result)
-    choice = None
-    if plan.choose_model and settings.offsets is None and not settings.fixed:
-        chosen, result, choice = _choose_model(problem, result, plan)
-        if chosen is not problem and estimates_latency:  # again with the chosen model
-            chosen, result, latency = with_time_offset(chosen, result)
-        problem = chosen
     readout = None
     if plan.choose_model and dataset.joint_stream is not None:  # the rows' exposure times
+        # before the model choice too: the skew of a rolling shutter looks like a mount yaw
         problem, result, latency, readout = estimate_readout(
             problem, result, latency, rule=plan.fit_rule, refine=plan.refine,
             method=plan.method, options=options,
         )  # fmt: skip
+    held_readout = readout.value if readout is not None and readout.added else None
+    choice = None
+    if plan.choose_model and settings.offsets is None and not settings.fixed:
+        chosen, result, choice = _choose_model(problem, result, plan, held_readout)
+        if chosen is not problem and estimates_latency and held_readout is None:
+            chosen, result, latency = with_time_offset(chosen, result)  # the chosen model's
+        problem = chosen
     bound = problem.bound
     fit_problem = problem
     if not plan.rule_in_fit:
@@ -414,10 +418,11 @@ def _solve(
 
 
 def _choose_model(
-    problem: CalibrationProblem, result: SolverResult, plan: _Plan
+    problem: CalibrationProblem, result: SolverResult, plan: _Plan, readout: float | None = None
 ) -> tuple[CalibrationProblem, SolverResult, ModelChoice | None]:
     """The candidates the data shows, added to the model (:mod:`calibrate.assess.model_choice`)
-    when the robot's offset set is the default one; the fit of the chosen model."""
+    when the robot's offset set is the default one; the fit of the chosen model. ``readout``
+    [s]: the rolling shutter's readout the problem holds (None: a global shutter)."""
     robot = problem.bound.robot
     if robot.config.offsets_listed or robot.config.offsets_auto:
         return problem, result, None  # the user's set, or one chosen on the data already
@@ -425,9 +430,8 @@ def _choose_model(
     candidates = mount_candidates(robot.offsets, robot.camera_names, has_neck)
     if not candidates:
         return problem, result, None
-    chosen, fit, choice = choose_model(
-        problem, result, candidates, _extended_by_offsets, method=plan.method
-    )
+    extend = functools.partial(_extended_by_offsets, readout=readout)
+    chosen, fit, choice = choose_model(problem, result, candidates, extend, method=plan.method)
     if chosen is problem:
         return problem, result, choice
     fit = dataclasses.replace(
@@ -441,9 +445,12 @@ def _choose_model(
     return chosen, fit, choice  # type: ignore[return-value]
 
 
-def _extended_by_offsets(problem: CalibrationProblem, candidate: Candidate) -> CalibrationProblem:
+def _extended_by_offsets(
+    problem: CalibrationProblem, candidate: Candidate, readout: float | None = None
+) -> CalibrationProblem:
     """``problem`` with the candidate's offsets added to the robot's model (zero at the
-    current fit): the same detections, the same rule at the same point."""
+    current fit): the same detections, the same rule at the same point; through the
+    rolling shutter with its ``readout`` [s] held (None: a global shutter)."""
     bound = problem.bound
     robot = bound.robot
     try:
@@ -453,11 +460,20 @@ def _extended_by_offsets(problem: CalibrationProblem, candidate: Candidate) -> C
     rebound = bind(
         bound.dataset, model, bound.time_offset, track=bound.track, held=bound.held, rebinding=True
     )
+    outlier_x = np.r_[problem.outlier_x, np.zeros(len(candidate.parameters))]
+    if readout is not None:  # the rule again on the rolling-shutter problem's residuals
+        base = CalibrationProblem.build(
+            rebound, rule=OutlierRule(passes=0), residual=problem.residual_kind, outlier_x=outlier_x
+        )
+        held = rolling_shutter_problem(
+            base, readout, estimate_time_offset=False, estimate_readout=False, shared=True
+        )
+        return held.with_outliers_at(outlier_x, problem.rule)
     return CalibrationProblem.build(
         rebound,
         rule=problem.rule,
         residual=problem.residual_kind,
-        outlier_x=np.r_[problem.outlier_x, np.zeros(len(candidate.parameters))],
+        outlier_x=outlier_x,
     )
 
 

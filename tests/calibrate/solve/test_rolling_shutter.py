@@ -136,6 +136,8 @@ def test_the_pipeline_adds_the_readout_and_records_it(session, run, tmp_path: Pa
     readout = run.readout
     assert isinstance(readout, Readout) and readout.added and readout.estimated
     assert abs(readout.value - READOUT_S) < 0.002
+    # the readout is decided before the model choice: its skew is no mount yaw
+    assert run.model_choice is not None and run.model_choice.added == ()
     assert isinstance(run.problem, RollingShutterProblem)
     assert run.problem.offsets == tuple(run.result.offsets)  # the readout held
     assert abs(run.bound.time_offset + LATENCY) < 0.001
