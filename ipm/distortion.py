@@ -18,6 +18,10 @@ radius 0.703 in normalized units), and where the Jacobian determinant stays posi
 for equidistant it is ``theta < min(pi / 2, theta_fold)``. Each kernel knows its
 domain (``in_domain``) and the distorted radius beyond which nothing maps
 (``beyond_reach``); ``ipm.undistortion`` inverts the map inside it.
+
+Derivatives w.r.t. the intrinsics (a calibration that refines them): each kernel's
+``coefficient_jacobian`` (w.r.t. k1, k2) and :func:`pixel_jacobian`, the projection's
+derivative w.r.t. :data:`INTRINSICS`.
 """
 
 from __future__ import annotations
@@ -38,6 +42,9 @@ DISTORTION_ALIASES = {
     "fisheye": EQUIDISTANT,
 }
 COEFFICIENT_COUNTS = {PLUMB_BOB: (0, 4, 5, 8), EQUIDISTANT: (4,)}
+#: The intrinsics a calibration may refine, in the order of every intrinsics Jacobian:
+#: focal lengths and principal point [px], the first two radial coefficients (both models).
+INTRINSICS = ("fx", "fy", "cx", "cy", "k1", "k2")
 
 
 class PlumbBobKernel:
@@ -120,6 +127,17 @@ class PlumbBobKernel:
             d += 6.0 * p1 * y + 2.0 * p2 * x
         return xd, yd, a, b, d
 
+    def coefficient_jacobian(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """(n, 2, 2) d(xd, yd) / d(k1, k2) at normalized (n,) x, y."""
+        r2 = x * x + y * y
+        per_k1 = r2
+        per_k2 = r2 * r2
+        if self.rational:
+            den = 1.0 + r2 * (self.k4 + r2 * (self.k5 + r2 * self.k6))
+            per_k1 = per_k1 / den
+            per_k2 = per_k2 / den
+        return _radial_columns(x, y, per_k1, per_k2)
+
     def beyond_reach(self, xt: np.ndarray, yt: np.ndarray) -> np.ndarray:
         """True where distorted (xt, yt) certainly has no preimage in the domain."""
         return xt * xt + yt * yt > self.reach * self.reach
@@ -181,6 +199,15 @@ class EquidistantKernel:
         s, g = self._scale(np.sqrt(x * x + y * y))
         return x * s, y * s, s + x * x * g, x * y * g, s + y * y * g
 
+    def coefficient_jacobian(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """(n, 2, 2) d(xd, yd) / d(k1, k2) at normalized (n,) x, y: the scale theta_d / r
+        moves by theta^3 / r and theta^5 / r."""
+        r = np.sqrt(x * x + y * y)
+        theta = np.arctan(r)
+        ratio = np.divide(theta, r, out=np.ones_like(r), where=r > 0.0)  # theta / r -> 1
+        t2 = theta * theta
+        return _radial_columns(x, y, t2 * ratio, t2 * t2 * ratio)
+
     def beyond_reach(self, xt: np.ndarray, yt: np.ndarray) -> np.ndarray:
         """True where distorted (xt, yt) has no preimage below theta_max."""
         return ~(np.sqrt(xt * xt + yt * yt) < self.theta_d_max)
@@ -191,6 +218,35 @@ class EquidistantKernel:
 
 
 DistortionKernel = PlumbBobKernel | EquidistantKernel
+
+
+def _radial_columns(
+    x: np.ndarray, y: np.ndarray, per_k1: np.ndarray, per_k2: np.ndarray
+) -> np.ndarray:
+    """(n, 2, 2) [[x, x], [y, y]] times the radial scale's derivatives (per k1, per k2)."""
+    out = np.empty(np.shape(x) + (2, 2))
+    out[..., 0, 0] = x * per_k1
+    out[..., 1, 0] = y * per_k1
+    out[..., 0, 1] = x * per_k2
+    out[..., 1, 1] = y * per_k2
+    return out
+
+
+def pixel_jacobian(
+    kernel: DistortionKernel, fx: float, fy: float, x: np.ndarray, y: np.ndarray
+) -> np.ndarray:
+    """(n, 2, 6) d pixel / d :data:`INTRINSICS` of the projection of normalized (n,) x, y,
+    pixel = (fx xd + cx, fy yd + cy): [px/px] for fx, fy, cx, cy, [px] for k1, k2."""
+    xd, yd = kernel.distort(x, y)
+    out = np.zeros(np.shape(x) + (2, 6))
+    out[..., 0, 0] = xd
+    out[..., 1, 1] = yd
+    out[..., 0, 2] = 1.0
+    out[..., 1, 3] = 1.0
+    per_k = kernel.coefficient_jacobian(x, y)
+    out[..., 0, 4:] = fx * per_k[..., 0, :]
+    out[..., 1, 4:] = fy * per_k[..., 1, :]
+    return out
 
 
 def distortion_kernel(model: str, coefficients: np.ndarray) -> DistortionKernel:

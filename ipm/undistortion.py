@@ -7,6 +7,10 @@ pixels, for equidistant a linear table of theta(theta_d). Other pixels, and the 
 table cells where the fast path is not exact (next to a fold), are solved by the full
 Newton iteration. Pixels without a preimage in the distortion's valid domain
 (``ipm.distortion``) undistort to NaN.
+
+:func:`undistortion_jacobian` is the derivative of the undistorted coordinates w.r.t.
+the intrinsics (implicit differentiation of ``distort(x, y) = ((u - cx) / fx, (v - cy)
+/ fy)``), for a calibration that refines them.
 """
 
 from __future__ import annotations
@@ -184,6 +188,31 @@ class Undistorter:
         scale = np.divide(np.tan(theta), theta_d, out=np.ones_like(theta), where=theta_d > 0.0)
         scale[np.isnan(theta)] = np.nan
         return xt * scale, yt * scale
+
+
+def undistortion_jacobian(
+    kernel: DistortionKernel, fx: float, fy: float, x: np.ndarray, y: np.ndarray
+) -> np.ndarray:
+    """(n, 2, 6) d(x, y) / d :data:`~ipm.distortion.INTRINSICS` of the undistorted
+    normalized coordinates (n,) x, y of fixed pixels (u, v), with focal lengths fx, fy
+    [px]: [1/px] for fx, fy, cx, cy, [1] for k1, k2.
+
+    The pixel's distorted target t = ((u - cx) / fx, (v - cy) / fy) equals distort(x, y)
+    (the undistortion converged), so d(x, y) = J^-1 (dt - d distort / d k dk) with J the
+    distortion's Jacobian at (x, y).
+    """
+    xd, yd, a, b, d = kernel.jacobian(x, y)
+    target = np.zeros(np.shape(x) + (2, 6))  # dt / d intrinsics, minus the coefficients'
+    target[..., 0, 0] = -xd / fx
+    target[..., 1, 1] = -yd / fy
+    target[..., 0, 2] = -1.0 / fx
+    target[..., 1, 3] = -1.0 / fy
+    target[..., :, 4:] = -kernel.coefficient_jacobian(x, y)
+    det = (a * d - b * b)[..., None]
+    out = np.empty_like(target)
+    out[..., 0, :] = (d[..., None] * target[..., 0, :] - b[..., None] * target[..., 1, :]) / det
+    out[..., 1, :] = (a[..., None] * target[..., 1, :] - b[..., None] * target[..., 0, :]) / det
+    return out
 
 
 def _newton_step(
