@@ -81,12 +81,15 @@ class Undistorter:
         yt: np.ndarray,
         x0: np.ndarray | None = None,
         y0: np.ndarray | None = None,
+        polish: bool = False,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Distorted normalized (xt, yt) -> undistorted (x, y): Newton to convergence.
 
         Starts at (x0, y0) where given and finite, else at the identity; backtracks when
         the residual grows, and keeps only converged solutions inside the valid domain
-        (NaN elsewhere).
+        (NaN elsewhere). ``polish``: one more Newton step on every converged solution,
+        to the last digits (a start within the tolerance would otherwise stay where it
+        is: a solution that moves smoothly with the intrinsics needs that).
         """
         kernel = self.kernel
         fx, fy = self.fx, self.fy
@@ -143,6 +146,10 @@ class Undistorter:
                 arr[accepted] for arr in (idx, tx, ty, x, y, a, b, d, ex, ey, err, slow)
             )
         solved = np.isfinite(x_out)
+        if polish and solved.any():
+            x_out[solved], y_out[solved], _ = _newton_step(
+                kernel, x_out[solved], y_out[solved], xt[solved], yt[solved], fx, fy
+            )
         if solved.any():
             outside = ~kernel.in_domain(x_out[solved], y_out[solved])
             bad = np.flatnonzero(solved)[outside]

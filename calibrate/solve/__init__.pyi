@@ -1,5 +1,10 @@
 """The solve room: the Problem protocol, outlier rule, solvers, offset selection, latency."""
 
+from calibrate.solve.intrinsics import (
+    INTRINSIC_PARAMETERS,
+    IntrinsicParameters,
+    intrinsic_name,
+)
 from calibrate.solve.latency import (
     DIRECTION_MIN_RAD,
     DIRECTION_Z,
@@ -68,6 +73,7 @@ __all__ = [
     "FIXED_SCALE",
     "GLOBAL_FRAMES",
     "IMAGE_MISS_PENALTY_PX",
+    "INTRINSIC_PARAMETERS",
     "LOSSES",
     "MAX_STEP",
     "MAX_TIME_OFFSET_SE",
@@ -87,6 +93,7 @@ __all__ = [
     "DetectionSubsets",
     "DirectionCheck",
     "GlobalStart",
+    "IntrinsicParameters",
     "Observability",
     "OffsetSelection",
     "OutlierResult",
@@ -104,6 +111,7 @@ __all__ = [
     "data_scale",
     "frame_velocities",
     "global_start",
+    "intrinsic_name",
     "irls_weights",
     "model_for_dataset",
     "noise_sigma",
