@@ -1,6 +1,7 @@
 """Inverse perspective mapping: camera models, pixel <-> ground, the runtime mapper."""
 
 from ipm.camera import CameraModel
+from ipm.camera_files import write_camera_info
 from ipm.exceptions import (
     CameraModelError,
     IpmError,
@@ -15,6 +16,7 @@ from ipm.ground import (
     pixels_to_ground,
     rays_to_ground,
 )
+from ipm.refined_intrinsics import read_refined_intrinsics
 from ipm.runtime import GroundMapper
 
 __all__ = [
@@ -30,4 +32,6 @@ __all__ = [
     "pixel_to_ground",
     "pixels_to_ground",
     "rays_to_ground",
+    "read_refined_intrinsics",
+    "write_camera_info",
 ]

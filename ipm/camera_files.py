@@ -1,4 +1,5 @@
-"""Camera files read into a camera's parameters: ROS camera_info YAML and OpenCV FileStorage.
+"""Camera files: ROS camera_info YAML and OpenCV FileStorage read into a camera's
+parameters, and a camera written as a ROS camera_info YAML.
 
 Auto-detected formats:
 
@@ -14,6 +15,10 @@ Auto-detected formats:
   (default plumb_bob) or ``fisheye_model``.
 
 Errors name the file, and for YAML the line and key.
+
+:func:`write_camera_info` writes the ROS ``camera_calibration`` YAML that
+``camera_calibration_parsers`` reads (and ``CameraModel.from_file`` reads back
+exactly).
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from __future__ import annotations
 import re
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
@@ -36,8 +41,12 @@ from ipm.camera_parameters import (
 )
 from ipm.distortion import EQUIDISTANT, PLUMB_BOB
 from ipm.exceptions import CameraModelError
+from robot_description.plumbing.files import atomic_write_text
 from robot_description.plumbing.safe_yaml import parse_yaml
 from robot_description.plumbing.text import TextDecodeError, decode_text
+
+if TYPE_CHECKING:
+    from ipm.camera import CameraModel
 
 _ROS_CALIBRATION_KEYS = (
     "image_width",
@@ -350,3 +359,56 @@ def _storage_parameters(reader: _StorageReader) -> CameraParameters:
         )
     model = _storage_model(reader.fs, path)
     return check_parameters(width, height, k, model, d, reader.where)
+
+
+# -- writing: a ROS camera_info YAML -------------------------------------------------------
+
+#: ROS's name of OpenCV's 8-coefficient plumb_bob (``k1 k2 p1 p2 k3 k4 k5 k6``).
+_RATIONAL_POLYNOMIAL = "rational_polynomial"
+
+
+def _ros_distortion_model(camera: CameraModel) -> str:
+    """The ``distortion_model`` ROS's image_geometry expects for ``camera``'s coefficients."""
+    if camera.distortion_model == PLUMB_BOB and camera.distortion.size == 8:
+        return _RATIONAL_POLYNOMIAL
+    return camera.distortion_model
+
+
+def _ros_matrix(values: np.ndarray, rows: int, cols: int) -> dict[str, Any]:
+    return {"rows": rows, "cols": cols, "data": [float(v) for v in np.ravel(values)]}
+
+
+def camera_info_mapping(camera: CameraModel, name: str) -> dict[str, Any]:
+    """``camera`` as a ROS ``camera_calibration`` mapping: image size [px], ``camera_name``,
+    the camera matrix K [px], the distortion, the rectification (identity: one camera) and
+    the projection ``P = [K | 0]`` [px] (the rectified image keeps the raw camera matrix).
+
+    The numbers are the model's float64 values (YAML writes them exactly).
+    """
+    k = camera.camera_matrix
+    return {
+        "image_width": camera.width,
+        "image_height": camera.height,
+        "camera_name": name,
+        "camera_matrix": _ros_matrix(k, 3, 3),
+        "distortion_model": _ros_distortion_model(camera),
+        "distortion_coefficients": _ros_matrix(camera.distortion, 1, camera.distortion.size),
+        "rectification_matrix": _ros_matrix(np.eye(3), 3, 3),
+        "projection_matrix": _ros_matrix(np.hstack([k, np.zeros((3, 1))]), 3, 4),
+    }
+
+
+def camera_info_text(camera: CameraModel, name: str) -> str:
+    """The YAML text of :func:`camera_info_mapping` (matrices' data as flow lists)."""
+    return yaml.safe_dump(
+        camera_info_mapping(camera, name), sort_keys=False, default_flow_style=None
+    )
+
+
+def write_camera_info(path: str | Path, camera: CameraModel, name: str) -> Path:
+    """Write ``camera`` (named ``name``) as a ROS camera_info YAML to ``path`` atomically
+    (the old file or the new one, never a part); ``CameraModel.from_file(path)`` reads
+    it back equal. Returns the path."""
+    target = Path(path)
+    atomic_write_text(target, camera_info_text(camera, name))
+    return target

@@ -9,7 +9,11 @@ argument moves it, e.g. onto a field). Use ``height=0`` for field marks and
 
 Calibration comes either as offsets (``offsets={"torso_roll": 0.12, ...}``
 [rad], or an offsets / calibration.yaml file) on the original URDF, or as the
-calibrated URDF with no offsets: both give the same points.
+calibrated URDF with no offsets: both give the same points. A calibration.yaml
+that refined the camera's intrinsics (its ``intrinsics:`` key) provides them:
+the mapper uses those instead of the ones given (``intrinsics`` may then be
+left out) and logs one line saying so; with the calibrated URDF, load the
+calibration's camera file instead (``CameraModel.from_file("calib/camera.yaml")``).
 
 A robot with several cameras (robot config version 2) has one mapper per
 camera: ``GroundMapper(robot, top_intrinsics, camera="top", config=...,
@@ -18,6 +22,7 @@ offsets="calibration.yaml")``; the joint calibration's file serves them all.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -26,9 +31,12 @@ import numpy as np
 from ipm.camera import CameraModel
 from ipm.exceptions import IpmError
 from ipm.ground import pixel_to_ground, pixels_to_ground
+from ipm.refined_intrinsics import read_refined_intrinsics, refined_camera
 from robot_description.kinematics import camera_pose_chain
 from robot_description.model import RobotModel, quaternions_to_matrices
 from robot_description.offsets import read_offsets
+
+log = logging.getLogger(__name__)
 
 
 class GroundMapper:
@@ -36,13 +44,15 @@ class GroundMapper:
 
     Args:
         robot: URDF path or bundled name, or a :class:`RobotModel`.
-        intrinsics: the camera model of the raw image.
+        intrinsics: the camera model of the raw image (may be left out when the
+            calibration.yaml of ``offsets`` refined this camera's intrinsics).
         camera: which of the robot's cameras (a name of its config's ``cameras``;
             needed when it has several). A :class:`CameraModel` here is taken
             as ``intrinsics``.
         config: robot config file (when ``robot`` is a path or name).
         offsets: calibration offsets [rad] by name, or the path of an offsets
-            file; default none (e.g. for a calibrated URDF).
+            file or calibration.yaml (its refined intrinsics of this camera, if any,
+            replace ``intrinsics``); default none (e.g. for a calibrated URDF).
         placement: (x [m], y [m], yaw [rad]) of the feet centre in the output frame.
     """
 
@@ -69,7 +79,7 @@ class GroundMapper:
             if intrinsics is not None:
                 raise IpmError("give the intrinsics once: camera=NAME names the robot's camera")
             intrinsics, camera = camera, None
-        if not isinstance(intrinsics, CameraModel):
+        if intrinsics is not None and not isinstance(intrinsics, CameraModel):
             raise IpmError(f"intrinsics: expected a CameraModel, got {type(intrinsics).__name__}")
         names = model.camera_names
         if camera is None and len(names) > 1:
@@ -80,11 +90,20 @@ class GroundMapper:
         if camera is not None and camera not in names and len(names) > 1:
             raise IpmError(f"camera {camera!r}: not a camera of the robot ({', '.join(names)})")
         self.robot = model
-        #: the intrinsics of the raw image
-        self.camera = intrinsics
         #: which robot camera (index into ``robot.camera_names``)
         self.camera_index = names.index(camera) if camera in names else 0
         self.camera_name = names[self.camera_index]
+        # a calibration.yaml may carry the camera's refined intrinsics
+        calibration = str(offsets) if isinstance(offsets, str | Path) else None
+        refined = None
+        if calibration is not None:
+            refined = refined_camera(
+                read_refined_intrinsics(calibration), self.camera_name, len(names)
+            )
+        #: the intrinsics of the raw image
+        self.camera: CameraModel = _intrinsics(intrinsics, refined, calibration, self.camera_name)
+        #: where :attr:`camera` comes from: ``"given"``, or the calibration.yaml that refined it
+        self.intrinsics_source = "given" if refined is None else calibration
         self.placement = tuple(float(v) for v in placement)
         self.offsets = np.array([values.get(name, 0.0) for name in model.offsets])
 
@@ -136,3 +155,28 @@ class GroundMapper:
     ) -> np.ndarray:
         """The ball's centre (3,) [m] from the pixel of its centre: the plane z = radius."""
         return self.ground_point(pixel, joints, imu_quaternion, height=radius)
+
+
+def _intrinsics(
+    given: CameraModel | None, refined: CameraModel | None, source: str | None, name: str
+) -> CameraModel:
+    """The camera model the mapper uses: the refined one of calibration.yaml ``source``,
+    else the given one; the refined one at another image size than the given is an error."""
+    if refined is None:
+        if given is None:
+            where = f"{source} refines none of camera {name!r}" if source else "none given"
+            raise IpmError(
+                f"intrinsics: expected a CameraModel ({where}; CameraModel.from_file(...))"
+            )
+        return given
+    if given is not None and (given.width, given.height) != (refined.width, refined.height):
+        raise IpmError(
+            f"{source}: camera {name!r} was calibrated at {refined.width}x{refined.height} px, "
+            f"the intrinsics given are {given.width}x{given.height} px"
+        )
+    log.info(
+        "camera %r: the refined intrinsics of %s (fx %.2f, fy %.2f, cx %.2f, cy %.2f px)%s",
+        name, source, refined.fx, refined.fy, refined.cx, refined.cy,
+        "" if given is None else ", not the ones given",
+    )  # fmt: skip
+    return refined
