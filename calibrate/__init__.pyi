@@ -10,7 +10,7 @@ from calibrate.exceptions import (
 )
 from calibrate.output.summary import summary_table
 from calibrate.pipeline import CalibrationSettings, calibrate_dataset, fit_dataset
-from calibrate.results import CalibrationRun, write_results
+from calibrate.results import CalibrationRun, RefinedCamera, write_results
 from calibrate.session.binding import BoundDataset, bind, robot_for_dataset
 from calibrate.session.dataset import Dataset, Detections, FrameTable, Placement
 from calibrate.session.reader import load_dataset
@@ -50,6 +50,7 @@ __all__ = [
     "OutlierResult",
     "OutlierRule",
     "Placement",
+    "RefinedCamera",
     "Simulation",
     "SimulationSettings",
     "SolverResult",

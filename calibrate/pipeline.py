@@ -239,9 +239,11 @@ def assess_fit(
 
 def rebuild_run(calibration_dir: str | Path) -> tuple[CalibrationRun, Path]:
     """The point-target calibration saved in ``calibration_dir`` rebuilt on its dataset
-    (nothing re-solved) and assessed again (``ipmcal report``); also the dataset's path."""
+    (nothing re-solved; its cameras with the refined intrinsics the calibration wrote) and
+    assessed again (``ipmcal report``); also the dataset's path."""
     saved: SavedRun = read_run(*read_mapping(calibration_dir))
-    return _record(saved.fit, saved.plausibility_limit_deg), saved.dataset_path
+    run = _record(saved.fit, saved.plausibility_limit_deg)
+    return dataclasses.replace(run, intrinsics=saved.intrinsics), saved.dataset_path
 
 
 # ----------------------------------------------------------------------------- fit stages

@@ -3,12 +3,14 @@
 - :class:`CalibrationRun`: the immutable record of a point target's calibration
   (:class:`~calibrate.solve.fit.PointFit` plus its assessments, computed by
   :mod:`calibrate.pipeline` before anything is written); it owns no work.
-- :func:`write_results`: calibration.yaml and calibrated.urdf of any target's
-  record (:class:`CalibrationRecord`).
+- :func:`write_results`: calibration.yaml, calibrated.urdf and the camera_info file
+  of each refined camera (:class:`RefinedCamera`) of any target's record
+  (:class:`CalibrationRecord`).
 - :func:`read_calibration`: what every calibration.yaml says (robot, time, offsets,
   standard errors and their covariance) for ``ipmcal compare``;
   :func:`rebuild_run`: a point target's run rebuilt from its calibration.yaml and
-  dataset for ``ipmcal report``.
+  dataset for ``ipmcal report``, with the refined intrinsics the calibration wrote
+  (:func:`dataset_with_intrinsics`, also for ``ipmcal ipm``).
 """
 
 from __future__ import annotations
@@ -17,9 +19,10 @@ import dataclasses
 import datetime
 import logging
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import yaml
@@ -36,6 +39,17 @@ from calibrate.solve.latency import TimeOffset, shown_sweeps
 from calibrate.solve.outliers import OutlierRule
 from calibrate.solve.points import CalibrationProblem
 from calibrate.solve.solvers import LOSSES, SolverResult, robust_sum
+from ipm.camera import CameraModel
+from ipm.camera_files import write_camera_info
+from ipm.refined_intrinsics import (
+    CAMERA_INFO_FILE,
+    CAMERA_INFO_PATTERN,
+    INTRINSICS_KEY,
+    camera_info_files,
+    intrinsics_from_mapping,
+    intrinsics_mapping,
+    refined_camera,
+)
 from robot_description.config import config_from_mapping
 from robot_description.export import export_calibrated_urdf
 from robot_description.model import RobotModel
@@ -43,6 +57,9 @@ from robot_description.offsets import offsets_from_mapping, offsets_mapping
 from robot_description.plumbing.files import atomic_write_text, output_error
 from robot_description.plumbing.safe_yaml import read_yaml
 from robot_description.plumbing.values import yaml_number
+
+if TYPE_CHECKING:
+    from calibrate.session.dataset import Dataset
 
 log = logging.getLogger(__name__)
 
@@ -66,6 +83,21 @@ def implausible_offsets(offsets_rad: dict[str, float], limit_deg: float) -> dict
 # ----------------------------------------------------------------------------- the record
 
 
+@dataclass(frozen=True)
+class RefinedCamera:
+    """A camera whose intrinsics the calibration refined.
+
+    ``name``: the camera (``camera`` for a one-camera dataset); ``model``: the
+    refined intrinsics; ``standard_errors``: the standard error of each refined
+    parameter only (``{"fx": px, "fy": px, "cx": px, "cy": px, "k1": ..., "k2": ...}``,
+    pixels for the camera matrix, the coefficient's own unit for the distortion).
+    """
+
+    name: str
+    model: CameraModel
+    standard_errors: dict[str, float] = field(default_factory=dict)
+
+
 @dataclass(frozen=True, kw_only=True)
 class CalibrationRun(PointFit):
     """A point target's calibration: the fit, its statistics before and after, and its
@@ -74,7 +106,9 @@ class CalibrationRun(PointFit):
     ``before`` / ``after``: the paper's numbers (J, J per detection, RMS, mean error
     [m]) of ``problem`` at x = 0 and at the solution; ``cameras``: per camera its
     numbers and its fit alone (empty for one camera); ``residual_check``: an
-    image-residual run's check against the ground-residual fit (else None).
+    image-residual run's check against the ground-residual fit (else None);
+    ``intrinsics``: the cameras whose intrinsics were refined (the problem's
+    cameras already have them; empty: none refined).
     """
 
     before: dict[str, float]
@@ -85,6 +119,7 @@ class CalibrationRun(PointFit):
     residual_check: ResidualCheck | None = None
     #: when the calibration ran: UTC, ISO 8601 (``ipmcal compare`` orders a robot's history by it)
     calibrated_at: str = field(default_factory=utc_now)
+    intrinsics: tuple[RefinedCamera, ...] = ()
 
     @property
     def implausible(self) -> dict[str, float]:
@@ -186,9 +221,117 @@ class CalibrationRun(PointFit):
             extra["fixed_offsets_deg"] = {k: float(math.degrees(v)) for k, v in self.fixed.items()}
         if self.cameras:  # several cameras: each camera's numbers and its fit alone
             extra["cameras"] = {r.name: r.to_mapping() for r in self.cameras}
+        extra.update(intrinsics_keys(self.intrinsics))  # absent when none was refined
         if dataset_path is not None:
             extra["dataset"] = dataset_path
         return offsets_mapping(self.offsets, **extra)
+
+
+# ----------------------------------------------------------------------------- intrinsics
+
+#: calibration.yaml's key of the refined intrinsics' standard errors, beside ``intrinsics``.
+INTRINSICS_SE_KEY = "intrinsics_standard_errors"
+
+
+def intrinsics_keys(cameras: tuple[RefinedCamera, ...]) -> dict[str, Any]:
+    """calibration.yaml's ``intrinsics`` and ``intrinsics_standard_errors`` of the refined
+    cameras (docs/ipm-model.md, "Intrinsics refinement"); empty when none was refined."""
+    if not cameras:
+        return {}
+    return {
+        INTRINSICS_KEY: intrinsics_mapping({c.name: c.model for c in cameras}),
+        INTRINSICS_SE_KEY: {
+            c.name: {k: yaml_number(v) for k, v in c.standard_errors.items()} for c in cameras
+        },
+    }
+
+
+def refined_from_mapping(mapping: Any, source: str) -> tuple[RefinedCamera, ...]:
+    """The refined cameras of a parsed calibration.yaml (``source`` names it in errors);
+    empty when it has no ``intrinsics``. A camera without standard errors gets none."""
+    models = intrinsics_from_mapping(mapping, source, CalibrationFileError)
+    if not models:
+        return ()
+    errors = mapping.get(INTRINSICS_SE_KEY) or {}
+    key = f"{source}: key '{INTRINSICS_SE_KEY}"
+    if not isinstance(errors, dict) or not set(errors) <= set(models):
+        raise CalibrationFileError(
+            f"{key}' must map cameras of '{INTRINSICS_KEY}' ({', '.join(models)}) to "
+            "{parameter: standard error}"
+        )
+    cameras = []
+    for name, model in models.items():
+        values = errors.get(name) or {}
+        if not isinstance(values, dict):
+            raise CalibrationFileError(f"{key}.{name}' must map parameters to standard errors")
+        se = {str(k): _number(v, f"{key}.{name}.{k}'", allow_inf=True) for k, v in values.items()}
+        negative = [k for k, v in se.items() if v < 0]
+        if negative:
+            raise CalibrationFileError(f"{key}.{name}': negative for {negative}")
+        cameras.append(RefinedCamera(name, model, se))
+    return tuple(cameras)
+
+
+def write_camera_files(cameras: tuple[RefinedCamera, ...], out: Path) -> dict[str, Path]:
+    """The ROS camera_info YAML of each refined camera in ``out`` (written atomically;
+    names: :func:`ipm.refined_intrinsics.camera_info_files`): ``{"camera_info.<name>": path}``."""
+    names = camera_info_files(c.name for c in cameras)
+    return {
+        f"camera_info.{c.name}": write_camera_info(out / names[c.name], c.model, c.name)
+        for c in cameras
+    }
+
+
+def remove_camera_files(out: Path) -> None:
+    """Remove the camera_info files of an earlier calibration from ``out`` (they would
+    mix with a newer calibration.yaml)."""
+    for path in (out / CAMERA_INFO_FILE, *out.glob(CAMERA_INFO_PATTERN.format(name="*"))):
+        path.unlink(missing_ok=True)
+
+
+def dataset_with_intrinsics(
+    dataset: Dataset, refined: Mapping[str, CameraModel], source: str, *, every: bool = False
+) -> tuple[Dataset, tuple[str, ...]]:
+    """``dataset`` with the refined intrinsics of its cameras (name by name; a one-camera
+    dataset takes a one-camera calibration's, :func:`ipm.refined_intrinsics.refined_camera`),
+    and the names of the cameras that got them.
+
+    A refined camera of another image size than the dataset's is an error (one line
+    naming ``source``, the key and both sizes); so is, with ``every`` (the dataset the
+    calibration ran on), a refined camera the dataset does not have.
+    """
+    names = dataset.camera_names
+    models = dataset.camera_models
+    given: dict[str, CameraModel] = {}
+    paired: set[str] = set()
+    for name in names:
+        model = refined_camera(refined, name, len(names))
+        if model is None:
+            continue
+        key = next(k for k, m in refined.items() if m is model)
+        old = models[name]
+        if (model.width, model.height) != (old.width, old.height):
+            raise CalibrationError(
+                f"{source}: key '{INTRINSICS_KEY}.{key}': {model.width}x{model.height} px, but "
+                f"the dataset's camera {name!r} is {old.width}x{old.height} px"
+            )
+        given[name] = model
+        paired.add(key)
+    missing = [k for k in refined if k not in paired]
+    if every and missing:
+        raise CalibrationError(
+            f"{source}: key '{INTRINSICS_KEY}': the dataset has no camera {missing[0]!r} "
+            f"(cameras: {', '.join(names)}): the dataset changed since; rerun ipmcal calibrate"
+        )
+    if not given:
+        return dataset, ()
+    if dataset.cameras is None:
+        return dataclasses.replace(dataset, camera=given[names[0]]), tuple(given)
+    cameras = {name: given.get(name, model) for name, model in dataset.cameras.items()}
+    return (
+        dataclasses.replace(dataset, camera=cameras[names[0]], cameras=cameras),
+        tuple(given),
+    )
 
 
 class CalibrationRecord(Protocol):
@@ -217,13 +360,16 @@ def write_results(
     dataset_path: str | None = None,
     shown_dir: str | Path | None = None,
 ) -> dict[str, Path]:
-    """Write calibration.yaml and (if plausible or accepted) calibrated.urdf.
+    """Write calibration.yaml and (if plausible or accepted) calibrated.urdf with the
+    camera_info file of each refined camera (``run.intrinsics``; the URDF carries the
+    extrinsics, the camera files the intrinsics: written together or not at all).
 
     Raises :class:`ImplausibleResultError` after writing calibration.yaml when
     an offset is beyond the limit and ``accept_implausible`` is False; an
-    earlier calibrated.urdf in ``out_dir`` is removed first (never left beside
-    a newer calibration.yaml). ``shown_dir``: the directory named in that
-    message (when ``out_dir`` is a temporary folder that becomes ``shown_dir``).
+    earlier calibrated.urdf and earlier camera files in ``out_dir`` are removed
+    first (never left beside a newer calibration.yaml). ``shown_dir``: the
+    directory named in that message (when ``out_dir`` is a temporary folder
+    that becomes ``shown_dir``).
     """
     out = Path(out_dir)
     try:
@@ -234,6 +380,7 @@ def write_results(
     implausible = bool(run.implausible) and not accept_implausible
     if implausible:
         (out / "calibrated.urdf").unlink(missing_ok=True)
+    remove_camera_files(out)
     atomic_write_text(
         paths["calibration"], yaml.safe_dump(run.to_mapping(dataset_path), sort_keys=False)
     )
@@ -246,6 +393,8 @@ def write_results(
         )
     paths["urdf"] = out / "calibrated.urdf"
     export_calibrated_urdf(run.bound.robot, run.offsets, paths["urdf"])
+    # a target's record without intrinsics refines none
+    paths.update(write_camera_files(getattr(run, "intrinsics", ()), out))
     return paths
 
 
@@ -275,6 +424,8 @@ class SavedCalibration:
     standard_errors_deg: dict[str, float]
     #: {offset: {offset: [deg^2]}} of the estimated offsets (None: the file has none)
     covariance_deg2: dict[str, dict[str, float]] | None = None
+    #: the cameras whose intrinsics the calibration refined (empty: none)
+    intrinsics: tuple[RefinedCamera, ...] = ()
 
     @property
     def time_text(self) -> str:
@@ -291,6 +442,7 @@ class SavedCalibration:
             else self.calibrated_at.strftime("%Y-%m-%dT%H:%M:%S.%fZ"),
             "offsets_deg": dict(self.offsets_deg),
             "standard_errors_deg": {k: yaml_number(v) for k, v in self.standard_errors_deg.items()},
+            **intrinsics_keys(self.intrinsics),
         }
 
 
@@ -348,7 +500,8 @@ def calibration_from_mapping(mapping: Any, source: str) -> SavedCalibration:
 
     Needs ``offsets_deg`` and ``standard_errors_deg`` (ipmcal calibrate writes
     both); the robot is ``robot`` (or the stem of ``robot_config.urdf`` in
-    files without it), the time ``calibrated_at`` (optional).
+    files without it), the time ``calibrated_at`` (optional), the refined
+    intrinsics ``intrinsics`` with ``intrinsics_standard_errors`` (optional).
     """
     if not isinstance(mapping, dict) or mapping.get("format") != "ipm-calibration-offsets":
         raise CalibrationFileError(
@@ -385,7 +538,8 @@ def calibration_from_mapping(mapping: Any, source: str) -> SavedCalibration:
         raise CalibrationFileError(f"{source}: key 'robot' must name the robot")
     moment = _time(mapping.get("calibrated_at"), f"{source}: key 'calibrated_at'")
     covariance = _covariance(mapping.get("covariance_deg2"), se, source)
-    return SavedCalibration(source, robot, moment, values, se, covariance)
+    intrinsics = refined_from_mapping(mapping, source)
+    return SavedCalibration(source, robot, moment, values, se, covariance, intrinsics)
 
 
 def _covariance(
@@ -418,11 +572,13 @@ def _covariance(
 @dataclass(frozen=True)
 class SavedRun:
     """A point target's calibration.yaml read back: its fit rebuilt on its dataset
-    (nothing re-solved), the plausibility limit it was judged by, the dataset's path."""
+    (nothing re-solved; its cameras with the refined intrinsics), the plausibility limit
+    it was judged by, the dataset's path, the refined cameras."""
 
     fit: PointFit
     plausibility_limit_deg: float
     dataset_path: Path
+    intrinsics: tuple[RefinedCamera, ...] = ()
 
 
 def _key(mapping: dict[str, Any], key: str, path: Path, kind: type | tuple[type, ...]) -> Any:
@@ -473,8 +629,9 @@ def saved_target(mapping: Any) -> str:
 
 def read_run(mapping: dict[str, Any], path: Path) -> SavedRun:
     """A point target's calibration (``mapping``, read from ``path``) rebuilt exactly: the
-    same robot config, outlier rule and outlier point, on its dataset, at the saved
-    offsets (``ipmcal report``; :func:`calibrate.pipeline.rebuild_run` assesses it)."""
+    same robot config, outlier rule and outlier point, on its dataset with the refined
+    intrinsics, at the saved offsets (``ipmcal report``;
+    :func:`calibrate.pipeline.rebuild_run` assesses it)."""
     offsets = offsets_from_mapping(mapping, path)  # validates format, version, offsets_deg
     dataset_path = Path(_key(mapping, "dataset", path, str))
     dataset = load_dataset(dataset_path)
@@ -482,6 +639,12 @@ def read_run(mapping: dict[str, Any], path: Path) -> SavedRun:
         "dataset %s: %d frames, %d detections",
         dataset_path, len(dataset.frames), len(dataset.detections),
     )  # fmt: skip
+    intrinsics = refined_from_mapping(mapping, str(path))
+    dataset, refined = dataset_with_intrinsics(
+        dataset, {c.name: c.model for c in intrinsics}, str(path), every=True
+    )
+    if refined:
+        log.info("the refined intrinsics of %s: %s", path, ", ".join(refined))
     robot, held = _saved_robot(mapping, path, offsets)
     names = tuple(n for n in offsets if n not in held)
     rule = _saved_rule(mapping, path)
@@ -521,7 +684,7 @@ def read_run(mapping: dict[str, Any], path: Path) -> SavedRun:
         fit_problem=None if mapping["outlier_rule"].get("in_fit", True) else untrimmed(problem, x),
     )
     limit = float(mapping.get("plausibility_limit_deg", DEFAULT_PLAUSIBILITY_DEG))
-    return SavedRun(fit, limit, dataset_path)
+    return SavedRun(fit, limit, dataset_path, intrinsics)
 
 
 def _saved_robot(

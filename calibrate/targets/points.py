@@ -47,7 +47,11 @@ class PointTarget:
 
     #: the ``ipmcal calibrate`` options every point target shares (one group of them)
     calibrate_options = "point targets"
-    calibration_outputs = ("calibration.yaml", "calibrated.urdf", "report.md", "figures")
+    #: the camera_info files of refined cameras: camera.yaml, camera_<name>.yaml (a pattern)
+    calibration_outputs = (
+        "calibration.yaml", "calibrated.urdf", "camera.yaml", "camera_*.yaml", "report.md",
+        "figures",
+    )  # fmt: skip
 
     def add_calibrate_arguments(self, group: argparse._ArgumentGroup) -> None:
         """The point pipeline's options (:class:`calibrate.pipeline.CalibrationSettings`)."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fnmatch
 import os
 import shutil
 import tempfile
@@ -137,13 +138,18 @@ def _holds_cwd(folder: Path) -> bool:
     return cwd == folder or folder in cwd.parents
 
 
+def _owned(name: str, owned: frozenset[str]) -> bool:
+    """Whether entry ``name`` is one of ``owned``: a name, or a pattern (``camera_*.yaml``)."""
+    return name in owned or any(fnmatch.fnmatchcase(name, pattern) for pattern in owned)
+
+
 def _commit(tmp: Path, target: Path, owned: frozenset[str]) -> None:
     os.chmod(tmp, 0o777 & ~current_umask())
     if not target.exists():
         os.rename(tmp, target)
         return
     entries = os.listdir(target)
-    if all(name in owned for name in entries) and not _holds_cwd(target):
+    if all(_owned(name, owned) for name in entries) and not _holds_cwd(target):
         # swap: the old folder away, the new one in, the old one removed
         old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
         os.rename(target, old / target.name)
@@ -157,7 +163,7 @@ def _commit(tmp: Path, target: Path, owned: frozenset[str]) -> None:
     # the folder holds files of others (or is the working directory): keep those, replace
     # exactly the entries this command owns
     for name in entries:
-        if name in owned:
+        if _owned(name, owned):
             _remove(target / name)
     for name in os.listdir(tmp):
         os.rename(tmp / name, target / name)
@@ -172,7 +178,9 @@ def output_folder(path: str | os.PathLike[str], owned: Iterable[str]) -> Iterato
     folder. On success the old folder is swapped out and removed (entries of
     ``path`` not named in ``owned`` are kept); SIGINT and SIGTERM wait for the
     swap. On any error or interrupt the temporary folder is removed and
-    ``path`` keeps its previous content: old and new never mix.
+    ``path`` keeps its previous content: old and new never mix. An ``owned``
+    entry may be a pattern (``fnmatch``: ``camera_*.yaml``) for outputs named
+    after the data.
     """
     target = Path(path).resolve()
     if target.exists() and not target.is_dir():

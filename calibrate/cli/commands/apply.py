@@ -1,14 +1,22 @@
-"""``ipmcal apply``: write the calibrated URDF for an offsets file."""
+"""``ipmcal apply``: write the calibrated URDF for an offsets file, and beside it the
+camera_info file of each camera whose intrinsics a calibration.yaml refined."""
 
 from __future__ import annotations
 
 import argparse
 import logging
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from calibrate.cli.options import add_json_argument, degrees, print_json
 
-HELP = "fold an offsets file (offsets.yaml or calibration.yaml) into a calibrated URDF"
+if TYPE_CHECKING:
+    from ipm.camera import CameraModel
+
+HELP = (
+    "fold an offsets file (offsets.yaml or calibration.yaml) into a calibrated URDF (and "
+    "write a calibration's refined intrinsics beside it)"
+)
 
 log = logging.getLogger(__name__)
 
@@ -25,7 +33,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="robot config YAML (robot-config v1; default: the one of calibration.yaml)",
     )
-    parser.add_argument("--out", required=True, help="calibrated URDF to write")
+    parser.add_argument(
+        "--out",
+        required=True,
+        help="calibrated URDF to write (a calibration.yaml's refined intrinsics go beside it: "
+        "camera.yaml, or camera_<name>.yaml with several cameras)",
+    )
     parser.add_argument(
         "--plausibility-deg",
         type=float,
@@ -38,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="write the URDF even with offsets beyond the plausibility limit",
     )
-    add_json_argument(parser, "the URDF written and the offsets [deg]")
+    add_json_argument(parser, "the URDF (and camera files) written and the offsets [deg]")
 
 
 def _model(args: argparse.Namespace, offsets: dict[str, float]):  # noqa: ANN202
@@ -81,7 +94,24 @@ def check_plausible(offsets: dict[str, float], args: argparse.Namespace) -> None
         log.warning("implausible offsets written (--accept-implausible): %s", ", ".join(bad))
 
 
+def _camera_files(
+    args: argparse.Namespace, inputs: list[str | Path | None]
+) -> dict[str, tuple[Path, CameraModel]]:
+    """{camera: (path, CameraModel)} of the refined intrinsics of ``args.offsets`` (a
+    calibration.yaml), beside ``--out``; a file that is an input is refused."""
+    from ipm.refined_intrinsics import camera_info_files, read_refined_intrinsics
+    from robot_description.plumbing.files import refuse_inputs
+
+    refined = read_refined_intrinsics(args.offsets)
+    names = camera_info_files(refined)
+    files = {name: (Path(args.out).parent / names[name], model) for name, model in refined.items()}
+    for path, _ in files.values():
+        refuse_inputs(path, [*inputs, args.out], what="camera file")
+    return files
+
+
 def run(args: argparse.Namespace) -> int:
+    from ipm.camera_files import write_camera_info
     from robot_description.export import export_calibrated_urdf
     from robot_description.offsets import read_offsets
     from robot_description.plumbing.files import refuse_inputs
@@ -92,17 +122,31 @@ def run(args: argparse.Namespace) -> int:
     check_plausible(offsets, args)
     model = _model(args, offsets)
     refuse_inputs(args.out, [model.config.urdf])
+    cameras = _camera_files(args, [args.offsets, args.robot, args.config, model.config.urdf])
     export_calibrated_urdf(model, offsets, args.out)
     log.info("wrote %s", args.out)
+    # the URDF carries the extrinsics, the camera files the refined intrinsics
+    for name, (path, camera) in cameras.items():
+        write_camera_info(path, camera, name)
+        log.info("wrote %s (the refined intrinsics of camera %r)", path, name)
     if args.json:
         print_json(
             {
                 "urdf": str(args.out),
                 "robot": str(model.config.urdf),
                 "offsets_deg": degrees(offsets),
+                # the camera files of the refined intrinsics (absent: none refined)
+                **(
+                    {"camera_info": {name: str(path) for name, (path, _) in cameras.items()}}
+                    if cameras
+                    else {}
+                ),
             }
         )
         return 0
     shown = ", ".join(f"{name} {value:+.4f} deg" for name, value in degrees(offsets).items())
     print(f"wrote {args.out} ({shown})")
+    if cameras:
+        paths = ", ".join(str(path) for path, _ in cameras.values())
+        print(f"wrote {paths} (the refined intrinsics of {args.offsets})")
     return 0

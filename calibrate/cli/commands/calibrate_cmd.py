@@ -123,7 +123,9 @@ def check_out(
     if dataset.root is not None:
         files += [dataset.resolve(p) for p in (dataset.robot_urdf, dataset.robot_config) if p]
     for name in outputs:
-        refuse_inputs(Path(out) / name, files)
+        # a pattern (camera_*.yaml) replaces the entries of --out it matches
+        for path in sorted(Path(out).glob(name)) if "*" in name else [Path(out) / name]:
+            refuse_inputs(path, files)
 
 
 def run(args: argparse.Namespace) -> int:

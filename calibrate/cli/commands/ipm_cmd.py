@@ -21,13 +21,18 @@ log = logging.getLogger(__name__)
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("dataset", help="dataset directory")
     parser.add_argument(
-        "--offsets", default=None, help="offsets.yaml or calibration.yaml (default: none)"
+        "--offsets",
+        default=None,
+        help="offsets.yaml or calibration.yaml (default: none); a calibration.yaml's refined "
+        "intrinsics replace the dataset's",
     )
     parser.add_argument("--out", required=True, help="CSV file to write")
     parser.add_argument("--height", type=float, default=0.0, help="plane height [m] (default 0)")
     parser.add_argument("--robot", default=None, help="override the dataset's robot")
     parser.add_argument("--config", default=None, help="override the dataset's robot config")
-    add_json_argument(parser, "the file written, the counts and the offsets [deg]")
+    add_json_argument(
+        parser, "the file written, the counts, the offsets [deg] and the refined cameras"
+    )
 
 
 def ground_table(  # noqa: ANN201
@@ -84,6 +89,17 @@ def _time_offset(path: str) -> float:
     return float(value)
 
 
+def _refined(dataset, path: str | None):  # noqa: ANN001, ANN202
+    """``dataset`` with the refined intrinsics of calibration.yaml ``path`` (if any), and
+    the names of its cameras that got them."""
+    from calibrate.results import dataset_with_intrinsics
+    from ipm.refined_intrinsics import read_refined_intrinsics
+
+    if path is None:
+        return dataset, ()
+    return dataset_with_intrinsics(dataset, read_refined_intrinsics(path), path)
+
+
 def dataset_inputs(dataset, *others: str | None) -> list[Path]:  # noqa: ANN001
     """The files a command reads: the dataset's own (images too) and ``others``."""
     files = [Path(p) for p in others if p]
@@ -114,6 +130,12 @@ def run(args: argparse.Namespace) -> int:
     log.info("offsets: %s", ", ".join(offsets) or "none")
     # a calibration.yaml also holds the camera's time offset (calibrate/solve/latency.py)
     time_offset = _time_offset(args.offsets) if args.offsets else 0.0
+    dataset, refined = _refined(dataset, args.offsets)
+    intrinsics = f"intrinsics: the refined ones of {args.offsets} ({', '.join(refined)})"
+    if not refined:
+        log.info("intrinsics: the dataset's")
+    elif args.json:  # the JSON names them; the line goes to the log
+        log.info("%s", intrinsics)
     points, valid = ground_table(
         dataset, offsets, args.height, args.robot, args.config, time_offset
     )
@@ -145,8 +167,12 @@ def run(args: argparse.Namespace) -> int:
                 "height_m": args.height,
                 "offsets_deg": degrees(offsets),
                 "time_offset_s": time_offset if dataset.joint_stream is not None else 0.0,
+                # the cameras whose refined intrinsics were used (absent: none)
+                **({"refined_intrinsics": list(refined)} if refined else {}),
             }
         )
         return 0
     print(f"wrote {args.out}: {len(valid)} detections, {int(valid.sum())} on the ground")
+    if refined:
+        print(intrinsics)
     return 0

@@ -3,7 +3,8 @@
 Reads ``CALIBRATION_DIR/calibration.yaml`` (written by ``ipmcal calibrate``),
 loads the dataset it names, rebuilds the calibration problem exactly (same
 robot config, outlier rule and outlier selection point) at the saved offsets
-(:func:`calibrate.pipeline.rebuild_run`) and writes ``report.md`` and
+(:func:`calibrate.pipeline.rebuild_run`; the cameras with the refined intrinsics
+the calibration wrote, said in one line) and writes ``report.md`` and
 ``figures/`` (to ``--out``, default the same directory). Nothing is re-solved
 except the self-check's fits.
 """
@@ -52,9 +53,17 @@ def add_report_options(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from calibrate import registry
-    from calibrate.results import read_mapping, saved_target
+    from calibrate.results import read_mapping, refined_from_mapping, saved_target
+    from calibrate.targets.base import Outcome
 
-    mapping, _ = read_mapping(args.calibration_dir)
+    mapping, path = read_mapping(args.calibration_dir)
     target = registry.get(saved_target(mapping))
-    show(target.report(Path(args.calibration_dir), mapping, args), args.json)
+    refined = [camera.name for camera in refined_from_mapping(mapping, str(path))]
+    outcome = target.report(Path(args.calibration_dir), mapping, args)
+    if refined:  # the rebuilt problem's cameras have the refined intrinsics
+        outcome = Outcome(
+            (*outcome.lines, f"intrinsics: the refined ones of {path} ({', '.join(refined)})"),
+            {**outcome.mapping, "refined_intrinsics": refined},
+        )
+    show(outcome, args.json)
     return 0

@@ -90,7 +90,11 @@ class FieldTarget:
         from calibrate.targets.field.simulate import FIELD_SIMULATION_FILES
 
         return FIELD_SIMULATION_FILES
-    calibration_outputs = ("calibration.yaml", "calibrated.urdf", "report.md", "figures")
+    #: as a point target's (a rerun removes a carpet calibration's camera files too)
+    calibration_outputs = (
+        "calibration.yaml", "calibrated.urdf", "camera.yaml", "camera_*.yaml", "report.md",
+        "figures",
+    )  # fmt: skip
     calibrate_options = "field"
 
     # -- its part of a dataset -----------------------------------------------------------
