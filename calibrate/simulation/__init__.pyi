@@ -2,6 +2,12 @@
 projection of known ground points, false detections, the dataset and its writer."""
 
 from calibrate.simulation.assembly import frame_table, lean_metadata, simulated_dataset
+from calibrate.simulation.camera_error import (
+    CameraError,
+    parse_camera_error,
+    true_camera,
+    true_cameras,
+)
 from calibrate.simulation.false_detections import FALSE_KINDS, add_false_detections
 from calibrate.simulation.imaging import Exposure, expose, ray_grid
 from calibrate.simulation.imu import imu_track, record_imu
@@ -28,25 +34,35 @@ from calibrate.simulation.projection import (
     sightings_of,
     with_pixel_noise,
 )
-from calibrate.simulation.recording import RobotRecording, record_session
+from calibrate.simulation.recording import (
+    RobotRecording,
+    record_session,
+    true_model,
+    truth_of_selection,
+)
 from calibrate.simulation.session import Simulation
 from calibrate.simulation.settings import LEAN_LIMIT_DEG, SimulationSettings, default_camera
 from calibrate.simulation.sightings import TRUE_KIND, Sightings, detections_of, merge_sightings
 from calibrate.simulation.sweep import camera_depression, feet_level_quaternions, neck_sweep
 from calibrate.simulation.torso import feet_to_torso_track, lean_torso_track, torso_track
 from calibrate.simulation.truth import (
+    INTRINSICS_KEY,
     PAPER_TRUTH_DEG,
     TRUTH_FILE,
+    intrinsics_entry,
     paper_truth,
     random_truth,
+    read_true_intrinsics,
     read_truth,
     read_truth_mapping,
+    true_intrinsics,
     truth_path,
 )
 from calibrate.simulation.writer import SIMULATION_FILES, write_simulated_dataset, write_simulation
 
 __all__ = [
     "FALSE_KINDS",
+    "INTRINSICS_KEY",
     "LEAN_LIMIT_DEG",
     "LEAN_PERIODS_S",
     "PAPER_TRUTH_DEG",
@@ -54,6 +70,7 @@ __all__ = [
     "STANCES",
     "TRUE_KIND",
     "TRUTH_FILE",
+    "CameraError",
     "Exposure",
     "JointTrajectory",
     "KnownPoints",
@@ -75,6 +92,7 @@ __all__ = [
     "frame_joints",
     "frame_table",
     "imu_track",
+    "intrinsics_entry",
     "joint_limits",
     "lean_angles",
     "lean_joints",
@@ -83,10 +101,12 @@ __all__ = [
     "merge_sightings",
     "neck_sweep",
     "paper_truth",
+    "parse_camera_error",
     "project_known_points",
     "project_points",
     "random_truth",
     "ray_grid",
+    "read_true_intrinsics",
     "read_truth",
     "read_truth_mapping",
     "record_imu",
@@ -97,6 +117,11 @@ __all__ = [
     "sweep_joints",
     "torso_axis",
     "torso_track",
+    "true_camera",
+    "true_cameras",
+    "true_intrinsics",
+    "true_model",
+    "truth_of_selection",
     "truth_path",
     "waist_joints",
     "with_pixel_noise",

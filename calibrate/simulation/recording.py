@@ -23,13 +23,17 @@ A target's simulator adds what the cameras see of it at the true poses
 
 from __future__ import annotations
 
+import logging
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 from calibrate.exceptions import CalibrationError
+from calibrate.session.dataset import SINGLE_CAMERA
 from calibrate.session.joint_stream import JointStream
+from calibrate.simulation.camera_error import true_cameras
 from calibrate.simulation.imu import imu_track, record_imu
 from calibrate.simulation.motion import (
     JointTrajectory,
@@ -42,7 +46,9 @@ from calibrate.simulation.torso import torso_track
 from estimation.imu_log import ImuSamples
 from ipm.camera import CameraModel
 from robot_description.model import CameraPoses, RobotModel
-from robot_description.offsets import JOINT_PREFIX
+from robot_description.offsets import JOINT_PREFIX, canonical
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -68,6 +74,10 @@ class RobotRecording:
         frame_quaternions: (F, 4) per-state IMU orientations (x, y, z, w), or None.
         imu: raw IMU samples, or None.
         true_poses: (R,) true camera poses of the frame rows.
+        true_cameras: the recording cameras' true intrinsics, named as the dataset names
+            them (``camera`` for a one-camera dataset): the dataset's with the settings'
+            camera error (:mod:`calibrate.simulation.camera_error`); the very same objects
+            without one.
     """
 
     robot: RobotModel
@@ -83,6 +93,7 @@ class RobotRecording:
     frame_quaternions: np.ndarray | None
     imu: ImuSamples | None
     true_poses: CameraPoses
+    true_cameras: dict[str, CameraModel]
 
     @property
     def camera_names(self) -> list[str]:
@@ -95,8 +106,9 @@ class RobotRecording:
         return np.arange(len(self.state), dtype=np.int64)
 
     def camera_views(self) -> list[tuple[CameraModel, np.ndarray, CameraPoses]]:
-        """Per recording camera: its intrinsics, its (R_k,) frame rows and their true poses."""
-        models = list(self.cameras.values()) if self.cameras is not None else [self.camera]
+        """Per recording camera: its true intrinsics (what its images are made through), its
+        (R_k,) frame rows and their true poses."""
+        models = list(self.true_cameras.values())
         views = []
         for k, model in enumerate(models):
             rows = np.flatnonzero(self.row_camera == k)
@@ -123,7 +135,11 @@ def record_session(
 ) -> RobotRecording:
     """Simulate what ``robot`` with the true offsets ``truth`` [rad] records in a session.
 
-    ``robot`` must have the truth's offsets in its offset set. ``camera``: the
+    Offsets of ``truth`` beyond ``robot``'s offset set (a mount yaw on a robot whose
+    set is the paper's five) are added to the model simulated (:func:`true_model`):
+    they act on the true poses, and the recording's robot and truth have them; the
+    dataset does not name an offset set (its calibration estimates the robot
+    config's). ``camera``: the
     intrinsics of a one-camera session (default :func:`default_camera`);
     ``cameras``: name -> intrinsics of the cameras that record (a robot with
     several cameras, a version-2 dataset). ``trajectory``: instead of the neck
@@ -132,6 +148,8 @@ def record_session(
     stand as without it. ``rng`` draws every random number, in a fixed order.
     """
     camera = _dataset_camera(robot, camera, cameras)
+    true_intrinsics = true_cameras(nominal_cameras(camera, cameras), settings.camera_error)
+    robot, truth = true_model(robot, truth)
     x_true = _true_offsets(robot, truth)
     stamps = exposure_stamps(settings, rng)
     sweep_cameras = (0,) if cameras is None else tuple(robot.camera_names.index(c) for c in cameras)
@@ -160,6 +178,7 @@ def record_session(
         frame_quaternions=frame_quaternions,
         imu=imu_samples,
         true_poses=true_poses,
+        true_cameras=true_intrinsics,
     )
 
 
@@ -179,13 +198,56 @@ def _dataset_camera(
     return next(iter(cameras.values()))
 
 
+def nominal_cameras(
+    camera: CameraModel, cameras: Mapping[str, CameraModel] | None
+) -> dict[str, CameraModel]:
+    """The recording cameras' intrinsics as the dataset names them: ``cameras``, or the
+    one ``camera`` under the name ``camera``."""
+    return dict(cameras) if cameras is not None else {SINGLE_CAMERA: camera}
+
+
+def true_model(
+    robot: RobotModel, truth: Mapping[str, float]
+) -> tuple[RobotModel, dict[str, float]]:
+    """The model a session with the true offsets ``truth`` [rad] is simulated with, and the
+    truth in its names: ``robot`` itself when its offset set has every name of ``truth``,
+    else ``robot`` with the others appended to its set. A truth name that is another name
+    of a model offset (``camera_roll`` for ``neck_roll``) is taken as the model's."""
+    names = {canonical(name): name for name in robot.offsets}
+    renamed = {names.get(canonical(name), name): value for name, value in truth.items()}
+    extra = tuple(name for name in renamed if name not in robot.offsets)
+    if not extra:
+        return robot, renamed
+    return RobotModel(robot.config, (*robot.offsets, *extra)), renamed
+
+
+def truth_of_selection(
+    truth: Mapping[str, float],
+    candidates: tuple[str, ...],
+    chosen: tuple[str, ...],
+    reasons: Mapping[str, str] | None = None,
+) -> dict[str, float]:
+    """The truth [rad] a session of a robot whose offsets are chosen on the data is
+    simulated with: the candidates the session's choice keeps, and every name of ``truth``
+    that is not a candidate. A candidate left out (its calibration will not estimate it)
+    is simulated as 0 (the truth of what is calibrated); a nonzero one is logged (-v) with
+    ``reasons`` [name] (why it was left out)."""
+    kept = {}
+    for name, value in truth.items():
+        if name in chosen or name not in candidates:
+            kept[name] = value
+        elif value != 0.0:
+            why = (reasons or {}).get(name, "the session's choice of offsets leaves it out")
+            log.info(
+                "simulate: the truth's %s (%+.3f deg) is simulated as 0: %s",
+                name, math.degrees(value), why,
+            )  # fmt: skip
+    return kept
+
+
 def _true_offsets(robot: RobotModel, truth: Mapping[str, float]) -> np.ndarray:
-    """(K,) the true offsets [rad] in ``robot.offsets`` order (0 where ``truth`` has none)."""
-    unknown = sorted(set(truth) - set(robot.offsets))
-    if unknown:
-        raise CalibrationError(
-            f"simulate: truth offsets {unknown} are not in the model's offset set {list(robot.offsets)}"
-        )
+    """(K,) the true offsets [rad] in ``robot.offsets`` order (0 where ``truth`` has none;
+    ``truth`` has no other names: :func:`true_model`)."""
     return np.array([truth.get(name, 0.0) for name in robot.offsets])
 
 

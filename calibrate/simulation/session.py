@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calibrate.session.dataset import Dataset
+from ipm.camera import CameraModel
 from robot_description.model import CameraPoses
 
 
@@ -16,7 +17,9 @@ class Simulation:
 
     ``false_mask`` (N,) bool and ``detection_kinds`` (N,) str (``"true"`` or a
     kind of FALSE_KINDS but ``"mix"``) are aligned with ``dataset.detections``;
-    ``n_false = false_mask.sum()``. Neither is written to disk.
+    ``n_false = false_mask.sum()``. Neither is written to disk. ``true_cameras``:
+    with a camera error, the true intrinsics by camera name (``camera`` for a
+    one-camera dataset), written to truth.yaml; None: the dataset's are the true ones.
     """
 
     dataset: Dataset
@@ -26,3 +29,4 @@ class Simulation:
     n_false: int
     false_mask: np.ndarray
     detection_kinds: np.ndarray
+    true_cameras: dict[str, CameraModel] | None = None

@@ -6,12 +6,14 @@ Angles are in radians unless a name ends in ``_deg``; times in seconds.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from calibrate.exceptions import CalibrationError
 from calibrate.session.dataset import Placement
+from calibrate.simulation.camera_error import CameraError, check_camera_errors
 from calibrate.simulation.false_detections import FALSE_KINDS
 from ipm.camera import CameraModel
 
@@ -62,8 +64,14 @@ class SimulationSettings:
     #: late by this much (the dataset's true time offset is its negative)
     latency: float | None = None
     joint_rate: float = 200.0  # [Hz] of joints.csv
+    #: The true intrinsics' error (:mod:`calibrate.simulation.camera_error`): None (the
+    #: dataset's camera is the true one), one CameraError for every recording camera, or
+    #: {camera name: CameraError} (a one-camera dataset's camera is ``camera``). The
+    #: images are made through the true camera; the dataset gets the nominal one.
+    camera_error: CameraError | Mapping[str, CameraError] | None = None
 
     def __post_init__(self) -> None:
+        check_camera_errors(self.camera_error)
         if self.latency is not None and not abs(self.latency) < 1.0:  # also refuses NaN
             raise CalibrationError(f"simulate: --latency must be within +-1 s, got {self.latency}")
         if not (math.isfinite(self.joint_rate) and self.joint_rate >= 10.0):

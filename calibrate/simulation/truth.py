@@ -3,18 +3,24 @@ drawn at random), and read back from the ``truth.yaml`` beside its dataset.
 
 The simulator writes the true offsets (and a target's own truths, such as the
 field's placement error) there, never into the dataset; reports and summaries
-show a comparison column when it is present.
+show a comparison column when it is present. A session with a camera error
+(:mod:`calibrate.simulation.camera_error`) also has ``intrinsics:``: each
+camera's name (``camera`` for a one-camera dataset) -> its true intrinsics in
+the keys of a dataset's camera entry (``width``, ``height``, ``camera_matrix``,
+``distortion_model``, ``distortion_coefficients``).
 """
 
 from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ipm.camera import CameraModel
 from robot_description.offsets import OffsetError, read_offsets, split_camera
 from robot_description.plumbing.errors import IpmcalError
 from robot_description.plumbing.safe_yaml import read_yaml
@@ -23,6 +29,8 @@ log = logging.getLogger(__name__)
 
 #: The simulator's truth beside a simulated dataset (not part of the dataset contract).
 TRUTH_FILE = "truth.yaml"
+#: truth.yaml's key of the true intrinsics (present only with a camera error).
+INTRINSICS_KEY = "intrinsics"
 
 #: The paper's offsets (section 4: torso roll 7 deg, camera yaw 1.4 deg) plus small others [deg].
 PAPER_TRUTH_DEG = {
@@ -75,3 +83,43 @@ def read_truth_mapping(root: str | Path | None) -> dict[str, Any] | None:
     """The whole parsed ``truth.yaml`` (a target's own truths beside the offsets)."""
     path = truth_path(root)
     return None if path is None else read_yaml(path, OffsetError)
+
+
+def intrinsics_entry(true_cameras: Mapping[str, CameraModel] | None) -> dict[str, Any]:
+    """truth.yaml's ``intrinsics:`` entry of the true cameras (name -> intrinsics); empty
+    for None (a session without a camera error: the dataset's cameras are the true ones)."""
+    if true_cameras is None:
+        return {}
+    return {INTRINSICS_KEY: {name: camera.to_mapping() for name, camera in true_cameras.items()}}
+
+
+def true_intrinsics(
+    mapping: Mapping[str, Any] | None, source: str = TRUTH_FILE
+) -> dict[str, CameraModel] | None:
+    """The true intrinsics by camera name in a parsed truth.yaml (``read_truth_mapping``);
+    None when it has none (the dataset's cameras are the true ones). A bad entry raises
+    one line naming ``source`` and the camera."""
+    if mapping is None or INTRINSICS_KEY not in mapping:
+        return None
+    entry = mapping[INTRINSICS_KEY]
+    if not isinstance(entry, dict) or not entry:
+        raise OffsetError(f"{source}: key '{INTRINSICS_KEY}' must map camera names to intrinsics")
+    cameras = {}
+    for name, value in entry.items():
+        where = f"{source}: {INTRINSICS_KEY}.{name}"
+        if not isinstance(value, dict):
+            raise OffsetError(
+                f"{where}: must be a camera entry (width, height, camera_matrix, ...)"
+            )
+        cameras[str(name)] = CameraModel.from_mapping(value, where)
+    return cameras
+
+
+def read_true_intrinsics(root: str | Path | None) -> dict[str, CameraModel] | None:
+    """The true intrinsics beside a simulated dataset (truth.yaml's ``intrinsics:``), or None
+    (no truth.yaml, none in it, or a bad one: warned, as it is optional)."""
+    try:
+        return true_intrinsics(read_truth_mapping(root), str(truth_path(root)))
+    except IpmcalError as error:
+        log.warning("ignoring %s's intrinsics: %s", TRUTH_FILE, error)
+    return None

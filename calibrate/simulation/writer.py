@@ -15,7 +15,7 @@ from calibrate.exceptions import CalibrationError
 from calibrate.session.dataset import Dataset, default_image_paths
 from calibrate.session.writer import write_dataset
 from calibrate.simulation.session import Simulation
-from calibrate.simulation.truth import TRUTH_FILE
+from calibrate.simulation.truth import TRUTH_FILE, intrinsics_entry
 from robot_description.offsets import write_offsets
 from robot_description.plumbing.files import atomic_path, output_folder
 from robot_description.urdf import BUNDLED_ROBOTS
@@ -40,7 +40,10 @@ def write_simulation(simulation: Simulation, out_dir: str | Path) -> Path:
     """
     out = Path(out_dir)
     with output_folder(out, SIMULATION_FILES) as folder:
-        write_simulated_dataset(folder, simulation.dataset, simulation.images, simulation.truth)
+        write_simulated_dataset(
+            folder, simulation.dataset, simulation.images, simulation.truth,
+            **intrinsics_entry(simulation.true_cameras),
+        )  # fmt: skip
     return out
 
 

@@ -102,6 +102,16 @@ def _images(parser: argparse.ArgumentParser) -> None:
         # no argparse choices: a bad kind is one CalibrationError line, exit 2
         help=f"kind of false detection: {'|'.join(FALSE_KINDS)} (default random)",
     )
+    parser.add_argument(
+        "--camera-error",
+        action="append",
+        default=None,
+        metavar="[CAMERA:]KEY=VALUE,...",
+        help="the true intrinsics differ from the dataset's by this (truth.yaml records them): "
+        "fx, fy in %% or px (fx=1.5%%, fy=7px), cx, cy [px], k1, k2 added to the distortion; "
+        "e.g. fx=1.5%%,fy=1.5%%,cx=6,cy=-4; without CAMERA: every camera; repeat with "
+        "CAMERA: per camera (top:fx=1%%,cx=6)",
+    )
 
 
 def _streams(parser: argparse.ArgumentParser, targets: list) -> None:  # noqa: ANN001
@@ -254,6 +264,7 @@ def run(args: argparse.Namespace) -> int:
 
     from calibrate import registry
     from calibrate.exceptions import CalibrationError
+    from calibrate.simulation.camera_error import parse_camera_error
     from calibrate.simulation.settings import SimulationSettings
     from calibrate.simulation.truth import paper_truth, random_truth
     from calibrate.targets.base import SimulationRequest
@@ -281,6 +292,7 @@ def run(args: argparse.Namespace) -> int:
         n_frames=frames,
         frame_interval=interval,
         render=args.render,
+        camera_error=parse_camera_error(args.camera_error),
         noise_px=args.noise_px,
         false_positive_rate=args.false_frac,
         false_kind=args.false_kind,

@@ -4,8 +4,11 @@ The robot's session is the simulation room's (:func:`calibrate.simulation.record
 record_session`: motion, encoders, IMU, true camera poses). What its cameras see of
 the carpet is either the marker centres and corners projected through the exact
 camera model plus pixel noise, or (``render=True``) the markers found by the real
-ArUco detector in images rendered through the exact camera model. False detections
-(:mod:`calibrate.simulation.false_detections`) are applied to either kind.
+ArUco detector in images rendered through the exact camera model. That camera model
+is the true one: the dataset's, or with ``settings.camera_error`` the dataset's with
+that error (:mod:`calibrate.simulation.camera_error`; the dataset keeps the nominal
+one). False detections (:mod:`calibrate.simulation.false_detections`) are applied
+to either kind.
 
 ``Simulation.false_mask`` and ``detection_kinds`` record which detections are
 false (for tests); the dataset written to disk does not.
@@ -35,7 +38,7 @@ from calibrate.simulation.projection import (
     sightings_of,
     with_pixel_noise,
 )
-from calibrate.simulation.recording import RobotRecording, record_session
+from calibrate.simulation.recording import RobotRecording, record_session, truth_of_selection
 from calibrate.simulation.session import Simulation
 from calibrate.simulation.settings import SimulationSettings, default_camera
 from calibrate.simulation.sightings import TRUE_KIND, Sightings, detections_of, merge_sightings
@@ -73,8 +76,14 @@ def simulate(
 ) -> Simulation:
     """Simulate one calibration session of ``robot`` with the true offsets ``truth`` [rad].
 
-    ``robot`` must have the truth's offsets in its offset set; ``robot_reference``
-    is what dataset.yaml names as the robot (a bundled name or a URDF path).
+    Offsets of ``truth`` that ``robot``'s offset set lacks (a mount yaw on a robot
+    whose set is the paper's five) act on the true poses too; the dataset names no
+    offset set, so its calibration estimates the robot config's
+    (:func:`calibrate.simulation.recording.true_model`). A robot whose set is chosen on
+    the data (``offsets: auto``) is simulated with the candidates this session's choice
+    keeps (a left-out candidate as 0) and the truth's other offsets.
+    ``robot_reference`` is what dataset.yaml names as the robot (a bundled name or a
+    URDF path).
 
     ``cameras`` (a robot with several cameras): camera name -> intrinsics of the
     cameras that record (a version-2 dataset). Every camera takes an image of
@@ -109,6 +118,7 @@ def simulate(
     return Simulation(
         dataset, recording.truth, recording.true_poses, images, seen.n_false,
         kinds != TRUE_KIND, kinds,
+        true_cameras=None if settings.camera_error is None else recording.true_cameras,
     )  # fmt: skip
 
 
@@ -123,14 +133,15 @@ def _offset_set_of_this_session(
 ) -> tuple[RobotModel, dict[str, float]]:
     """A robot whose offset set is chosen on the data (``offsets: auto``, a robot without
     a neck: the set depends on the sweep): the set decided on this very session (as
-    calibration will), and the truth of that set."""
+    calibration will), and the truth of that set plus the truth's offsets that are not
+    candidates (they act on the true poses: :func:`calibrate.simulation.recording.true_model`)."""
     fixed = RobotModel(dataclasses.replace(robot.config, offsets_auto=False), robot.offsets)
     probe = simulate(
         fixed, truth, settings, camera=camera, carpet=carpet, cameras=cameras,
         trajectory=trajectory,
     )  # fmt: skip
-    robot, _ = choose_on(probe.dataset, robot, CalibrationProblem.build)
-    return robot, {k: v for k, v in truth.items() if k in robot.offsets}
+    chosen, selection = choose_on(probe.dataset, robot, CalibrationProblem.build)
+    return chosen, truth_of_selection(truth, robot.offsets, chosen.offsets, selection.left_out)
 
 
 def _sightings_of_every_camera(

@@ -28,8 +28,9 @@ import numpy as np
 from calibrate.session.dataset import Dataset, Detections, Placement
 from calibrate.simulation.assembly import lean_metadata, simulated_dataset
 from calibrate.simulation.motion import JointTrajectory
-from calibrate.simulation.recording import record_session
+from calibrate.simulation.recording import record_session, truth_of_selection
 from calibrate.simulation.settings import SimulationSettings
+from calibrate.simulation.truth import intrinsics_entry
 from calibrate.simulation.writer import write_simulated_dataset
 from calibrate.targets.field.defaults import FIELD_FRAMES, FIELD_LEAN_DEG
 from calibrate.targets.field.detect import detect_line_points
@@ -77,6 +78,8 @@ class FieldSimulation:
     placement_error: tuple[float, float, float]
     true_poses: CameraPoses
     images: list[np.ndarray] | None
+    #: the cameras' true intrinsics by name with a camera error (None: the dataset's)
+    true_cameras: dict[str, CameraModel] | None = None
 
 
 def _line_samples(field: FieldModel, spacing: float) -> np.ndarray:
@@ -228,7 +231,9 @@ def simulate_field(
         robot_reference=options.robot_reference,
         robot_config_reference=options.robot_config_reference,
     )
-    points, images = _line_points(field, dataset, recording.true_poses, settings, options, rng)
+    points, images = _line_points(
+        field, dataset, recording.true_poses, recording.true_cameras, settings, options, rng
+    )
     return FieldSimulation(
         dataset=dataset,
         field=field,
@@ -238,6 +243,7 @@ def simulate_field(
         placement_error=tuple(float(v) for v in error),
         true_poses=recording.true_poses,
         images=images,
+        true_cameras=None if settings.camera_error is None else recording.true_cameras,
     )
 
 
@@ -255,8 +261,8 @@ def _offset_set_of_this_session(
         every, truth, field, dataclasses.replace(settings, render=False), options
     )
     probe_session = FieldSession(probe.dataset, field, probe.points)
-    robot = choose_on_session(probe_session, robot)[0]
-    return robot, {k: v for k, v in truth.items() if k in robot.offsets}
+    chosen, selection = choose_on_session(probe_session, robot)
+    return chosen, truth_of_selection(truth, robot.offsets, chosen.offsets, selection.left_out)
 
 
 def _drawn_placement_error(rng: np.random.Generator) -> tuple[float, float, float]:
@@ -287,25 +293,27 @@ def _line_points(
     field: FieldModel,
     dataset: Dataset,
     poses: CameraPoses,
+    true_cameras: dict[str, CameraModel],
     settings: SimulationSettings,
     options: FieldSimulationOptions,
     rng: np.random.Generator,
 ) -> tuple[LinePoints, list[np.ndarray] | None]:
-    """What the cameras record of the field at the true ``poses``: line points found in
-    rendered images (and the images), or projected ones (and None)."""
+    """What the cameras record of the field at the true ``poses`` through their
+    ``true_cameras`` (name -> intrinsics): line points found in rendered images (and the
+    images), or projected ones (and None)."""
     # each camera sees the field through its own intrinsics (frame rows: state-major)
     frame_cameras = dataset.frame_cameras()
-    views = [
-        (model, np.flatnonzero(frame_cameras == name))
-        for name, model in dataset.camera_models.items()
-    ]
+    views = [(model, np.flatnonzero(frame_cameras == name)) for name, model in true_cameras.items()]
     if settings.render:
-        models = [dataset.camera_models[name] for name in frame_cameras]
+        models = [true_cameras[name] for name in frame_cameras]
         images = render_session(field, models, poses, rng)
+        # the detector knows the nominal camera only, as a robot's does
         points = _merged(
             [
-                detect_line_points([images[r] for r in rows], dataset.frames.frame_ids[rows], model)
-                for model, rows in views
+                detect_line_points(
+                    [images[r] for r in rows], dataset.frames.frame_ids[rows], nominal
+                )
+                for (_, rows), nominal in zip(views, dataset.camera_models.values(), strict=True)
             ]
         )
         return points, images
@@ -345,6 +353,7 @@ def write_field_simulation(simulation: FieldSimulation, out_dir: str | Path) -> 
                 "yaw_deg": math.degrees(placement.yaw),
             },
             placement_error={"place_x": dx, "place_y": dy, "place_yaw_deg": math.degrees(dyaw)},
+            **intrinsics_entry(simulation.true_cameras),
         )
         write_field(simulation.field, folder / FIELD_FILE)
         write_line_points(simulation.points, folder / LINE_POINTS_FILE)
