@@ -9,6 +9,10 @@ transmission tags, comments):
 - ``camera_roll`` (``neck_roll``), ``camera_pitch``, ``camera_yaw``: the camera
   mount joint's origin is post-multiplied by ``Rz(yaw) * Ry(pitch) * Rx(roll)``
   about the camera's up, left and forward axes.
+- ``camera_x``, ``camera_y``, ``camera_z`` [m]: added to the camera mount
+  joint's translation along the camera's forward, left and up axes as the
+  origin mounts it: ``xyz += R_origin * shift`` (the shifts come before the
+  mount rotations in the chain, so the origin's rotation is the URDF's own).
 - ``torso_roll`` / ``torso_pitch``: the torso -> IMU fixed joint gets rotation
   ``R_torso_imu * Ry(-pitch) * Rx(-roll)``. A URDF whose IMU is the torso gets
   a link ``ipmcal_imu_link`` on a fixed joint ``ipmcal_imu_link_joint``; the
@@ -49,7 +53,8 @@ def _origin(joint: ET.Element) -> ET.Element:
 
 
 def calibrated_urdf_text(robot: RobotModel, offsets_rad: Mapping[str, float]) -> str:
-    """The URDF text of ``robot`` with ``offsets_rad`` [rad] folded into joint origins.
+    """The URDF text of ``robot`` with ``offsets_rad`` [rad] (camera position offsets
+    [m]) folded into joint origins.
 
     ``offsets_rad`` may name any subset of ``robot.offsets``; others are zero.
     """
@@ -70,13 +75,18 @@ def calibrated_urdf_text(robot: RobotModel, offsets_rad: Mapping[str, float]) ->
         ET.SubElement(joint, "origin", xyz="0 0 0", rpy="0 0 0")
         joints[ADDED_IMU_JOINT] = joint
     # fold in chain order: R_torso_imu * Ry(-pitch) * Rx(-roll) and
-    # R_mount * Rz(yaw) * Ry(pitch) * Rx(roll)
+    # T_mount * Trans(x, y, z) * Rz(yaw) * Ry(pitch) * Rx(roll)
     for site in chain_order(list(robot.sites)):
         value = float(offsets_rad.get(site.offset, 0.0))
         if value == 0.0:
             continue
         origin = _origin(joints[site.joint])
         rpy = np.array([float(v) for v in origin.get("rpy", "0 0 0").split()])
+        if site.prismatic:  # Trans(xyz) Rot(rpy) Trans(a d) = Trans(xyz + Rot(rpy) a d) Rot(rpy)
+            xyz = np.array([float(v) for v in origin.get("xyz", "0 0 0").split()])
+            xyz = xyz + rpy_to_matrix(rpy) @ (site.axis * value)
+            origin.set("xyz", " ".join(repr(float(v)) for v in xyz))
+            continue
         rotation = rpy_to_matrix(rpy) @ rotation_about(site.axis, value)
         origin.set("rpy", " ".join(repr(float(v)) for v in matrix_to_rpy(rotation)))
     # ElementTree drops what precedes the root (declaration, header comments): keep it

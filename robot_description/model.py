@@ -1,8 +1,9 @@
 """The robot model: a URDF in Pinocchio, with the offsets as virtual joints.
 
 ``RobotModel`` holds two Pinocchio models of one URDF: ``plain_model`` (the
-URDF as written) and ``model`` (with one virtual revolute joint per offset,
-see :mod:`robot_description.virtual_joints`). Joint values are addressed by
+URDF as written) and ``model`` (with one virtual joint per offset, revolute for
+an angle and prismatic for a camera position offset, see
+:mod:`robot_description.virtual_joints`). Joint values are addressed by
 URDF joint name through ``idx_q`` (``continuous`` joints take cos/sin).
 """
 
@@ -191,8 +192,8 @@ class RobotModel:
         Args:
             joints: URDF joint name -> (F,) positions [rad or m]; joints the
                 robot config fixes may be missing. Unknown names are an error.
-            offsets: (K,) offset values [rad] in the order of ``self.offsets``
-                (default zeros).
+            offsets: (K,) offset values [rad], lengths [m], in the order of
+                ``self.offsets`` (default zeros).
         """
         unknown = sorted(set(joints) - set(self.joint_names))
         if unknown:
@@ -454,7 +455,7 @@ class RobotModel:
             joints: URDF joint name -> (F,) positions [rad].
             imu_quaternions: (F, 4) measured IMU orientations (x, y, z, w).
             placement: feet centre on the carpet (x [m], y [m], yaw [rad]).
-            offsets: (K,) offsets [rad] in the order of ``self.offsets``.
+            offsets: (K,) offsets [rad], lengths [m], in the order of ``self.offsets``.
             cameras: (F,) each frame's camera (names or indices; default the first).
         """
         q = self.configuration(joints, offsets)
@@ -502,7 +503,10 @@ class OffsetPoseFunction:
     for any x the product of exponentials gives every target placement
     exactly, and its derivatives, with vectorised numpy, no per-frame loop:
     ``T_torso_X(x) = exp(xi_1 x_1) ... exp(xi_m x_m) T_torso_X(0)`` over the
-    offset joints above X, root to leaf.
+    offset joints above X, root to leaf. A revolute joint's screw turns about
+    its axis through its origin; a prismatic joint's (a camera position
+    offset, x in [m]) is a pure translation along its axis, which moves the
+    points after it by the axis and turns nothing.
     """
 
     def __init__(
@@ -553,6 +557,8 @@ class OffsetPoseFunction:
         points = np.einsum("fji,fkj->fki", R_root_torso, t_root_joint - t_root_torso[:, None])
         self._axes = axes / np.linalg.norm(axes, axis=-1, keepdims=True)
         self._points = points
+        #: (K,) which offset joints are prismatic (their x [m], a translation along the axis)
+        self._prismatic = np.array([site.prismatic for site in robot.sites], dtype=bool)
         # targets at x = 0, torso frame
         self._R0 = {
             "imu": kinematics.R_torso_imu,
@@ -581,15 +587,23 @@ class OffsetPoseFunction:
 
     def _targets(self, x: np.ndarray, with_derivative: bool):  # noqa: ANN202
         n, k_all = self.n_frames, self.n_offsets
-        rotations = [rotation_about(self._axes[:, k], x[k]) for k in range(k_all)]
+        rotations = [
+            None if self._prismatic[k] else rotation_about(self._axes[:, k], x[k])
+            for k in range(k_all)
+        ]
         result_R, result_p, phis, dps = {}, {}, {}, {}
         for key, chain in self._chains.items():
             R_pre = np.broadcast_to(np.eye(3), (n, 3, 3))
             t_pre = np.zeros((n, 3))
             phi = np.zeros((n, k_all, 3))
             moved_points = np.zeros((n, k_all, 3))
+            shifts = {}  # prismatic k: d p / d x_k, the axis as the joints before it turn it
             for k, sign in chain:
                 axis, point = sign * self._axes[:, k], self._points[:, k]
+                if self._prismatic[k]:  # exp of a pure translation: T_k = (I, axis x_k)
+                    shifts[k] = np.einsum("fij,fj->fi", R_pre, axis)
+                    t_pre = shifts[k] * x[k] + t_pre
+                    continue
                 phi[:, k] = np.einsum("fij,fj->fi", R_pre, axis)
                 moved_points[:, k] = np.einsum("fij,fj->fi", R_pre, point) + t_pre
                 R_k = rotations[k] if sign > 0 else np.swapaxes(rotations[k], -1, -2)
@@ -601,6 +615,8 @@ class OffsetPoseFunction:
             if with_derivative:
                 phis[key] = phi
                 dps[key] = np.cross(phi, result_p[key][:, None, :] - moved_points)
+                for k, shift in shifts.items():
+                    dps[key][:, k] = shift
         if self._camera_slot is not None:  # each frame's own camera
             rows, slot = np.arange(n), self._camera_slot
             for result in (result_R, result_p, phis, dps):
@@ -632,7 +648,7 @@ class OffsetPoseFunction:
         return (kinematics, derivative) if with_derivative else kinematics
 
     def __call__(self, x: np.ndarray | Sequence[float]) -> CameraPoses:
-        """Camera poses at offsets x (K,) [rad]."""
+        """Camera poses at offsets x (K,) [rad], lengths [m]."""
         kinematics, _ = self._targets(self._check(x), False)
         R, t, _ = camera_pose_chain(kinematics, self.R_world_imu, self.placement)
         return CameraPoses(R, t)

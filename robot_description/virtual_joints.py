@@ -1,7 +1,8 @@
-"""Offsets as virtual joints: rewrite a URDF tree so each offset is a revolute joint.
+"""Offsets as virtual joints: rewrite a URDF tree so each offset is a joint.
 
 The rewritten URDF is what Pinocchio loads as the *augmented* model. Each
-virtual joint's position is its offset [rad]:
+virtual joint's position is its offset ([rad] for a revolute joint, [m] for a
+prismatic one):
 
 - ``neck_yaw`` / ``neck_pitch`` / ``joint:<name>``: a joint with the same axis
   right after the real joint (the encoder zero moves).
@@ -10,6 +11,13 @@ virtual joint's position is its offset [rad]:
   left and forward axes (body convention; optical -y, -x, z), after the camera
   mount joint (which must be fixed), in that order: the mount rotation is
   ``Rz(yaw) * Ry(pitch) * Rx(roll)`` as in a URDF ``rpy``.
+- ``camera_x``, ``camera_y``, ``camera_z``: prismatic joints along the
+  camera's forward, left and up axes (optical z, -x, -y), right after the mount
+  joint and before the mount rotations: mount -> x -> y -> z -> yaw -> pitch ->
+  roll -> camera. So the shift is along the camera's axes as the URDF mounts
+  it, the rotations turn the camera about its shifted origin, and the export
+  writes the shift as ``xyz += R_mount * (x, y, z)`` into the mount joint's
+  origin, whatever the rotations (one joint origin holds both exactly).
 - ``torso_pitch``, ``torso_roll``: joints after the torso -> IMU fixed joint,
   about the IMU's -y, then -x, so that ``R_torso_imu' = R_torso_imu *
   Ry(-pitch) * Rx(-roll)`` and ``R_world_torso = R_world_imu * Rx(roll) *
@@ -31,6 +39,7 @@ from robot_description.offsets import (
     JOINT_PREFIX,
     canonical,
     check_offset_names,
+    is_length,
     split_camera,
 )
 from robot_description.urdf import UrdfTree
@@ -48,6 +57,12 @@ class OffsetSite:
     offset: str
     joint: str  # the URDF joint whose origin the export changes
     axis: np.ndarray  # (3,) axis of the virtual joint, in the joint's child frame
+    #: ``revolute`` (an angle [rad] about ``axis``) or ``prismatic`` (a shift [m] along it)
+    kind: str = "revolute"
+
+    @property
+    def prismatic(self) -> bool:
+        return self.kind == "prismatic"
 
     @property
     def virtual_joint(self) -> str:
@@ -59,17 +74,22 @@ _CAMERA_AXES = {
     "optical": {"roll": (0.0, 0.0, 1.0), "pitch": (-1.0, 0.0, 0.0), "yaw": (0.0, -1.0, 0.0)},
     "body": {"roll": (1.0, 0.0, 0.0), "pitch": (0.0, 1.0, 0.0), "yaw": (0.0, 0.0, 1.0)},
 }
+#: The axis a position offset shifts along: x forward (the roll axis), y left, z up.
+_POSITION_AXES = {"x": "roll", "y": "pitch", "z": "yaw"}
 #: Insertion order of virtual joints that share a real joint. Each one goes
-#: right after the real joint, so the chain is the reverse: mount -> yaw ->
-#: pitch -> roll -> camera, and torso -> IMU mount -> pitch -> roll -> IMU.
+#: right after the real joint, so the chain is the reverse: mount -> x -> y ->
+#: z -> yaw -> pitch -> roll -> camera, and torso -> IMU mount -> pitch -> roll -> IMU.
 _INSERTION_ORDER = {
     "torso_roll": 0, "torso_pitch": 1, "camera_roll": 0, "camera_pitch": 1, "camera_yaw": 2,
+    "camera_z": 3, "camera_y": 4, "camera_x": 5,
 }  # fmt: skip
 
 
 def camera_axis(config: RobotConfig, which: str, convention: str | None = None) -> np.ndarray:
     """The camera's ``roll`` (forward), ``pitch`` (left) or ``yaw`` (up) axis in its frame
-    (of the config's first camera, or of a camera with ``convention``)."""
+    (of the config's first camera, or of a camera with ``convention``); ``x``, ``y``, ``z``
+    name the same axes (forward, left, up)."""
+    which = _POSITION_AXES.get(which, which)
     return np.array(_CAMERA_AXES[convention or config.camera_convention][which])
 
 
@@ -160,7 +180,8 @@ def offset_sites(config: RobotConfig, tree: UrdfTree, offsets: tuple[str, ...]) 
                     "must be a fixed joint"
                 )
             axis = camera_axis(config, base.removeprefix("camera_"), spec.convention)
-            sites.append(OffsetSite(offset, mount.name, axis))
+            kind = "prismatic" if is_length(offset) else "revolute"
+            sites.append(OffsetSite(offset, mount.name, axis, kind))
         else:  # torso_roll / torso_pitch
             axis = (
                 np.array([-1.0, 0.0, 0.0]) if offset == "torso_roll" else np.array([0.0, -1.0, 0.0])
@@ -177,7 +198,8 @@ def _format(values: np.ndarray) -> str:
 def augmented_urdf(
     robot: ET.Element, config: RobotConfig, tree: UrdfTree, offsets: tuple[str, ...]
 ) -> tuple[ET.Element, list[OffsetSite], str]:
-    """A copy of the URDF with one virtual revolute joint per offset.
+    """A copy of the URDF with one virtual joint per offset (revolute, or prismatic for
+    a camera position offset).
 
     Returns the new ``<robot>`` element, the offset sites (in the order of
     ``offsets``) and the name of the IMU frame in the augmented model.
@@ -201,12 +223,13 @@ def augmented_urdf(
         link_name = site.virtual_joint + "_link"
         ET.SubElement(robot, "link", name=link_name)
         child.set("link", link_name)
-        virtual = ET.SubElement(robot, "joint", name=site.virtual_joint, type="revolute")
+        virtual = ET.SubElement(robot, "joint", name=site.virtual_joint, type=site.kind)
         ET.SubElement(virtual, "parent", link=link_name)
         ET.SubElement(virtual, "child", link=original_child)
         ET.SubElement(virtual, "origin", xyz="0 0 0", rpy="0 0 0")
         ET.SubElement(virtual, "axis", xyz=_format(site.axis))
-        # Pinocchio refuses revolute joints without <limit>
-        ET.SubElement(virtual, "limit", lower="-3.14159", upper="3.14159", effort="0", velocity="0")
+        # Pinocchio refuses revolute and prismatic joints without <limit> ([rad] or [m])
+        bound = "1" if site.prismatic else "3.14159"
+        ET.SubElement(virtual, "limit", lower=f"-{bound}", upper=bound, effort="0", velocity="0")
     by_name = {s.offset: s for s in sites}
     return robot, [by_name[o] for o in offsets], imu_frame
