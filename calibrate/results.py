@@ -39,7 +39,14 @@ from calibrate.solve.solvers import LOSSES, SolverResult, robust_sum
 from robot_description.config import config_from_mapping
 from robot_description.export import export_calibrated_urdf
 from robot_description.model import RobotModel
-from robot_description.offsets import offsets_from_mapping, offsets_mapping
+from robot_description.offsets import (
+    file_unit,
+    from_file_unit,
+    is_length,
+    offsets_from_mapping,
+    offsets_mapping,
+    split_by_unit,
+)
 from robot_description.plumbing.files import atomic_write_text, output_error
 from robot_description.plumbing.safe_yaml import read_yaml
 from robot_description.plumbing.values import yaml_number
@@ -48,6 +55,9 @@ log = logging.getLogger(__name__)
 
 #: Offsets beyond this [deg] are implausible: no calibrated URDF unless accepted.
 DEFAULT_PLAUSIBILITY_DEG = 15.0
+#: Camera position offsets beyond this [m] are implausible likewise (a mount is not
+#: misplaced by more than a few centimetres).
+PLAUSIBILITY_M = 0.05
 
 
 def utc_now() -> str:
@@ -56,11 +66,80 @@ def utc_now() -> str:
     return now.strftime("%Y-%m-%dT%H:%M:%S.%fZ")
 
 
-def implausible_offsets(offsets_rad: dict[str, float], limit_deg: float) -> dict[str, float]:
-    """The offsets [rad] beyond ``limit_deg``, as {name: degrees} (calibrate and apply)."""
+def implausible_offsets(
+    offsets_rad: dict[str, float], limit_deg: float, limit_m: float = PLAUSIBILITY_M
+) -> dict[str, float]:
+    """The offsets (code units: [rad], lengths [m]) beyond ``limit_deg`` (lengths beyond
+    ``limit_m``), as {name: degrees, or metres for a length} (calibrate and apply)."""
     return {
-        name: math.degrees(v) for name, v in offsets_rad.items() if abs(math.degrees(v)) > limit_deg
+        name: v if is_length(name) else math.degrees(v)
+        for name, v in offsets_rad.items()
+        if (abs(v) > limit_m if is_length(name) else abs(math.degrees(v)) > limit_deg)
     }
+
+
+def implausible_text(implausible: dict[str, float], limit_deg: float) -> str:
+    """``"torso_roll +20.00 deg; limit 15 deg"``: what :func:`implausible_offsets` found
+    [deg or m] and the limits, for messages."""
+    bad = ", ".join(f"{k} {v:+.2f} {file_unit(k)}" for k, v in implausible.items())
+    lengths = any(is_length(k) for k in implausible)
+    return f"{bad}; limit {limit_deg:g} deg" + (f", {PLAUSIBILITY_M:g} m" if lengths else "")
+
+
+def uncertainty_keys(
+    names: tuple[str, ...],
+    standard_errors: np.ndarray,
+    covariance: np.ndarray,
+    offsets: tuple[str, ...] | None = None,
+) -> dict[str, Any]:
+    """calibration.yaml's standard errors and covariance of the estimated ``names``
+    (``standard_errors`` (K,), ``covariance`` (K, K) in code units: [rad], lengths [m]):
+
+    - ``standard_errors_deg`` {angle: [deg]} over ``offsets`` (default ``names``; a held
+      offset, not in ``names``, has 0), ``standard_errors_m`` {length: [m]} likewise;
+    - ``covariance_deg2`` {angle: {angle: [deg^2]}}, ``covariance_m2`` {length: {length:
+      [m^2]}} and ``covariance_deg_m`` {angle: {length: [deg m]}}: the blocks of one
+      covariance, each entry in the units of its two offsets (so ``ipmcal compare`` gets
+      every parameter in one unit, degrees or metres, with its correlations).
+
+    The keys of lengths are there only when ``names`` has a length: a calibration of
+    angles only writes exactly ``standard_errors_deg`` and ``covariance_deg2``.
+    """
+    offsets = names if offsets is None else offsets
+    if not any(is_length(n) for n in offsets):
+        se = dict(zip(names, np.degrees(standard_errors), strict=False))
+        return {
+            "standard_errors_deg": {name: yaml_number(se.get(name, 0.0)) for name in offsets},
+            "covariance_deg2": covariance_deg2(names, covariance),
+        }
+    se = dict(zip(names, np.asarray(standard_errors, dtype=float).tolist(), strict=True))
+    angles = [n for n in names if not is_length(n)]
+    lengths = [n for n in names if is_length(n)]
+    index = {n: i for i, n in enumerate(names)}
+    scale = 180.0 / math.pi
+
+    def block(rows: list[str], columns: list[str], factor: float) -> dict[str, dict[str, Any]]:
+        return {
+            a: {b: yaml_number(float(covariance[index[a], index[b]]) * factor) for b in columns}
+            for a in rows
+        }
+
+    return {
+        "standard_errors_deg": {
+            n: yaml_number(math.degrees(se.get(n, 0.0))) for n in offsets if not is_length(n)
+        },
+        "standard_errors_m": {n: yaml_number(se.get(n, 0.0)) for n in offsets if is_length(n)},
+        "covariance_deg2": covariance_deg2(names, covariance, set(angles)),
+        "covariance_m2": block(lengths, lengths, 1.0),
+        "covariance_deg_m": block(angles, lengths, scale),
+    }
+
+
+def _in_file_units(values: dict[str, float], key: str) -> dict[str, Any]:
+    """``{key}_deg`` {angle: [deg]} and, with lengths, ``{key}_m`` {length: [m]} of
+    ``values`` (code units)."""
+    angles, lengths = split_by_unit(values)
+    return {f"{key}_deg": angles, **({f"{key}_m": lengths} if lengths else {})}
 
 
 # ----------------------------------------------------------------------------- the record
@@ -99,20 +178,16 @@ class CalibrationRun(PointFit):
         """calibration.yaml: the offsets file keys, then the results."""
         problem, result = self.problem, self.result
         removed = problem.outliers.removed_in_pass > 0
-        se = dict(
-            zip(
-                problem.offsets,
-                np.degrees(self.selfcheck.uncertainty.standard_errors),
-                strict=False,
-            )
-        )
+        uncertainty = self.selfcheck.uncertainty
         extra: dict[str, Any] = {
             # what `ipmcal compare` needs: the s.e. of each offset, the robot, the time
-            # (a held offset was not estimated: no uncertainty from this data)
-            "standard_errors_deg": {name: yaml_number(se.get(name, 0.0)) for name in self.offsets},
-            # with their correlations, for compare's joint test (held offsets: not here)
-            "covariance_deg2": covariance_deg2(
-                problem.offsets, self.selfcheck.uncertainty.covariance
+            # (a held offset was not estimated: no uncertainty from this data), with
+            # their correlations, for compare's joint test (held offsets: not there)
+            **uncertainty_keys(
+                problem.offsets,
+                uncertainty.standard_errors,
+                uncertainty.covariance,
+                tuple(self.offsets),
             ),
             # their sandwich's clusters: time blocks [s] (orientation: imu), 0: robot states
             "standard_errors_cluster_block_s": self.selfcheck.uncertainty.block_seconds,
@@ -157,17 +232,18 @@ class CalibrationRun(PointFit):
                 "median_residuals": [float(v) for v in result.global_stage.scores],
                 "chosen": result.global_stage.best,
             },
-            "linear_offsets_deg": None
-            if self.linear_result is None
-            else {k: float(math.degrees(v)) for k, v in self.linear_result.offsets.items()},
+            **(
+                {"linear_offsets_deg": None}
+                if self.linear_result is None
+                else _in_file_units(self.linear_result.offsets, "linear_offsets")
+            ),
             "residual_check": None
             if self.residual_check is None
             else self.residual_check.to_mapping(),
             # what `ipmcal report` needs to rebuild the same problem
-            "outlier_x_deg": {
-                name: float(math.degrees(v))
-                for name, v in zip(problem.offsets, problem.outlier_x, strict=True)
-            },
+            **_in_file_units(
+                dict(zip(problem.offsets, problem.outlier_x.tolist(), strict=True)), "outlier_x"
+            ),
             "robot_config": self.bound.robot.config.to_mapping(),
             "method": result.method,
             "iterations": result.iterations,
@@ -184,7 +260,7 @@ class CalibrationRun(PointFit):
         extra["time_offset_se_s"] = None if latency is None else latency.standard_error
         extra["latency"] = None if latency is None else latency.to_mapping()
         if self.fixed:  # camera-only mode: these were held, the rest estimated
-            extra["fixed_offsets_deg"] = {k: float(math.degrees(v)) for k, v in self.fixed.items()}
+            extra.update(_in_file_units(self.fixed, "fixed_offsets"))
         if self.cameras:  # several cameras: each camera's numbers and its fit alone
             extra["cameras"] = {r.name: r.to_mapping() for r in self.cameras}
         if dataset_path is not None:
@@ -239,10 +315,10 @@ def write_results(
         paths["calibration"], yaml.safe_dump(run.to_mapping(dataset_path), sort_keys=False)
     )
     if implausible:
-        bad = ", ".join(f"{k} {v:+.2f} deg" for k, v in run.implausible.items())
+        bad = implausible_text(run.implausible, run.plausibility_limit_deg)
         shown = Path(shown_dir) / "calibration.yaml" if shown_dir else paths["calibration"]
         raise ImplausibleResultError(
-            f"implausible offsets ({bad}; limit {run.plausibility_limit_deg:g} deg): no calibrated "
+            f"implausible offsets ({bad}): no calibrated "
             f"URDF written (see {shown}); check the data or pass --accept-implausible"
         )
     paths["urdf"] = out / "calibrated.urdf"
@@ -263,10 +339,14 @@ class CalibrationFileError(CalibrationError):
 
 @dataclass(frozen=True)
 class SavedCalibration:
-    """One calibration.yaml: where, which robot, when, offsets and s.e. [deg].
+    """One calibration.yaml: where, which robot, when, offsets and s.e. in file units:
+    angles [deg] (``offsets_deg``, ``standard_errors_deg``), camera position offsets [m]
+    (``offsets_m``, ``standard_errors_m``).
 
-    ``standard_errors_deg`` values are ``math.inf`` for offsets the data did
-    not determine; ``calibrated_at`` is None when the file has no time.
+    ``standard_errors_*`` values are ``math.inf`` for offsets the data did
+    not determine; ``calibrated_at`` is None when the file has no time. :attr:`values`,
+    :attr:`standard_errors` and :attr:`covariance` give every offset at once, each in
+    its own unit.
     """
 
     source: str
@@ -274,8 +354,38 @@ class SavedCalibration:
     calibrated_at: datetime.datetime | None
     offsets_deg: dict[str, float]
     standard_errors_deg: dict[str, float]
-    #: {offset: {offset: [deg^2]}} of the estimated offsets (None: the file has none)
+    #: {offset: {offset: [deg^2]}} of the estimated angles (None: the file has none)
     covariance_deg2: dict[str, dict[str, float]] | None = None
+    offsets_m: dict[str, float] = field(default_factory=dict)
+    standard_errors_m: dict[str, float] = field(default_factory=dict)
+    #: {length: {length: [m^2]}} and {angle: {length: [deg m]}} of the estimated offsets
+    covariance_m2: dict[str, dict[str, float]] | None = None
+    covariance_deg_m: dict[str, dict[str, float]] | None = None
+
+    @property
+    def values(self) -> dict[str, float]:
+        """Every offset in its file unit ([deg], lengths [m]): the angles, then the lengths."""
+        return {**self.offsets_deg, **self.offsets_m}
+
+    @property
+    def standard_errors(self) -> dict[str, float]:
+        """Every offset's s.e. in its file unit ([deg], lengths [m])."""
+        return {**self.standard_errors_deg, **self.standard_errors_m}
+
+    @property
+    def covariance(self) -> dict[str, dict[str, float]] | None:
+        """{offset: {offset: covariance}} of the estimated offsets, each entry in the units
+        of its two offsets ([deg^2], [deg m], [m^2]); None when the file has no covariance."""
+        if self.covariance_deg2 is None:
+            return None
+        rows = {a: dict(row) for a, row in self.covariance_deg2.items()}
+        for a, row in (self.covariance_deg_m or {}).items():
+            for b, value in row.items():
+                rows.setdefault(a, {})[b] = value
+                rows.setdefault(b, {})[a] = value
+        for a, row in (self.covariance_m2 or {}).items():
+            rows.setdefault(a, {}).update(row)
+        return rows
 
     @property
     def time_text(self) -> str:
@@ -284,7 +394,7 @@ class SavedCalibration:
         return self.calibrated_at.strftime("%Y-%m-%d %H:%M:%S UTC")
 
     def to_mapping(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "source": self.source,
             "robot": self.robot,
             "calibrated_at": None
@@ -293,6 +403,10 @@ class SavedCalibration:
             "offsets_deg": dict(self.offsets_deg),
             "standard_errors_deg": {k: yaml_number(v) for k, v in self.standard_errors_deg.items()},
         }
+        if self.offsets_m:
+            out["offsets_m"] = dict(self.offsets_m)
+            out["standard_errors_m"] = {k: yaml_number(v) for k, v in self.standard_errors_m.items()}
+        return out
 
 
 def calibration_file(path: str | Path) -> Path:
@@ -347,36 +461,21 @@ def _time(value: Any, where: str) -> datetime.datetime | None:
 def calibration_from_mapping(mapping: Any, source: str) -> SavedCalibration:
     """A parsed calibration.yaml -> :class:`SavedCalibration`; ``source`` names it in errors.
 
-    Needs ``offsets_deg`` and ``standard_errors_deg`` (ipmcal calibrate writes
-    both); the robot is ``robot`` (or the stem of ``robot_config.urdf`` in
-    files without it), the time ``calibrated_at`` (optional).
+    Needs the offsets (``offsets_deg``, and ``offsets_m`` for camera position offsets)
+    and their standard errors (``standard_errors_deg``, ``standard_errors_m``; ipmcal
+    calibrate writes them); the robot is ``robot`` (or the stem of
+    ``robot_config.urdf`` in files without it), the time ``calibrated_at`` (optional).
     """
     if not isinstance(mapping, dict) or mapping.get("format") != "ipm-calibration-offsets":
         raise CalibrationFileError(
             f"{source}: not a calibration.yaml (key 'format' must be 'ipm-calibration-offsets')"
         )
-    offsets = mapping.get("offsets_deg")
-    if not isinstance(offsets, dict) or not offsets:
+    offsets = mapping.get("offsets_deg", {} if "offsets_m" in mapping else None)
+    lengths = mapping.get("offsets_m", {})
+    if not isinstance(offsets, dict) or not isinstance(lengths, dict) or not (offsets or lengths):
         raise CalibrationFileError(f"{source}: key 'offsets_deg' must map offset names to degrees")
-    errors = mapping.get("standard_errors_deg")
-    if not isinstance(errors, dict):
-        raise CalibrationFileError(
-            f"{source}: no key 'standard_errors_deg' (an offsets file, or a calibration.yaml "
-            "of an older ipmcal): calibrate again with ipmcal calibrate to compare it"
-        )
-    missing = sorted(set(offsets) - set(errors))
-    if missing:
-        raise CalibrationFileError(
-            f"{source}: key 'standard_errors_deg' has no value for {missing}"
-        )
-    values = {str(k): _number(v, f"{source}: key 'offsets_deg.{k}'") for k, v in offsets.items()}
-    se = {
-        str(k): _number(errors[k], f"{source}: key 'standard_errors_deg.{k}'", allow_inf=True)
-        for k in offsets
-    }
-    negative = [k for k, v in se.items() if v < 0]
-    if negative:
-        raise CalibrationFileError(f"{source}: key 'standard_errors_deg': negative for {negative}")
+    values, se = _saved_values(mapping, source, offsets, "deg")
+    values_m, se_m = _saved_values(mapping, source, lengths, "m") if lengths else ({}, {})
     robot = mapping.get("robot")
     if robot is None:
         config = mapping.get("robot_config")
@@ -385,28 +484,77 @@ def calibration_from_mapping(mapping: Any, source: str) -> SavedCalibration:
     if not isinstance(robot, str) or not robot:
         raise CalibrationFileError(f"{source}: key 'robot' must name the robot")
     moment = _time(mapping.get("calibrated_at"), f"{source}: key 'calibrated_at'")
-    covariance = _covariance(mapping.get("covariance_deg2"), se, source)
-    return SavedCalibration(source, robot, moment, values, se, covariance)
+    covariance = _covariance(mapping.get("covariance_deg2"), se, se, source, "covariance_deg2")
+    covariance_m2 = covariance_deg_m = None
+    if se_m:
+        present = [mapping.get(k) is not None for k in ("covariance_m2", "covariance_deg_m")]
+        if covariance is not None and not all(present):
+            raise CalibrationFileError(
+                f"{source}: key 'covariance_deg2' without 'covariance_m2' and "
+                "'covariance_deg_m': give the whole covariance of the offsets, or none"
+            )
+        if covariance is not None:
+            covariance_m2 = _covariance(mapping["covariance_m2"], se_m, se_m, source, "covariance_m2")
+            covariance_deg_m = _covariance(
+                mapping["covariance_deg_m"], se, se_m, source, "covariance_deg_m"
+            )
+    return SavedCalibration(
+        source, robot, moment, values, se, covariance, values_m, se_m, covariance_m2,
+        covariance_deg_m,
+    )  # fmt: skip
+
+
+def _saved_values(
+    mapping: dict[str, Any], source: str, offsets: dict[Any, Any], unit: str
+) -> tuple[dict[str, float], dict[str, float]]:
+    """``offsets_{unit}`` and ``standard_errors_{unit}`` of a calibration.yaml, checked."""
+    errors = mapping.get(f"standard_errors_{unit}")
+    if not isinstance(errors, dict):
+        raise CalibrationFileError(
+            f"{source}: no key 'standard_errors_{unit}' (an offsets file, or a calibration.yaml "
+            "of an older ipmcal): calibrate again with ipmcal calibrate to compare it"
+        )
+    missing = sorted(set(offsets) - set(errors))
+    if missing:
+        raise CalibrationFileError(
+            f"{source}: key 'standard_errors_{unit}' has no value for {missing}"
+        )
+    values = {
+        str(k): _number(v, f"{source}: key 'offsets_{unit}.{k}'") for k, v in offsets.items()
+    }
+    se = {
+        str(k): _number(errors[k], f"{source}: key 'standard_errors_{unit}.{k}'", allow_inf=True)
+        for k in offsets
+    }
+    negative = [k for k, v in se.items() if v < 0]
+    if negative:
+        raise CalibrationFileError(
+            f"{source}: key 'standard_errors_{unit}': negative for {negative}"
+        )
+    return values, se
 
 
 def _covariance(
-    value: Any, se: dict[str, float], source: str
+    value: Any, rows_se: dict[str, float], columns_se: dict[str, float], source: str, name: str
 ) -> dict[str, dict[str, float]] | None:
-    """``covariance_deg2`` checked: for every pair of offsets with a finite, non-zero
-    s.e. a finite number (held offsets, s.e. 0, and undetermined ones may be absent)."""
+    """A covariance block (``covariance_deg2``, ``covariance_m2``, ``covariance_deg_m``)
+    checked: for every pair of offsets with a finite, non-zero s.e. a finite number (held
+    offsets, s.e. 0, and undetermined ones may be absent)."""
     if value is None:
         return None
-    key = f"{source}: key 'covariance_deg2"
+    key = f"{source}: key '{name}"
     if not isinstance(value, dict):
-        raise CalibrationFileError(f"{key}' must map offset names to {{offset: deg^2}}")
-    known = [k for k, v in se.items() if 0 < v < math.inf]
+        unit = {"covariance_deg2": "deg^2", "covariance_m2": "m^2"}.get(name, "deg m")
+        raise CalibrationFileError(f"{key}' must map offset names to {{offset: {unit}}}")
+    rows = [k for k, v in rows_se.items() if 0 < v < math.inf]
+    columns = [k for k, v in columns_se.items() if 0 < v < math.inf]
     out: dict[str, dict[str, float]] = {}
-    for a in known:
+    for a in rows:
         row = value.get(a)
         if not isinstance(row, dict):
             raise CalibrationFileError(f"{key}' has no row for '{a}'")
         out[a] = {}
-        for b in known:
+        for b in columns:
             if b not in row:
                 raise CalibrationFileError(f"{key}.{a}' has no value for '{b}'")
             out[a][b] = _number(row[b], f"{key}.{a}.{b}'")
@@ -437,17 +585,28 @@ def _key(mapping: dict[str, Any], key: str, path: Path, kind: type | tuple[type,
     return value
 
 
-def _angles(mapping: dict[str, Any], key: str, path: Path, names: tuple[str, ...]) -> np.ndarray:
-    values = _key(mapping, key, path, dict)
-    if list(values) != list(names):
-        raise CalibrationError(f"{path}: key '{key}' must name the offsets {list(names)}")
-    out = []
-    for name in names:
-        v = values[name]
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise CalibrationError(f"{path}: key '{key}.{name}' must be a finite number [deg]")
-        out.append(math.radians(float(v)))
-    return np.array(out)
+def _saved_point(
+    mapping: dict[str, Any], stem: str, path: Path, names: tuple[str, ...]
+) -> np.ndarray:
+    """(K,) values of ``names`` in code units from ``{stem}_deg`` (the angles, in order)
+    and ``{stem}_m`` (the lengths, in order; only when ``names`` has lengths)."""
+    out = {}
+    for unit in ("deg", "m"):
+        key = f"{stem}_{unit}"
+        wanted = [n for n in names if file_unit(n) == unit]
+        if unit == "m" and not wanted and key not in mapping:
+            continue
+        values = _key(mapping, key, path, dict)
+        if list(values) != wanted:
+            raise CalibrationError(f"{path}: key '{key}' must name the offsets {wanted}")
+        for name in wanted:
+            v = values[name]
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise CalibrationError(
+                    f"{path}: key '{key}.{name}' must be a finite number [{unit}]"
+                )
+            out[name] = from_file_unit(name, float(v))
+    return np.array([out[n] for n in names])
 
 
 def _scale(value: Any) -> float | None:
@@ -490,7 +649,7 @@ def read_run(mapping: dict[str, Any], path: Path) -> SavedRun:
     loss = mapping.get("loss", "linear")
     if loss not in LOSSES:
         raise CalibrationError(f"{path}: key 'loss' must be one of {LOSSES}, got {loss!r}")
-    outlier_x = _angles(mapping, "outlier_x_deg", path, names)
+    outlier_x = _saved_point(mapping, "outlier_x", path, names)
     x = np.array([offsets[n] for n in names])
     total = _key(mapping, "detections_total", path, int)
     if total != len(dataset.detections):
@@ -534,12 +693,16 @@ def _saved_robot(
         _key(mapping, "robot_config", path, dict), f"{path}: key 'robot_config'", path.parent
     )
     robot = RobotModel(config, offsets=tuple(offsets))
-    held_deg = mapping.get("fixed_offsets_deg") or {}
-    if not isinstance(held_deg, dict) or not set(held_deg) <= set(offsets):
-        raise CalibrationError(
-            f"{path}: key 'fixed_offsets_deg' must map offsets of 'offsets_deg' to degrees"
-        )
-    return robot, {k: offsets[k] for k in held_deg}
+    held: list[str] = []
+    for unit, kind in (("deg", "degrees"), ("m", "metres")):
+        values = mapping.get(f"fixed_offsets_{unit}") or {}
+        if not isinstance(values, dict) or not set(values) <= set(offsets):
+            raise CalibrationError(
+                f"{path}: key 'fixed_offsets_{unit}' must map offsets of 'offsets_{unit}' to "
+                f"{kind}"
+            )
+        held += values
+    return robot, {k: offsets[k] for k in held}
 
 
 def _saved_rule(mapping: dict[str, Any], path: Path) -> OutlierRule:

@@ -12,11 +12,18 @@ from robot_description.exceptions import (
 )
 from robot_description.export import calibrated_urdf_text, export_calibrated_urdf
 from robot_description.model import CameraPoses, OffsetPoseFunction, RobotModel
-from robot_description.offsets import NAMED_OFFSETS, read_offsets, write_offsets
+from robot_description.offsets import (
+    CAMERA_POSITION_OFFSETS,
+    NAMED_OFFSETS,
+    is_length,
+    read_offsets,
+    write_offsets,
+)
 from robot_description.urdf import BUNDLED_ROBOTS, bundled_path
 
 __all__ = [
     "BUNDLED_ROBOTS",
+    "CAMERA_POSITION_OFFSETS",
     "NAMED_OFFSETS",
     "CameraPoses",
     "IpmcalError",
@@ -33,6 +40,7 @@ __all__ = [
     "calibrated_urdf_text",
     "detect_config",
     "export_calibrated_urdf",
+    "is_length",
     "load_config",
     "read_offsets",
     "resolve_config",

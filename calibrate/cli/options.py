@@ -26,9 +26,13 @@ def add_json_argument(parser: argparse.ArgumentParser, what: str) -> None:
     parser.add_argument("--json", action="store_true", help=f"print {what} as JSON")
 
 
-def degrees(offsets: Mapping[str, float]) -> dict[str, float]:
-    """Offsets [rad] -> {name: degrees} for printing and JSON."""
-    return {name: math.degrees(float(value)) for name, value in offsets.items()}
+def offsets_json(offsets: Mapping[str, float]) -> dict[str, dict[str, float]]:
+    """Offsets (code units) -> ``{"offsets_deg": {angle: deg}}``, plus ``"offsets_m":
+    {length: m}`` when there are camera position offsets, for JSON."""
+    from robot_description.offsets import split_by_unit
+
+    angles, lengths = split_by_unit(offsets)
+    return {"offsets_deg": angles, **({"offsets_m": lengths} if lengths else {})}
 
 
 def print_json(value: Any) -> None:
@@ -48,9 +52,15 @@ def show(outcome: Any, as_json: bool) -> None:
 
 
 def fixed_offsets(text: str | None, path: str | None) -> dict[str, float] | None:
-    """``--fix`` / ``--fix-from`` -> offset name -> held value [rad] (None: none held)."""
+    """``--fix`` / ``--fix-from`` -> offset name -> held value [rad], lengths [m] (None:
+    none held); ``--fix NAME=VALUE`` gives degrees, or metres for a length."""
     from robot_description.exceptions import OffsetError
-    from robot_description.offsets import check_offset_names, read_offsets
+    from robot_description.offsets import (
+        check_offset_names,
+        from_file_unit,
+        is_length,
+        read_offsets,
+    )
 
     if text is None and path is None:
         return None
@@ -63,12 +73,13 @@ def fixed_offsets(text: str | None, path: str | None) -> dict[str, float] | None
         name = name.strip()
         if value.strip():
             try:
-                degrees = float(value)
+                number = float(value)
             except ValueError:
-                degrees = math.nan
-            if not math.isfinite(degrees):
-                raise OffsetError(f"--fix {part}: expected NAME=DEGREES, got {value.strip()!r}")
-            fixed[name] = math.radians(degrees)
+                number = math.nan
+            if not math.isfinite(number):
+                unit = "METRES" if is_length(name) else "DEGREES"
+                raise OffsetError(f"--fix {part}: expected NAME={unit}, got {value.strip()!r}")
+            fixed[name] = from_file_unit(name, number)
         elif path is not None:
             if name not in known:
                 raise OffsetError(

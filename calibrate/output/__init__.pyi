@@ -22,7 +22,14 @@ from calibrate.output.report import (
     write_report,
 )
 from calibrate.output.report_figures import FigureData, build_figures, camera_figures
-from calibrate.output.summary import camera_table, joint_and_alone_lines, summary_table
+from calibrate.output.summary import (
+    camera_table,
+    joint_and_alone_lines,
+    offset_labels,
+    offset_rows,
+    summary_table,
+    table_value,
+)
 
 __all__ = [
     "LIMIT_SE",
@@ -43,8 +50,11 @@ __all__ = [
     "joint_and_alone_lines",
     "joint_change",
     "offset_changes",
+    "offset_labels",
+    "offset_rows",
     "report_analysis",
     "report_markdown",
     "summary_table",
+    "table_value",
     "write_report",
 ]

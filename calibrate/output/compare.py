@@ -3,13 +3,15 @@
 Two calibrations of the same robot differ by their statistical errors even
 when nothing moved. For offset k with values ``a_k``, ``b_k`` and standard
 errors ``s_a``, ``s_b`` (each calibration's reported s.e., calibration.yaml
-``standard_errors_deg``; the sessions are independent) the change in
+``standard_errors_deg``, and ``standard_errors_m`` of the camera position
+offsets; the sessions are independent) the change in
 *combined standard errors* is
 
     z_k = (b_k - a_k) / sqrt(s_a^2 + s_b^2)
 
 Whether the calibration changed is one joint test over the K offsets, with
-their correlations (calibration.yaml ``covariance_deg2``): the change d (K,)
+their correlations (calibration.yaml ``covariance_deg2``; with camera position
+offsets also ``covariance_m2`` and ``covariance_deg_m``): the change d (K,)
 against the combined covariance C = C_a + C_b,
 
     D^2 = d^T C^-1 d   (chi-square with K degrees of freedom if nothing moved)
@@ -25,7 +27,9 @@ quantile is shown with its z, "within noise jointly". Files without
 ``covariance_deg2`` (an older ipmcal) are tested without correlations, and
 the output says so. The reported s.e. make these rates hold
 (calibrate/assess/uncertainty.py); flags that come often on an unchanged robot mean
-the standard errors are too small.
+the standard errors are too small. Each parameter is in its own unit, degrees
+or metres, in d and in C alike, so D^2 does not depend on the units (the
+tables show lengths in millimetres).
 
 A history of many calibrations is put in time order (``calibrated_at``, UTC,
 written by ``ipmcal calibrate``); each calibration is compared with the one
@@ -43,7 +47,9 @@ from typing import Any
 import numpy as np
 
 from calibrate.exceptions import CalibrationError
+from calibrate.output.summary import offset_labels
 from calibrate.results import SavedCalibration
+from robot_description.offsets import file_unit, is_length
 from robot_description.plumbing.values import yaml_number
 
 #: A change above this many combined standard errors is flagged.
@@ -56,24 +62,41 @@ class CompareError(CalibrationError):
 
 @dataclass(frozen=True)
 class OffsetChange:
-    """One offset between two calibrations: change [deg], combined s.e. [deg], change [s.e.]."""
+    """One offset between two calibrations: old, new, change and combined s.e. in the
+    offset's ``unit`` (``deg``, or ``m`` for a camera position offset), change [s.e.]."""
 
     offset: str
-    old_deg: float
-    new_deg: float
-    change_deg: float
-    combined_se_deg: float
+    old: float
+    new: float
+    change: float
+    combined_se: float
     change_se: float
     flagged: bool
     #: |change_se| above the limit on its own (flagged only when the joint test is too)
     exceeds: bool = False
 
+    @property
+    def unit(self) -> str:
+        return file_unit(self.offset)
+
+    def shown(self, value: float) -> float:
+        """``value`` [unit] as the tables show it: degrees, or millimetres for a length."""
+        return 1000.0 * value if is_length(self.offset) else value
+
+    @property
+    def change_text(self) -> str:
+        """``"+0.300 deg"`` / ``"+1.20 mm"``."""
+        if is_length(self.offset):
+            return f"{self.shown(self.change):+.2f} mm"
+        return f"{self.change:+.3f} deg"
+
     def to_mapping(self) -> dict[str, Any]:
+        unit = self.unit
         return {
-            "old_deg": self.old_deg,
-            "new_deg": self.new_deg,
-            "change_deg": self.change_deg,
-            "combined_se_deg": yaml_number(self.combined_se_deg),
+            f"old_{unit}": self.old,
+            f"new_{unit}": self.new,
+            f"change_{unit}": self.change,
+            f"combined_se_{unit}": yaml_number(self.combined_se),
             "change_se": yaml_number(self.change_se),
             "exceeds_limit": self.exceeds,
             "flagged": self.flagged,
@@ -85,7 +108,7 @@ class JointChange:
     """The joint test of one step: D^2 = d^T C^-1 d over the ``dof`` offsets with a finite,
     non-zero combined s.e., against ``threshold`` (the chi-square quantile at ``p_limit``).
 
-    ``correlations``: whether both files had ``covariance_deg2`` (else C is diagonal);
+    ``correlations``: whether both files had their covariance (else C is diagonal);
     ``exact_change``: an offset changed with a combined s.e. of 0 (noise-free data).
     """
 
@@ -157,31 +180,29 @@ def joint_change(
     """The joint test of the change from ``old`` to ``new`` (see the module doc)."""
     from scipy import stats
 
-    names = [
-        n
-        for n in old.offsets_deg
-        if 0 < math.hypot(old.standard_errors_deg[n], new.standard_errors_deg[n]) < math.inf
-    ]
+    # every offset in its own unit (deg, m), in the change and the covariance alike
+    old_values, new_values = old.values, new.values
+    old_se, new_se = old.standard_errors, new.standard_errors
+    names = [n for n in old_values if 0 < math.hypot(old_se[n], new_se[n]) < math.inf]
     exact = any(
-        math.hypot(old.standard_errors_deg[n], new.standard_errors_deg[n]) == 0
-        and new.offsets_deg[n] != old.offsets_deg[n]
-        for n in old.offsets_deg
+        math.hypot(old_se[n], new_se[n]) == 0 and new_values[n] != old_values[n]
+        for n in old_values
     )
     p_limit = 2.0 * _normal_tail(limit)
-    correlations = old.covariance_deg2 is not None and new.covariance_deg2 is not None
+    old_rows, new_rows = old.covariance, new.covariance
+    correlations = old_rows is not None and new_rows is not None
     if not names:
         return JointChange(0.0, 0, 1.0, p_limit, math.inf, correlations, exact)
-    d = np.array([new.offsets_deg[n] - old.offsets_deg[n] for n in names])
+    d = np.array([new_values[n] - old_values[n] for n in names])
 
-    def covariance(c: SavedCalibration) -> np.ndarray:
-        se = np.array([c.standard_errors_deg[n] for n in names])
-        if not correlations:
+    def covariance(se_of: dict[str, float], rows: dict[str, dict[str, float]] | None) -> np.ndarray:
+        se = np.array([se_of[n] for n in names])
+        if not correlations or rows is None:
             return np.diag(se**2)
-        rows = c.covariance_deg2
         # a held offset (s.e. 0) in one file has no row there: it adds nothing
         return np.array([[rows.get(a, {}).get(b, 0.0) for b in names] for a in names], dtype=float)
 
-    combined = covariance(old) + covariance(new)
+    combined = covariance(old_se, old_rows) + covariance(new_se, new_rows)
     try:
         distance2 = float(d @ np.linalg.solve(combined, d))
     except np.linalg.LinAlgError:  # singular: fall back to the diagonal
@@ -214,9 +235,10 @@ def offset_changes(
     and is never flagged.
     """
     rows = []
-    for name, before in old.offsets_deg.items():
-        after = new.offsets_deg[name]
-        combined = math.hypot(old.standard_errors_deg[name], new.standard_errors_deg[name])
+    new_values, old_se, new_se = new.values, old.standard_errors, new.standard_errors
+    for name, before in old.values.items():
+        after = new_values[name]
+        combined = math.hypot(old_se[name], new_se[name])
         change = after - before
         if combined > 0:
             z = change / combined
@@ -273,7 +295,7 @@ class History:
                    if alone else "")
             )  # fmt: skip
         parts = [
-            f"{c.offset} {c.change_deg:+.3f} deg ({abs(c.change_se):.1f} s.e.) from "
+            f"{c.offset} {c.change_text} ({abs(c.change_se):.1f} s.e.) from "
             f"[{s.old + 1}] to [{s.new + 1}]"
             + (f" (joint p = {s.joint.p_value:.2g})" if s.joint is not None else "")
             for s, c in self.flagged
@@ -316,11 +338,11 @@ def compare_calibrations(
                 f"{other.source}: robot '{other.robot}', but {first.source} is of robot "
                 f"'{first.robot}'; compare calibrations of one robot"
             )
-        if set(other.offsets_deg) != set(first.offsets_deg):
-            only_first = sorted(set(first.offsets_deg) - set(other.offsets_deg))
-            only_other = sorted(set(other.offsets_deg) - set(first.offsets_deg))
+        if set(other.values) != set(first.values):
+            only_first = sorted(set(first.values) - set(other.values))
+            only_other = sorted(set(other.values) - set(first.values))
             raise CompareError(
-                f"{other.source}: offsets {sorted(other.offsets_deg)} differ from "
+                f"{other.source}: offsets {sorted(other.values)} differ from "
                 f"{first.source}'s (only there: {only_first}; only here: {only_other}); "
                 "calibrate both with the same --offsets"
             )
@@ -340,18 +362,20 @@ def history_table(history: History) -> str:
     lines = [f"{len(history.calibrations)} calibrations of {history.robot}, in time order:"]
     for i, c in enumerate(history.calibrations):
         lines.append(f"  [{i + 1}] {c.time_text}  {c.source}")
+    # angles only: the headings say [deg]; with lengths each name carries its unit
+    labels, width, unit = offset_labels(list(history.calibrations[0].values))
     for step in history.steps:
         lines += [
             "",
             f"[{step.old + 1}] -> [{step.new + 1}]",
-            f"{'offset':<22}{'old [deg]':>11}{'new [deg]':>11}{'change [deg]':>14}"
+            f"{'offset':<{width}}{'old' + unit:>11}{'new' + unit:>11}{'change' + unit:>14}"
             f"{'comb. s.e.':>12}{'change [s.e.]':>15}",
         ]
         for c in step.changes:
             z = f"{c.change_se:+15.1f}" if math.isfinite(c.change_se) else f"{'undetermined':>15}"
             lines.append(
-                f"{c.offset:<22}{c.old_deg:>11.4f}{c.new_deg:>11.4f}{c.change_deg:>+14.4f}"
-                f"{c.combined_se_deg:>12.4f}{z}"
+                f"{labels[c.offset]:<{width}}{c.shown(c.old):>11.4f}{c.shown(c.new):>11.4f}"
+                f"{c.shown(c.change):>+14.4f}{c.shown(c.combined_se):>12.4f}{z}"
                 + (
                     "  CHANGED: camera knocked?"
                     if c.flagged
@@ -367,7 +391,8 @@ def history_table(history: History) -> str:
 
 
 def drift_figure(history: History):  # noqa: ANN201
-    """A matplotlib Figure: every offset minus its first value over the history [deg].
+    """A matplotlib Figure: every offset minus its first value over the history [deg],
+    camera position offsets [mm].
 
     One panel per offset; error bars +-``limit`` s.e. of each calibration; a
     flagged step's new point in red. The x axis is the calibration time when
@@ -378,7 +403,7 @@ def drift_figure(history: History):  # noqa: ANN201
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
-    names = list(history.calibrations[0].offsets_deg)
+    names = list(history.calibrations[0].values)
     timed = all(c.calibrated_at is not None for c in history.calibrations)
     x: list[Any] = (
         [c.calibrated_at for c in history.calibrations]
@@ -389,11 +414,12 @@ def drift_figure(history: History):  # noqa: ANN201
     figure = Figure(figsize=(8.0, 1.8 * len(names) + 0.8), layout="constrained")
     axes = figure.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
     for ax, name in zip(axes, names, strict=True):
-        first = history.calibrations[0].offsets_deg[name]
-        y = [c.offsets_deg[name] - first for c in history.calibrations]
+        scale = 1000.0 if is_length(name) else 1.0  # lengths [m] drawn in mm
+        first = history.calibrations[0].values[name]
+        y = [scale * (c.values[name] - first) for c in history.calibrations]
         bars = [
-            history.limit * c.standard_errors_deg[name]
-            if math.isfinite(c.standard_errors_deg[name])
+            scale * history.limit * c.standard_errors[name]
+            if math.isfinite(c.standard_errors[name])
             else 0.0
             for c in history.calibrations
         ]
@@ -406,7 +432,7 @@ def drift_figure(history: History):  # noqa: ANN201
             )
             ax.legend(loc="best", fontsize=8)
         ax.axhline(0.0, color="0.6", lw=0.8)
-        ax.set_ylabel(f"{name}\n[deg]", fontsize=9)
+        ax.set_ylabel(f"{name}\n[{'mm' if is_length(name) else 'deg'}]", fontsize=9)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("calibration time (UTC)" if timed else "calibration (argument order)")
     if timed:

@@ -7,8 +7,28 @@ import math
 import numpy as np
 
 from calibrate.assess.cameras import CameraResult
-from calibrate.results import CalibrationRun
+from calibrate.results import PLAUSIBILITY_M, CalibrationRun
 from calibrate.solve.solvers import SolverResult
+from robot_description.offsets import is_length
+
+#: Width of the offset-name column.
+NAME_WIDTH = 22
+
+
+def table_value(name: str, value: float) -> float:
+    """An offset (code units) as the tables show it: degrees, or millimetres for a length."""
+    return 1000.0 * value if is_length(name) else math.degrees(value)
+
+
+def offset_labels(names: tuple[str, ...] | list[str]) -> tuple[dict[str, str], int, str]:
+    """The name column of an offsets table: {name: label}, its width, and the unit of the
+    value headings. With angles only the labels are the names and the headings say
+    ``[deg]``; with camera position offsets each label carries its unit (``camera_x
+    [mm]``, ``torso_roll [deg]``) and the headings none."""
+    if not any(is_length(n) for n in names):
+        return {n: n for n in names}, NAME_WIDTH, " [deg]"
+    labels = {n: f"{n} [{'mm' if is_length(n) else 'deg'}]" for n in names}
+    return labels, max(NAME_WIDTH, max(len(t) for t in labels.values()) + 2), ""
 
 
 def _loss_text(result: SolverResult, residual_kind: str) -> str:
@@ -44,19 +64,13 @@ def summary_table(run: CalibrationRun, truth: dict[str, float] | None = None) ->
         f"{'RMS error [cm]':<22}{100 * b['rms_m']:>12.2f}{100 * a['rms_m']:>12.2f}",
         f"{'mean error [cm]':<22}{100 * b['mean_error_m']:>12.2f}{100 * a['mean_error_m']:>12.2f}",
         "",
-        f"{'offset':<22}{'found [deg]':>12}"
-        + (f"{'true [deg]':>12}{'error':>10}" if truth else ""),
+        *offset_rows(run, truth),
     ]
-    for name, value in run.offsets.items():
-        row = f"{name:<22}{math.degrees(value):>12.4f}"
-        if truth and name in truth:
-            row += f"{math.degrees(truth[name]):>12.4f}{math.degrees(value - truth[name]):>+10.4f}"
-        if name in run.fixed:
-            row += "   (fixed)"
-        lines.append(row)
     if run.implausible:
+        lengths = any(is_length(n) for n in run.implausible)
         lines.append(
             f"IMPLAUSIBLE: {', '.join(run.implausible)} beyond {run.plausibility_limit_deg:g} deg"
+            + (f" ({1000 * PLAUSIBILITY_M:g} mm for a camera position)" if lengths else "")
         )
     if run.time_offset is not None:  # the camera's latency (calibrate/solve/latency.py)
         lines.append(run.time_offset.message)
@@ -71,6 +85,24 @@ def summary_table(run: CalibrationRun, truth: dict[str, float] | None = None) ->
     lines += ["", run.selfcheck.uncertainty.frames_needed().message, run.selfcheck.message]
     lines += camera_table(run.cameras, run)
     return "\n".join(lines)
+
+
+def offset_rows(run: CalibrationRun, truth: dict[str, float] | None = None) -> list[str]:
+    """The offsets table: each offset found (and true, and the error, with a truth) in
+    degrees, camera position offsets in millimetres."""
+    labels, width, unit = offset_labels(list(run.offsets))
+    lines = [
+        f"{'offset':<{width}}{'found' + unit:>12}"
+        + (f"{'true' + unit:>12}{'error':>10}" if truth else "")
+    ]
+    for name, value in run.offsets.items():
+        row = f"{labels[name]:<{width}}{table_value(name, value):>12.4f}"
+        if truth and name in truth:
+            row += f"{table_value(name, truth[name]):>12.4f}{table_value(name, value - truth[name]):>+10.4f}"
+        if name in run.fixed:
+            row += "   (fixed)"
+        lines.append(row)
+    return lines
 
 
 def camera_table(results: list[CameraResult], run: CalibrationRun) -> list[str]:
@@ -89,8 +121,8 @@ def joint_and_alone_lines(
     se: np.ndarray,
     statistic: tuple[str, str] = ("rms_m", "RMS"),
 ) -> list[str]:
-    """:func:`camera_table`'s lines for the joint solution ``x`` (K,) [rad] of ``offsets``
-    with standard errors ``se`` (K,) [rad] (a field run: calibrate/targets/field/cameras.py);
+    """:func:`camera_table`'s lines for the joint solution ``x`` (K,) [rad, m] of ``offsets``
+    with standard errors ``se`` (K,) [rad, m] (a field run: calibrate/targets/field/cameras.py);
     ``statistic``: the before/after key of the results shown, and its heading."""
     if not results:
         return []
@@ -107,19 +139,23 @@ def joint_and_alone_lines(
             f"{r.name:<10}{r.frames:>8}{r.detections_used:>8}"
             f"{100 * r.before[key]:>{len(before) + 2}.2f}{100 * r.after[key]:>{len(after) + 2}.2f}"
         )
+    labels, width, unit = offset_labels(offsets)
     lines += [
         "",
-        f"{'offset':<22}{'joint [deg]':>12}{'s.e.':>8}"
+        f"{'offset':<{width}}{'joint' + unit:>12}{'s.e.':>8}"
         + "".join(f"{r.name + ' alone':>16}{'s.e.':>8}" for r in results),
     ]
     for name in offsets:
-        row = f"{name:<22}{math.degrees(joint[name]):>12.4f}{math.degrees(joint_se[name]):>8.4f}"
+        row = (
+            f"{labels[name]:<{width}}{table_value(name, joint[name]):>12.4f}"
+            f"{table_value(name, joint_se[name]):>8.4f}"
+        )
         for r in results:
             if r.alone_x is not None and name in r.alone_offsets:
                 i = r.alone_offsets.index(name)
                 row += (
-                    f"{math.degrees(r.alone_x[i]):>16.4f}"
-                    f"{math.degrees(r.alone_standard_errors[i]):>8.4f}"  # type: ignore[index]
+                    f"{table_value(name, r.alone_x[i]):>16.4f}"
+                    f"{table_value(name, r.alone_standard_errors[i]):>8.4f}"  # type: ignore[index]
                 )
             else:
                 row += f"{'-':>16}{'':>8}"

@@ -6,7 +6,7 @@ import argparse
 import logging
 from pathlib import Path
 
-from calibrate.cli.options import add_json_argument, degrees, print_json
+from calibrate.cli.options import add_json_argument, offsets_json, print_json
 
 HELP = "fold an offsets file (offsets.yaml or calibration.yaml) into a calibrated URDF"
 
@@ -38,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="write the URDF even with offsets beyond the plausibility limit",
     )
-    add_json_argument(parser, "the URDF written and the offsets [deg]")
+    add_json_argument(parser, "the URDF written and the offsets [deg, m]")
 
 
 def _model(args: argparse.Namespace, offsets: dict[str, float]):  # noqa: ANN202
@@ -67,14 +67,13 @@ def check_plausible(offsets: dict[str, float], args: argparse.Namespace) -> None
     """The plausibility limit of ``ipmcal calibrate``: refuse beyond it unless
     ``--accept-implausible`` (a typo of 1e9 deg must not become a URDF)."""
     from calibrate.exceptions import ImplausibleResultError
-    from calibrate.results import DEFAULT_PLAUSIBILITY_DEG, implausible_offsets
+    from calibrate.results import DEFAULT_PLAUSIBILITY_DEG, implausible_offsets, implausible_text
 
     limit = DEFAULT_PLAUSIBILITY_DEG if args.plausibility_deg is None else args.plausibility_deg
     bad = implausible_offsets(offsets, limit)
     if bad and not args.accept_implausible:
-        shown = ", ".join(f"{name} {value:+.2f} deg" for name, value in bad.items())
         raise ImplausibleResultError(
-            f"{args.offsets}: implausible offsets ({shown}; limit {limit:g} deg): no URDF "
+            f"{args.offsets}: implausible offsets ({implausible_text(bad, limit)}): no URDF "
             "written; check the file or pass --accept-implausible"
         )
     if bad:
@@ -83,7 +82,7 @@ def check_plausible(offsets: dict[str, float], args: argparse.Namespace) -> None
 
 def run(args: argparse.Namespace) -> int:
     from robot_description.export import export_calibrated_urdf
-    from robot_description.offsets import read_offsets
+    from robot_description.offsets import read_offsets, shown_offset
     from robot_description.plumbing.files import refuse_inputs
 
     refuse_inputs(args.out, [args.offsets, args.robot, args.config])
@@ -99,10 +98,10 @@ def run(args: argparse.Namespace) -> int:
             {
                 "urdf": str(args.out),
                 "robot": str(model.config.urdf),
-                "offsets_deg": degrees(offsets),
+                **offsets_json(offsets),
             }
         )
         return 0
-    shown = ", ".join(f"{name} {value:+.4f} deg" for name, value in degrees(offsets).items())
+    shown = ", ".join(f"{name} {shown_offset(name, value)}" for name, value in offsets.items())
     print(f"wrote {args.out} ({shown})")
     return 0

@@ -8,7 +8,7 @@ import logging
 import time
 from pathlib import Path
 
-from calibrate.cli.options import add_json_argument, degrees, print_json
+from calibrate.cli.options import add_json_argument, offsets_json, print_json
 
 HELP = (
     "map each detection of a dataset to the ground: frame,marker_id,u,v,x,y,valid "
@@ -27,14 +27,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--height", type=float, default=0.0, help="plane height [m] (default 0)")
     parser.add_argument("--robot", default=None, help="override the dataset's robot")
     parser.add_argument("--config", default=None, help="override the dataset's robot config")
-    add_json_argument(parser, "the file written, the counts and the offsets [deg]")
+    add_json_argument(parser, "the file written, the counts and the offsets [deg, m]")
 
 
 def ground_table(  # noqa: ANN201
     dataset, offsets: dict[str, float], height: float = 0.0, robot=None, config=None,  # noqa: ANN001
     time_offset: float = 0.0,
 ):  # fmt: skip
-    """(points (N, 3), valid (N,)) of every detection with ``offsets`` [rad], the joints
+    """(points (N, 3), valid (N,)) of every detection with ``offsets`` [rad, m], the joints
     of a joint stream taken at ``stamp + time_offset`` [s]."""
     import numpy as np
 
@@ -143,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
                 "detections": len(valid),
                 "on_ground": int(valid.sum()),
                 "height_m": args.height,
-                "offsets_deg": degrees(offsets),
+                **offsets_json(offsets),
                 "time_offset_s": time_offset if dataset.joint_stream is not None else 0.0,
             }
         )

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -90,6 +89,7 @@ class CarpetTarget(PointTarget):
     def simulate(self, request: SimulationRequest) -> Outcome:
         from calibrate.simulation.writer import write_simulation
         from calibrate.targets.carpet.simulator import simulate
+        from robot_description.offsets import shown_offset
 
         start = time.perf_counter()
         settings = request.settings
@@ -136,7 +136,7 @@ class CarpetTarget(PointTarget):
             )
             + f", {len(dataset.detections)} detections "
             f"({simulation.n_false} false, {settings.false_kind}); truth: "
-            + ", ".join(f"{k} {math.degrees(v):+.3f} deg" for k, v in simulation.truth.items())
+            + ", ".join(f"{k} {shown_offset(k, v, 3)}" for k, v in simulation.truth.items())
         )
         return Outcome((line,), mapping)
 

@@ -50,7 +50,7 @@ def test_change_in_combined_standard_errors() -> None:
     old = calibration_from_mapping(mapping({"a": 1.0, "b": 2.0}, {"a": 0.03, "b": 0.01}), "old")
     new = calibration_from_mapping(mapping({"a": 1.1, "b": 2.02}, {"a": 0.04, "b": 0.01}), "new")
     a, b = offset_changes(old, new)
-    assert a.change_deg == pytest.approx(0.1) and a.combined_se_deg == pytest.approx(0.05)
+    assert a.change == pytest.approx(0.1) and a.combined_se == pytest.approx(0.05)
     assert a.change_se == pytest.approx(2.0) and not a.flagged
     assert b.change_se == pytest.approx(0.02 / math.hypot(0.01, 0.01)) and not b.flagged
     assert [c.flagged for c in offset_changes(old, new, limit=1.0)] == [True, True]
@@ -61,7 +61,7 @@ def test_flag_limit_and_undetermined() -> None:
     new = calibration_from_mapping(mapping({"a": 0.05, "b": 3.0}, {"a": 0.01, "b": 0.01}), "n")
     a, b = offset_changes(old, new, limit=3.0)
     assert a.change_se == pytest.approx(0.05 / math.hypot(0.01, 0.01)) and a.flagged
-    assert math.isinf(b.combined_se_deg) and b.change_se == 0.0 and not b.flagged
+    assert math.isinf(b.combined_se) and b.change_se == 0.0 and not b.flagged
 
 
 def test_history_in_time_order_and_baseline() -> None:
