@@ -37,13 +37,21 @@ from calibrate.exceptions import CalibrationError, ObservabilityError
 from calibrate.results import (
     DEFAULT_PLAUSIBILITY_DEG,
     CalibrationRun,
+    RefinedCamera,
     SavedRun,
+    dataset_with_intrinsics,
     read_mapping,
     read_run,
 )
 from calibrate.session.binding import bind
 from calibrate.session.dataset import Dataset
-from calibrate.solve.candidates import MODELS, Candidate, ModelChoice, mount_candidates
+from calibrate.solve.candidates import (
+    MODELS,
+    Candidate,
+    ModelChoice,
+    intrinsic_candidate,
+    model_candidates,
+)
 from calibrate.solve.fit import PointFit
 from calibrate.solve.latency import (
     MAX_TIME_OFFSET_SE,
@@ -234,8 +242,11 @@ def fit_dataset(dataset: Dataset, settings: CalibrationSettings | None = None) -
     # The time offset first: a late stamp on a sweep looks like a mount yaw.
     problem, result, latency = with_time_offset(problem, result)
     choice = None
+    refined: tuple[RefinedCamera, ...] = ()
     if plan.choose_model and settings.offsets is None and not settings.fixed:
         chosen, result, choice = _choose_model(problem, result, plan)
+        if chosen.intrinsics is not None:  # the refined cameras become the dataset's
+            chosen, result, refined = with_refined_cameras(chosen, result)
         if chosen is not problem and estimates_latency:  # again with the chosen model
             chosen, result, latency = with_time_offset(chosen, result)
         problem = chosen
@@ -256,6 +267,7 @@ def fit_dataset(dataset: Dataset, settings: CalibrationSettings | None = None) -
         time_offset=latency,
         fit_problem=None if fit_problem is problem else fit_problem,
         model_choice=choice,
+        intrinsics=refined,
     )
 
 
@@ -411,17 +423,20 @@ def _choose_model(
     problem: CalibrationProblem, result: SolverResult, plan: _Plan
 ) -> tuple[CalibrationProblem, SolverResult, ModelChoice | None]:
     """The candidates the data shows, added to the model (:mod:`calibrate.assess.model_choice`)
-    when the robot's offset set is the default one; the fit of the chosen model."""
+    when the robot's offset set is not the user's; the fit of the chosen model. A robot
+    whose offset set was chosen on the data (``offsets: auto``) has its mount offsets:
+    it is offered the intrinsics and the camera position only."""
     robot = problem.bound.robot
-    if robot.config.offsets_listed or robot.config.offsets_auto:
-        return problem, result, None  # the user's set, or one chosen on the data already
+    if robot.config.offsets_listed:
+        return problem, result, None  # the user's set
     has_neck = robot.config.neck_yaw_joint is not None and robot.config.neck_pitch_joint is not None
-    candidates = mount_candidates(robot.offsets, robot.camera_names, has_neck)
+    candidates = model_candidates(
+        robot.offsets, robot.camera_names, problem.camera_models,
+        mounts=not robot.config.offsets_auto, has_neck=has_neck,
+    )  # fmt: skip
     if not candidates:
         return problem, result, None
-    chosen, fit, choice = choose_model(
-        problem, result, candidates, _extended_by_offsets, method=plan.method
-    )
+    chosen, fit, choice = choose_model(problem, result, candidates, _extended, method=plan.method)
     if chosen is problem:
         return problem, result, choice
     fit = dataclasses.replace(
@@ -429,15 +444,36 @@ def _choose_model(
         iterations=result.iterations + fit.iterations,
         evaluations=result.evaluations + fit.evaluations,
         seconds=result.seconds + fit.seconds,
-        x0=np.r_[result.x0, np.zeros(len(fit.x) - len(result.x0))],
+        x0=_start_on(result, chosen.offsets, problem.offsets),
         global_stage=result.global_stage,
     )
     return chosen, fit, choice  # type: ignore[return-value]
 
 
+def _start_on(result: SolverResult, names: tuple[str, ...], before: tuple[str, ...]) -> np.ndarray:
+    """The fit's start ``result.x0`` (over ``before``) on the parameters ``names``: zero
+    for the added ones (appended, or, with intrinsic parameters, before them)."""
+    x0 = np.asarray(result.x0, dtype=float)
+    if tuple(names[: len(before)]) == tuple(before):
+        return np.r_[x0, np.zeros(len(names) - len(x0))]
+    start = np.zeros(len(names))
+    for i, name in enumerate(before):
+        start[names.index(name)] = x0[i]
+    return start
+
+
+def _extended(problem: CalibrationProblem, candidate: Candidate) -> CalibrationProblem:
+    """``problem`` with the candidate's parameters (zero at the current fit): intrinsic
+    parameters after the others, or offsets added to the robot's model."""
+    if intrinsic_candidate(candidate):
+        return problem.with_intrinsics(candidate.parameters)
+    return _extended_by_offsets(problem, candidate)
+
+
 def _extended_by_offsets(problem: CalibrationProblem, candidate: Candidate) -> CalibrationProblem:
     """``problem`` with the candidate's offsets added to the robot's model (zero at the
-    current fit): the same detections, the same rule at the same point."""
+    current fit): the same detections, the same rule at the same point. Intrinsic
+    parameters stay (last), the new offsets come before them."""
     bound = problem.bound
     robot = bound.robot
     try:
@@ -447,12 +483,69 @@ def _extended_by_offsets(problem: CalibrationProblem, candidate: Candidate) -> C
     rebound = bind(
         bound.dataset, model, bound.time_offset, track=bound.track, held=bound.held, rebinding=True
     )
-    return CalibrationProblem.build(
-        rebound,
-        rule=problem.rule,
-        residual=problem.residual_kind,
-        outlier_x=np.r_[problem.outlier_x, np.zeros(len(candidate.parameters))],
+    if problem.intrinsics is None:
+        return CalibrationProblem.build(
+            rebound,
+            rule=problem.rule,
+            residual=problem.residual_kind,
+            outlier_x=np.r_[problem.outlier_x, np.zeros(len(candidate.parameters))],
+        )
+    k = len(problem.offsets) - len(problem.intrinsics.names)
+    outlier_x = np.r_[
+        problem.outlier_x[:k], np.zeros(len(candidate.parameters)), problem.outlier_x[k:]
+    ]
+    rebuilt = problem.rebuilt(rebound, rule=OutlierRule(passes=0))
+    return rebuilt.with_outliers_at(outlier_x, problem.rule)
+
+
+def with_refined_cameras(
+    problem: CalibrationProblem, result: SolverResult
+) -> tuple[CalibrationProblem, SolverResult, tuple[RefinedCamera, ...]]:
+    """A fit with intrinsic parameters as a fit of the offsets alone on the dataset with
+    the refined cameras (the cameras at ``result.x``, as calibration.yaml's ``intrinsics``
+    give them to ``ipmcal report``): the problem bound again, the same rule at the same
+    offsets, the result's offsets; and the refined cameras with their standard errors
+    (pixels; the distortion coefficients' own unit) from the reported covariance of the
+    fit with the intrinsics. Its offsets' standard errors (the self-check's) are then
+    those at the refined intrinsics."""
+    intrinsics = problem.intrinsics
+    names = intrinsics.names
+    k = len(problem.offsets) - len(names)
+    uncertainty = reported_uncertainty(
+        problem, result.x, loss=result.loss,
+        scale=result.f_scale if result.loss != "linear" else None,
+    )  # fmt: skip
+    se = dict(zip(names, uncertainty.standard_errors[k:] * intrinsics.scales, strict=True))
+    models = problem.refined_cameras(result.x)
+    refined = tuple(
+        RefinedCamera(
+            label,
+            model,
+            {n.rpartition("/")[2]: float(v) for n, v in se.items() if n.rpartition("/")[0] == label},
+        )
+        for label, model in models.items()
     )
+    bound = problem.bound
+    dataset, _ = dataset_with_intrinsics(bound.dataset, models, "the refined intrinsics")
+    rebound = bind(
+        dataset, bound.robot, bound.time_offset, track=bound.track, held=bound.held,
+        rebinding=True,
+    )  # fmt: skip
+    converted = CalibrationProblem.build(
+        rebound, rule=problem.rule, residual=problem.residual_kind,
+        outlier_x=problem.outlier_x[:k],
+    )  # fmt: skip
+    x = result.x[:k]
+    offsets = {n: float(v) for n, v in zip(converted.offsets, x, strict=True)}
+    fitted = dataclasses.replace(
+        result,
+        x=x,
+        offsets=offsets,
+        J_before=converted.cost(np.zeros(k)),
+        J_after=converted.cost(x),
+        x0=None if result.x0 is None else np.asarray(result.x0)[:k],
+    )
+    return converted, fitted, refined
 
 
 def _statistics_problem(

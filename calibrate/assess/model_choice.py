@@ -83,7 +83,8 @@ def choose_model(
     added: list[Candidate] = []
     decided: dict[str, Decision] = {}  # each candidate's latest decision
     while left:
-        trials = [_trial(problem, result, c, extend, method, level) for c in left]
+        offered = [c for c in left if c.offered(problem.offsets)]
+        trials = [_trial(problem, result, c, extend, method, level) for c in offered]
         decided.update({t.decision.candidate.label: t.decision for t in trials})
         needed = [t for t in trials if t.decision.added]
         if not needed:

@@ -38,6 +38,7 @@ from calibrate.output.report_figures import (
     camera_figures,
     outlier_examples,
 )
+from calibrate.output.summary import intrinsics_lines, offset_labels, table_value
 from calibrate.results import CalibrationRun
 from calibrate.solve.latency import DIRECTION_MIN_RAD, DIRECTION_Z, TimeOffset
 from robot_description.plumbing.files import atomic_path, atomic_write_text
@@ -291,6 +292,7 @@ def _offsets_section(
         "## Offsets",
         "",
         *_offsets_table(run, uncertainty, truth),
+        *_intrinsics_lines(run),
         *_chosen_offsets(run),
         *_model_choice(run),
         "",
@@ -317,29 +319,50 @@ def _offsets_table(
     run: CalibrationRun, uncertainty: Uncertainty, truth: dict[str, float] | None
 ) -> list[str]:
     """Each offset's value, standard error, degrees of freedom and naive standard error
-    [deg]; with ``truth`` [rad], the true value and the error in standard errors."""
+    [deg; mm for a camera position]; with ``truth`` [rad, m], the true value and the
+    error in standard errors."""
     x, se = run.result.x, uncertainty.standard_errors
-    header = ["offset", "value [deg]", "standard error [deg]", "dof", "naive s.e. [deg]"]
+    labels, _, unit = offset_labels(list(run.problem.offsets))
+    header = ["offset", f"value{unit}", f"standard error{unit}", "dof", f"naive s.e.{unit}"]
     if truth:
-        header += ["true [deg]", "error / s.e."]
+        header += [f"true{unit}", "error / s.e."]
     rows = []
     for i, name in enumerate(run.problem.offsets):
+
+        def shown(value: float, name: str = name) -> str:
+            return f"{table_value(name, value):.4f}"
+
         row = [
-            name,
-            _deg(x[i]),
-            _deg(se[i]),
+            labels[name],
+            shown(x[i]),
+            shown(se[i]),
             _dof(uncertainty, i),
-            _deg(uncertainty.naive_standard_errors[i]),
+            shown(uncertainty.naive_standard_errors[i]),
         ]
         if truth:
             t = truth.get(name)
             row += (
                 ["-", "-"]
                 if t is None
-                else [_deg(t), f"{(x[i] - t) / se[i]:+.2f}" if se[i] > 0 else "-"]
+                else [shown(t), f"{(x[i] - t) / se[i]:+.2f}" if se[i] > 0 else "-"]
             )
         rows.append(row)
     return _table(header, rows)
+
+
+def _intrinsics_lines(run: CalibrationRun) -> list[str]:
+    """The refined intrinsics (camera.yaml beside calibrated.urdf); the offsets above
+    and their standard errors are those at these intrinsics."""
+    lines = intrinsics_lines(run)
+    if not lines:
+        return []
+    return [
+        "",
+        "Intrinsics refined on this data (the offsets above are at these intrinsics; "
+        "standard errors from the fit with them):",
+        "",
+        *(f"- {line.removeprefix('refined intrinsics of ')}" for line in lines),
+    ]
 
 
 def _dof(uncertainty: Uncertainty, i: int) -> str:

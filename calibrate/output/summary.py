@@ -65,6 +65,7 @@ def summary_table(run: CalibrationRun, truth: dict[str, float] | None = None) ->
         f"{'mean error [cm]':<22}{100 * b['mean_error_m']:>12.2f}{100 * a['mean_error_m']:>12.2f}",
         "",
         *offset_rows(run, truth),
+        *intrinsics_lines(run),
     ]
     if run.implausible:
         lengths = any(is_length(n) for n in run.implausible)
@@ -102,6 +103,25 @@ def offset_rows(run: CalibrationRun, truth: dict[str, float] | None = None) -> l
         if name in run.fixed:
             row += "   (fixed)"
         lines.append(row)
+    return lines
+
+
+def intrinsics_lines(run: CalibrationRun) -> list[str]:
+    """The refined intrinsics, one line per camera: each refined parameter with its
+    standard error (``run.intrinsics``; none refined: no lines)."""
+    lines = []
+    for camera in run.intrinsics:
+        model = camera.model
+        values = {
+            "fx": model.fx, "fy": model.fy, "cx": model.cx, "cy": model.cy,
+            **({"k1": float(model.distortion[0]), "k2": float(model.distortion[1])}
+               if model.distortion.size >= 2 else {}),
+        }  # fmt: skip
+        parts = []
+        for kind, se in camera.standard_errors.items():
+            unit = " px" if kind in ("fx", "fy", "cx", "cy") else ""
+            parts.append(f"{kind} {values[kind]:.6g} +- {se:.2g}{unit}")
+        lines.append(f"refined intrinsics of {camera.name}: {', '.join(parts)}")
     return lines
 
 

@@ -10,6 +10,11 @@ from typing import Any
 
 import numpy as np
 
+from calibrate.solve.intrinsics import INTRINSIC_PARAMETERS as INTRINSIC_KINDS
+from calibrate.solve.intrinsics import camera_labels, intrinsic_name
+from ipm.camera import CameraModel
+from robot_description.offsets import CAMERA_POSITION_OFFSETS
+
 #: ``--model``: ``auto`` adds the candidates the data shows to the offset set; ``paper``
 #: keeps the set as it is.
 MODELS = ("auto", "paper")
@@ -20,6 +25,10 @@ LEVEL = 1e-4
 
 #: How an angle parameter is shown: degrees.
 DEGREES = ("deg", 180.0 / math.pi)
+#: How a length is shown: millimetres (x in metres).
+MILLIMETRES = ("mm", 1000.0)
+#: How a focal length is shown: percent (x the relative change).
+PERCENT = ("%", 100.0)
 
 
 @dataclass(frozen=True)
@@ -32,6 +41,12 @@ class Candidate:
     label: str
     parameters: tuple[str, ...]
     units: tuple[tuple[str, float], ...] = ()
+    #: parameters the model must have before this candidate is offered
+    requires: tuple[str, ...] = ()
+
+    def offered(self, model: Sequence[str]) -> bool:
+        """Whether the candidate may be tried on a model with the parameters ``model``."""
+        return all(name in model for name in self.requires)
 
     def shown(self, values: np.ndarray, se: np.ndarray) -> str:
         """'camera_yaw +0.412 +- 0.011 deg' for the (k,) values and their s.e. in x units."""
@@ -128,17 +143,77 @@ def mount_candidates(
     offsets: Sequence[str], cameras: Sequence[str], has_neck: bool
 ) -> list[Candidate]:
     """The camera-mount rotations a robot's model may still gain: for a robot with a neck,
-    the first camera's mount yaw and pitch (a mount yaw turns the camera after the neck's
-    pitch joint, a neck-yaw zero before it: they differ as soon as the neck pitches; the
-    mount pitch is the neck's exactly when their axes are parallel, and the rule above
-    tells); every camera's, per camera, when the robot has several; none that the model
-    has. A robot without a neck chooses its mount offsets from the start (``offsets: auto``)."""
+    the mount yaw of every camera and the first camera's mount pitch (a mount yaw turns
+    the camera after the neck's pitch joint, a neck-yaw zero before it: they differ as
+    soon as the neck pitches; the mount pitch is the neck's exactly when their axes are
+    parallel, and the rule above tells); per camera names when the robot has several;
+    none that the model has. A robot without a neck chooses its mount offsets from the
+    start (``offsets: auto``)."""
     if not has_neck:
         return []
-    first = cameras[0] if len(cameras) > 1 else None
-    names = []
-    for mount in ("camera_yaw", "camera_pitch"):
-        name = mount if first is None else f"{first}/{mount}"
-        if name not in offsets:
-            names.append(name)
-    return [Candidate(f"the mount's {n.rsplit('_', 1)[1]} ({n})", (n,)) for n in names]
+    return [c for camera in range(len(cameras)) for c in _mounts(offsets, cameras, camera)]
+
+
+def _mounts(offsets: Sequence[str], cameras: Sequence[str], camera: int) -> list[Candidate]:
+    """Camera ``camera``'s mount candidates: its yaw, and the pitch of the first camera."""
+    several = len(cameras) > 1
+    mounts = ("camera_yaw", "camera_pitch") if camera == 0 else ("camera_yaw",)
+    names = [f"{cameras[camera]}/{m}" if several else m for m in mounts]
+    return [
+        Candidate(f"the mount's {n.rsplit('_', 1)[1]} ({n})", (n,))
+        for n in names
+        if n not in offsets
+    ]
+
+
+def model_candidates(
+    offsets: Sequence[str],
+    cameras: Sequence[str],
+    models: Sequence[CameraModel | None],
+    *,
+    mounts: bool,
+    has_neck: bool,
+) -> list[Candidate]:
+    """Every candidate of a robot with the cameras ``cameras`` (their dataset models
+    ``models``; None: no frames, no candidates) and the offset set ``offsets``, camera
+    by camera: the mount yaw (and the first camera's mount pitch, :func:`mount_candidates`;
+    with ``mounts`` and a neck), the focal length (fx, fy together), the principal
+    point (cx, cy), the camera position (x, y, z: a length on the camera's mount) and,
+    once the focal length is in the model, the radial distortion (k1, k2)."""
+    labels = camera_labels(cameras)
+    several = len(cameras) > 1
+    out: list[Candidate] = []
+    for c, model in enumerate(models):
+        if model is None:
+            continue
+        if mounts and has_neck:
+            out += _mounts(offsets, cameras, c)
+        focal, principal, radial = _intrinsic_candidates(labels[c], model)
+        out += [focal, principal]
+        position = tuple(f"{cameras[c]}/{n}" if several else n for n in CAMERA_POSITION_OFFSETS)
+        if not any(n in offsets for n in position):
+            label = f"the camera position ({', '.join(position)})"
+            out.append(Candidate(label, position, (MILLIMETRES,) * 3))
+        out.append(radial)
+    return out
+
+
+def _intrinsic_candidates(label: str, model: CameraModel) -> list[Candidate]:
+    """One camera's intrinsic candidates (names of :mod:`calibrate.solve.intrinsics`)."""
+    focal = (intrinsic_name(label, "fx"), intrinsic_name(label, "fy"))
+    principal = (intrinsic_name(label, "cx"), intrinsic_name(label, "cy"))
+    radial = (intrinsic_name(label, "k1"), intrinsic_name(label, "k2"))
+    pixels = (("px", float(model.fx)), ("px", float(model.fy)))
+    return [
+        Candidate(f"the focal length ({', '.join(focal)})", focal, (PERCENT, PERCENT)),
+        Candidate(f"the principal point ({', '.join(principal)})", principal, pixels),
+        Candidate(
+            f"the radial distortion ({', '.join(radial)})", radial, (("", 1.0), ("", 1.0)),
+            requires=focal,
+        ),  # fmt: skip
+    ]
+
+
+def intrinsic_candidate(candidate: Candidate) -> bool:
+    """Whether ``candidate``'s parameters are camera intrinsics (not offsets)."""
+    return all(name.rpartition("/")[2] in INTRINSIC_KINDS for name in candidate.parameters)

@@ -9,6 +9,7 @@ fitted on, the solver's result, and the camera's time offset.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from calibrate.session.binding import BoundDataset
 from calibrate.solve.candidates import ModelChoice
@@ -43,6 +44,9 @@ class PointFit:
     fit_problem: CalibrationProblem | None = None
     #: the candidates beyond the robot's offset set tried on this data, and those added
     model_choice: ModelChoice | None = None
+    #: the cameras whose intrinsics the model choice refined (calibrate.results.RefinedCamera;
+    #: the problem's cameras already have them; empty: none)
+    intrinsics: tuple[Any, ...] = ()
 
     @property
     def fitted(self) -> CalibrationProblem:
