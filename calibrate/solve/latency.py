@@ -177,13 +177,21 @@ def time_offset_problem(problem: CalibrationProblem) -> CalibrationProblem:
     """``problem`` (its inliers, residual kind, rule) over ``x' = (x, time_offset)``.
 
     The time offset starts where ``problem`` is bound (``bound.time_offset``);
-    ``outlier_x`` gets it appended. The dataset needs a joint stream.
+    ``outlier_x`` gets it appended. The dataset needs a joint stream. On a problem
+    with intrinsic parameters (:meth:`CalibrationProblem.with_intrinsics`) they stay
+    last: ``x' = (x_offsets, time_offset, x_intrinsics)``, as when the intrinsics are
+    added to the time offset's problem.
     """
     bound = problem.bound
     extended = copy.copy(problem)
     extended.bound = dataclasses.replace(bound, poses=TimeOffsetPoseFunction(bound))  # type: ignore[arg-type]
-    extended.offsets = (*problem.offsets, TIME_OFFSET)
-    extended.outlier_x = np.r_[problem.outlier_x, bound.time_offset]
+    if problem.intrinsics is None:
+        extended.offsets = (*problem.offsets, TIME_OFFSET)
+        extended.outlier_x = np.r_[problem.outlier_x, bound.time_offset]
+        return extended
+    k = len(problem.offsets) - len(problem.intrinsics.names)
+    extended.offsets = (*problem.offsets[:k], TIME_OFFSET, *problem.offsets[k:])
+    extended.outlier_x = np.r_[problem.outlier_x[:k], bound.time_offset, problem.outlier_x[k:]]
     return extended
 
 

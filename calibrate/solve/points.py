@@ -215,8 +215,8 @@ class CalibrationProblem(DetectionSubsets):
         (camera: one of ``camera_names``, ``camera`` for a robot with one camera;
         units in :mod:`calibrate.solve.intrinsics`). On a problem with intrinsic
         parameters already, ``names`` come after them. ``outlier_x`` gets zeros
-        appended. Apply it after :func:`~calibrate.solve.latency.time_offset_problem`
-        (the intrinsic parameters stay last)."""
+        appended. With :func:`~calibrate.solve.latency.time_offset_problem` before or
+        after it the intrinsic parameters stay last (after the time offset)."""
         if self.intrinsics is None:
             parameters = IntrinsicParameters.of(names, self.camera_names, self.camera_models)
         else:

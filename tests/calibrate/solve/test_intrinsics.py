@@ -325,7 +325,7 @@ def test_rebuilt_on_the_same_data_is_the_same_problem() -> None:
     )
 
 
-def test_with_a_time_offset_the_intrinsics_come_after_it() -> None:
+def test_with_a_time_offset_the_intrinsics_come_after_it_in_either_order() -> None:
     robot = kidsize()
     settings = SimulationSettings(n_frames=40, latency=0.025, frame_interval=1 / 30, seed=5)
     sim = simulate(robot, paper_truth(robot.offsets), settings)
@@ -336,11 +336,16 @@ def test_with_a_time_offset_the_intrinsics_come_after_it() -> None:
     numeric = central_differences(problem, x, 1e-7)
     scale = np.abs(numeric).max(axis=0)
     assert np.all(np.abs(problem.jacobian(x) - numeric).max(axis=0) <= 1e-6 * scale)
-    wrong = time_offset_problem(
-        CalibrationProblem.build(bind(sim.dataset, robot)).with_intrinsics(["camera/fx"])
+    # the time offset added after the intrinsics: the same parameters, the same problem
+    after = time_offset_problem(
+        CalibrationProblem.build(bind(sim.dataset, robot, -0.02)).with_intrinsics(
+            ["camera/fx", "camera/cy"]
+        )
     )
-    with pytest.raises(CalibrationError, match="must come last"):
-        wrong.residuals(np.zeros(len(wrong.offsets)))
+    assert after.offsets == problem.offsets
+    np.testing.assert_array_equal(after.outlier_x, problem.outlier_x)
+    np.testing.assert_array_equal(after.residuals(x), problem.residuals(x))
+    np.testing.assert_array_equal(after.jacobian(x), problem.jacobian(x))
 
 
 # -- a session whose true intrinsics differ from the dataset's --------------------------
