@@ -81,6 +81,11 @@ log = logging.getLogger(__name__)
 #: Least share of a dataset's detections that a calibration must use (hit the ground
 #: and pass the outlier rule at the solution); fewer: refused (docs/reliability.md).
 MIN_USABLE_SHARE = 0.25
+#: Whether the model choice offers the camera position (camera_x, y, z): off, as on a
+#: 60,000-detection session without a position error it joins at 4.6 s.e. (camera_z
+#: +0.4 mm; tests/calibrate/solve/test_solvers.py); the carpet determines it (a 10 mm
+#: error is found within its s.e.: tests/calibrate/assess/test_model_candidates.py).
+OFFER_POSITION = False
 #: ``paper=True``: the paper's procedure (section 3.2): one 2-sigma pass of the
 #: outlier rule at x = 0, least squares (J itself), Nelder-Mead from x = 0.
 PAPER_METHOD, PAPER_RULE, PAPER_LOSS = "nelder-mead", OutlierRule(passes=1), "linear"
@@ -432,7 +437,7 @@ def _choose_model(
     has_neck = robot.config.neck_yaw_joint is not None and robot.config.neck_pitch_joint is not None
     candidates = model_candidates(
         robot.offsets, robot.camera_names, problem.camera_models,
-        mounts=not robot.config.offsets_auto, has_neck=has_neck,
+        mounts=not robot.config.offsets_auto, has_neck=has_neck, position=OFFER_POSITION,
     )  # fmt: skip
     if not candidates:
         return problem, result, None

@@ -173,13 +173,15 @@ def model_candidates(
     *,
     mounts: bool,
     has_neck: bool,
+    position: bool = True,
 ) -> list[Candidate]:
     """Every candidate of a robot with the cameras ``cameras`` (their dataset models
     ``models``; None: no frames, no candidates) and the offset set ``offsets``, camera
     by camera: the mount yaw (and the first camera's mount pitch, :func:`mount_candidates`;
     with ``mounts`` and a neck), the focal length (fx, fy together), the principal
     point (cx, cy), the camera position (x, y, z: a length on the camera's mount) and,
-    once the focal length is in the model, the radial distortion (k1, k2)."""
+    once the focal length is in the model, the radial distortion (k1, k2). ``position``
+    False leaves the camera position out."""
     labels = camera_labels(cameras)
     several = len(cameras) > 1
     out: list[Candidate] = []
@@ -190,10 +192,10 @@ def model_candidates(
             out += _mounts(offsets, cameras, c)
         focal, principal, radial = _intrinsic_candidates(labels[c], model)
         out += [focal, principal]
-        position = tuple(f"{cameras[c]}/{n}" if several else n for n in CAMERA_POSITION_OFFSETS)
-        if not any(n in offsets for n in position):
-            label = f"the camera position ({', '.join(position)})"
-            out.append(Candidate(label, position, (MILLIMETRES,) * 3))
+        names = tuple(f"{cameras[c]}/{n}" if several else n for n in CAMERA_POSITION_OFFSETS)
+        if position and not any(n in offsets for n in names):
+            label = f"the camera position ({', '.join(names)})"
+            out.append(Candidate(label, names, (MILLIMETRES,) * 3))
         out.append(radial)
     return out
 

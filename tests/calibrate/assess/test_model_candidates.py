@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
+from calibrate import pipeline
 from calibrate.pipeline import calibrate_dataset, rebuild_run
 from calibrate.results import write_results
 from calibrate.session.reader import load_dataset
@@ -97,7 +98,9 @@ def test_calibration_yaml_camera_file_and_report(camera_error) -> None:
     )
     # ipmcal report: the same problem on the refined cameras, the same numbers
     assert rebuilt.problem.camera == run.problem.camera
-    assert rebuilt.after == run.after and rebuilt.before == run.before
+    # (the offsets through calibration.yaml's degrees: equal to the last bits)
+    for key in ("before", "after"):
+        assert getattr(rebuilt, key) == pytest.approx(getattr(run, key), rel=1e-12)
     assert rebuilt.offsets == pytest.approx(run.offsets, abs=1e-12)
     assert rebuilt.intrinsics[0].model == run.intrinsics[0].model
     np.testing.assert_array_equal(rebuilt.problem.inlier, run.problem.inlier)
@@ -108,15 +111,17 @@ def test_a_clean_session_adds_no_intrinsics_and_no_position() -> None:
     run = calibrate_dataset(sim.dataset)
     assert run.model_choice.added == () and run.intrinsics == ()
     assert tuple(run.offsets) == tuple(truth)
-    for word in ("focal length", "camera position"):
-        decision = _decision(run, word)
-        assert not decision.added and decision.reason.startswith("not needed")
+    decision = _decision(run, "focal length")
+    assert not decision.added and decision.reason.startswith("not needed")
+    assert "camera position" not in " ".join(d.candidate.label for d in run.model_choice.decisions)
     assert "radial" not in " ".join(d.candidate.label for d in run.model_choice.decisions)
 
 
-def test_the_camera_position_is_determined_and_found() -> None:
+def test_the_camera_position_is_determined_and_found(monkeypatch) -> None:
     """The carpet determines a camera's position on its mount: x, y from where the ground
-    points land, z from their scale (with the focal length fixed)."""
+    points land, z from their scale (with the focal length fixed). Offered on request
+    only (pipeline.OFFER_POSITION)."""
+    monkeypatch.setattr(pipeline, "OFFER_POSITION", True)
     true = {"camera_x": 0.010, "camera_y": -0.005, "camera_z": 0.010}
     sim, truth = _session(true, seed=5)
     run = calibrate_dataset(sim.dataset)
