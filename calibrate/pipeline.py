@@ -39,13 +39,21 @@ from calibrate.exceptions import CalibrationError, ObservabilityError
 from calibrate.results import (
     DEFAULT_PLAUSIBILITY_DEG,
     CalibrationRun,
+    RefinedCamera,
     SavedRun,
+    dataset_with_intrinsics,
     read_mapping,
     read_run,
 )
 from calibrate.session.binding import bind
 from calibrate.session.dataset import Dataset
-from calibrate.solve.candidates import MODELS, Candidate, ModelChoice, mount_candidates
+from calibrate.solve.candidates import (
+    MODELS,
+    Candidate,
+    ModelChoice,
+    intrinsic_candidate,
+    model_candidates,
+)
 from calibrate.solve.fit import PointFit
 from calibrate.solve.latency import (
     MAX_TIME_OFFSET_SE,
@@ -76,6 +84,11 @@ log = logging.getLogger(__name__)
 #: Least share of a dataset's detections that a calibration must use (hit the ground
 #: and pass the outlier rule at the solution); fewer: refused (docs/reliability.md).
 MIN_USABLE_SHARE = 0.25
+#: Whether the model choice offers the camera position (camera_x, y, z): off, as on a
+#: 60,000-detection session without a position error it joins at 4.6 s.e. (camera_z
+#: +0.4 mm; tests/calibrate/solve/test_solvers.py); the carpet determines it (a 10 mm
+#: error is found within its s.e.: tests/calibrate/assess/test_model_candidates.py).
+OFFER_POSITION = False
 #: ``paper=True``: the paper's procedure (section 3.2): one 2-sigma pass of the
 #: outlier rule at x = 0, least squares (J itself), Nelder-Mead from x = 0.
 PAPER_METHOD, PAPER_RULE, PAPER_LOSS = "nelder-mead", OutlierRule(passes=1), "linear"
@@ -245,8 +258,11 @@ def fit_dataset(dataset: Dataset, settings: CalibrationSettings | None = None) -
         )  # fmt: skip
     held_readout = readout.value if readout is not None and readout.added else None
     choice = None
+    refined: tuple[RefinedCamera, ...] = ()
     if plan.choose_model and settings.offsets is None and not settings.fixed:
         chosen, result, choice = _choose_model(problem, result, plan, held_readout)
+        if chosen.intrinsics is not None:  # the refined cameras become the dataset's
+            chosen, result, refined = with_refined_cameras(chosen, result)
         if chosen is not problem and estimates_latency and held_readout is None:
             chosen, result, latency = with_time_offset(chosen, result)  # the chosen model's
         problem = chosen
@@ -268,6 +284,7 @@ def fit_dataset(dataset: Dataset, settings: CalibrationSettings | None = None) -
         fit_problem=None if fit_problem is problem else fit_problem,
         model_choice=choice,
         readout=readout,
+        intrinsics=refined,
     )
 
 
@@ -284,9 +301,11 @@ def assess_fit(
 
 def rebuild_run(calibration_dir: str | Path) -> tuple[CalibrationRun, Path]:
     """The point-target calibration saved in ``calibration_dir`` rebuilt on its dataset
-    (nothing re-solved) and assessed again (``ipmcal report``); also the dataset's path."""
+    (nothing re-solved; its cameras with the refined intrinsics the calibration wrote) and
+    assessed again (``ipmcal report``); also the dataset's path."""
     saved: SavedRun = read_run(*read_mapping(calibration_dir))
-    return _record(saved.fit, saved.plausibility_limit_deg), saved.dataset_path
+    run = _record(saved.fit, saved.plausibility_limit_deg)
+    return dataclasses.replace(run, intrinsics=saved.intrinsics), saved.dataset_path
 
 
 # ----------------------------------------------------------------------------- fit stages
@@ -421,16 +440,21 @@ def _choose_model(
     problem: CalibrationProblem, result: SolverResult, plan: _Plan, readout: float | None = None
 ) -> tuple[CalibrationProblem, SolverResult, ModelChoice | None]:
     """The candidates the data shows, added to the model (:mod:`calibrate.assess.model_choice`)
-    when the robot's offset set is the default one; the fit of the chosen model. ``readout``
-    [s]: the rolling shutter's readout the problem holds (None: a global shutter)."""
+    when the robot's offset set is not the user's; the fit of the chosen model. A robot
+    whose offset set was chosen on the data (``offsets: auto``) has its mount offsets:
+    it is offered the intrinsics and the camera position only. ``readout`` [s]: the
+    rolling shutter's readout the problem holds (None: a global shutter)."""
     robot = problem.bound.robot
-    if robot.config.offsets_listed or robot.config.offsets_auto:
-        return problem, result, None  # the user's set, or one chosen on the data already
+    if robot.config.offsets_listed:
+        return problem, result, None  # the user's set
     has_neck = robot.config.neck_yaw_joint is not None and robot.config.neck_pitch_joint is not None
-    candidates = mount_candidates(robot.offsets, robot.camera_names, has_neck)
+    candidates = model_candidates(
+        robot.offsets, robot.camera_names, problem.camera_models,
+        mounts=not robot.config.offsets_auto, has_neck=has_neck, position=OFFER_POSITION,
+    )  # fmt: skip
     if not candidates:
         return problem, result, None
-    extend = functools.partial(_extended_by_offsets, readout=readout)
+    extend = functools.partial(_extended, readout=readout)
     chosen, fit, choice = choose_model(problem, result, candidates, extend, method=plan.method)
     if chosen is problem:
         return problem, result, choice
@@ -439,18 +463,44 @@ def _choose_model(
         iterations=result.iterations + fit.iterations,
         evaluations=result.evaluations + fit.evaluations,
         seconds=result.seconds + fit.seconds,
-        x0=np.r_[result.x0, np.zeros(len(fit.x) - len(result.x0))],
+        x0=_start_on(result, chosen.offsets, problem.offsets),
         global_stage=result.global_stage,
     )
     return chosen, fit, choice  # type: ignore[return-value]
+
+
+def _start_on(result: SolverResult, names: tuple[str, ...], before: tuple[str, ...]) -> np.ndarray:
+    """The fit's start ``result.x0`` (over ``before``) on the parameters ``names``: zero
+    for the added ones (appended, or, with intrinsic parameters, before them)."""
+    x0 = np.asarray(result.x0, dtype=float)
+    if tuple(names[: len(before)]) == tuple(before):
+        return np.r_[x0, np.zeros(len(names) - len(x0))]
+    start = np.zeros(len(names))
+    for i, name in enumerate(before):
+        start[names.index(name)] = x0[i]
+    return start
+
+
+def _extended(
+    problem: CalibrationProblem, candidate: Candidate, readout: float | None = None
+) -> CalibrationProblem:
+    """``problem`` with the candidate's parameters (zero at the current fit): intrinsic
+    parameters after the others, or offsets added to the robot's model; through the
+    rolling shutter with its ``readout`` [s] held (None: a global shutter)."""
+    if intrinsic_candidate(candidate):
+        if readout is not None:
+            raise CalibrationError("the intrinsics are not refined through a rolling shutter")
+        return problem.with_intrinsics(candidate.parameters)
+    return _extended_by_offsets(problem, candidate, readout)
 
 
 def _extended_by_offsets(
     problem: CalibrationProblem, candidate: Candidate, readout: float | None = None
 ) -> CalibrationProblem:
     """``problem`` with the candidate's offsets added to the robot's model (zero at the
-    current fit): the same detections, the same rule at the same point; through the
-    rolling shutter with its ``readout`` [s] held (None: a global shutter)."""
+    current fit): the same detections, the same rule at the same point. Intrinsic
+    parameters stay (last), the new offsets come before them; with ``readout`` [s]
+    through the rolling shutter, the readout held."""
     bound = problem.bound
     robot = bound.robot
     try:
@@ -460,21 +510,76 @@ def _extended_by_offsets(
     rebound = bind(
         bound.dataset, model, bound.time_offset, track=bound.track, held=bound.held, rebinding=True
     )
-    outlier_x = np.r_[problem.outlier_x, np.zeros(len(candidate.parameters))]
-    if readout is not None:  # the rule again on the rolling-shutter problem's residuals
-        base = CalibrationProblem.build(
-            rebound, rule=OutlierRule(passes=0), residual=problem.residual_kind, outlier_x=outlier_x
+    if problem.intrinsics is None:
+        outlier_x = np.r_[problem.outlier_x, np.zeros(len(candidate.parameters))]
+        if readout is not None:  # the rule again on the rolling-shutter problem's residuals
+            base = CalibrationProblem.build(
+                rebound, rule=OutlierRule(passes=0), residual=problem.residual_kind,
+                outlier_x=outlier_x,
+            )  # fmt: skip
+            held = rolling_shutter_problem(
+                base, readout, estimate_time_offset=False, estimate_readout=False, shared=True
+            )
+            return held.with_outliers_at(outlier_x, problem.rule)
+        return CalibrationProblem.build(
+            rebound, rule=problem.rule, residual=problem.residual_kind, outlier_x=outlier_x
         )
-        held = rolling_shutter_problem(
-            base, readout, estimate_time_offset=False, estimate_readout=False, shared=True
+    k = len(problem.offsets) - len(problem.intrinsics.names)
+    outlier_x = np.r_[
+        problem.outlier_x[:k], np.zeros(len(candidate.parameters)), problem.outlier_x[k:]
+    ]
+    rebuilt = problem.rebuilt(rebound, rule=OutlierRule(passes=0))
+    return rebuilt.with_outliers_at(outlier_x, problem.rule)
+
+
+def with_refined_cameras(
+    problem: CalibrationProblem, result: SolverResult
+) -> tuple[CalibrationProblem, SolverResult, tuple[RefinedCamera, ...]]:
+    """A fit with intrinsic parameters as a fit of the offsets alone on the dataset with
+    the refined cameras (the cameras at ``result.x``, as calibration.yaml's ``intrinsics``
+    give them to ``ipmcal report``): the problem bound again, the same rule at the same
+    offsets, the result's offsets; and the refined cameras with their standard errors
+    (pixels; the distortion coefficients' own unit) from the reported covariance of the
+    fit with the intrinsics. Its offsets' standard errors (the self-check's) are then
+    those at the refined intrinsics."""
+    intrinsics = problem.intrinsics
+    names = intrinsics.names
+    k = len(problem.offsets) - len(names)
+    uncertainty = reported_uncertainty(
+        problem, result.x, loss=result.loss,
+        scale=result.f_scale if result.loss != "linear" else None,
+    )  # fmt: skip
+    se = dict(zip(names, uncertainty.standard_errors[k:] * intrinsics.scales, strict=True))
+    models = problem.refined_cameras(result.x)
+    refined = tuple(
+        RefinedCamera(
+            label,
+            model,
+            {n.rpartition("/")[2]: float(v) for n, v in se.items() if n.rpartition("/")[0] == label},
         )
-        return held.with_outliers_at(outlier_x, problem.rule)
-    return CalibrationProblem.build(
-        rebound,
-        rule=problem.rule,
-        residual=problem.residual_kind,
-        outlier_x=outlier_x,
+        for label, model in models.items()
     )
+    bound = problem.bound
+    dataset, _ = dataset_with_intrinsics(bound.dataset, models, "the refined intrinsics")
+    rebound = bind(
+        dataset, bound.robot, bound.time_offset, track=bound.track, held=bound.held,
+        rebinding=True,
+    )  # fmt: skip
+    converted = CalibrationProblem.build(
+        rebound, rule=problem.rule, residual=problem.residual_kind,
+        outlier_x=problem.outlier_x[:k],
+    )  # fmt: skip
+    x = result.x[:k]
+    offsets = {n: float(v) for n, v in zip(converted.offsets, x, strict=True)}
+    fitted = dataclasses.replace(
+        result,
+        x=x,
+        offsets=offsets,
+        J_before=converted.cost(np.zeros(k)),
+        J_after=converted.cost(x),
+        x0=None if result.x0 is None else np.asarray(result.x0)[:k],
+    )
+    return converted, fitted, refined
 
 
 def _statistics_problem(

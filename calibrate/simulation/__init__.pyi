@@ -2,6 +2,12 @@
 projection of known ground points, false detections, the dataset and its writer."""
 
 from calibrate.simulation.assembly import frame_table, lean_metadata, simulated_dataset
+from calibrate.simulation.camera_error import (
+    CameraError,
+    parse_camera_error,
+    true_camera,
+    true_cameras,
+)
 from calibrate.simulation.false_detections import FALSE_KINDS, add_false_detections
 from calibrate.simulation.imaging import Exposure, expose, ray_grid
 from calibrate.simulation.imu import imu_track, record_imu
@@ -29,7 +35,12 @@ from calibrate.simulation.projection import (
     sightings_of,
     with_pixel_noise,
 )
-from calibrate.simulation.recording import RobotRecording, record_session
+from calibrate.simulation.recording import (
+    RobotRecording,
+    record_session,
+    true_model,
+    truth_of_selection,
+)
 from calibrate.simulation.rolling_shutter import (
     EXACT_TOLERANCE_PX,
     ShutterPoses,
@@ -48,12 +59,16 @@ from calibrate.simulation.sweep import (
 )
 from calibrate.simulation.torso import feet_to_torso_track, lean_torso_track, torso_track
 from calibrate.simulation.truth import (
+    INTRINSICS_KEY,
     PAPER_TRUTH_DEG,
     TRUTH_FILE,
+    intrinsics_entry,
     paper_truth,
     random_truth,
+    read_true_intrinsics,
     read_truth,
     read_truth_mapping,
+    true_intrinsics,
     truth_path,
 )
 from calibrate.simulation.writer import SIMULATION_FILES, write_simulated_dataset, write_simulation
@@ -61,6 +76,7 @@ from calibrate.simulation.writer import SIMULATION_FILES, write_simulated_datase
 __all__ = [
     "EXACT_TOLERANCE_PX",
     "FALSE_KINDS",
+    "INTRINSICS_KEY",
     "LEAN_LIMIT_DEG",
     "LEAN_PERIODS_S",
     "PAPER_TRUTH_DEG",
@@ -68,6 +84,7 @@ __all__ = [
     "STANCES",
     "TRUE_KIND",
     "TRUTH_FILE",
+    "CameraError",
     "ContinuousMotion",
     "Exposure",
     "JointTrajectory",
@@ -94,6 +111,7 @@ __all__ = [
     "frame_joints",
     "frame_table",
     "imu_track",
+    "intrinsics_entry",
     "joint_limits",
     "lean_angles",
     "lean_joints",
@@ -102,11 +120,13 @@ __all__ = [
     "merge_sightings",
     "neck_sweep",
     "paper_truth",
+    "parse_camera_error",
     "project_known_points",
     "project_points",
     "project_rolling",
     "random_truth",
     "ray_grid",
+    "read_true_intrinsics",
     "read_truth",
     "read_truth_mapping",
     "record_imu",
@@ -117,6 +137,11 @@ __all__ = [
     "sweep_joints",
     "torso_axis",
     "torso_track",
+    "true_camera",
+    "true_cameras",
+    "true_intrinsics",
+    "true_model",
+    "truth_of_selection",
     "truth_path",
     "waist_joints",
     "with_pixel_noise",

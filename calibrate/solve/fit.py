@@ -9,6 +9,7 @@ fitted on, the solver's result, and the camera's time offset.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from calibrate.session.binding import BoundDataset
 from calibrate.solve.candidates import ModelChoice
@@ -46,6 +47,9 @@ class PointFit:
     model_choice: ModelChoice | None = None
     #: the camera's rolling shutter tried on this data (a joint stream), and whether added
     readout: Readout | None = None
+    #: the cameras whose intrinsics the model choice refined (calibrate.results.RefinedCamera;
+    #: the problem's cameras already have them; empty: none)
+    intrinsics: tuple[Any, ...] = ()
 
     @property
     def fitted(self) -> CalibrationProblem:
