@@ -19,7 +19,7 @@ import pytest
 
 from calibrate.assess.selfcheck import run_uncertainty
 from calibrate.assess.uncertainty import FramesNeeded, Uncertainty
-from calibrate.pipeline import calibrate_dataset
+from calibrate.pipeline import fit_dataset
 from calibrate.simulation.false_detections import FALSE_KINDS
 from calibrate.simulation.settings import SimulationSettings
 from calibrate.simulation.truth import paper_truth
@@ -55,9 +55,10 @@ def session(
     robot = kidsize()
     truth = paper_truth(robot.offsets)
     sim = simulate(robot, truth, settings(seed, kind, n_frames))
-    run = calibrate_dataset(sim.dataset)
+    fit = fit_dataset(sim.dataset)  # the fit stages of calibrate: its offsets and their s.e.
+    assert fit.model_choice is not None and fit.model_choice.added == (), seed
     x_true = np.array([truth[n] for n in robot.offsets])
-    return run.result.x - x_true, run_uncertainty(run)
+    return fit.result.x - x_true, run_uncertainty(fit)
 
 
 @pytest.mark.parametrize("kind", [None, *KINDS], ids=["clean", *KINDS])
