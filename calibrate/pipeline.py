@@ -304,7 +304,8 @@ def rebuild_run(calibration_dir: str | Path) -> tuple[CalibrationRun, Path]:
     (nothing re-solved; its cameras with the refined intrinsics the calibration wrote) and
     assessed again (``ipmcal report``); also the dataset's path."""
     saved: SavedRun = read_run(*read_mapping(calibration_dir))
-    run = _record(saved.fit, saved.plausibility_limit_deg)
+    fit = dataclasses.replace(saved.fit, intrinsics=saved.intrinsics)
+    run = _record(fit, saved.plausibility_limit_deg)
     return dataclasses.replace(run, intrinsics=saved.intrinsics), saved.dataset_path
 
 

@@ -103,14 +103,34 @@ def run_uncertainty(run: PointFit) -> Uncertainty:
 
     When the run estimated the camera's time offset with the offsets, their
     covariance is the offsets' block of the joint fit's (the time offset is
-    uncertain too, and correlates with the neck offsets on a one-way sweep).
+    uncertain too, and correlates with the neck offsets on a one-way sweep); so
+    when it refined intrinsics (the fit with them at the refined cameras).
     """
     loss, scale = run_loss(run)
     x = run.result.x
     fitted = run.fitted  # the detections the fit used
     base = reported_uncertainty(fitted, x, loss=loss, scale=scale)
     latency = run.time_offset
-    if latency is None or not latency.estimated:
+    estimated = latency is not None and latency.estimated
+    refined = [
+        f"{camera.name}/{kind}"
+        for camera in getattr(run, "intrinsics", ())
+        for kind in camera.standard_errors
+    ]
+    if refined and hasattr(fitted, "with_intrinsics"):
+        # the refined intrinsics are uncertain too: the offsets' block of the joint fit's
+        from calibrate.solve.latency import time_offset_problem
+
+        joint_problem = time_offset_problem(fitted) if estimated else fitted
+        start = np.r_[x, run.problem.bound.time_offset] if estimated else x
+        joint = reported_uncertainty(
+            joint_problem.with_intrinsics(refined),
+            np.r_[start, np.zeros(len(refined))],
+            loss=loss,
+            scale=scale,
+        )
+        return _offsets_block(base, joint, len(x))
+    if not estimated:
         return base
     joint = latency.joint  # computed by the estimate; not kept in calibration.yaml
     if joint is None:  # a run rebuilt by ipmcal report
@@ -125,7 +145,11 @@ def run_uncertainty(run: PointFit) -> Uncertainty:
             loss=loss,
             scale=scale,
         )
-    k = len(x)
+    return _offsets_block(base, joint, len(x))
+
+
+def _offsets_block(base: Uncertainty, joint: Uncertainty, k: int) -> Uncertainty:
+    """``base`` with the covariances of the first ``k`` parameters of ``joint``."""
     block = np.s_[:k, :k]
     return dataclasses.replace(
         base,
