@@ -67,7 +67,7 @@ from calibrate.solve.latency import (
 from calibrate.solve.offset_selection import model_for_dataset, with_held, without_absent_cameras
 from calibrate.solve.outliers import OutlierRule
 from calibrate.solve.points import CalibrationProblem
-from calibrate.solve.rolling_shutter import rolling_shutter_problem
+from calibrate.solve.rolling_shutter import held_readout_problem
 from calibrate.solve.solvers import (
     STEP_TOLERANCE,
     GlobalStart,
@@ -514,14 +514,10 @@ def _extended_by_offsets(
     if problem.intrinsics is None:
         outlier_x = np.r_[problem.outlier_x, np.zeros(len(candidate.parameters))]
         if readout is not None:  # the rule again on the rolling-shutter problem's residuals
-            base = CalibrationProblem.build(
-                rebound, rule=OutlierRule(passes=0), residual=problem.residual_kind,
-                outlier_x=outlier_x,
+            return held_readout_problem(
+                rebound, readout, residual=problem.residual_kind, outlier_x=outlier_x,
+                rule=problem.rule,
             )  # fmt: skip
-            held = rolling_shutter_problem(
-                base, readout, estimate_time_offset=False, estimate_readout=False, shared=True
-            )
-            return held.with_outliers_at(outlier_x, problem.rule)
         return CalibrationProblem.build(
             rebound, rule=problem.rule, residual=problem.residual_kind, outlier_x=outlier_x
         )

@@ -40,7 +40,7 @@ from calibrate.solve.latency import TimeOffset, sweep_residuals
 from calibrate.solve.outliers import OutlierRule
 from calibrate.solve.points import CalibrationProblem
 from calibrate.solve.problem import PAIR_CORRELATION_LIMIT
-from calibrate.solve.rolling_shutter import Readout, rolling_shutter_problem
+from calibrate.solve.rolling_shutter import Readout, held_readout_problem, rolling_shutter_problem
 from calibrate.solve.solvers import SolverResult, solve
 
 log = logging.getLogger(__name__)
@@ -141,13 +141,9 @@ def _with_readout(
         rebinding=True,
     )  # fmt: skip
     outlier_x = x if refine else problem.outlier_x
-    base = CalibrationProblem.build(
-        rebound, rule=OutlierRule(passes=0), residual=problem.residual_kind, outlier_x=outlier_x
+    return held_readout_problem(
+        rebound, readout, residual=problem.residual_kind, outlier_x=outlier_x, rule=rule
     )
-    held = rolling_shutter_problem(
-        base, readout, estimate_time_offset=False, estimate_readout=False, shared=True
-    )
-    return held.with_outliers_at(outlier_x, rule)
 
 
 def _time_offset_with_readout(

@@ -620,3 +620,23 @@ def rolling_shutter_problem(
         starts if estimate_readout else [],
     ]
     return extended
+
+
+def held_readout_problem(
+    bound: BoundDataset,
+    readout: float,
+    *,
+    residual: str,
+    outlier_x: np.ndarray,
+    rule: OutlierRule,
+) -> RollingShutterProblem:
+    """The point problem of ``bound`` (a whole dataset, bound at its time offset) with
+    every detection at its own row's time, the readout held at ``readout`` [s] (one for
+    every camera) and ``rule`` applied at ``outlier_x`` on those residuals."""
+    base = CalibrationProblem.build(
+        bound, rule=OutlierRule(passes=0), residual=residual, outlier_x=outlier_x
+    )
+    held = rolling_shutter_problem(
+        base, readout, estimate_time_offset=False, estimate_readout=False, shared=True
+    )
+    return held.with_outliers_at(outlier_x, rule)
