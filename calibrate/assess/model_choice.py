@@ -42,11 +42,18 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import gammaincc
 
 from calibrate.assess.uncertainty import ScoreTest, Uncertainty, reported_uncertainty, score_test
 from calibrate.exceptions import CalibrationError
-from calibrate.solve.candidates import LEVEL, SCREEN_LEVEL, Candidate, Decision, ModelChoice
+from calibrate.solve.candidates import (
+    LEVEL,
+    SCREEN_LEVEL,
+    Candidate,
+    Decision,
+    ModelChoice,
+    chi_square_p,
+    p_text,
+)
 from calibrate.solve.problem import PAIR_CORRELATION_LIMIT, WEAK_SINGULAR_VALUE, Problem
 from calibrate.solve.solvers import STEP_TOLERANCE, SolverResult, solve
 
@@ -131,12 +138,12 @@ def _trial(
     why_not = _not_determinable(screen, names, new)
     if why_not:
         return _Trial(extended, None, None, Decision(candidate, False, why_not))
-    p_screen = _p_value(screen.statistic, len(new))
+    p_screen = chi_square_p(screen.statistic, len(new))
     if p_screen >= SCREEN_LEVEL:
         shown = candidate.shown(screen.estimate, screen.standard_errors)
         reason = (
             f"not needed: {shown} (one step from the current fit); score {screen.statistic:.1f} "
-            f"on {len(new)} (p {_p_text(p_screen)})"
+            f"on {len(new)} (p {p_text(p_screen)})"
         )
         return _Trial(extended, None, None, Decision(candidate, False, reason, p_screen))
     try:
@@ -155,9 +162,9 @@ def _trial(
     wald, p_value = _wald(fit.x[new], uncertainty.covariance[np.ix_(new, new)])
     shown = candidate.shown(fit.x[new], np.sqrt(np.diag(uncertainty.covariance))[new])
     if p_value < level:
-        reason = f"{shown}; Wald {wald:.1f} on {len(new)} (p {_p_text(p_value)} < {level:g})"
+        reason = f"{shown}; Wald {wald:.1f} on {len(new)} (p {p_text(p_value)} < {level:g})"
         return _Trial(extended, fit, uncertainty, Decision(candidate, True, reason, p_value, wald))
-    reason = f"not needed: {shown}; Wald {wald:.1f} on {len(new)} (p {_p_text(p_value)})"
+    reason = f"not needed: {shown}; Wald {wald:.1f} on {len(new)} (p {p_text(p_value)})"
     return _Trial(extended, fit, uncertainty, Decision(candidate, False, reason, p_value, wald))
 
 
@@ -195,15 +202,5 @@ def _wald(theta: np.ndarray, covariance: np.ndarray) -> tuple[float, float]:
         return math.inf, 0.0
     if not math.isfinite(wald) or wald < 0:
         return math.inf, 0.0
-    return wald, _p_value(wald, len(theta))
+    return wald, chi_square_p(wald, len(theta))
 
-
-def _p_value(statistic: float, dof: int) -> float:
-    """The chi-square survival function (scipy.special: scipy.stats takes 1.5 s to import)."""
-    if not math.isfinite(statistic):
-        return 0.0
-    return float(gammaincc(dof / 2.0, max(statistic, 0.0) / 2.0))
-
-
-def _p_text(p: float) -> str:
-    return "< 1e-12" if p < 1e-12 else f"{p:.2g}"

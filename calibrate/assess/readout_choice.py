@@ -30,12 +30,11 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from scipy.special import gammaincc
 
 from calibrate.assess.uncertainty import Uncertainty, reported_uncertainty
 from calibrate.exceptions import CalibrationError
 from calibrate.session.binding import bind
-from calibrate.solve.candidates import LEVEL
+from calibrate.solve.candidates import LEVEL, chi_square_p, p_text
 from calibrate.solve.latency import TimeOffset, sweep_residuals
 from calibrate.solve.outliers import OutlierRule
 from calibrate.solve.points import CalibrationProblem
@@ -86,13 +85,13 @@ def estimate_readout(
     if why_not:
         return problem, result, latency, Readout(value, se, False, f"not determinable: {why_not}")
     wald = (value / se) ** 2
-    p_value = float(gammaincc(0.5, wald / 2.0))  # the chi-square survival function, 1 dof
-    p_text = "< 1e-12" if p_value < 1e-12 else f"{p_value:.2g}"
+    p_value = chi_square_p(wald, 1)
+    shown_p = p_text(p_value)
     shown = f"{1000 * value:+.2f} +- {1000 * se:.2f} ms"
     if not p_value < level:
-        reason = f"not needed: readout {shown}; Wald {wald:.1f} on 1 (p {p_text})"
+        reason = f"not needed: readout {shown}; Wald {wald:.1f} on 1 (p {shown_p})"
         return problem, result, latency, Readout(value, se, False, reason)
-    reason = f"readout {shown}; Wald {wald:.1f} on 1 (p {p_text} < {level:g})"
+    reason = f"readout {shown}; Wald {wald:.1f} on 1 (p {shown_p} < {level:g})"
     log.info("rolling shutter added: %s", reason)
     k = len(problem.offsets)
     time_offset = float(fit.x[k]) if with_time else problem.bound.time_offset

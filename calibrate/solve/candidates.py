@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.special import gammaincc
 
 from calibrate.solve.intrinsics import INTRINSIC_PARAMETERS as INTRINSIC_KINDS
 from calibrate.solve.intrinsics import camera_labels, intrinsic_name
@@ -25,6 +26,19 @@ LEVEL = 1e-4
 #: A candidate whose score test at the current fit has p at or above this is not needed
 #: without a refit (the Wald test of the refit is the decision below it).
 SCREEN_LEVEL = 1e-2
+
+def chi_square_p(statistic: float, dof: int) -> float:
+    """The chi-square survival function of ``statistic`` on ``dof`` degrees of freedom
+    (scipy.special: scipy.stats takes 1.5 s to import); 0 for an infinite statistic."""
+    if not math.isfinite(statistic):
+        return 0.0
+    return float(gammaincc(dof / 2.0, max(statistic, 0.0) / 2.0))
+
+
+def p_text(p: float) -> str:
+    """A p-value as the decisions show it."""
+    return "< 1e-12" if p < 1e-12 else f"{p:.2g}"
+
 
 #: How an angle parameter is shown: degrees.
 DEGREES = ("deg", 180.0 / math.pi)
