@@ -465,17 +465,19 @@ def self_check(
     )
 
 
+def held_out_fit(run: PointFit, holdout: str, fraction: float) -> HeldOutValidation:
+    """The run's fit again without the ``holdout`` split's share ``fraction`` (LM, the
+    run's loss and rule), validated on the held-out detections."""
+    return held_out_validation(
+        run.problem, split=holdout, fraction=fraction, method="lm", loss=run.loss,
+        fit_rule=run.fitted.rule,
+    )  # fmt: skip
+
+
 def _held_out(run: PointFit, holdout: str, fraction: float) -> HeldOutValidation | None:
     """The fit without the held-out share (None, warned, when the data cannot spare it)."""
     try:
-        return held_out_validation(
-            run.problem,
-            split=holdout,
-            fraction=fraction,
-            method="lm",
-            loss=run.loss,
-            fit_rule=run.fitted.rule,
-        )
+        return held_out_fit(run, holdout, fraction)
     except CalibrationError as error:  # e.g. too few markers to hold some out
         log.warning("self-check without the held-out fit: %s", error)
         return None

@@ -18,7 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from calibrate.assess.selfcheck import HOLDOUT, HOLDOUT_FRACTION, SelfCheck, self_check
+from calibrate.assess.selfcheck import (
+    HOLDOUT,
+    HOLDOUT_FRACTION,
+    SelfCheck,
+    held_out_fit,
+    self_check,
+)
 from calibrate.assess.uncertainty import Uncertainty
 from calibrate.assess.validation import (
     SPLITS,
@@ -27,7 +33,6 @@ from calibrate.assess.validation import (
     MisplacedMarkers,
     error_by_bearing,
     error_by_distance,
-    held_out_validation,
 )
 from calibrate.exceptions import CalibrationError
 from calibrate.output.report_figures import (
@@ -127,18 +132,7 @@ def _self_check(run: CalibrationRun, holdout: str | None, fraction: float) -> Se
     once), else one with this split's held-out fit (``holdout`` None: without)."""
     if (holdout, fraction) == (HOLDOUT, HOLDOUT_FRACTION):
         return run.selfcheck
-    held = (
-        None
-        if holdout is None
-        else held_out_validation(
-            run.problem,
-            split=holdout,
-            fraction=fraction,
-            method="lm",
-            loss=run.loss,
-            fit_rule=run.fitted.rule,
-        )
-    )
+    held = None if holdout is None else held_out_fit(run, holdout, fraction)
     return self_check(run, validation=held, holdout=None)
 
 
